@@ -1,0 +1,1 @@
+"""The built-in plugins of activeslam, registered through the same hooks as any other."""

@@ -1,0 +1,195 @@
+"""Built-in models: the unicycle of eq. (18) and the range-bearing sensor of eq. (20)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from activeslam import hookimpl
+from activeslam.models import Array, wrap_angle
+from activeslam.options import real_array, real_number
+from activeslam.specs import MotionModelSpec, SensorModelSpec
+
+
+class Unicycle:
+    """Rotate-then-translate unicycle, eq. (18): ``u = [v, γ]``, noise ``[δv, δγ]``.
+
+    ``x' = x + (v+δv) T cos(φ + (γ+δγ) T)``, likewise ``y'`` with ``sin``, and
+    ``φ' = φ + (γ+δγ) T``.
+    """
+
+    name = "unicycle"
+    control_dim = 2
+    noise_dim = 2
+
+    def __init__(self, dt: Any = 1.0, noise_std: Any = (0.1, 0.05)) -> None:
+        self.dt = real_number("dt", dt, strictly_positive=True)
+        self.noise_std = real_array("noise_std", noise_std, (2,), nonnegative=True)
+        self._noise_cov = np.diag(self.noise_std**2)
+        self._noise_cov.flags.writeable = False
+
+    @property
+    def noise_cov(self) -> Array:
+        """``Σ = diag(σ_v², σ_γ²)``."""
+        return self._noise_cov
+
+    def step(self, pose: Array, control: Array, noise: Array | None = None) -> Array:
+        """Next pose, heading wrapped."""
+        u = np.asarray(control, dtype=float)
+        if noise is not None:
+            u = u + noise
+        pose = np.asarray(pose, dtype=float)
+        heading = pose[..., 2] + u[..., 1] * self.dt
+        distance = u[..., 0] * self.dt
+        return np.stack(
+            [
+                pose[..., 0] + distance * np.cos(heading),
+                pose[..., 1] + distance * np.sin(heading),
+                wrap_angle(heading),
+            ],
+            axis=-1,
+        )
+
+    def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
+        """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δv, δγ]`` at zero noise."""
+        pose = np.asarray(pose, dtype=float)
+        u = np.asarray(control, dtype=float)
+        shape = np.broadcast_shapes(pose.shape[:-1], u.shape[:-1])
+        heading = pose[..., 2] + u[..., 1] * self.dt
+        distance = u[..., 0] * self.dt
+        cos, sin = np.cos(heading), np.sin(heading)
+        f1 = np.zeros((*shape, 3, 3))
+        f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
+        f1[..., 0, 2] = -distance * sin
+        f1[..., 1, 2] = distance * cos
+        f2 = np.zeros((*shape, 3, 2))
+        f2[..., 0, 0] = self.dt * cos
+        f2[..., 1, 0] = self.dt * sin
+        f2[..., 0, 1] = -distance * self.dt * sin
+        f2[..., 1, 1] = distance * self.dt * cos
+        f2[..., 2, 1] = self.dt
+        return f1, f2
+
+
+class RangeBearing:
+    """Range and bearing to each landmark, eq. (20), with optional range and field of view.
+
+    Bearing is ``atan2(dy, dx) − φ`` wrapped to (−π, π]; ``R = diag(σ_r², σ_θ²)``.
+    """
+
+    name = "range_bearing"
+    obs_dim = 2
+
+    def __init__(
+        self,
+        noise_std: Any = (0.2, 0.02),
+        max_range: Any = None,
+        field_of_view: Any = None,
+    ) -> None:
+        self.noise_std = real_array("noise_std", noise_std, (2,), positive=True)
+        self.max_range = (None if max_range is None
+                          else real_number("max_range", max_range, strictly_positive=True))
+        self.field_of_view = (
+            None if field_of_view is None
+            else real_number("field_of_view", field_of_view, strictly_positive=True)
+        )
+        self._noise_cov = np.diag(self.noise_std**2)
+        self._noise_cov.flags.writeable = False
+
+    @property
+    def noise_cov(self) -> Array:
+        """``R = diag(σ_r², σ_θ²)`` of one landmark."""
+        return self._noise_cov
+
+    @staticmethod
+    def _offsets(pose: Array, landmarks: Array) -> tuple[Array, Array, Array]:
+        pose = np.asarray(pose, dtype=float)[..., None, :]
+        landmarks = np.asarray(landmarks, dtype=float)
+        dx = landmarks[..., 0] - pose[..., 0]
+        dy = landmarks[..., 1] - pose[..., 1]
+        return dx, dy, pose[..., 2]
+
+    def observe(self, pose: Array, landmarks: Array) -> Array:
+        """``[r, θ]`` of each landmark."""
+        dx, dy, heading = self._offsets(pose, landmarks)
+        return np.stack([np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - heading)], axis=-1)
+
+    def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
+        """``∂z/∂pose`` and ``∂z/∂landmark`` per landmark."""
+        dx, dy, _ = self._offsets(pose, landmarks)
+        q = dx**2 + dy**2
+        r = np.sqrt(q)
+        h_landmark = np.empty((*dx.shape, 2, 2))
+        h_landmark[..., 0, 0] = dx / r
+        h_landmark[..., 0, 1] = dy / r
+        h_landmark[..., 1, 0] = -dy / q
+        h_landmark[..., 1, 1] = dx / q
+        h_robot = np.empty((*dx.shape, 2, 3))
+        h_robot[..., :2] = -h_landmark
+        h_robot[..., 0, 2] = 0.0
+        h_robot[..., 1, 2] = -1.0
+        return h_robot, h_landmark
+
+    def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
+        """Landmarks within ``max_range`` and the field of view (all, when unset)."""
+        z = self.observe(pose, landmarks)
+        seen = z[..., 0] > 0.0
+        if self.max_range is not None:
+            seen &= z[..., 0] <= self.max_range
+        if self.field_of_view is not None:
+            seen &= np.abs(z[..., 1]) <= 0.5 * self.field_of_view
+        return np.asarray(seen)
+
+    def residual(self, z: Array, z_predicted: Array) -> Array:
+        """Difference with the bearing wrapped."""
+        difference = np.asarray(z, dtype=float) - np.asarray(z_predicted, dtype=float)
+        difference[..., 1] = wrap_angle(difference[..., 1])
+        return difference
+
+    def inverse(self, pose: Array, z: Array) -> Array:
+        """The landmark at range ``r`` and bearing ``θ`` from ``pose``."""
+        pose = np.asarray(pose, dtype=float)[..., None, :]
+        z = np.asarray(z, dtype=float)
+        angle = pose[..., 2] + z[..., 1]
+        return np.stack(
+            [pose[..., 0] + z[..., 0] * np.cos(angle), pose[..., 1] + z[..., 0] * np.sin(angle)],
+            axis=-1,
+        )
+
+    def inverse_jacobians(self, pose: Array, z: Array) -> tuple[Array, Array]:
+        """``∂g/∂pose`` and ``∂g/∂z`` of :meth:`inverse`."""
+        pose = np.asarray(pose, dtype=float)[..., None, :]
+        z = np.asarray(z, dtype=float)
+        angle = pose[..., 2] + z[..., 1]
+        cos, sin = np.cos(angle), np.sin(angle)
+        shape = np.broadcast_shapes(pose.shape[:-1], z.shape[:-1])
+        g_robot = np.zeros((*shape, 2, 3))
+        g_robot[..., 0, 0] = g_robot[..., 1, 1] = 1.0
+        g_robot[..., 0, 2] = -z[..., 0] * sin
+        g_robot[..., 1, 2] = z[..., 0] * cos
+        g_z = np.empty((*shape, 2, 2))
+        g_z[..., 0, 0] = cos
+        g_z[..., 1, 0] = sin
+        g_z[..., 0, 1] = -z[..., 0] * sin
+        g_z[..., 1, 1] = z[..., 0] * cos
+        return g_robot, g_z
+
+
+@hookimpl
+def activeslam_register_motion_models() -> list[MotionModelSpec]:
+    """The unicycle of eq. (18)."""
+    return [MotionModelSpec("unicycle", Unicycle, "unicycle of eq. (18): u = [v, γ], noise on v, γ")]
+
+
+@hookimpl
+def activeslam_register_sensor_models() -> list[SensorModelSpec]:
+    """The range-bearing sensor of eq. (20)."""
+    return [
+        SensorModelSpec(
+            "range_bearing",
+            RangeBearing,
+            "range and bearing per landmark, eq. (20); optional max_range and field_of_view",
+        )
+    ]

@@ -1,0 +1,70 @@
+"""activeslam: active EKF-SLAM with multi-step look-ahead trajectory planning."""
+
+from __future__ import annotations
+
+from .belief import Belief, Ellipse
+from .ekf import SlamEKF
+from .errors import (
+    ActiveSlamError,
+    ConfigurationError,
+    ControlError,
+    ObservationError,
+    ScenarioError,
+    UnknownComponentError,
+)
+from .hookspecs import hookimpl
+from .models import MotionModel, SensorModel
+from .planning import Planner, PlanningProblem, PlanResult
+from .registry import (
+    Registry,
+    get_motion_model,
+    get_objective,
+    get_planner,
+    get_plugin_manager,
+    get_sensor_model,
+)
+from .scenario import Scenario, load_scenario
+from .simulate import Run, simulate
+from .specs import (
+    MotionModelSpec,
+    ObjectiveSpec,
+    PlannerCapabilities,
+    PlannerSpec,
+    SensorModelSpec,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ActiveSlamError",
+    "Belief",
+    "ConfigurationError",
+    "ControlError",
+    "Ellipse",
+    "MotionModel",
+    "MotionModelSpec",
+    "ObjectiveSpec",
+    "ObservationError",
+    "PlanResult",
+    "Planner",
+    "PlannerCapabilities",
+    "PlannerSpec",
+    "PlanningProblem",
+    "Registry",
+    "Run",
+    "Scenario",
+    "ScenarioError",
+    "SensorModel",
+    "SensorModelSpec",
+    "SlamEKF",
+    "UnknownComponentError",
+    "__version__",
+    "get_motion_model",
+    "get_objective",
+    "get_planner",
+    "get_plugin_manager",
+    "get_sensor_model",
+    "hookimpl",
+    "load_scenario",
+    "simulate",
+]

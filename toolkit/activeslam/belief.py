@@ -1,0 +1,143 @@
+"""The SLAM belief: a Gaussian over the robot pose and the landmarks seen so far."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.stats import chi2
+
+from .models import LANDMARK_DIM, ROBOT_DIM, Array
+
+SYMMETRY_TOLERANCE = 1e-9
+"""Largest ``|P − Pᵀ|`` relative to ``max|P|`` accepted as symmetric."""
+
+
+class Ellipse(NamedTuple):
+    """A confidence ellipse of a 2-D Gaussian, in matplotlib's ``Ellipse`` terms."""
+
+    center: Array
+    width: float
+    height: float
+    angle_deg: float
+
+
+def confidence_ellipse(mean: ArrayLike, cov: ArrayLike, confidence: float = 0.95) -> Ellipse:
+    """The ellipse holding ``confidence`` of the mass of ``N(mean, cov)`` in 2-D."""
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+    cov2 = np.asarray(cov, dtype=float)
+    eigenvalues, eigenvectors = np.linalg.eigh(cov2)
+    scale = float(chi2.ppf(confidence, df=2))
+    major, minor = np.sqrt(np.clip(eigenvalues[::-1], 0.0, None) * scale)
+    angle = float(np.degrees(np.arctan2(eigenvectors[1, 1], eigenvectors[0, 1])))
+    return Ellipse(np.asarray(mean, dtype=float).copy(), 2.0 * major, 2.0 * minor, angle)
+
+
+def landmark_slice(slot: int) -> slice:
+    """State indices of the landmark in state slot ``slot`` (0 is the first landmark)."""
+    start = ROBOT_DIM + LANDMARK_DIM * slot
+    return slice(start, start + LANDMARK_DIM)
+
+
+@dataclass(frozen=True, eq=False)
+class Belief:
+    """Mean and covariance of ``[x_r, y_r, φ_r, x_f1, y_f1, …]`` with landmark ids by slot.
+
+    Arrays are copied and made read-only, so a belief can be shared freely.
+    """
+
+    mean: Array
+    cov: Array
+    landmark_ids: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        mean = np.array(self.mean, dtype=float)
+        cov = np.array(self.cov, dtype=float)
+        ids = tuple(self.landmark_ids)
+        n = ROBOT_DIM + LANDMARK_DIM * len(ids)
+        if mean.shape != (n,):
+            raise ValueError(
+                f"belief mean must have shape ({n},) for {len(ids)} landmarks, got {mean.shape}"
+            )
+        if cov.shape != (n, n):
+            raise ValueError(f"belief cov must have shape ({n}, {n}), got {cov.shape}")
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+            raise ValueError("belief mean and cov must be finite")
+        if not all(isinstance(i, int | np.integer) and not isinstance(i, bool) for i in ids):
+            raise ValueError(f"belief landmark ids must be integers, got {ids}")
+        ids = tuple(int(i) for i in ids)
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"belief landmark ids must be unique, got {ids}")
+        scale = max(float(np.max(np.abs(cov))), 1.0)
+        if np.max(np.abs(cov - cov.T)) > SYMMETRY_TOLERANCE * scale:
+            raise ValueError("belief cov must be symmetric")
+        mean.flags.writeable = False
+        cov.flags.writeable = False
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "cov", cov)
+        object.__setattr__(self, "landmark_ids", ids)
+
+    @property
+    def num_states(self) -> int:
+        """M, the length of the state vector."""
+        return int(self.mean.shape[0])
+
+    @property
+    def num_landmarks(self) -> int:
+        """Landmarks in the state."""
+        return len(self.landmark_ids)
+
+    @property
+    def robot_mean(self) -> Array:
+        """Estimated pose ``[x, y, φ]``."""
+        return self.mean[:ROBOT_DIM]
+
+    @property
+    def robot_cov(self) -> Array:
+        """``P_rr``, the 3×3 pose covariance."""
+        return self.cov[:ROBOT_DIM, :ROBOT_DIM]
+
+    @property
+    def landmark_means(self) -> Array:
+        """``(m, 2)`` landmark estimates in slot order."""
+        return self.mean[ROBOT_DIM:].reshape(-1, LANDMARK_DIM)
+
+    def slot(self, landmark_id: int) -> int:
+        """State slot of a landmark id; ``KeyError`` naming the known ids if absent."""
+        try:
+            return self.landmark_ids.index(landmark_id)
+        except ValueError:
+            raise KeyError(
+                f"landmark {landmark_id!r} is not in the belief; known: {list(self.landmark_ids)}"
+            ) from None
+
+    def landmark_mean(self, landmark_id: int) -> Array:
+        """Estimated ``[x, y]`` of one landmark."""
+        return self.mean[landmark_slice(self.slot(landmark_id))]
+
+    def landmark_cov(self, landmark_id: int) -> Array:
+        """2×2 covariance block of one landmark."""
+        block = landmark_slice(self.slot(landmark_id))
+        return self.cov[block, block]
+
+    def robot_ellipse(self, confidence: float = 0.95) -> Ellipse:
+        """Confidence ellipse of the robot position."""
+        return confidence_ellipse(self.robot_mean[:2], self.robot_cov[:2, :2], confidence)
+
+    def landmark_ellipse(self, landmark_id: int, confidence: float = 0.95) -> Ellipse:
+        """Confidence ellipse of one landmark."""
+        return confidence_ellipse(
+            self.landmark_mean(landmark_id), self.landmark_cov(landmark_id), confidence
+        )
+
+    def landmark_ellipses(self, confidence: float = 0.95) -> list[Ellipse]:
+        """Confidence ellipses of every landmark, in slot order."""
+        return [self.landmark_ellipse(i, confidence) for i in self.landmark_ids]
+
+    @classmethod
+    def for_robot(cls, pose: ArrayLike, pose_cov: ArrayLike) -> Belief:
+        """A belief over the pose alone, before any landmark is seen."""
+        return cls(np.asarray(pose, dtype=float), np.asarray(pose_cov, dtype=float), ())

@@ -1,0 +1,207 @@
+"""EKF-SLAM on filterpy's ``ExtendedKalmanFilter`` with an augmented landmark state.
+
+filterpy keeps column vectors, a fixed ``dim_x`` and configures itself by mutation; all of
+that stays behind :class:`SlamEKF`, whose public face is the frozen :class:`Belief`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from numpy.typing import ArrayLike
+
+from .belief import Belief, landmark_slice
+from .errors import ControlError, ObservationError
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
+
+ROBOT = slice(0, ROBOT_DIM)
+
+
+def symmetrised(matrix: Array) -> Array:
+    """``(A + Aᵀ) / 2``: removes the round-off asymmetry of a covariance update."""
+    return 0.5 * (matrix + matrix.T)
+
+
+def observation_matrix(
+    sensor: SensorModel, pose: Array, landmarks: Array, slots: list[int], num_states: int
+) -> Array:
+    """Full ``H`` (``len(slots)·k × n``) of observing the landmarks in ``slots``."""
+    h_robot, h_landmark = sensor.jacobians(pose, landmarks)
+    k = sensor.obs_dim
+    full = np.zeros((k * len(slots), num_states))
+    for row, slot in enumerate(slots):
+        rows = slice(k * row, k * (row + 1))
+        full[rows, ROBOT] = h_robot[row]
+        full[rows, landmark_slice(slot)] = h_landmark[row]
+    return full
+
+
+def augmented(
+    mean: Array, cov: Array, sensor: SensorModel, z: Array
+) -> tuple[Array, Array]:
+    """Mean and covariance with one landmark appended from its first observation ``z``.
+
+    Standard augmentation: the landmark is the inverse observation ``g(x_r, z)`` and its
+    cross-covariances are ``G_r P_r·``; the existing blocks are unchanged.
+    """
+    pose = mean[ROBOT]
+    position = sensor.inverse(pose, z[None, :])[0]
+    g_robot, g_z = (g[0] for g in sensor.inverse_jacobians(pose, z[None, :]))
+    cross = g_robot @ cov[ROBOT, :]
+    block = g_robot @ cov[ROBOT, ROBOT] @ g_robot.T + g_z @ sensor.noise_cov @ g_z.T
+    n = mean.shape[0]
+    new_cov = np.empty((n + LANDMARK_DIM, n + LANDMARK_DIM))
+    new_cov[:n, :n] = cov
+    new_cov[n:, :n] = cross
+    new_cov[:n, n:] = cross.T
+    new_cov[n:, n:] = symmetrised(block)
+    return np.concatenate([mean, position]), new_cov
+
+
+class _MotionModelEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+    """filterpy's EKF whose state prediction runs the motion model on the robot slice."""
+
+    def __init__(self, motion: MotionModel) -> None:
+        super().__init__(dim_x=ROBOT_DIM, dim_z=0)
+        self.motion = motion
+
+    def predict_x(self, u: Array) -> None:
+        x = self.x[:, 0].copy()
+        x[ROBOT] = self.motion.step(x[ROBOT], u)
+        self.x = x[:, None]
+
+
+class SlamEKF:
+    """EKF-SLAM whose landmarks join the state when first seen.
+
+    One step is :meth:`predict` with the applied control, then :meth:`update` with
+    whatever landmarks were observed: known ones correct the estimate, new ones are added
+    from their observation at the updated pose, in ascending id order.
+    """
+
+    def __init__(self, belief: Belief, motion: MotionModel, sensor: SensorModel) -> None:
+        self.motion = motion
+        self.sensor = sensor
+        self._kf = _MotionModelEKF(motion)
+        self._landmark_ids: list[int] = []
+        self._set_state(belief.mean, belief.cov, list(belief.landmark_ids))
+
+    @property
+    def belief(self) -> Belief:
+        """The current estimate as an immutable :class:`Belief`."""
+        return Belief(self._kf.x[:, 0], self._kf.P, tuple(self._landmark_ids))
+
+    def _set_state(self, mean: Array, cov: Array, landmark_ids: list[int]) -> None:
+        """Resize everything filterpy keeps to ``len(mean)`` states, in this one place."""
+        n = mean.shape[0]
+        kf = self._kf
+        kf.dim_x = n
+        kf.x = np.array(mean, dtype=float).reshape(n, 1)
+        kf.P = np.array(cov, dtype=float)
+        kf._I = np.eye(n)
+        kf.F = np.eye(n)
+        kf.Q = np.zeros((n, n))
+        kf.K = np.zeros((n, 0))
+        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
+        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
+        self._landmark_ids = list(landmark_ids)
+
+    def predict(self, control: ArrayLike) -> None:
+        """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``."""
+        u = np.asarray(control, dtype=float)
+        if u.shape != (self.motion.control_dim,) or not np.all(np.isfinite(u)):
+            raise ControlError(
+                f"control must be {self.motion.control_dim} finite numbers, got {control!r}"
+            )
+        kf = self._kf
+        n = kf.dim_x
+        f1, f2 = self.motion.jacobians(kf.x[ROBOT, 0], u)
+        kf.F = np.eye(n)
+        kf.F[ROBOT, ROBOT] = f1
+        kf.Q = np.zeros((n, n))
+        kf.Q[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
+        kf.predict(u=u)
+        kf.P = symmetrised(kf.P)
+
+    def update(self, observations: Mapping[Any, ArrayLike]) -> None:
+        """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
+
+        Raises :class:`ObservationError` and leaves the filter unchanged if any entry is
+        malformed (an id that is not an integer, a ``z`` of the wrong shape or not finite).
+        """
+        checked = self._checked(observations)
+        known = sorted((self._landmark_ids.index(i), z) for i, z in checked.items()
+                       if i in self._landmark_ids)
+        new = sorted((i, z) for i, z in checked.items() if i not in self._landmark_ids)
+        saved = (self._kf.x.copy(), self._kf.P.copy(), list(self._landmark_ids))
+        try:
+            if known:
+                self._correct([slot for slot, _ in known], np.stack([z for _, z in known]))
+            mean, cov = self._kf.x[:, 0], self._kf.P
+            for landmark_id, z in new:
+                mean, cov = augmented(mean, cov, self.sensor, z)
+            self._set_state(mean, cov, self._landmark_ids + [i for i, _ in new])
+        except Exception:
+            self._set_state(saved[0][:, 0], saved[1], saved[2])
+            raise
+
+    def _checked(self, observations: Mapping[Any, ArrayLike]) -> dict[int, Array]:
+        """Validated copies of the observations, or :class:`ObservationError`."""
+        if not isinstance(observations, Mapping):
+            raise ObservationError(
+                f"observations must map landmark id to z, got {type(observations).__name__}"
+            )
+        k = self.sensor.obs_dim
+        checked: dict[int, Array] = {}
+        for landmark_id, value in observations.items():
+            if isinstance(landmark_id, bool) or not isinstance(landmark_id, int | np.integer):
+                raise ObservationError(
+                    f"landmark id must be an integer, got {landmark_id!r} "
+                    f"({type(landmark_id).__name__})"
+                )
+            try:
+                z = np.array(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ObservationError(
+                    f"observation of landmark {landmark_id} is not numeric: {value!r}"
+                ) from None
+            if z.shape != (k,):
+                raise ObservationError(
+                    f"observation of landmark {landmark_id} must have shape ({k},), "
+                    f"got {z.shape}"
+                )
+            if not np.all(np.isfinite(z)):
+                raise ObservationError(
+                    f"observation of landmark {landmark_id} must be finite, got {z.tolist()}"
+                )
+            checked[int(landmark_id)] = z
+        return checked
+
+    def _correct(self, slots: list[int], z: Array) -> None:
+        """filterpy's EKF update (Joseph form) with the stacked ``z`` of known landmarks."""
+        kf = self._kf
+        k = self.sensor.obs_dim
+        sensor = self.sensor
+
+        def landmarks(x: Array) -> Array:
+            return np.stack([x[landmark_slice(s), 0] for s in slots])
+
+        def jacobian(x: Array) -> Array:
+            return observation_matrix(sensor, x[ROBOT, 0], landmarks(x), slots, x.shape[0])
+
+        def predicted(x: Array) -> Array:
+            return sensor.observe(x[ROBOT, 0], landmarks(x)).reshape(-1, 1)
+
+        def residual(z_column: Array, z_predicted: Array) -> Array:
+            return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(
+                -1, 1
+            )
+
+        kf.dim_z = k * len(slots)
+        noise = np.kron(np.eye(len(slots)), sensor.noise_cov)
+        kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
+        kf.x[2, 0] = wrap_angle(kf.x[2, 0])
+        kf.P = symmetrised(kf.P)

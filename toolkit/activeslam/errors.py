@@ -1,0 +1,34 @@
+"""Exceptions raised for bad input; each message names what was wrong."""
+
+from __future__ import annotations
+
+
+class ActiveSlamError(Exception):
+    """Base class of every error that activeslam raises on purpose."""
+
+
+class ConfigurationError(ActiveSlamError, ValueError):
+    """A component got an option it cannot use (wrong type, range or name)."""
+
+
+class ScenarioError(ConfigurationError):
+    """A scenario file or table is invalid; the message names file and field."""
+
+
+class ObservationError(ActiveSlamError, ValueError):
+    """An observation handed to the filter is malformed; the filter is unchanged."""
+
+
+class ControlError(ActiveSlamError, ValueError):
+    """A control handed to a model or filter is malformed; nothing was changed."""
+
+
+class UnknownComponentError(ActiveSlamError, LookupError):
+    """No plugin registered a component of that kind under that name."""
+
+    def __init__(self, kind: str, name: str, known: list[str]) -> None:
+        listing = ", ".join(sorted(known)) or "none"
+        super().__init__(f"unknown {kind.replace('_', ' ')} {name!r}; known: {listing}")
+        self.kind = kind
+        self.name = name
+        self.known = sorted(known)

@@ -1,0 +1,86 @@
+"""Protocols for motion and sensor models, shared by the filter and the look-ahead engine.
+
+Every method is vectorised over leading batch axes: the filter calls it with a batch of
+one, the look-ahead engine with thousands of candidate poses at once. A model implements
+its math exactly once.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+
+ROBOT_DIM = 3
+"""Robot state ``[x, y, φ]``."""
+
+LANDMARK_DIM = 2
+"""Landmark state ``[x, y]``."""
+
+
+def wrap_angle(angle: NDArray[np.floating] | float) -> Array:
+    """Wrap angles to the interval (−π, π]."""
+    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
+    return np.asarray(wrapped, dtype=float)
+
+
+@runtime_checkable
+class MotionModel(Protocol):
+    """Robot motion ``x_{k+1} = f(x_k, u_k, d)`` with Gaussian noise ``d ~ N(0, Σ)``."""
+
+    name: str
+    control_dim: int
+    noise_dim: int
+
+    @property
+    def noise_cov(self) -> Array:
+        """Σ, the ``(noise_dim, noise_dim)`` covariance of the process noise ``d``."""
+        ...
+
+    def step(self, pose: Array, control: Array, noise: Array | None = None) -> Array:
+        """Next pose ``f(pose, control, noise)``; heading wrapped. ``noise=None`` means 0."""
+        ...
+
+    def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
+        """``(F1[..., 3, 3], F2[..., 3, noise_dim])``: ∂f/∂pose and ∂f/∂d at ``d = 0``."""
+        ...
+
+
+@runtime_checkable
+class SensorModel(Protocol):
+    """Per-landmark observation ``z = h(pose, landmark) + e`` with ``e ~ N(0, R)``."""
+
+    name: str
+    obs_dim: int
+
+    @property
+    def noise_cov(self) -> Array:
+        """R, the ``(obs_dim, obs_dim)`` covariance of one landmark's observation."""
+        ...
+
+    def observe(self, pose: Array, landmarks: Array) -> Array:
+        """``z[..., m, obs_dim]`` of landmarks ``[..., m, 2]`` from ``pose[..., 3]``."""
+        ...
+
+    def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
+        """``(H_robot[..., m, obs_dim, 3], H_landmark[..., m, obs_dim, 2])``."""
+        ...
+
+    def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
+        """``mask[..., m]``: which landmarks the sensor sees from ``pose``."""
+        ...
+
+    def residual(self, z: Array, z_predicted: Array) -> Array:
+        """``z − z_predicted`` with angular components wrapped to (−π, π]."""
+        ...
+
+    def inverse(self, pose: Array, z: Array) -> Array:
+        """Landmark positions ``[..., m, 2]`` that would produce ``z[..., m, obs_dim]``."""
+        ...
+
+    def inverse_jacobians(self, pose: Array, z: Array) -> tuple[Array, Array]:
+        """``(G_robot[..., m, 2, 3], G_z[..., m, 2, obs_dim])`` of :meth:`inverse`."""
+        ...

@@ -1,0 +1,71 @@
+"""What a planner is given and what it returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .belief import Belief
+from .models import Array, MotionModel, SensorModel
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningProblem:
+    """The models and the finite control set ``U`` (``(c, control_dim)``) a planner uses."""
+
+    motion: MotionModel
+    sensor: SensorModel
+    controls: Array
+
+    def __post_init__(self) -> None:
+        controls = np.array(self.controls, dtype=float)
+        if controls.ndim != 2 or controls.shape[0] < 1 or (
+            controls.shape[1] != self.motion.control_dim
+        ):
+            raise ValueError(
+                f"controls must have shape (c >= 1, {self.motion.control_dim}), "
+                f"got {controls.shape}"
+            )
+        controls.flags.writeable = False
+        object.__setattr__(self, "controls", controls)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planner's decision: the control to apply now and the plan behind it."""
+
+    control: Array
+    """The control to apply at this step, a row of ``U``."""
+    sequence: Array
+    """The planned controls ``(L, control_dim)``, ``sequence[0] == control``."""
+    sequence_indices: tuple[int, ...]
+    """Row indices of ``sequence`` in ``U``."""
+    objective: float | None
+    """Predicted objective after the last planned step, or ``None`` if not predicted."""
+    nodes: int
+    """Predicted filter steps evaluated to reach the decision."""
+    seconds: float
+    """Wall-clock time of the decision."""
+
+    @classmethod
+    def from_indices(
+        cls, problem: PlanningProblem, indices: tuple[int, ...], *,
+        objective: float | None, nodes: int, seconds: float,
+    ) -> PlanResult:
+        """A result whose sequence is the rows ``indices`` of the problem's ``U``."""
+        sequence = problem.controls[list(indices)]
+        return cls(sequence[0].copy(), sequence, tuple(int(i) for i in indices),
+                   objective, nodes, seconds)
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Chooses the next control; must not mutate its arguments."""
+
+    name: str
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The decision at a step with ``steps_left`` steps of the horizon remaining."""
+        ...

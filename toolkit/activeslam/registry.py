@@ -1,0 +1,172 @@
+"""The plugin manager and lookups of components by kind and name.
+
+Built-in plugins register by module path (as pytest's ``default_plugins`` do), then
+third-party plugins load from the ``activeslam`` entry-point group, then
+``check_pending()`` fails loudly on a misspelt hook.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import pluggy
+
+from . import hookspecs
+from .errors import ConfigurationError, UnknownComponentError
+from .specs import SPEC_TYPES, ComponentSpec
+
+DEFAULT_PLUGINS: tuple[str, ...] = (
+    "activeslam_plugins.models",
+    "activeslam_plugins.planners",
+)
+"""Module paths of the built-in plugins."""
+
+ENTRY_POINT_GROUP = "activeslam"
+DISABLE_AUTOLOAD_ENV = "ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD"
+"""Set to a non-empty value to skip loading third-party plugins from entry points."""
+
+BUILT_IN = "built-in"
+
+HOOK_OF_KIND: dict[str, str] = {
+    "planner": "activeslam_register_planners",
+    "motion_model": "activeslam_register_motion_models",
+    "sensor_model": "activeslam_register_sensor_models",
+    "objective": "activeslam_register_objectives",
+}
+SPEC_TYPE_OF_KIND: dict[str, type[ComponentSpec]] = {spec.kind: spec for spec in SPEC_TYPES}
+
+
+def get_plugin_manager(*, autoload: bool | None = None) -> pluggy.PluginManager:
+    """A new plugin manager holding the built-ins and, unless disabled, entry points.
+
+    ``autoload=None`` loads entry points unless ``ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD`` is set.
+    """
+    manager = pluggy.PluginManager(hookspecs.PROJECT_NAME)
+    manager.add_hookspecs(hookspecs)
+    for path in DEFAULT_PLUGINS:
+        manager.register(importlib.import_module(path), name=path)
+    if autoload is None:
+        autoload = not os.environ.get(DISABLE_AUTOLOAD_ENV)
+    if autoload:
+        manager.load_setuptools_entrypoints(ENTRY_POINT_GROUP)
+    manager.check_pending()
+    return manager
+
+
+@dataclass(frozen=True)
+class Registered:
+    """A component spec and where it came from (``built-in``, or distribution and version)."""
+
+    spec: ComponentSpec
+    origin: str
+
+    @property
+    def kind(self) -> str:
+        """One of ``planner``, ``motion_model``, ``sensor_model``, ``objective``."""
+        return self.spec.kind
+
+
+class Registry:
+    """Components by kind and name, gathered from one plugin manager."""
+
+    def __init__(self, manager: pluggy.PluginManager | None = None) -> None:
+        self.manager = manager if manager is not None else get_plugin_manager()
+        origins = self._origins()
+        self._by_kind = {kind: self._collect(kind, origins) for kind in HOOK_OF_KIND}
+
+    def _origins(self) -> dict[int, str]:
+        origins = {id(plugin): f"{dist.project_name} {dist.version}"
+                   for plugin, dist in self.manager.list_plugin_distinfo()}
+        for path in DEFAULT_PLUGINS:
+            origins[id(self.manager.get_plugin(path))] = BUILT_IN
+        return origins
+
+    def _collect(self, kind: str, origins: Mapping[int, str]) -> dict[str, Registered]:
+        expected = SPEC_TYPE_OF_KIND[kind]
+        found: dict[str, Registered] = {}
+        caller = getattr(self.manager.hook, HOOK_OF_KIND[kind])
+        for impl in reversed(caller.get_hookimpls()):
+            origin = origins.get(id(impl.plugin), impl.plugin_name)
+            specs = impl.function()
+            if not isinstance(specs, list | tuple) or not all(
+                isinstance(spec, expected) for spec in specs
+            ):
+                raise ConfigurationError(
+                    f"plugin {impl.plugin_name!r}: {HOOK_OF_KIND[kind]} must return a list of "
+                    f"{expected.__name__}, got {specs!r}"
+                )
+            for spec in specs:
+                if spec.name in found:
+                    raise ConfigurationError(
+                        f"{kind.replace('_', ' ')} {spec.name!r} is registered twice: by "
+                        f"{found[spec.name].origin} and by {origin}"
+                    )
+                found[spec.name] = Registered(spec, origin)
+        return found
+
+    def components(self, kind: str) -> Mapping[str, Registered]:
+        """Registered components of ``kind``, by name."""
+        if kind not in self._by_kind:
+            raise ConfigurationError(f"unknown component kind {kind!r}; known: "
+                                     + ", ".join(self._by_kind))
+        return self._by_kind[kind]
+
+    def listing(self) -> list[Registered]:
+        """Every component, grouped by kind, sorted by name within a kind."""
+        return [entry for kind in HOOK_OF_KIND
+                for _, entry in sorted(self._by_kind[kind].items())]
+
+    def spec(self, kind: str, name: str) -> ComponentSpec:
+        """The spec of component ``name``; :class:`UnknownComponentError` lists the known."""
+        found = self.components(kind)
+        if name not in found:
+            raise UnknownComponentError(kind, name, list(found))
+        return found[name].spec
+
+    def create(self, kind: str, name: str, **options: Any) -> Any:
+        """Build component ``name`` with keyword ``options``, checked against its factory."""
+        spec = self.spec(kind, name)
+        label = f"{kind.replace('_', ' ')} {name!r}"
+        try:
+            inspect.signature(spec.factory).bind(**options)
+        except TypeError as exc:
+            accepted = [p for p in inspect.signature(spec.factory).parameters if p != "self"]
+            raise ConfigurationError(
+                f"{label}: {exc}; it takes: {', '.join(accepted) or 'no options'}"
+            ) from None
+        try:
+            return spec.factory(**options)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{label}: {exc}") from None
+
+
+@cache
+def default_registry() -> Registry:
+    """The registry of a default plugin manager, built once per process on first use."""
+    return Registry()
+
+
+def get_planner(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+    """A new planner ``name`` built with ``options``."""
+    return (registry or default_registry()).create("planner", name, **options)
+
+
+def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+    """A new motion model ``name`` built with ``options``."""
+    return (registry or default_registry()).create("motion_model", name, **options)
+
+
+def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+    """A new sensor model ``name`` built with ``options``."""
+    return (registry or default_registry()).create("sensor_model", name, **options)
+
+
+def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+    """Objective ``name`` built with ``options``."""
+    return (registry or default_registry()).create("objective", name, **options)

@@ -1,0 +1,251 @@
+"""Scenarios: models, robot, landmarks, control set and run length, loaded from TOML.
+
+Every error names the file, the table and field, and what was expected; a scenario is
+built whole or not at all.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, TypeVar
+
+import numpy as np
+
+from .belief import Belief
+from .errors import ConfigurationError, ScenarioError, UnknownComponentError
+from .models import ROBOT_DIM, Array, MotionModel, SensorModel
+from .options import integer, real_array
+from .planning import PlanningProblem
+from .registry import Registry, default_registry
+
+PSD_TOLERANCE = 1e-12
+"""Smallest eigenvalue, relative to the largest, accepted as non-negative."""
+
+TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
+    # table: (required keys, optional keys)
+    "motion": ({"model"}, set()),
+    "sensor": ({"model"}, set()),
+    "robot": ({"pose"}, {"pose_std"}),
+    "landmarks": ({"positions"}, set()),
+    "controls": (set(), {"set", "speed", "turn_rates"}),
+    "run": (set(), {"steps", "truth_noise"}),
+    "belief": ({"mean", "cov"}, {"landmark_ids"}),
+}
+MODEL_TABLES = {"motion", "sensor"}
+OPTIONAL_TABLES = {"run", "belief"}
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario: built models, truth, control set ``U`` and run settings."""
+
+    name: str
+    source: str
+    motion: MotionModel
+    sensor: SensorModel
+    pose: Array
+    pose_std: Array
+    landmarks: Array
+    controls: Array
+    steps: int
+    truth_noise: bool
+    belief: Belief | None
+    document: Mapping[str, Any]
+    """The TOML tables as read, for records and stable keys."""
+
+    @property
+    def problem(self) -> PlanningProblem:
+        """The models and control set a planner works with."""
+        return PlanningProblem(self.motion, self.sensor, self.controls)
+
+    @property
+    def num_landmarks(self) -> int:
+        """Landmarks in the world (not all need be in the belief)."""
+        return int(self.landmarks.shape[0])
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with activeslam."""
+    folder = resources.files("activeslam") / "scenarios"
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path, *, registry: Registry | None = None) -> Scenario:
+    """A built-in scenario by name, or a scenario TOML file by path."""
+    path = Path(name_or_path)
+    if path.is_file():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"{path}: cannot be read: {exc}") from None
+        return parse_scenario(text, source=str(path), name=path.stem, registry=registry)
+    name = str(name_or_path)
+    if name in builtin_scenarios():
+        text = (resources.files("activeslam") / "scenarios" / f"{name}.toml").read_text("utf-8")
+        return parse_scenario(text, source=f"built-in scenario {name}", name=name,
+                              registry=registry)
+    raise ScenarioError(
+        f"{name}: no such file, and no built-in scenario of that name; "
+        f"built-in: {', '.join(builtin_scenarios())}"
+    )
+
+
+def parse_scenario(
+    text: str, *, source: str = "<string>", name: str = "scenario",
+    registry: Registry | None = None,
+) -> Scenario:
+    """A scenario from TOML text; ``source`` names it in error messages."""
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    return scenario_from_tables(document, source=source, name=name, registry=registry)
+
+
+def scenario_from_tables(
+    document: Mapping[str, Any], *, source: str = "<tables>", name: str = "scenario",
+    registry: Registry | None = None,
+) -> Scenario:
+    """A scenario from already parsed tables (as :func:`tomllib.loads` returns them)."""
+    registry = registry or default_registry()
+    _check_layout(document, source)
+
+    def field(table: str, key: str, read: Callable[[str, Any], T]) -> T:
+        label = f"{table}.{key}"
+        try:
+            return read(label, document[table][key])
+        except ConfigurationError as exc:
+            raise ScenarioError(f"{source}: {exc}") from None
+
+    motion = _build_model("motion", "motion_model", document, source, registry)
+    sensor = _build_model("sensor", "sensor_model", document, source, registry)
+    robot = document["robot"]
+    pose = field("robot", "pose", lambda k, v: real_array(k, v, (ROBOT_DIM,)))
+    pose_std = (field("robot", "pose_std",
+                      lambda k, v: real_array(k, v, (ROBOT_DIM,), nonnegative=True))
+                if "pose_std" in robot else np.zeros(ROBOT_DIM))
+    landmarks = field("landmarks", "positions", lambda k, v: real_array(k, v, (None, 2)))
+    if landmarks.size == 0:
+        landmarks = landmarks.reshape(0, 2)
+    controls = _read_controls(document["controls"], motion.control_dim, source)
+    run = document.get("run", {})
+    steps = (field("run", "steps", lambda k, v: integer(k, v, minimum=1))
+             if "steps" in run else 50)
+    truth_noise = run.get("truth_noise", True)
+    if not isinstance(truth_noise, bool):
+        raise ScenarioError(f"{source}: run.truth_noise must be true or false, "
+                            f"got {truth_noise!r}")
+    belief = (_read_belief(document["belief"], landmarks.shape[0], source)
+              if "belief" in document else None)
+    for array in (pose, pose_std, landmarks, controls):
+        array.flags.writeable = False
+    return Scenario(
+        name=name, source=source, motion=motion, sensor=sensor, pose=pose, pose_std=pose_std,
+        landmarks=landmarks, controls=controls, steps=steps, truth_noise=truth_noise,
+        belief=belief, document=MappingProxyType(dict(document)),
+    )
+
+
+def _check_layout(document: Mapping[str, Any], source: str) -> None:
+    for table in document:
+        if table not in TABLE_KEYS:
+            raise ScenarioError(
+                f"{source}: unknown table [{table}]; expected: {', '.join(TABLE_KEYS)}"
+            )
+    for table, (required, optional) in TABLE_KEYS.items():
+        if table not in document:
+            if table in OPTIONAL_TABLES:
+                continue
+            raise ScenarioError(f"{source}: missing table [{table}]")
+        content = document[table]
+        if not isinstance(content, Mapping):
+            raise ScenarioError(f"{source}: [{table}] must be a table, got {content!r}")
+        for key in required - set(content):
+            raise ScenarioError(f"{source}: missing field {table}.{key}")
+        if table not in MODEL_TABLES:
+            for key in set(content) - required - optional:
+                raise ScenarioError(
+                    f"{source}: unknown field {table}.{key}; expected: "
+                    + ", ".join(sorted(required | optional))
+                )
+
+
+def _build_model(
+    table: str, kind: str, document: Mapping[str, Any], source: str, registry: Registry
+) -> Any:
+    options = dict(document[table])
+    model = options.pop("model")
+    if not isinstance(model, str):
+        raise ScenarioError(f"{source}: {table}.model must be a plugin name, got {model!r}")
+    try:
+        return registry.create(kind, model, **options)
+    except UnknownComponentError as exc:
+        raise ScenarioError(f"{source}: {table}.model: {exc}") from None
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: [{table}] {exc}") from None
+
+
+def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> Array:
+    try:
+        if "set" in table:
+            if {"speed", "turn_rates"} & set(table):
+                raise ConfigurationError(
+                    "controls: give either set or speed with turn_rates, not both"
+                )
+            controls = real_array("controls.set", table["set"], (None, control_dim))
+        elif {"speed", "turn_rates"} <= set(table):
+            speed = real_array("controls.speed", table["speed"], ())
+            turns = real_array("controls.turn_rates", table["turn_rates"], (None,))
+            controls = np.stack([np.full_like(turns, speed), turns], axis=-1)
+        else:
+            raise ConfigurationError(
+                "controls: give set = [[...], ...] or speed = v with turn_rates = [...]"
+            )
+        if controls.shape[0] == 0:
+            raise ConfigurationError("controls: the control set must not be empty")
+        if np.unique(controls, axis=0).shape[0] != controls.shape[0]:
+            raise ConfigurationError("controls: the control set has repeated controls")
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return controls
+
+
+def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> Belief:
+    try:
+        mean = real_array("belief.mean", table["mean"], (None,))
+        default_ids = list(range((mean.shape[0] - ROBOT_DIM) // 2))
+        ids = table.get("landmark_ids", default_ids)
+        if not isinstance(ids, list) or not all(
+            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < num_landmarks
+            for i in ids
+        ):
+            raise ConfigurationError(
+                f"belief.landmark_ids must be indices into landmarks.positions "
+                f"(0 to {num_landmarks - 1}), got {ids!r}"
+            )
+        n = ROBOT_DIM + 2 * len(ids)
+        if mean.shape != (n,):
+            raise ConfigurationError(
+                f"belief.mean must have {n} entries (pose and {len(ids)} landmarks), "
+                f"got {mean.shape[0]}"
+            )
+        cov = real_array("belief.cov", table["cov"], (n, n))
+        if not np.allclose(cov, cov.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(cov).max())):
+            raise ConfigurationError("belief.cov must be symmetric")
+        eigenvalues = np.linalg.eigvalsh(cov)
+        if eigenvalues[0] < -PSD_TOLERANCE * max(1.0, eigenvalues[-1]):
+            raise ConfigurationError(
+                f"belief.cov must be positive semi-definite; smallest eigenvalue "
+                f"{eigenvalues[0]:.3g}"
+            )
+        return Belief(mean, cov, tuple(ids))
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None

@@ -1,0 +1,180 @@
+"""The closed loop: truth, noise, sensing, filter and planner, step by step.
+
+One step: the planner picks ``u_k`` from the belief at ``k``; the truth moves with
+``u_k``; the sensor observes from the new true pose; the filter predicts with ``u_k`` and
+updates. Noise is drawn from the seed before the loop, the same whatever the planner
+does (common random numbers), so planners compare pair by pair on one seed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .belief import Belief
+from .ekf import SlamEKF
+from .errors import ConfigurationError
+from .models import Array
+from .planning import Planner, PlanResult
+from .registry import get_planner
+from .scenario import Scenario
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """The record of one closed-loop run (index ``k = 0 … N``)."""
+
+    scenario: str
+    planner: str
+    seed: int
+    controls: Array
+    """``(N, control_dim)`` controls applied."""
+    control_indices: Array
+    """``(N,)`` their rows in ``U``."""
+    true_poses: Array
+    """``(N+1, 3)``."""
+    est_poses: Array
+    """``(N+1, 3)``."""
+    robot_covs: Array
+    """``(N+1, 3, 3)`` pose covariance blocks."""
+    trace: Array
+    """``(N+1,)`` ``trace(P_k|k)``."""
+    states: Array
+    """``(N+1,)`` number of states ``M`` at each step."""
+    planning_seconds: Array
+    """``(N,)`` time of each decision."""
+    landmarks: Array
+    """``(m, 2)`` true landmark positions."""
+    final_belief: Belief
+
+    @property
+    def final_trace(self) -> float:
+        """``trace(P_N|N)``, the paper's objective."""
+        return float(self.trace[-1])
+
+    @property
+    def final_trace_per_state(self) -> float:
+        """``trace(P_N|N) / M``, Table I's figure."""
+        return float(self.trace[-1] / self.states[-1])
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready record of the run."""
+        return {
+            "scenario": self.scenario,
+            "planner": self.planner,
+            "seed": self.seed,
+            "steps": int(self.controls.shape[0]),
+            "controls": self.controls.tolist(),
+            "control_indices": self.control_indices.tolist(),
+            "trace": self.trace.tolist(),
+            "final_trace": self.final_trace,
+            "final_trace_per_state": self.final_trace_per_state,
+            "states": int(self.states[-1]),
+            "true_poses": self.true_poses.tolist(),
+            "est_poses": self.est_poses.tolist(),
+            "planning_seconds": self.planning_seconds.tolist(),
+        }
+
+
+def noise_factor(cov: Array) -> Array:
+    """``L`` with ``L Lᵀ = cov`` for a PSD ``cov`` (zero variances allowed)."""
+    eigenvalues, eigenvectors = np.linalg.eigh(cov)
+    return np.asarray(eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None)))
+
+
+def control_index(result: PlanResult, controls: Array, planner: str) -> int:
+    """Row of ``U`` that the planner chose; a clear error if it is not in ``U``."""
+    matches = np.flatnonzero(np.all(controls == np.asarray(result.control), axis=-1))
+    if matches.size == 0:
+        raise ConfigurationError(
+            f"planner {planner!r} returned control {np.asarray(result.control).tolist()}, "
+            f"which is not in the control set U"
+        )
+    return int(matches[0])
+
+
+def simulate(
+    scenario: Scenario,
+    planner: Planner | str,
+    *,
+    steps: int | None = None,
+    seed: int = 0,
+    progress: bool = False,
+    on_step: Callable[[int, Belief], None] | None = None,
+) -> Run:
+    """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
+
+    The same ``seed`` gives the same run, bit for bit apart from timings. ``on_step(k,
+    belief)`` is called with the belief at every ``k = 0 … N``.
+    """
+    if isinstance(planner, str):
+        planner = get_planner(planner)
+    horizon = scenario.steps if steps is None else steps
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+        raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+    motion, sensor, problem = scenario.motion, scenario.sensor, scenario.problem
+    landmarks = scenario.landmarks
+    process_rng, sensor_rng = (np.random.default_rng(s)
+                               for s in np.random.SeedSequence(seed).spawn(2))
+    process_noise = (process_rng.standard_normal((horizon, motion.noise_dim))
+                     @ noise_factor(motion.noise_cov).T)
+    sensor_noise = (sensor_rng.standard_normal((horizon + 1, landmarks.shape[0], sensor.obs_dim))
+                    @ noise_factor(sensor.noise_cov).T)
+
+    def sense(pose: Array, k: int) -> dict[int, Array]:
+        z = sensor.observe(pose, landmarks)
+        if scenario.truth_noise:
+            z = z + sensor_noise[k]
+        return {int(i): z[i] for i in np.flatnonzero(sensor.visible(pose, landmarks))}
+
+    truth = scenario.pose.copy()
+    if scenario.belief is not None:
+        ekf = SlamEKF(scenario.belief, motion, sensor)
+    else:
+        ekf = SlamEKF(Belief.for_robot(truth, np.diag(scenario.pose_std**2)), motion, sensor)
+        ekf.update(sense(truth, 0))
+
+    true_poses, est_poses, robot_covs, traces, states = [], [], [], [], []
+    controls, indices, seconds = [], [], []
+
+    def record(k: int) -> None:
+        belief = ekf.belief
+        true_poses.append(truth)
+        est_poses.append(belief.robot_mean)
+        robot_covs.append(belief.robot_cov)
+        traces.append(float(np.trace(belief.cov)))
+        states.append(belief.num_states)
+        if on_step is not None:
+            on_step(k, belief)
+
+    record(0)
+    name = getattr(planner, "name", type(planner).__name__)
+    for k in tqdm(range(horizon), desc=f"{scenario.name} · {name}", unit="step",
+                  disable=not progress, leave=False):
+        started = time.perf_counter()
+        result = planner.plan(ekf.belief, horizon - k, problem)
+        seconds.append(time.perf_counter() - started)
+        index = control_index(result, problem.controls, name)
+        u = problem.controls[index]
+        truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
+        ekf.predict(u)
+        ekf.update(sense(truth, k + 1))
+        controls.append(u)
+        indices.append(index)
+        record(k + 1)
+
+    return Run(
+        scenario=scenario.name, planner=name, seed=seed,
+        controls=np.array(controls), control_indices=np.array(indices, dtype=int),
+        true_poses=np.array(true_poses), est_poses=np.array(est_poses),
+        robot_covs=np.array(robot_covs), trace=np.array(traces),
+        states=np.array(states, dtype=int), planning_seconds=np.array(seconds),
+        landmarks=landmarks.copy(), final_belief=ekf.belief,
+    )
