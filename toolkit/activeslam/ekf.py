@@ -14,7 +14,8 @@ from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike
 
 from .belief import Belief, landmark_slice
-from .errors import ControlError, ObservationError
+from .errors import ConfigurationError, ControlError, ObservationError
+from .options import real_array
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
 
 ROBOT = slice(0, ROBOT_DIM)
@@ -111,11 +112,10 @@ class SlamEKF:
 
     def predict(self, control: ArrayLike) -> None:
         """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``."""
-        u = np.asarray(control, dtype=float)
-        if u.shape != (self.motion.control_dim,) or not np.all(np.isfinite(u)):
-            raise ControlError(
-                f"control must be {self.motion.control_dim} finite numbers, got {control!r}"
-            )
+        try:
+            u = real_array("control", control, (self.motion.control_dim,))
+        except ConfigurationError as exc:
+            raise ControlError(str(exc)) from None
         kf = self._kf
         n = kf.dim_x
         f1, f2 = self.motion.jacobians(kf.x[ROBOT, 0], u)

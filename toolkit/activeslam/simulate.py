@@ -98,6 +98,22 @@ def control_index(result: PlanResult, controls: Array, planner: str) -> int:
     return int(matches[0])
 
 
+def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
+    """The run's noise, fixed by the seed alone: common random numbers for every planner.
+
+    Returns process noise ``(steps, noise_dim)`` and sensor noise ``(steps + 1, m,
+    obs_dim)`` for every landmark at every step, seen or not.
+    """
+    motion, sensor = scenario.motion, scenario.sensor
+    process_rng, sensor_rng = (np.random.default_rng(s)
+                               for s in np.random.SeedSequence(seed).spawn(2))
+    process = (process_rng.standard_normal((steps, motion.noise_dim))
+               @ noise_factor(motion.noise_cov).T)
+    sensed = (sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
+              @ noise_factor(sensor.noise_cov).T)
+    return process, sensed
+
+
 def simulate(
     scenario: Scenario,
     planner: Planner | str,
@@ -121,12 +137,7 @@ def simulate(
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
     motion, sensor, problem = scenario.motion, scenario.sensor, scenario.problem
     landmarks = scenario.landmarks
-    process_rng, sensor_rng = (np.random.default_rng(s)
-                               for s in np.random.SeedSequence(seed).spawn(2))
-    process_noise = (process_rng.standard_normal((horizon, motion.noise_dim))
-                     @ noise_factor(motion.noise_cov).T)
-    sensor_noise = (sensor_rng.standard_normal((horizon + 1, landmarks.shape[0], sensor.obs_dim))
-                    @ noise_factor(sensor.noise_cov).T)
+    process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 
     def sense(pose: Array, k: int) -> dict[int, Array]:
         z = sensor.observe(pose, landmarks)

@@ -1,0 +1,17 @@
+"""Test settings: hypothesis profiles, and no third-party plugins unless a test asks."""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import settings
+
+from activeslam.registry import DISABLE_AUTOLOAD_ENV
+
+os.environ.setdefault(DISABLE_AUTOLOAD_ENV, "1")
+
+# hypothesis loads its built-in ``ci`` profile (derandomised, no deadline) when CI is set;
+# the project's profiles extend it with an explicit example count.
+settings.register_profile("ci", settings.get_profile("ci"), max_examples=60)
+settings.register_profile("dev", max_examples=30, deadline=None)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")

@@ -1,0 +1,91 @@
+"""The activeslam command: JSON for machines, readable errors for people."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from activeslam.cli import main
+
+KINDS = {"planner", "motion_model", "sensor_model", "objective"}
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_plugins_json_lists_the_built_ins(capsys):
+    code, out, _ = run_cli(capsys, "plugins", "--json")
+    assert code == 0
+    entries = json.loads(out)
+    assert all(set(e) >= {"kind", "name", "origin", "description"} for e in entries)
+    assert all(e["kind"] in KINDS for e in entries)
+    names = {e["name"] for e in entries}
+    assert {"unicycle", "range_bearing", "circular"} <= names
+
+
+def test_plugins_table_for_people(capsys):
+    code, out, _ = run_cli(capsys, "plugins")
+    assert code == 0
+    assert out.splitlines()[0].split() == ["kind", "name", "origin", "description"]
+    assert "circular" in out
+
+
+def test_simulate_json_has_the_documented_fields(capsys):
+    code, out, _ = run_cli(capsys, "simulate", "paper-7", "--planner", "circular",
+                           "--steps", "50", "--seed", "1", "--json")
+    assert code == 0
+    record = json.loads(out)
+    assert {"controls", "trace", "final_trace", "final_trace_per_state", "states",
+            "true_poses", "est_poses"} <= set(record)
+    assert len(record["trace"]) == 51
+    assert len(record["controls"]) == 50
+    assert record["states"] == 3 + 2 * 7
+    assert len(record["true_poses"]) == len(record["est_poses"]) == 51
+
+
+def test_the_same_command_twice_prints_the_same_result():
+    command = [sys.executable, "-m", "activeslam", "simulate", "paper-7", "--planner",
+               "circular", "--steps", "50", "--seed", "1", "--json"]
+    env = {**os.environ, "ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD": "1"}
+    outputs = [subprocess.run(command, capture_output=True, text=True, check=True, env=env)
+               for _ in range(2)]
+    first, second = (json.loads(o.stdout) for o in outputs)
+    first.pop("planning_seconds")
+    second.pop("planning_seconds")
+    assert first == second
+    assert outputs[0].stderr == ""
+
+
+def test_plot_writes_a_png(capsys, tmp_path):
+    target = tmp_path / "figures" / "run.png"
+    code, out, _ = run_cli(capsys, "simulate", "paper-3", "--planner", "circular",
+                           "--steps", "10", "--plot", str(target))
+    assert code == 0
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "final trace(P)/M" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "nowhere.toml", "--planner", "circular"], "no such file"),
+        (["simulate", "paper-3", "--planner", "zigzag"], "unknown planner 'zigzag'"),
+        (["simulate", "paper-3", "--planner", "circular", "-o", "index"], "key=value"),
+        (["simulate", "paper-3", "--planner", "circular", "-o", "size=2"], "'size'"),
+        (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "steps must be"),
+    ],
+)
+def test_bad_input_is_one_clear_line_and_exit_2(capsys, argv, message):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    assert message in err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

@@ -1,0 +1,161 @@
+"""SlamEKF: covariance monotonicity, augmentation, filterpy agreement, bad observations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from activeslam import Belief, ControlError, ObservationError, SlamEKF
+from activeslam import get_motion_model, get_sensor_model
+from activeslam.belief import landmark_slice
+from activeslam.testing.strategies import beliefs, control_sets, landmark_layouts
+from helpers import is_psd
+from tolerances import EXACT_TOLERANCE
+
+MOTION = get_motion_model("unicycle", dt=0.5, noise_std=[0.1, 0.05])
+SENSOR = get_sensor_model("range_bearing", noise_std=[0.8, 0.03])
+
+
+def observed(belief: Belief, noise: np.ndarray | None = None) -> dict[int, np.ndarray]:
+    """Observations of every landmark in the belief, at its estimate (zero innovation)."""
+    z = SENSOR.observe(belief.robot_mean, belief.landmark_means)
+    if noise is not None:
+        z = z + noise[: z.shape[0]]
+    return {landmark_id: z[slot] for slot, landmark_id in enumerate(belief.landmark_ids)}
+
+
+def snapshot(ekf: SlamEKF) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    belief = ekf.belief
+    return belief.mean.copy(), belief.cov.copy(), belief.landmark_ids
+
+
+@given(belief=beliefs(min_landmarks=1),
+       noise=st.lists(st.floats(-0.5, 0.5), min_size=8, max_size=8))
+def test_update_never_increases_covariance(belief, noise):
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    ekf.update(observed(belief, np.array(noise).reshape(4, 2)))
+    after = ekf.belief.cov
+    assert is_psd(belief.cov - after)
+    assert np.trace(after) <= np.trace(belief.cov) * (1 + EXACT_TOLERANCE)
+    assert is_psd(after)
+
+
+@given(belief=beliefs(), controls=control_sets(max_size=1))
+def test_prediction_only_adds_uncertainty(belief, controls):
+    """Prediction: P⁺ − F1 P F1ᵀ ⪰ 0, landmarks untouched, log det never falls.
+
+    For the unicycle det F1 = 1, so log det(P⁺) ≥ log det(P). The trace alone can fall
+    (see the next test), so it is not what is asserted here.
+    """
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    ekf.predict(controls[0])
+    after = ekf.belief.cov
+    f1, _ = MOTION.jacobians(belief.robot_mean, controls[0])
+    full = np.eye(belief.num_states)
+    full[:3, :3] = f1
+    assert is_psd(after - full @ belief.cov @ full.T)
+    np.testing.assert_array_equal(after[3:, 3:], belief.cov[3:, 3:])
+    assert np.linalg.slogdet(after)[1] >= np.linalg.slogdet(belief.cov)[1] - EXACT_TOLERANCE
+
+
+def test_prediction_can_lower_the_trace_of_a_correlated_covariance():
+    """A counter-example to "prediction never decreases trace(P)": the shear F1 moves
+    variance between heading and position, so a strong x–φ correlation can shrink
+    ``trace(F1 P F1ᵀ)`` below ``trace(P)`` when the process noise is small."""
+    quiet = get_motion_model("unicycle", dt=1.0, noise_std=[0.0, 0.0])
+    cov = np.array([[1.0, 0.0, 0.099], [0.0, 1e-3, 0.0], [0.099, 0.0, 0.01]])
+    belief = Belief(np.array([0.0, 0.0, np.pi / 2]), cov)
+    ekf = SlamEKF(belief, quiet, SENSOR)
+    ekf.predict([1.0, 0.0])
+    assert np.trace(ekf.belief.cov) < np.trace(cov)
+
+
+@given(belief=beliefs(max_landmarks=2), data=st.data())
+def test_augmentation_keeps_existing_blocks_and_uses_the_updated_pose(belief, data):
+    new = data.draw(landmark_layouts(min_landmarks=1, max_landmarks=2,
+                                     center=belief.robot_mean[:2], min_distance=2.0))
+    ids = [100 + 7 * i for i in range(new.shape[0])][::-1]  # given in descending id order
+    z_new = SENSOR.observe(belief.robot_mean, new)
+    observations = observed(belief) | {i: z_new[j] for j, i in enumerate(ids)}
+
+    reference = SlamEKF(belief, MOTION, SENSOR)
+    reference.update(observed(belief))
+    updated = reference.belief
+
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    ekf.update(observations)
+    after = ekf.belief
+    n = belief.num_states
+    assert after.landmark_ids == belief.landmark_ids + tuple(sorted(ids))
+    np.testing.assert_allclose(after.cov[:n, :n], updated.cov, rtol=0, atol=EXACT_TOLERANCE)
+    assert is_psd(after.cov)
+    for j, landmark_id in enumerate(ids):
+        expected = SENSOR.inverse(updated.robot_mean, z_new[j:j + 1])[0]
+        np.testing.assert_allclose(after.landmark_mean(landmark_id), expected,
+                                   atol=EXACT_TOLERANCE)
+
+
+@given(belief=beliefs(min_landmarks=1))
+def test_update_equals_the_textbook_equations(belief):
+    """filterpy's Joseph-form update equals eq. (7)–(8): P − K S Kᵀ."""
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    ekf.update(observed(belief))
+    h_robot, h_landmark = SENSOR.jacobians(belief.robot_mean, belief.landmark_means)
+    m = belief.num_landmarks
+    h = np.zeros((2 * m, belief.num_states))
+    for slot in range(m):
+        h[2 * slot:2 * slot + 2, :3] = h_robot[slot]
+        h[2 * slot:2 * slot + 2, landmark_slice(slot)] = h_landmark[slot]
+    s = h @ belief.cov @ h.T + np.kron(np.eye(m), SENSOR.noise_cov)
+    k = belief.cov @ h.T @ np.linalg.inv(s)
+    expected = belief.cov - k @ s @ k.T
+    scale = np.abs(belief.cov).max()
+    np.testing.assert_allclose(ekf.belief.cov, expected, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(ekf.belief.mean, belief.mean, atol=EXACT_TOLERANCE)
+
+
+def test_an_empty_observation_set_changes_nothing():
+    belief = Belief(np.zeros(3), np.eye(3) * 0.01)
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    ekf.update({})
+    np.testing.assert_array_equal(ekf.belief.cov, belief.cov)
+    np.testing.assert_array_equal(ekf.belief.mean, belief.mean)
+
+
+BAD_OBSERVATIONS = [
+    ({0: [1.0, float("nan")]}, "must be finite"),
+    ({0: [1.0, 0.2, 0.3]}, r"must have shape \(2,\)"),
+    ({0: [[1.0, 0.2]]}, r"must have shape \(2,\)"),
+    ({0: "far"}, "not numeric"),
+    ({"a": [1.0, 0.2]}, "landmark id must be an integer"),
+    ({True: [1.0, 0.2]}, "landmark id must be an integer"),
+    ({1.5: [1.0, 0.2]}, "landmark id must be an integer"),
+    ([(0, [1.0, 0.2])], "observations must map"),
+]
+
+
+@pytest.mark.parametrize(("observations", "message"), BAD_OBSERVATIONS)
+def test_bad_observations_are_rejected_and_change_nothing(observations, message):
+    belief = Belief(np.array([0.0, 0.0, 0.0, 3.0, 4.0]), np.eye(5) * 0.1, (0,))
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    before = snapshot(ekf)
+    # A valid new landmark beside the bad entry must not be half-added either.
+    if isinstance(observations, dict):
+        observations = {**observations, 9: [2.0, 0.1]}
+    with pytest.raises(ObservationError, match=message):
+        ekf.update(observations)
+    after = snapshot(ekf)
+    np.testing.assert_array_equal(after[0], before[0])
+    np.testing.assert_array_equal(after[1], before[1])
+    assert after[2] == before[2]
+
+
+@pytest.mark.parametrize("control", [[1.0], [1.0, float("inf")], "go"])
+def test_bad_controls_are_rejected_and_change_nothing(control):
+    belief = Belief(np.zeros(3), np.eye(3) * 0.1)
+    ekf = SlamEKF(belief, MOTION, SENSOR)
+    with pytest.raises(ControlError, match="control"):
+        ekf.predict(control)
+    np.testing.assert_array_equal(ekf.belief.cov, belief.cov)

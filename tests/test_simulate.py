@@ -1,0 +1,121 @@
+"""The closed loop: determinism, common random numbers, SPD covariance, Assumption III, NEES."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
+from activeslam.consistency import nees_study
+from activeslam.scenario import scenario_from_tables
+from activeslam.simulate import draw_noise
+from activeslam.testing.strategies import scenarios
+from helpers import is_psd
+from tolerances import EXACT_TOLERANCE
+
+
+def test_same_seed_same_run_bit_for_bit():
+    scenario = load_scenario("paper-7")
+    first = simulate(scenario, get_planner("circular"), steps=30, seed=3)
+    second = simulate(scenario, get_planner("circular"), steps=30, seed=3)
+    for field in ("controls", "true_poses", "est_poses", "robot_covs", "trace", "states"):
+        np.testing.assert_array_equal(getattr(first, field), getattr(second, field))
+    np.testing.assert_array_equal(first.final_belief.cov, second.final_belief.cov)
+    other = simulate(scenario, get_planner("circular"), steps=30, seed=4)
+    assert not np.array_equal(first.true_poses, other.true_poses)
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_noise_is_the_same_whatever_the_planner_does(index):
+    scenario = load_scenario("paper-3")
+    run = simulate(scenario, get_planner("circular", index=index), steps=15, seed=11)
+    process, _ = draw_noise(scenario, 15, 11)
+    truth = scenario.pose
+    for k, u in enumerate(run.controls):
+        truth = scenario.motion.step(truth, u, process[k])
+        np.testing.assert_array_equal(run.true_poses[k + 1], truth)
+
+
+def test_covariance_stays_symmetric_positive_definite_over_500_steps():
+    scenario = load_scenario("paper-3")
+    smallest = []
+
+    def check(k, belief):
+        cov = belief.cov
+        np.testing.assert_array_equal(cov, cov.T)
+        smallest.append(np.linalg.eigvalsh(cov)[0])
+
+    run = simulate(scenario, get_planner("circular", index=2), steps=500, seed=0, on_step=check)
+    assert len(smallest) == 501
+    assert min(smallest) > 0.0
+    assert run.states[-1] == 3 + 2 * scenario.num_landmarks
+
+
+@settings(max_examples=20)
+@given(scenario=scenarios(truth_noise=False, exact_belief=True, limited_range=None))
+def test_exact_truth_gives_zero_innovations(scenario):
+    """truth_noise = false with an exact initial estimate: the estimate stays the truth."""
+    run = simulate(scenario, get_planner("circular"), seed=0)
+    np.testing.assert_allclose(run.est_poses, run.true_poses, rtol=0, atol=EXACT_TOLERANCE)
+    belief = run.final_belief
+    for landmark_id in belief.landmark_ids:
+        np.testing.assert_allclose(belief.landmark_mean(landmark_id),
+                                   scenario.landmarks[landmark_id], atol=EXACT_TOLERANCE)
+
+
+def test_exact_truth_without_belief_section_initialises_landmarks_exactly():
+    scenario = load_scenario("paper-7")
+    document = {**scenario.document, "run": {"steps": 40, "truth_noise": False}}
+    exact = scenario_from_tables(document)
+    run = simulate(exact, get_planner("circular"), seed=0)
+    np.testing.assert_allclose(run.est_poses, run.true_poses, rtol=0, atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(run.final_belief.landmark_means, exact.landmarks,
+                               atol=EXACT_TOLERANCE)
+
+
+def test_belief_section_starts_the_run_without_an_observation():
+    scenario = load_scenario("paper-3")
+    mean = [*scenario.pose, *scenario.landmarks[0]]
+    document = {**scenario.document,
+                "belief": {"mean": mean, "cov": (np.eye(5) * 0.04).tolist(), "landmark_ids": [0]}}
+    with_belief = scenario_from_tables(document)
+    run = simulate(with_belief, get_planner("circular"), steps=3, seed=0)
+    assert run.trace[0] == pytest.approx(5 * 0.04)
+    assert run.states[0] == 5
+    assert run.states[1] == 3 + 2 * scenario.num_landmarks  # the others join at step 1
+
+
+def test_short_run_nees_is_inside_its_95_percent_interval():
+    """Over 40 Monte Carlo runs of 30 steps the average robot NEES is consistent."""
+    summary = nees_study(load_scenario("paper-3"), get_planner("circular", index=2),
+                         runs=40, steps=30, seed=100)
+    low, high = summary.interval
+    assert low <= summary.time_average <= high
+
+
+class OutsideU:
+    name = "outside"
+
+    def plan(self, belief, steps_left, problem):
+        return PlanResult(np.array([9.0, 9.0]), np.array([[9.0, 9.0]]), (0,), None, 0, 0.0)
+
+
+def test_a_control_outside_u_is_a_clear_error():
+    with pytest.raises(ConfigurationError, match="planner 'outside' returned control"):
+        simulate(load_scenario("paper-3"), OutsideU(), steps=2)
+
+
+@pytest.mark.parametrize(("keyword", "value"), [("steps", 0), ("steps", 2.5), ("seed", -1)])
+def test_bad_run_settings_are_rejected(keyword, value):
+    with pytest.raises(ConfigurationError, match=keyword):
+        simulate(load_scenario("paper-3"), "circular", **{keyword: value})
+
+
+def test_run_record_is_json_ready():
+    run = simulate(load_scenario("paper-3"), "circular", steps=4, seed=0)
+    record = run.to_dict()
+    assert len(record["trace"]) == 5
+    assert record["final_trace"] == pytest.approx(record["trace"][-1])
+    assert record["final_trace_per_state"] == pytest.approx(record["trace"][-1] / record["states"])
+    assert is_psd(run.final_belief.cov)

@@ -1,0 +1,116 @@
+"""The ``activeslam`` command: tables and figures for people, ``--json`` for machines."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from .errors import ActiveSlamError, ConfigurationError
+from .options import parse_option
+from .registry import Registry, default_registry
+from .scenario import builtin_scenarios, load_scenario
+from .simulate import simulate
+
+
+def _options(pairs: Sequence[str]) -> dict[str, Any]:
+    options: dict[str, Any] = {}
+    for text in pairs:
+        key, value = parse_option(text)
+        if key in options:
+            raise ConfigurationError(f"option {key!r} is given twice")
+        options[key] = value
+    return options
+
+
+def _print_table(rows: list[list[str]], header: list[str]) -> None:
+    widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows, strict=True)]
+    for row in [header, ["-" * w for w in widths], *rows]:
+        print("  ".join(str(cell).ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+
+
+def _progress_wanted(args: argparse.Namespace) -> bool:
+    return not args.json and sys.stderr.isatty()
+
+
+def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
+    """List every component with kind, name, origin and description."""
+    entries = [
+        {"kind": e.kind, "name": e.spec.name, "origin": e.origin,
+         "description": e.spec.description}
+        for e in registry.listing()
+    ]
+    if args.json:
+        print(json.dumps(entries, indent=2))
+    else:
+        _print_table([[e["kind"], e["name"], e["origin"], e["description"]] for e in entries],
+                     ["kind", "name", "origin", "description"])
+    return 0
+
+
+def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
+    """Run one closed-loop simulation."""
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = registry.create("planner", args.planner, **_options(args.option))
+    run = simulate(scenario, planner, steps=args.steps, seed=args.seed,
+                   progress=_progress_wanted(args))
+    if args.plot:
+        from .plot import run_figure, save_figure
+
+        save_figure(run_figure(run), args.plot)
+    if args.json:
+        print(json.dumps(run.to_dict()))
+        return 0
+    print(f"scenario {scenario.name} ({scenario.source}), planner {run.planner}, "
+          f"seed {run.seed}, {run.controls.shape[0]} steps")
+    print(f"final trace(P)      {run.final_trace:.6g}")
+    print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
+    print(f"final pose error    {_pose_error(run)}")
+    if args.plot:
+        print(f"figure written to   {args.plot}")
+    return 0
+
+
+def _pose_error(run: Any) -> str:
+    error = run.est_poses[-1] - run.true_poses[-1]
+    return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``activeslam`` command."""
+    parser = argparse.ArgumentParser(
+        prog="activeslam", description="Active EKF-SLAM: simulate and plan robot trajectories."
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    plugins = commands.add_parser("plugins", help="list planners, models and objectives")
+    plugins.add_argument("--json", action="store_true", help="print JSON")
+    plugins.set_defaults(handler=command_plugins)
+
+    sim = commands.add_parser("simulate", help="run one closed-loop simulation")
+    sim.add_argument("scenario", metavar="SCENARIO",
+                     help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})")
+    sim.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
+    sim.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
+                     help="planner option, value read as TOML (repeatable)")
+    sim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim.add_argument("--json", action="store_true", help="print the run as JSON")
+    sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
+    sim.set_defaults(handler=command_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (2 for bad input, with a one-line message)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args, default_registry()))
+    except ActiveSlamError as exc:
+        print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+

@@ -1,0 +1,1 @@
+"""Tools for testing activeslam components: hypothesis strategies (``strategies``)."""
