@@ -38,12 +38,20 @@ def test_plugins_table_for_people(capsys):
 
 
 def test_simulate_json_has_the_documented_fields(capsys):
-    code, out, _ = run_cli(capsys, "simulate", "paper-7", "--planner", "circular",
-                           "--steps", "50", "--seed", "1", "--json")
+    code, out, _ = run_cli(
+        capsys, "simulate", "paper-7", "--planner", "circular", "--steps", "50", "--seed", "1", "--json"
+    )
     assert code == 0
     record = json.loads(out)
-    assert {"controls", "trace", "final_trace", "final_trace_per_state", "states",
-            "true_poses", "est_poses"} <= set(record)
+    assert {
+        "controls",
+        "trace",
+        "final_trace",
+        "final_trace_per_state",
+        "states",
+        "true_poses",
+        "est_poses",
+    } <= set(record)
     assert len(record["trace"]) == 51
     assert len(record["controls"]) == 50
     assert record["states"] == 3 + 2 * 7
@@ -51,11 +59,22 @@ def test_simulate_json_has_the_documented_fields(capsys):
 
 
 def test_the_same_command_twice_prints_the_same_result():
-    command = [sys.executable, "-m", "activeslam", "simulate", "paper-7", "--planner",
-               "circular", "--steps", "50", "--seed", "1", "--json"]
+    command = [
+        sys.executable,
+        "-m",
+        "activeslam",
+        "simulate",
+        "paper-7",
+        "--planner",
+        "circular",
+        "--steps",
+        "50",
+        "--seed",
+        "1",
+        "--json",
+    ]
     env = {**os.environ, "ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD": "1"}
-    outputs = [subprocess.run(command, capture_output=True, text=True, check=True, env=env)
-               for _ in range(2)]
+    outputs = [subprocess.run(command, capture_output=True, text=True, check=True, env=env) for _ in range(2)]
     first, second = (json.loads(o.stdout) for o in outputs)
     first.pop("planning_seconds")
     second.pop("planning_seconds")
@@ -65,8 +84,9 @@ def test_the_same_command_twice_prints_the_same_result():
 
 def test_plot_writes_a_png(capsys, tmp_path):
     target = tmp_path / "figures" / "run.png"
-    code, out, _ = run_cli(capsys, "simulate", "paper-3", "--planner", "circular",
-                           "--steps", "10", "--plot", str(target))
+    code, out, _ = run_cli(
+        capsys, "simulate", "paper-3", "--planner", "circular", "--steps", "10", "--plot", str(target)
+    )
     assert code == 0
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "final trace(P)/M" in out

@@ -7,8 +7,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from activeslam import Belief, ControlError, ObservationError, SlamEKF
-from activeslam import get_motion_model, get_sensor_model
+from activeslam import (
+    Belief,
+    ControlError,
+    ObservationError,
+    SlamEKF,
+    get_motion_model,
+    get_sensor_model,
+)
 from activeslam.belief import landmark_slice
 from activeslam.testing.strategies import beliefs, control_sets, landmark_layouts
 from helpers import is_psd
@@ -31,8 +37,7 @@ def snapshot(ekf: SlamEKF) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
     return belief.mean.copy(), belief.cov.copy(), belief.landmark_ids
 
 
-@given(belief=beliefs(min_landmarks=1),
-       noise=st.lists(st.floats(-0.5, 0.5), min_size=8, max_size=8))
+@given(belief=beliefs(min_landmarks=1), noise=st.lists(st.floats(-0.5, 0.5), min_size=8, max_size=8))
 def test_update_never_increases_covariance(belief, noise):
     ekf = SlamEKF(belief, MOTION, SENSOR)
     ekf.update(observed(belief, np.array(noise).reshape(4, 2)))
@@ -74,8 +79,9 @@ def test_prediction_can_lower_the_trace_of_a_correlated_covariance():
 
 @given(belief=beliefs(max_landmarks=2), data=st.data())
 def test_augmentation_keeps_existing_blocks_and_uses_the_updated_pose(belief, data):
-    new = data.draw(landmark_layouts(min_landmarks=1, max_landmarks=2,
-                                     center=belief.robot_mean[:2], min_distance=2.0))
+    new = data.draw(
+        landmark_layouts(min_landmarks=1, max_landmarks=2, center=belief.robot_mean[:2], min_distance=2.0)
+    )
     ids = [100 + 7 * i for i in range(new.shape[0])][::-1]  # given in descending id order
     z_new = SENSOR.observe(belief.robot_mean, new)
     observations = observed(belief) | {i: z_new[j] for j, i in enumerate(ids)}
@@ -92,9 +98,8 @@ def test_augmentation_keeps_existing_blocks_and_uses_the_updated_pose(belief, da
     np.testing.assert_allclose(after.cov[:n, :n], updated.cov, rtol=0, atol=EXACT_TOLERANCE)
     assert is_psd(after.cov)
     for j, landmark_id in enumerate(ids):
-        expected = SENSOR.inverse(updated.robot_mean, z_new[j:j + 1])[0]
-        np.testing.assert_allclose(after.landmark_mean(landmark_id), expected,
-                                   atol=EXACT_TOLERANCE)
+        expected = SENSOR.inverse(updated.robot_mean, z_new[j : j + 1])[0]
+        np.testing.assert_allclose(after.landmark_mean(landmark_id), expected, atol=EXACT_TOLERANCE)
 
 
 @given(belief=beliefs(min_landmarks=1))
@@ -106,8 +111,8 @@ def test_update_equals_the_textbook_equations(belief):
     m = belief.num_landmarks
     h = np.zeros((2 * m, belief.num_states))
     for slot in range(m):
-        h[2 * slot:2 * slot + 2, :3] = h_robot[slot]
-        h[2 * slot:2 * slot + 2, landmark_slice(slot)] = h_landmark[slot]
+        h[2 * slot : 2 * slot + 2, :3] = h_robot[slot]
+        h[2 * slot : 2 * slot + 2, landmark_slice(slot)] = h_landmark[slot]
     s = h @ belief.cov @ h.T + np.kron(np.eye(m), SENSOR.noise_cov)
     k = belief.cov @ h.T @ np.linalg.inv(s)
     expected = belief.cov - k @ s @ k.T

@@ -38,7 +38,8 @@ def test_unicycle_jacobians_equal_finite_differences(pose, controls):
 
     np.testing.assert_allclose(f1, numerical_jacobian(unwrapped, pose), atol=JACOBIAN_TOLERANCE)
     np.testing.assert_allclose(
-        f2, numerical_jacobian(lambda d: unwrapped(pose, d), np.zeros(2)),
+        f2,
+        numerical_jacobian(lambda d: unwrapped(pose, d), np.zeros(2)),
         atol=JACOBIAN_TOLERANCE,
     )
 
@@ -57,13 +58,15 @@ def test_range_bearing_jacobians_equal_finite_differences(pose, data):
     numeric_robot = numerical_jacobian(lambda p: unwrapped(SENSOR.observe(p, landmarks)), pose)
     np.testing.assert_allclose(h_robot, numeric_robot, atol=JACOBIAN_TOLERANCE)
     for i in range(landmarks.shape[0]):
+
         def one(position, i=i):
             moved = landmarks.copy()
             moved[i] = position
             return unwrapped(SENSOR.observe(pose, moved))[i]
 
-        np.testing.assert_allclose(h_landmark[i], numerical_jacobian(one, landmarks[i]),
-                                   atol=JACOBIAN_TOLERANCE)
+        np.testing.assert_allclose(
+            h_landmark[i], numerical_jacobian(one, landmarks[i]), atol=JACOBIAN_TOLERANCE
+        )
 
 
 @given(pose=poses(), data=st.data())
@@ -74,11 +77,13 @@ def test_inverse_observation_inverts_and_its_jacobians_equal_finite_differences(
     g_robot, g_z = SENSOR.inverse_jacobians(pose, z)
     for i in range(z.shape[0]):
         np.testing.assert_allclose(
-            g_robot[i], numerical_jacobian(lambda p, i=i: SENSOR.inverse(p, z[i:i + 1])[0], pose),
+            g_robot[i],
+            numerical_jacobian(lambda p, i=i: SENSOR.inverse(p, z[i : i + 1])[0], pose),
             atol=JACOBIAN_TOLERANCE,
         )
         np.testing.assert_allclose(
-            g_z[i], numerical_jacobian(lambda zi: SENSOR.inverse(pose, zi[None])[0], z[i]),
+            g_z[i],
+            numerical_jacobian(lambda zi: SENSOR.inverse(pose, zi[None])[0], z[i]),
             atol=JACOBIAN_TOLERANCE,
         )
 
@@ -121,19 +126,18 @@ def test_bearing_convention_and_wrapping():
 
 
 def test_visibility_respects_range_and_field_of_view():
-    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.02], max_range=5.0,
-                              field_of_view=math.pi / 2)
+    sensor = get_sensor_model(
+        "range_bearing", noise_std=[0.5, 0.02], max_range=5.0, field_of_view=math.pi / 2
+    )
     pose = np.array([0.0, 0.0, 0.0])
     landmarks = np.array([[3.0, 0.5], [6.0, 0.0], [-3.0, 0.0], [2.0, 2.1], [2.0, 1.9]])
-    np.testing.assert_array_equal(sensor.visible(pose, landmarks),
-                                  [True, False, False, False, True])
+    np.testing.assert_array_equal(sensor.visible(pose, landmarks), [True, False, False, False, True])
     assert SENSOR.visible(pose, landmarks).all()
 
 
 @given(pose=poses(), data=st.data())
 def test_visibility_is_consistent_with_the_inverse_observation(pose, data):
-    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.02], max_range=8.0,
-                              field_of_view=2.0)
+    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.02], max_range=8.0, field_of_view=2.0)
     landmarks = data.draw(landmark_layouts(min_landmarks=1, center=pose[:2]))
     seen = sensor.visible(pose, landmarks)
     z = sensor.observe(pose, landmarks)

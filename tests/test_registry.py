@@ -40,9 +40,7 @@ def installed_fake_plugin(tmp_path, monkeypatch):
     (tmp_path / "fake_activeslam_plugin.py").write_text(FAKE_PLUGIN)
     info = tmp_path / "fake_activeslam_plugin-1.2.dist-info"
     info.mkdir()
-    (info / "METADATA").write_text(
-        "Metadata-Version: 2.1\nName: fake-activeslam-plugin\nVersion: 1.2\n"
-    )
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fake-activeslam-plugin\nVersion: 1.2\n")
     (info / "entry_points.txt").write_text("[activeslam]\nfake = fake_activeslam_plugin\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     return "fake-activeslam-plugin 1.2"
@@ -51,8 +49,7 @@ def installed_fake_plugin(tmp_path, monkeypatch):
 def test_built_ins_register_through_the_hooks():
     registry = Registry(get_plugin_manager(autoload=False))
     names = {(e.kind, e.spec.name) for e in registry.listing()}
-    assert {("motion_model", "unicycle"), ("sensor_model", "range_bearing"),
-            ("planner", "circular")} <= names
+    assert {("motion_model", "unicycle"), ("sensor_model", "range_bearing"), ("planner", "circular")} <= names
     assert all(e.origin == BUILT_IN for e in registry.listing())
     manager = registry.manager
     assert all(manager.get_plugin(path) is not None for path in DEFAULT_PLUGINS)
@@ -123,7 +120,7 @@ def test_a_name_registered_twice_is_an_error():
 def test_a_hook_returning_the_wrong_type_is_an_error():
     manager = get_plugin_manager(autoload=False)
     manager.register(WrongReturn(), name="wrong")
-    with pytest.raises(ConfigurationError, match="plugin 'wrong'.*must return a list of PlannerSpec"):
+    with pytest.raises(ConfigurationError, match=r"plugin 'wrong'.*must return a list of PlannerSpec"):
         Registry(manager)
 
 

@@ -79,8 +79,7 @@ def test_speed_and_turn_rates_build_the_control_set():
 
 def test_belief_section_gives_the_initial_estimate():
     document = tables()
-    document["belief"] = {"mean": [0.0, 0.0, 0.0, 5.0, 5.0], "cov": np.eye(5).tolist(),
-                          "landmark_ids": [0]}
+    document["belief"] = {"mean": [0.0, 0.0, 0.0, 5.0, 5.0], "cov": np.eye(5).tolist(), "landmark_ids": [0]}
     scenario = scenario_from_tables(document)
     assert scenario.belief is not None
     assert scenario.belief.landmark_ids == (0,)
@@ -98,6 +97,7 @@ def edit(path: str, value=None, *, delete: bool = False):
         else:
             target[last] = value
         return document
+
     return apply
 
 
@@ -120,17 +120,26 @@ BAD = [
     (edit("run.steps", 2.5), r"run.steps must be an integer"),
     (edit("run.truth_noise", "yes"), r"run.truth_noise must be true or false"),
     (edit("extra.key", 1), r"unknown table \[extra\]"),
-    (edit("belief", {"mean": [0.0, 0.0, 0.0, 5.0], "cov": np.eye(4).tolist()}),
-     r"belief.mean must have 3 entries"),
-    (lambda d: edit("belief", {"mean": [0.0] * 3, "cov": [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0],
-                                                           [0.0, 0.0, 1.0]]})(d),
-     r"belief.cov must be positive semi-definite"),
-    (lambda d: edit("belief", {"mean": [0.0] * 3, "cov": [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0],
-                                                           [0.0, 0.0, 1.0]]})(d),
-     r"belief.cov must be symmetric"),
-    (lambda d: edit("belief", {"mean": [0.0] * 5, "cov": np.eye(5).tolist(),
-                               "landmark_ids": [7]})(d),
-     r"belief.landmark_ids must be indices"),
+    (
+        edit("belief", {"mean": [0.0, 0.0, 0.0, 5.0], "cov": np.eye(4).tolist()}),
+        r"belief.mean must have 3 entries",
+    ),
+    (
+        lambda d: edit(
+            "belief", {"mean": [0.0] * 3, "cov": [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}
+        )(d),
+        r"belief.cov must be positive semi-definite",
+    ),
+    (
+        lambda d: edit(
+            "belief", {"mean": [0.0] * 3, "cov": [[1.0, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}
+        )(d),
+        r"belief.cov must be symmetric",
+    ),
+    (
+        lambda d: edit("belief", {"mean": [0.0] * 5, "cov": np.eye(5).tolist(), "landmark_ids": [7]})(d),
+        r"belief.landmark_ids must be indices",
+    ),
 ]
 
 
@@ -150,7 +159,7 @@ def test_invalid_toml_and_missing_files_are_clear(tmp_path):
     path.write_text("[motion\nmodel = ")
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario(path)
-    with pytest.raises(ScenarioError, match="no such file.*built-in: .*paper-3"):
+    with pytest.raises(ScenarioError, match=r"no such file.*built-in: .*paper-3"):
         load_scenario(tmp_path / "missing.toml")
     document = tables()
     del document["robot"]

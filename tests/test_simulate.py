@@ -60,8 +60,9 @@ def test_exact_truth_gives_zero_innovations(scenario):
     np.testing.assert_allclose(run.est_poses, run.true_poses, rtol=0, atol=EXACT_TOLERANCE)
     belief = run.final_belief
     for landmark_id in belief.landmark_ids:
-        np.testing.assert_allclose(belief.landmark_mean(landmark_id),
-                                   scenario.landmarks[landmark_id], atol=EXACT_TOLERANCE)
+        np.testing.assert_allclose(
+            belief.landmark_mean(landmark_id), scenario.landmarks[landmark_id], atol=EXACT_TOLERANCE
+        )
 
 
 def test_exact_truth_without_belief_section_initialises_landmarks_exactly():
@@ -70,15 +71,16 @@ def test_exact_truth_without_belief_section_initialises_landmarks_exactly():
     exact = scenario_from_tables(document)
     run = simulate(exact, get_planner("circular"), seed=0)
     np.testing.assert_allclose(run.est_poses, run.true_poses, rtol=0, atol=EXACT_TOLERANCE)
-    np.testing.assert_allclose(run.final_belief.landmark_means, exact.landmarks,
-                               atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(run.final_belief.landmark_means, exact.landmarks, atol=EXACT_TOLERANCE)
 
 
 def test_belief_section_starts_the_run_without_an_observation():
     scenario = load_scenario("paper-3")
     mean = [*scenario.pose, *scenario.landmarks[0]]
-    document = {**scenario.document,
-                "belief": {"mean": mean, "cov": (np.eye(5) * 0.04).tolist(), "landmark_ids": [0]}}
+    document = {
+        **scenario.document,
+        "belief": {"mean": mean, "cov": (np.eye(5) * 0.04).tolist(), "landmark_ids": [0]},
+    }
     with_belief = scenario_from_tables(document)
     run = simulate(with_belief, get_planner("circular"), steps=3, seed=0)
     assert run.trace[0] == pytest.approx(5 * 0.04)
@@ -88,8 +90,9 @@ def test_belief_section_starts_the_run_without_an_observation():
 
 def test_short_run_nees_is_inside_its_95_percent_interval():
     """Over 40 Monte Carlo runs of 30 steps the average robot NEES is consistent."""
-    summary = nees_study(load_scenario("paper-3"), get_planner("circular", index=2),
-                         runs=40, steps=30, seed=100)
+    summary = nees_study(
+        load_scenario("paper-3"), get_planner("circular", index=2), runs=40, steps=30, seed=100
+    )
     low, high = summary.interval
     assert low <= summary.time_average <= high
 

@@ -89,10 +89,12 @@ class RangeBearing:
         field_of_view: Any = None,
     ) -> None:
         self.noise_std = real_array("noise_std", noise_std, (2,), positive=True)
-        self.max_range = (None if max_range is None
-                          else real_number("max_range", max_range, strictly_positive=True))
+        self.max_range = (
+            None if max_range is None else real_number("max_range", max_range, strictly_positive=True)
+        )
         self.field_of_view = (
-            None if field_of_view is None
+            None
+            if field_of_view is None
             else real_number("field_of_view", field_of_view, strictly_positive=True)
         )
         self._noise_cov = np.diag(self.noise_std**2)

@@ -26,11 +26,12 @@ class Circular:
         started = time.perf_counter()
         count = problem.controls.shape[0]
         if not -count <= self.index < count:
-            raise ConfigurationError(
-                f"circular: index {self.index} is outside the {count} controls of U"
-            )
+            raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
         return PlanResult.from_indices(
-            problem, (self.index % count,), objective=None, nodes=0,
+            problem,
+            (self.index % count,),
+            objective=None,
+            nodes=0,
             seconds=time.perf_counter() - started,
         )
 
@@ -40,7 +41,9 @@ def activeslam_register_planners() -> list[PlannerSpec]:
     """The built-in planners."""
     return [
         PlannerSpec(
-            "circular", Circular, "baseline: one constant control from U (option index)",
+            "circular",
+            Circular,
+            "baseline: one constant control from U (option index)",
             PlannerCapabilities(looks_ahead=False, stochastic=False),
         ),
     ]

@@ -59,9 +59,7 @@ class Belief:
         ids = tuple(self.landmark_ids)
         n = ROBOT_DIM + LANDMARK_DIM * len(ids)
         if mean.shape != (n,):
-            raise ValueError(
-                f"belief mean must have shape ({n},) for {len(ids)} landmarks, got {mean.shape}"
-            )
+            raise ValueError(f"belief mean must have shape ({n},) for {len(ids)} landmarks, got {mean.shape}")
         if cov.shape != (n, n):
             raise ValueError(f"belief cov must have shape ({n}, {n}), got {cov.shape}")
         if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
@@ -129,9 +127,7 @@ class Belief:
 
     def landmark_ellipse(self, landmark_id: int, confidence: float = 0.95) -> Ellipse:
         """Confidence ellipse of one landmark."""
-        return confidence_ellipse(
-            self.landmark_mean(landmark_id), self.landmark_cov(landmark_id), confidence
-        )
+        return confidence_ellipse(self.landmark_mean(landmark_id), self.landmark_cov(landmark_id), confidence)
 
     def landmark_ellipses(self, confidence: float = 0.95) -> list[Ellipse]:
         """Confidence ellipses of every landmark, in slot order."""

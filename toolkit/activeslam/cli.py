@@ -38,15 +38,16 @@ def _progress_wanted(args: argparse.Namespace) -> bool:
 def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
     """List every component with kind, name, origin and description."""
     entries = [
-        {"kind": e.kind, "name": e.spec.name, "origin": e.origin,
-         "description": e.spec.description}
+        {"kind": e.kind, "name": e.spec.name, "origin": e.origin, "description": e.spec.description}
         for e in registry.listing()
     ]
     if args.json:
         print(json.dumps(entries, indent=2))
     else:
-        _print_table([[e["kind"], e["name"], e["origin"], e["description"]] for e in entries],
-                     ["kind", "name", "origin", "description"])
+        _print_table(
+            [[e["kind"], e["name"], e["origin"], e["description"]] for e in entries],
+            ["kind", "name", "origin", "description"],
+        )
     return 0
 
 
@@ -54,8 +55,7 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
     scenario = load_scenario(args.scenario, registry=registry)
     planner = registry.create("planner", args.planner, **_options(args.option))
-    run = simulate(scenario, planner, steps=args.steps, seed=args.seed,
-                   progress=_progress_wanted(args))
+    run = simulate(scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args))
     if args.plot:
         from .plot import run_figure, save_figure
 
@@ -63,8 +63,10 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     if args.json:
         print(json.dumps(run.to_dict()))
         return 0
-    print(f"scenario {scenario.name} ({scenario.source}), planner {run.planner}, "
-          f"seed {run.seed}, {run.controls.shape[0]} steps")
+    print(
+        f"scenario {scenario.name} ({scenario.source}), planner {run.planner}, "
+        f"seed {run.seed}, {run.controls.shape[0]} steps"
+    )
     print(f"final trace(P)      {run.final_trace:.6g}")
     print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
     print(f"final pose error    {_pose_error(run)}")
@@ -90,11 +92,20 @@ def build_parser() -> argparse.ArgumentParser:
     plugins.set_defaults(handler=command_plugins)
 
     sim = commands.add_parser("simulate", help="run one closed-loop simulation")
-    sim.add_argument("scenario", metavar="SCENARIO",
-                     help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})")
+    sim.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})",
+    )
     sim.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
-    sim.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
-                     help="planner option, value read as TOML (repeatable)")
+    sim.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner option, value read as TOML (repeatable)",
+    )
     sim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
@@ -112,5 +123,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ActiveSlamError as exc:
         print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
         return 2
-
-

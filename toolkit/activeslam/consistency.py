@@ -53,14 +53,13 @@ class NeesSummary:
         return float(np.mean((values >= low) & (values <= high)))
 
 
-def nees_study(
-    scenario: Scenario, planner: Planner, *, runs: int, steps: int, seed: int = 0
-) -> NeesSummary:
+def nees_study(scenario: Scenario, planner: Planner, *, runs: int, steps: int, seed: int = 0) -> NeesSummary:
     """NEES of ``runs`` closed-loop runs with seeds ``seed … seed + runs − 1``."""
     if not scenario.truth_noise:
         raise ConfigurationError("a NEES study needs a scenario with truth_noise = true")
     runs = integer("runs", runs, minimum=1)
-    values = np.array([robot_nees(simulate(scenario, planner, steps=steps, seed=seed + r))
-                       for r in range(runs)])
+    values = np.array(
+        [robot_nees(simulate(scenario, planner, steps=steps, seed=seed + r)) for r in range(runs)]
+    )
     low, high = chi2.ppf([0.025, 0.975], df=ROBOT_DIM * runs) / runs
     return NeesSummary(runs, steps, values.mean(axis=0), (float(low), float(high)))

@@ -15,8 +15,8 @@ from numpy.typing import ArrayLike
 
 from .belief import Belief, landmark_slice
 from .errors import ConfigurationError, ControlError, ObservationError
-from .options import real_array
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
+from .options import real_array
 
 ROBOT = slice(0, ROBOT_DIM)
 
@@ -40,9 +40,7 @@ def observation_matrix(
     return full
 
 
-def augmented(
-    mean: Array, cov: Array, sensor: SensorModel, z: Array
-) -> tuple[Array, Array]:
+def augmented(mean: Array, cov: Array, sensor: SensorModel, z: Array) -> tuple[Array, Array]:
     """Mean and covariance with one landmark appended from its first observation ``z``.
 
     Standard augmentation: the landmark is the inverse observation ``g(x_r, z)`` and its
@@ -62,8 +60,10 @@ def augmented(
     return np.concatenate([mean, position]), new_cov
 
 
-class _MotionModelEKF(ExtendedKalmanFilter):  # type: ignore[misc]
+class _MotionModelEKF(ExtendedKalmanFilter):
     """filterpy's EKF whose state prediction runs the motion model on the robot slice."""
+
+    x: Array
 
     def __init__(self, motion: MotionModel) -> None:
         super().__init__(dim_x=ROBOT_DIM, dim_z=0)
@@ -133,15 +133,16 @@ class SlamEKF:
         malformed (an id that is not an integer, a ``z`` of the wrong shape or not finite).
         """
         checked = self._checked(observations)
-        known = sorted((self._landmark_ids.index(i), z) for i, z in checked.items()
-                       if i in self._landmark_ids)
+        known = sorted(
+            (self._landmark_ids.index(i), z) for i, z in checked.items() if i in self._landmark_ids
+        )
         new = sorted((i, z) for i, z in checked.items() if i not in self._landmark_ids)
         saved = (self._kf.x.copy(), self._kf.P.copy(), list(self._landmark_ids))
         try:
             if known:
                 self._correct([slot for slot, _ in known], np.stack([z for _, z in known]))
             mean, cov = self._kf.x[:, 0], self._kf.P
-            for landmark_id, z in new:
+            for _, z in new:
                 mean, cov = augmented(mean, cov, self.sensor, z)
             self._set_state(mean, cov, self._landmark_ids + [i for i, _ in new])
         except Exception:
@@ -159,8 +160,7 @@ class SlamEKF:
         for landmark_id, value in observations.items():
             if isinstance(landmark_id, bool) or not isinstance(landmark_id, int | np.integer):
                 raise ObservationError(
-                    f"landmark id must be an integer, got {landmark_id!r} "
-                    f"({type(landmark_id).__name__})"
+                    f"landmark id must be an integer, got {landmark_id!r} ({type(landmark_id).__name__})"
                 )
             try:
                 z = np.array(value, dtype=float)
@@ -170,8 +170,7 @@ class SlamEKF:
                 ) from None
             if z.shape != (k,):
                 raise ObservationError(
-                    f"observation of landmark {landmark_id} must have shape ({k},), "
-                    f"got {z.shape}"
+                    f"observation of landmark {landmark_id} must have shape ({k},), got {z.shape}"
                 )
             if not np.all(np.isfinite(z)):
                 raise ObservationError(
@@ -196,9 +195,7 @@ class SlamEKF:
             return sensor.observe(x[ROBOT, 0], landmarks(x)).reshape(-1, 1)
 
         def residual(z_column: Array, z_predicted: Array) -> Array:
-            return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(
-                -1, 1
-            )
+            return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(-1, 1)
 
         kf.dim_z = k * len(slots)
         noise = np.kron(np.eye(len(slots)), sensor.noise_cov)

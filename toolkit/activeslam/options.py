@@ -12,8 +12,9 @@ from numpy.typing import NDArray
 from .errors import ConfigurationError
 
 
-def real_number(name: str, value: Any, *, minimum: float | None = None,
-                strictly_positive: bool = False) -> float:
+def real_number(
+    name: str, value: Any, *, minimum: float | None = None, strictly_positive: bool = False
+) -> float:
     """``value`` as a finite float, or :class:`ConfigurationError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise ConfigurationError(f"{name} must be a number, got {value!r}")
@@ -36,15 +37,18 @@ def integer(name: str, value: Any, *, minimum: int | None = None) -> int:
     return int(value)
 
 
-def real_array(name: str, value: Any, shape: tuple[int | None, ...], *,
-               nonnegative: bool = False, positive: bool = False) -> NDArray[np.float64]:
+def real_array(
+    name: str, value: Any, shape: tuple[int | None, ...], *, nonnegative: bool = False, positive: bool = False
+) -> NDArray[np.float64]:
     """``value`` as a finite float array of ``shape`` (``None`` matches any length)."""
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigurationError(f"{name} must be an array of numbers, got {value!r}") from None
-    if isinstance(value, str | bytes) or array.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(array.shape, shape, strict=True)
+    if (
+        isinstance(value, str | bytes)
+        or array.ndim != len(shape)
+        or any(want is not None and got != want for got, want in zip(array.shape, shape, strict=True))
     ):
         wanted = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
         raise ConfigurationError(f"{name} must have shape {wanted}, got {value!r}")

@@ -21,12 +21,9 @@ class PlanningProblem:
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)
-        if controls.ndim != 2 or controls.shape[0] < 1 or (
-            controls.shape[1] != self.motion.control_dim
-        ):
+        if controls.ndim != 2 or controls.shape[0] < 1 or (controls.shape[1] != self.motion.control_dim):
             raise ValueError(
-                f"controls must have shape (c >= 1, {self.motion.control_dim}), "
-                f"got {controls.shape}"
+                f"controls must have shape (c >= 1, {self.motion.control_dim}), got {controls.shape}"
             )
         controls.flags.writeable = False
         object.__setattr__(self, "controls", controls)
@@ -51,13 +48,17 @@ class PlanResult:
 
     @classmethod
     def from_indices(
-        cls, problem: PlanningProblem, indices: tuple[int, ...], *,
-        objective: float | None, nodes: int, seconds: float,
+        cls,
+        problem: PlanningProblem,
+        indices: tuple[int, ...],
+        *,
+        objective: float | None,
+        nodes: int,
+        seconds: float,
     ) -> PlanResult:
         """A result whose sequence is the rows ``indices`` of the problem's ``U``."""
         sequence = problem.controls[list(indices)]
-        return cls(sequence[0].copy(), sequence, tuple(int(i) for i in indices),
-                   objective, nodes, seconds)
+        return cls(sequence[0].copy(), sequence, tuple(int(i) for i in indices), objective, nodes, seconds)
 
 
 @runtime_checkable

@@ -81,8 +81,10 @@ class Registry:
         self._by_kind = {kind: self._collect(kind, origins) for kind in HOOK_OF_KIND}
 
     def _origins(self) -> dict[int, str]:
-        origins = {id(plugin): f"{dist.project_name} {dist.version}"
-                   for plugin, dist in self.manager.list_plugin_distinfo()}
+        origins = {
+            id(plugin): f"{dist.project_name} {dist.version}"
+            for plugin, dist in self.manager.list_plugin_distinfo()
+        }
         for path in DEFAULT_PLUGINS:
             origins[id(self.manager.get_plugin(path))] = BUILT_IN
         return origins
@@ -94,9 +96,7 @@ class Registry:
         for impl in reversed(caller.get_hookimpls()):
             origin = origins.get(id(impl.plugin), impl.plugin_name)
             specs = impl.function()
-            if not isinstance(specs, list | tuple) or not all(
-                isinstance(spec, expected) for spec in specs
-            ):
+            if not isinstance(specs, list | tuple) or not all(isinstance(spec, expected) for spec in specs):
                 raise ConfigurationError(
                     f"plugin {impl.plugin_name!r}: {HOOK_OF_KIND[kind]} must return a list of "
                     f"{expected.__name__}, got {specs!r}"
@@ -113,14 +113,12 @@ class Registry:
     def components(self, kind: str) -> Mapping[str, Registered]:
         """Registered components of ``kind``, by name."""
         if kind not in self._by_kind:
-            raise ConfigurationError(f"unknown component kind {kind!r}; known: "
-                                     + ", ".join(self._by_kind))
+            raise ConfigurationError(f"unknown component kind {kind!r}; known: " + ", ".join(self._by_kind))
         return self._by_kind[kind]
 
     def listing(self) -> list[Registered]:
         """Every component, grouped by kind, sorted by name within a kind."""
-        return [entry for kind in HOOK_OF_KIND
-                for _, entry in sorted(self._by_kind[kind].items())]
+        return [entry for kind in HOOK_OF_KIND for _, entry in sorted(self._by_kind[kind].items())]
 
     def spec(self, kind: str, name: str) -> ComponentSpec:
         """The spec of component ``name``; :class:`UnknownComponentError` lists the known."""

@@ -74,8 +74,7 @@ class Scenario:
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with activeslam."""
     folder = resources.files("activeslam") / "scenarios"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir()
-                  if p.name.endswith(".toml"))
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def load_scenario(name_or_path: str | Path, *, registry: Registry | None = None) -> Scenario:
@@ -90,8 +89,7 @@ def load_scenario(name_or_path: str | Path, *, registry: Registry | None = None)
     name = str(name_or_path)
     if name in builtin_scenarios():
         text = (resources.files("activeslam") / "scenarios" / f"{name}.toml").read_text("utf-8")
-        return parse_scenario(text, source=f"built-in scenario {name}", name=name,
-                              registry=registry)
+        return parse_scenario(text, source=f"built-in scenario {name}", name=name, registry=registry)
     raise ScenarioError(
         f"{name}: no such file, and no built-in scenario of that name; "
         f"built-in: {', '.join(builtin_scenarios())}"
@@ -99,7 +97,10 @@ def load_scenario(name_or_path: str | Path, *, registry: Registry | None = None)
 
 
 def parse_scenario(
-    text: str, *, source: str = "<string>", name: str = "scenario",
+    text: str,
+    *,
+    source: str = "<string>",
+    name: str = "scenario",
     registry: Registry | None = None,
 ) -> Scenario:
     """A scenario from TOML text; ``source`` names it in error messages."""
@@ -111,7 +112,10 @@ def parse_scenario(
 
 
 def scenario_from_tables(
-    document: Mapping[str, Any], *, source: str = "<tables>", name: str = "scenario",
+    document: Mapping[str, Any],
+    *,
+    source: str = "<tables>",
+    name: str = "scenario",
     registry: Registry | None = None,
 ) -> Scenario:
     """A scenario from already parsed tables (as :func:`tomllib.loads` returns them)."""
@@ -129,37 +133,43 @@ def scenario_from_tables(
     sensor = _build_model("sensor", "sensor_model", document, source, registry)
     robot = document["robot"]
     pose = field("robot", "pose", lambda k, v: real_array(k, v, (ROBOT_DIM,)))
-    pose_std = (field("robot", "pose_std",
-                      lambda k, v: real_array(k, v, (ROBOT_DIM,), nonnegative=True))
-                if "pose_std" in robot else np.zeros(ROBOT_DIM))
+    pose_std = (
+        field("robot", "pose_std", lambda k, v: real_array(k, v, (ROBOT_DIM,), nonnegative=True))
+        if "pose_std" in robot
+        else np.zeros(ROBOT_DIM)
+    )
     landmarks = field("landmarks", "positions", lambda k, v: real_array(k, v, (None, 2)))
     if landmarks.size == 0:
         landmarks = landmarks.reshape(0, 2)
     controls = _read_controls(document["controls"], motion.control_dim, source)
     run = document.get("run", {})
-    steps = (field("run", "steps", lambda k, v: integer(k, v, minimum=1))
-             if "steps" in run else 50)
+    steps = field("run", "steps", lambda k, v: integer(k, v, minimum=1)) if "steps" in run else 50
     truth_noise = run.get("truth_noise", True)
     if not isinstance(truth_noise, bool):
-        raise ScenarioError(f"{source}: run.truth_noise must be true or false, "
-                            f"got {truth_noise!r}")
-    belief = (_read_belief(document["belief"], landmarks.shape[0], source)
-              if "belief" in document else None)
+        raise ScenarioError(f"{source}: run.truth_noise must be true or false, got {truth_noise!r}")
+    belief = _read_belief(document["belief"], landmarks.shape[0], source) if "belief" in document else None
     for array in (pose, pose_std, landmarks, controls):
         array.flags.writeable = False
     return Scenario(
-        name=name, source=source, motion=motion, sensor=sensor, pose=pose, pose_std=pose_std,
-        landmarks=landmarks, controls=controls, steps=steps, truth_noise=truth_noise,
-        belief=belief, document=MappingProxyType(dict(document)),
+        name=name,
+        source=source,
+        motion=motion,
+        sensor=sensor,
+        pose=pose,
+        pose_std=pose_std,
+        landmarks=landmarks,
+        controls=controls,
+        steps=steps,
+        truth_noise=truth_noise,
+        belief=belief,
+        document=MappingProxyType(dict(document)),
     )
 
 
 def _check_layout(document: Mapping[str, Any], source: str) -> None:
     for table in document:
         if table not in TABLE_KEYS:
-            raise ScenarioError(
-                f"{source}: unknown table [{table}]; expected: {', '.join(TABLE_KEYS)}"
-            )
+            raise ScenarioError(f"{source}: unknown table [{table}]; expected: {', '.join(TABLE_KEYS)}")
     for table, (required, optional) in TABLE_KEYS.items():
         if table not in document:
             if table in OPTIONAL_TABLES:
@@ -178,9 +188,7 @@ def _check_layout(document: Mapping[str, Any], source: str) -> None:
                 )
 
 
-def _build_model(
-    table: str, kind: str, document: Mapping[str, Any], source: str, registry: Registry
-) -> Any:
+def _build_model(table: str, kind: str, document: Mapping[str, Any], source: str, registry: Registry) -> Any:
     options = dict(document[table])
     model = options.pop("model")
     if not isinstance(model, str):
@@ -197,18 +205,14 @@ def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> A
     try:
         if "set" in table:
             if {"speed", "turn_rates"} & set(table):
-                raise ConfigurationError(
-                    "controls: give either set or speed with turn_rates, not both"
-                )
+                raise ConfigurationError("controls: give either set or speed with turn_rates, not both")
             controls = real_array("controls.set", table["set"], (None, control_dim))
         elif {"speed", "turn_rates"} <= set(table):
             speed = real_array("controls.speed", table["speed"], ())
             turns = real_array("controls.turn_rates", table["turn_rates"], (None,))
             controls = np.stack([np.full_like(turns, speed), turns], axis=-1)
         else:
-            raise ConfigurationError(
-                "controls: give set = [[...], ...] or speed = v with turn_rates = [...]"
-            )
+            raise ConfigurationError("controls: give set = [[...], ...] or speed = v with turn_rates = [...]")
         if controls.shape[0] == 0:
             raise ConfigurationError("controls: the control set must not be empty")
         if np.unique(controls, axis=0).shape[0] != controls.shape[0]:
@@ -224,8 +228,7 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
         default_ids = list(range((mean.shape[0] - ROBOT_DIM) // 2))
         ids = table.get("landmark_ids", default_ids)
         if not isinstance(ids, list) or not all(
-            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < num_landmarks
-            for i in ids
+            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < num_landmarks for i in ids
         ):
             raise ConfigurationError(
                 f"belief.landmark_ids must be indices into landmarks.positions "
@@ -234,8 +237,7 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
         n = ROBOT_DIM + 2 * len(ids)
         if mean.shape != (n,):
             raise ConfigurationError(
-                f"belief.mean must have {n} entries (pose and {len(ids)} landmarks), "
-                f"got {mean.shape[0]}"
+                f"belief.mean must have {n} entries (pose and {len(ids)} landmarks), got {mean.shape[0]}"
             )
         cov = real_array("belief.cov", table["cov"], (n, n))
         if not np.allclose(cov, cov.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(cov).max())):
@@ -243,8 +245,7 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
         eigenvalues = np.linalg.eigvalsh(cov)
         if eigenvalues[0] < -PSD_TOLERANCE * max(1.0, eigenvalues[-1]):
             raise ConfigurationError(
-                f"belief.cov must be positive semi-definite; smallest eigenvalue "
-                f"{eigenvalues[0]:.3g}"
+                f"belief.cov must be positive semi-definite; smallest eigenvalue {eigenvalues[0]:.3g}"
             )
         return Belief(mean, cov, tuple(ids))
     except ConfigurationError as exc:

@@ -105,12 +105,12 @@ def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]
     obs_dim)`` for every landmark at every step, seen or not.
     """
     motion, sensor = scenario.motion, scenario.sensor
-    process_rng, sensor_rng = (np.random.default_rng(s)
-                               for s in np.random.SeedSequence(seed).spawn(2))
-    process = (process_rng.standard_normal((steps, motion.noise_dim))
-               @ noise_factor(motion.noise_cov).T)
-    sensed = (sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
-              @ noise_factor(sensor.noise_cov).T)
+    process_rng, sensor_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    process = process_rng.standard_normal((steps, motion.noise_dim)) @ noise_factor(motion.noise_cov).T
+    sensed = (
+        sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
+        @ noise_factor(sensor.noise_cov).T
+    )
     return process, sensed
 
 
@@ -128,8 +128,7 @@ def simulate(
     The same ``seed`` gives the same run, bit for bit apart from timings. ``on_step(k,
     belief)`` is called with the belief at every ``k = 0 … N``.
     """
-    if isinstance(planner, str):
-        planner = get_planner(planner)
+    chooser: Planner = get_planner(planner) if isinstance(planner, str) else planner
     horizon = scenario.steps if steps is None else steps
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
@@ -166,11 +165,12 @@ def simulate(
             on_step(k, belief)
 
     record(0)
-    name = getattr(planner, "name", type(planner).__name__)
-    for k in tqdm(range(horizon), desc=f"{scenario.name} · {name}", unit="step",
-                  disable=not progress, leave=False):
+    name = getattr(chooser, "name", type(chooser).__name__)
+    for k in tqdm(
+        range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
+    ):
         started = time.perf_counter()
-        result = planner.plan(ekf.belief, horizon - k, problem)
+        result = chooser.plan(ekf.belief, horizon - k, problem)
         seconds.append(time.perf_counter() - started)
         index = control_index(result, problem.controls, name)
         u = problem.controls[index]
@@ -182,10 +182,17 @@ def simulate(
         record(k + 1)
 
     return Run(
-        scenario=scenario.name, planner=name, seed=seed,
-        controls=np.array(controls), control_indices=np.array(indices, dtype=int),
-        true_poses=np.array(true_poses), est_poses=np.array(est_poses),
-        robot_covs=np.array(robot_covs), trace=np.array(traces),
-        states=np.array(states, dtype=int), planning_seconds=np.array(seconds),
-        landmarks=landmarks.copy(), final_belief=ekf.belief,
+        scenario=scenario.name,
+        planner=name,
+        seed=seed,
+        controls=np.array(controls),
+        control_indices=np.array(indices, dtype=int),
+        true_poses=np.array(true_poses),
+        est_poses=np.array(est_poses),
+        robot_covs=np.array(robot_covs),
+        trace=np.array(traces),
+        states=np.array(states, dtype=int),
+        planning_seconds=np.array(seconds),
+        landmarks=landmarks.copy(),
+        final_belief=ekf.belief,
     )

@@ -33,13 +33,14 @@ class ComponentSpec:
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
             raise ValueError(
-                f"{self.kind} name must be lower-case letters, digits, '_' or '-', "
-                f"got {self.name!r}"
+                f"{self.kind} name must be lower-case letters, digits, '_' or '-', got {self.name!r}"
             )
         if not callable(self.factory):
             raise TypeError(f"{self.kind} {self.name!r}: factory must be callable")
-        if not isinstance(self.description, str) or not self.description.strip() or (
-            "\n" in self.description.strip()
+        if (
+            not isinstance(self.description, str)
+            or not self.description.strip()
+            or ("\n" in self.description.strip())
         ):
             raise ValueError(f"{self.kind} {self.name!r}: description must be one line of text")
 

@@ -40,30 +40,42 @@ def _floats(low: float, high: float) -> st.SearchStrategy[float]:
 def poses(*, extent: float = 10.0) -> st.SearchStrategy[Array]:
     """Poses ``[x, y, φ]`` with ``|x|, |y| ≤ extent`` (default 10) and ``φ ∈ (−π, π]``."""
     _check(extent >= 0.0, f"extent must be non-negative, got {extent}")
-    return st.tuples(_floats(-extent, extent), _floats(-extent, extent),
-                     _floats(-math.pi, math.pi)).map(lambda p: np.array(p, dtype=float))
+    return st.tuples(_floats(-extent, extent), _floats(-extent, extent), _floats(-math.pi, math.pi)).map(
+        lambda p: np.array(p, dtype=float)
+    )
 
 
 def landmark_layouts(
-    *, min_landmarks: int = 0, max_landmarks: int = 5, center: Any = (0.0, 0.0),
-    min_distance: float = 1.0, max_distance: float = 15.0, min_separation: float = 0.5,
+    *,
+    min_landmarks: int = 0,
+    max_landmarks: int = 5,
+    center: Any = (0.0, 0.0),
+    min_distance: float = 1.0,
+    max_distance: float = 15.0,
+    min_separation: float = 0.5,
 ) -> st.SearchStrategy[Array]:
     """``(m, 2)`` landmarks at ``min_distance … max_distance`` from ``center``.
 
     Defaults: 0 to 5 landmarks, 1 m to 15 m from the origin, at least ``min_separation``
     (0.5 m) apart, so none sits on the robot at ``center`` or on another landmark.
     """
-    _check(0 <= min_landmarks <= max_landmarks,
-           f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}")
-    _check(0.0 < min_distance <= max_distance,
-           f"need 0 < min_distance <= max_distance, got {min_distance}, {max_distance}")
+    _check(
+        0 <= min_landmarks <= max_landmarks,
+        f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}",
+    )
+    _check(
+        0.0 < min_distance <= max_distance,
+        f"need 0 < min_distance <= max_distance, got {min_distance}, {max_distance}",
+    )
     _check(min_separation >= 0.0, f"min_separation must be non-negative, got {min_separation}")
     origin = np.asarray(center, dtype=float)
     _check(origin.shape == (2,), f"center must be a point [x, y], got {center!r}")
     # Landmarks sit in separate angular sectors, which keeps them apart by construction.
     sector = 2.0 * math.pi / max(max_landmarks, 1)
-    _check(max_landmarks <= 1 or 2.0 * min_distance * math.sin(0.25 * sector) >= min_separation,
-           "min_distance is too small to keep max_landmarks landmarks min_separation apart")
+    _check(
+        max_landmarks <= 1 or 2.0 * min_distance * math.sin(0.25 * sector) >= min_separation,
+        "min_distance is too small to keep max_landmarks landmarks min_separation apart",
+    )
 
     @st.composite
     def layout(draw: st.DrawFn) -> Array:
@@ -88,8 +100,10 @@ def spd_matrices(
     condition number never exceeds ``max_eigenvalue / min_eigenvalue`` (default 10⁴).
     """
     _check(size >= 1, f"size must be at least 1, got {size}")
-    _check(0.0 < min_eigenvalue <= max_eigenvalue,
-           f"need 0 < min_eigenvalue <= max_eigenvalue, got {min_eigenvalue}, {max_eigenvalue}")
+    _check(
+        0.0 < min_eigenvalue <= max_eigenvalue,
+        f"need 0 < min_eigenvalue <= max_eigenvalue, got {min_eigenvalue}, {max_eigenvalue}",
+    )
     low, high = math.log(min_eigenvalue), math.log(max_eigenvalue)
 
     @st.composite
@@ -105,7 +119,11 @@ def spd_matrices(
 
 
 def control_sets(
-    *, min_size: int = 1, max_size: int = 5, min_speed: float = 0.2, max_speed: float = 2.0,
+    *,
+    min_size: int = 1,
+    max_size: int = 5,
+    min_speed: float = 0.2,
+    max_speed: float = 2.0,
     max_turn_rate: float = 1.0,
 ) -> st.SearchStrategy[Array]:
     """Control sets ``U`` of ``[v, γ]`` rows: one speed, distinct turn rates.
@@ -114,8 +132,7 @@ def control_sets(
     0.01 rad/s apart.
     """
     _check(1 <= min_size <= max_size, f"need 1 <= min_size <= max_size, got {min_size}, {max_size}")
-    _check(0.0 <= min_speed <= max_speed,
-           f"need 0 <= min_speed <= max_speed, got {min_speed}, {max_speed}")
+    _check(0.0 <= min_speed <= max_speed, f"need 0 <= min_speed <= max_speed, got {min_speed}, {max_speed}")
     _check(max_turn_rate >= 0.0, f"max_turn_rate must be non-negative, got {max_turn_rate}")
     grid = max(int(2 * max_turn_rate / 0.01), 0) + 1
     _check(grid >= max_size, "max_turn_rate too small for max_size distinct turn rates")
@@ -123,8 +140,7 @@ def control_sets(
     @st.composite
     def control_set(draw: st.DrawFn) -> Array:
         speed = draw(_floats(min_speed, max_speed))
-        steps = draw(st.lists(st.integers(0, grid - 1), min_size=min_size, max_size=max_size,
-                              unique=True))
+        steps = draw(st.lists(st.integers(0, grid - 1), min_size=min_size, max_size=max_size, unique=True))
         turns = [-max_turn_rate + 0.01 * s for s in steps]
         return np.array([[speed, turn] for turn in turns], dtype=float)
 
@@ -132,34 +148,45 @@ def control_sets(
 
 
 def beliefs(
-    *, min_landmarks: int = 0, max_landmarks: int = 4, extent: float = 10.0,
-    min_variance: float = 1e-4, max_variance: float = 1.0,
+    *,
+    min_landmarks: int = 0,
+    max_landmarks: int = 4,
+    extent: float = 10.0,
+    min_variance: float = 1e-4,
+    max_variance: float = 1.0,
 ) -> st.SearchStrategy[Belief]:
     """Beliefs whose landmark means lie 1 m to 15 m from the estimated pose.
 
     Defaults: 0 to 4 landmarks, pose within ±``extent`` (10 m), covariance eigenvalues in
     ``min_variance … max_variance`` (10⁻⁴ to 1).
     """
-    _check(0 <= min_landmarks <= max_landmarks,
-           f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}")
+    _check(
+        0 <= min_landmarks <= max_landmarks,
+        f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}",
+    )
 
     @st.composite
     def belief(draw: st.DrawFn) -> Belief:
         pose = draw(poses(extent=extent))
-        landmarks = draw(landmark_layouts(min_landmarks=min_landmarks,
-                                          max_landmarks=max_landmarks, center=pose[:2]))
+        landmarks = draw(
+            landmark_layouts(min_landmarks=min_landmarks, max_landmarks=max_landmarks, center=pose[:2])
+        )
         n = ROBOT_DIM + LANDMARK_DIM * landmarks.shape[0]
         cov = draw(spd_matrices(n, min_eigenvalue=min_variance, max_eigenvalue=max_variance))
-        return Belief(np.concatenate([pose, landmarks.ravel()]), cov,
-                      tuple(range(landmarks.shape[0])))
+        return Belief(np.concatenate([pose, landmarks.ravel()]), cov, tuple(range(landmarks.shape[0])))
 
     return belief()
 
 
 def scenarios(
-    *, min_landmarks: int = 1, max_landmarks: int = 4, max_controls: int = 4,
-    truth_noise: bool | None = None, limited_range: bool | None = False,
-    exact_belief: bool = False, registry: Registry | None = None,
+    *,
+    min_landmarks: int = 1,
+    max_landmarks: int = 4,
+    max_controls: int = 4,
+    truth_noise: bool | None = None,
+    limited_range: bool | None = False,
+    exact_belief: bool = False,
+    registry: Registry | None = None,
 ) -> st.SearchStrategy[Scenario]:
     """Scenarios with the built-in unicycle and range-bearing models.
 
@@ -167,13 +194,15 @@ def scenarios(
     times) are drawn when ``None``. ``exact_belief`` adds a ``[belief]`` whose mean is the
     truth (pose and every landmark), for tests under Assumption III.
     """
-    _check(1 <= max_controls, f"max_controls must be at least 1, got {max_controls}")
+    _check(max_controls >= 1, f"max_controls must be at least 1, got {max_controls}")
 
     @st.composite
     def scenario(draw: st.DrawFn) -> Scenario:
-        landmarks = draw(landmark_layouts(min_landmarks=min_landmarks,
-                                          max_landmarks=max_landmarks, min_distance=2.0,
-                                          max_distance=12.0))
+        landmarks = draw(
+            landmark_layouts(
+                min_landmarks=min_landmarks, max_landmarks=max_landmarks, min_distance=2.0, max_distance=12.0
+            )
+        )
         controls = draw(control_sets(max_size=max_controls))
         limited = draw(st.booleans()) if limited_range is None else limited_range
         sensor: dict[str, Any] = {
@@ -184,11 +213,16 @@ def scenarios(
             sensor["max_range"] = draw(_floats(4.0, 10.0))
         noisy = draw(st.booleans()) if truth_noise is None else truth_noise
         tables: dict[str, Any] = {
-            "motion": {"model": "unicycle", "dt": draw(_floats(0.2, 1.5)),
-                       "noise_std": [draw(_floats(0.0, 0.2)), draw(_floats(0.0, 0.05))]},
+            "motion": {
+                "model": "unicycle",
+                "dt": draw(_floats(0.2, 1.5)),
+                "noise_std": [draw(_floats(0.0, 0.2)), draw(_floats(0.0, 0.05))],
+            },
             "sensor": sensor,
-            "robot": {"pose": [0.0, 0.0, draw(_floats(-math.pi, math.pi))],
-                      "pose_std": [draw(_floats(1e-3, 0.1)) for _ in range(3)]},
+            "robot": {
+                "pose": [0.0, 0.0, draw(_floats(-math.pi, math.pi))],
+                "pose_std": [draw(_floats(1e-3, 0.1)) for _ in range(3)],
+            },
             "landmarks": {"positions": landmarks.tolist()},
             "controls": {"set": controls.tolist()},
             "run": {"steps": draw(st.integers(1, 10)), "truth_noise": noisy},
@@ -200,7 +234,6 @@ def scenarios(
                 "mean": [*tables["robot"]["pose"], *landmarks.ravel().tolist()],
                 "cov": cov.tolist(),
             }
-        return scenario_from_tables(tables, source="hypothesis scenario", name="drawn",
-                                    registry=registry)
+        return scenario_from_tables(tables, source="hypothesis scenario", name="drawn", registry=registry)
 
     return scenario()
