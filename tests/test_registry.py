@@ -149,3 +149,14 @@ def test_every_hook_is_documented():
         assert ":returns:" in doc, hook.__name__
         for parameter in inspect.signature(hook).parameters:
             assert f":param {parameter}:" in doc, (hook.__name__, parameter)
+
+
+def test_the_hook_reference_names_every_hook():
+    from pathlib import Path
+
+    from activeslam import hookspecs
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text(encoding="utf-8")
+    for name in vars(hookspecs):
+        if name.startswith("activeslam_"):
+            assert f"`{name}()`" in page, name

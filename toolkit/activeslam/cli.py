@@ -75,6 +75,46 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def command_nees(args: argparse.Namespace, registry: Registry) -> int:
+    """Monte Carlo NEES of the robot pose: is the filter consistent on this scenario?"""
+    from .consistency import nees_study
+
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = registry.create("planner", args.planner, **_options(args.option))
+    summary = nees_study(
+        scenario, planner, runs=args.runs, steps=args.steps, seed=args.seed, progress=_progress_wanted(args)
+    )
+    low, high = summary.interval
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "scenario": scenario.name,
+                    "planner": args.planner,
+                    "runs": summary.runs,
+                    "steps": summary.steps,
+                    "seed": args.seed,
+                    "time_average": summary.time_average,
+                    "interval95": [low, high],
+                    "fraction_inside": summary.fraction_inside,
+                    "average": summary.average.tolist(),
+                }
+            )
+        )
+        return 0
+    print(
+        f"robot-pose NEES on {scenario.name}, planner {args.planner}: {summary.runs} runs "
+        f"of {summary.steps} steps (seeds {args.seed}…{args.seed + summary.runs - 1})"
+    )
+    print(f"95 % interval of the run-average NEES   [{low:.3f}, {high:.3f}]  (consistent: 3)")
+    print(f"run-average NEES averaged over steps    {summary.time_average:.3f}")
+    print(f"steps whose run-average is inside       {100 * summary.fraction_inside:.1f} %")
+    marks = sorted({1, *range(0, summary.steps + 1, max(summary.steps // 5, 1))} - {0})
+    print("at step  " + "  ".join(f"{k:>7d}" for k in marks))
+    print("NEES     " + "  ".join(f"{summary.average[k]:7.3f}" for k in marks))
+    return 0
+
+
 def _pose_error(run: Any) -> str:
     error = run.est_poses[-1] - run.true_poses[-1]
     return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
@@ -111,6 +151,23 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.set_defaults(handler=command_simulate)
+
+    nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
+    nees.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML file or built-in name")
+    nees.add_argument("--planner", default="circular", help="planner name (default circular)")
+    nees.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner option, value read as TOML (repeatable)",
+    )
+    nees.add_argument("--runs", type=int, default=50, help="Monte Carlo runs (default 50)")
+    nees.add_argument("--steps", type=int, default=30, help="steps per run (default 30)")
+    nees.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    nees.add_argument("--json", action="store_true", help="print JSON")
+    nees.set_defaults(handler=command_nees)
     return parser
 
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
+from tqdm.auto import tqdm
 
 from .errors import ConfigurationError
 from .models import ROBOT_DIM, Array, wrap_angle
@@ -53,13 +54,14 @@ class NeesSummary:
         return float(np.mean((values >= low) & (values <= high)))
 
 
-def nees_study(scenario: Scenario, planner: Planner, *, runs: int, steps: int, seed: int = 0) -> NeesSummary:
+def nees_study(
+    scenario: Scenario, planner: Planner, *, runs: int, steps: int, seed: int = 0, progress: bool = False
+) -> NeesSummary:
     """NEES of ``runs`` closed-loop runs with seeds ``seed … seed + runs − 1``."""
     if not scenario.truth_noise:
         raise ConfigurationError("a NEES study needs a scenario with truth_noise = true")
     runs = integer("runs", runs, minimum=1)
-    values = np.array(
-        [robot_nees(simulate(scenario, planner, steps=steps, seed=seed + r)) for r in range(runs)]
-    )
+    seeds = tqdm(range(seed, seed + runs), desc="NEES runs", unit="run", disable=not progress)
+    values = np.array([robot_nees(simulate(scenario, planner, steps=steps, seed=s)) for s in seeds])
     low, high = chi2.ppf([0.025, 0.975], df=ROBOT_DIM * runs) / runs
     return NeesSummary(runs, steps, values.mean(axis=0), (float(low), float(high)))
