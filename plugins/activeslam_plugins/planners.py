@@ -1,15 +1,31 @@
-"""Built-in planners."""
+"""Built-in planners: the circular baseline and the paper's look-ahead planners.
+
+The look-ahead planners differ only in the horizon they search at each decision:
+
+====================  ===============================================  ==========
+planner               horizon searched with ``s`` steps left            paper
+====================  ===============================================  ==========
+``greedy``            1                                                eq. (13)
+``nstep``             ``s`` once at the start, then open loop          eq. (16)
+``mpc``               ``s`` (shrinking), first control applied          eq. (17)
+``hybrid``            ``N0`` while ``s > N0``, then ``s``                §V.D
+``receding``          ``N0`` at every step                              §V.B
+====================  ===============================================  ==========
+"""
 
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from typing import Any
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.options import integer
-from activeslam.planning import PlanningProblem, PlanResult
+from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.options import integer, real_number
+from activeslam.planning import Objective, PlanningProblem, PlanResult
+from activeslam.registry import get_objective
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
 
@@ -28,12 +44,123 @@ class Circular:
         if not -count <= self.index < count:
             raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
         return PlanResult.from_indices(
+            problem, (self.index % count,), objective=None, nodes=0, seconds=time.perf_counter() - started
+        )
+
+
+class LookaheadPlanner(ABC):
+    """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
+
+    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`).
+    """
+
+    name = "lookahead"
+
+    def __init__(self, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB) -> None:
+        if not isinstance(objective, str):
+            raise ConfigurationError(f"objective must be an objective name, got {objective!r}")
+        self.objective: Objective = get_objective(objective)
+        self.max_memory_mb = real_number("max_memory_mb", max_memory_mb, strictly_positive=True)
+
+    @abstractmethod
+    def horizon_for(self, steps_left: int) -> int:
+        """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The first control of the best sequence over the chosen horizon."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        engine = LookaheadEngine(problem, self.objective, max_memory_mb=self.max_memory_mb)
+        found = engine.search(belief, self.horizon_for(steps_left))
+        return PlanResult.from_indices(
             problem,
-            (self.index % count,),
-            objective=None,
-            nodes=0,
+            found.indices,
+            objective=found.objective,
+            nodes=found.nodes,
             seconds=time.perf_counter() - started,
         )
+
+
+class Greedy(LookaheadPlanner):
+    """One-step look-ahead at every step, eq. (13) (Feder et al.)."""
+
+    name = "greedy"
+
+    def horizon_for(self, steps_left: int) -> int:
+        """Always 1."""
+        return 1
+
+
+class ShrinkingMPC(LookaheadPlanner):
+    """The paper's variant of MPC, eq. (17): re-plans the remaining steps at every step."""
+
+    name = "mpc"
+
+    def horizon_for(self, steps_left: int) -> int:
+        """All the steps left."""
+        return steps_left
+
+
+class NStep(LookaheadPlanner):
+    """Eq. (16): plans the whole horizon once, from the first belief, and applies it open loop.
+
+    The plan is kept between decisions of one run; :func:`~activeslam.simulate.simulate`
+    runs a private copy of the planner, so a plan never leaks into another run.
+    """
+
+    name = "nstep"
+
+    def __init__(self, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB) -> None:
+        super().__init__(objective, max_memory_mb)
+        self._plan: PlanResult | None = None
+        self._applied = 0
+
+    def horizon_for(self, steps_left: int) -> int:
+        """All the steps left (used once, at the first decision)."""
+        return steps_left
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """At the first decision, the best sequence; afterwards, its next control."""
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        kept = self._plan
+        if kept is None or len(kept.sequence_indices) - self._applied != steps_left:
+            self._plan, self._applied = super().plan(belief, steps_left, problem), 1
+            return self._plan
+        started = time.perf_counter()
+        remaining = kept.sequence_indices[self._applied :]
+        self._applied += 1
+        return PlanResult.from_indices(
+            problem, remaining, objective=kept.objective, nodes=0, seconds=time.perf_counter() - started
+        )
+
+
+class Hybrid(LookaheadPlanner):
+    """§V.D: receding horizon ``N0`` while more than ``N0`` steps are left, then shrinking."""
+
+    name = "hybrid"
+
+    def __init__(
+        self, horizon: Any = 3, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB
+    ) -> None:
+        super().__init__(objective, max_memory_mb)
+        self.horizon = integer("horizon", horizon, minimum=1)
+
+    def horizon_for(self, steps_left: int) -> int:
+        """``N0`` while ``steps_left > N0``, then ``steps_left``."""
+        return min(self.horizon, steps_left)
+
+
+class Receding(Hybrid):
+    """Classic fixed-horizon nonlinear MPC: horizon ``N0`` at every step, even near the end."""
+
+    name = "receding"
+
+    def horizon_for(self, steps_left: int) -> int:
+        """Always ``N0``."""
+        return self.horizon
+
+
+LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False)
 
 
 @hookimpl
@@ -46,4 +173,13 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             "baseline: one constant control from U (option index)",
             PlannerCapabilities(looks_ahead=False, stochastic=False),
         ),
+        PlannerSpec("greedy", Greedy, "one-step look-ahead at every step, eq. (13)", LOOKS_AHEAD),
+        PlannerSpec(
+            "nstep", NStep, "N-step plan from the first belief, applied open loop, eq. (16)", LOOKS_AHEAD
+        ),
+        PlannerSpec("mpc", ShrinkingMPC, "the paper's shrinking-horizon MPC, eq. (17)", LOOKS_AHEAD),
+        PlannerSpec(
+            "hybrid", Hybrid, "receding horizon N0 (option horizon), then shrinking, §V.D", LOOKS_AHEAD
+        ),
+        PlannerSpec("receding", Receding, "fixed-horizon MPC with horizon N0 (option horizon)", LOOKS_AHEAD),
     ]

@@ -75,6 +75,42 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def command_plan(args: argparse.Namespace, registry: Registry) -> int:
+    """One decision from the scenario's initial belief with ``--horizon`` steps left."""
+    from .simulate import initial_belief
+
+    scenario = load_scenario(args.scenario, registry=registry)
+    options = _options(args.option)
+    if args.objective is not None:
+        options["objective"] = args.objective
+    planner = registry.create("planner", args.planner, **options)
+    steps_left = scenario.steps if args.horizon is None else args.horizon
+    if steps_left < 1:
+        raise ConfigurationError(f"--horizon must be at least 1, got {steps_left}")
+    result = planner.plan(initial_belief(scenario, args.seed), steps_left, scenario.problem)
+    record = {
+        "scenario": scenario.name,
+        "planner": args.planner,
+        "steps_left": steps_left,
+        "control": result.control.tolist(),
+        "sequence": result.sequence.tolist(),
+        "sequence_indices": list(result.sequence_indices),
+        "objective": result.objective,
+        "nodes": result.nodes,
+        "seconds": result.seconds,
+    }
+    if args.json:
+        print(json.dumps(record))
+        return 0
+    print(f"planner {args.planner} on {scenario.name}, {steps_left} steps left")
+    print(f"control now          {record['control']}")
+    print(f"planned indices      {record['sequence_indices']}")
+    objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
+    print(f"predicted objective  {objective}")
+    print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
+    return 0
+
+
 def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     """Monte Carlo NEES of the robot pose: is the filter consistent on this scenario?"""
     from .consistency import nees_study
@@ -151,6 +187,25 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.set_defaults(handler=command_simulate)
+
+    plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
+    plan.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML file or built-in name")
+    plan.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
+    plan.add_argument(
+        "--horizon", type=int, default=None, help="steps left N (default: the scenario's steps)"
+    )
+    plan.add_argument("--objective", default=None, help="objective name (default: the planner's, trace)")
+    plan.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner option, value read as TOML (repeatable)",
+    )
+    plan.add_argument("--seed", type=int, default=0, help="seed of the first observation (default 0)")
+    plan.add_argument("--json", action="store_true", help="print the decision as JSON")
+    plan.set_defaults(handler=command_plan)
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
     nees.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML file or built-in name")

@@ -23,7 +23,7 @@ class ControlError(ActiveSlamError, ValueError):
     """A control handed to a model or filter is malformed; nothing was changed."""
 
 
-class UnknownComponentError(ActiveSlamError, LookupError):
+class UnknownComponentError(ConfigurationError, LookupError):
     """No plugin registered a component of that kind under that name."""
 
     def __init__(self, kind: str, name: str, known: list[str]) -> None:

@@ -62,6 +62,17 @@ class PlanResult:
 
 
 @runtime_checkable
+class Objective(Protocol):
+    """A scalar cost of covariance matrices that planners minimise; lower is better."""
+
+    name: str
+
+    def __call__(self, covs: Array) -> Array:
+        """Costs ``(...)`` of covariances ``(..., n, n)``."""
+        ...
+
+
+@runtime_checkable
 class Planner(Protocol):
     """Chooses the next control; must not mutate its arguments."""
 

@@ -23,6 +23,7 @@ from .specs import SPEC_TYPES, ComponentSpec
 
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.models",
+    "activeslam_plugins.objectives",
     "activeslam_plugins.planners",
 )
 """Module paths of the built-in plugins."""

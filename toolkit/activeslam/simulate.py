@@ -8,6 +8,7 @@ does (common random numbers), so planners compare pair by pair on one seed.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -98,6 +99,34 @@ def control_index(result: PlanResult, controls: Array, planner: str) -> int:
     return int(matches[0])
 
 
+def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
+    """What the sensor reports from the true ``pose``: ``{id: z}`` for each visible landmark,
+    with ``noise`` (``(m, obs_dim)``) added when the scenario's truth is noisy."""
+    sensor, landmarks = scenario.sensor, scenario.landmarks
+    z = sensor.observe(pose, landmarks)
+    if scenario.truth_noise:
+        z = z + noise
+    return {int(i): z[i] for i in np.flatnonzero(sensor.visible(pose, landmarks))}
+
+
+def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
+    """The belief at ``k = 0`` of a run with ``seed``: what a planner sees first."""
+    _, sensor_noise = draw_noise(scenario, 0, seed)
+    return initial_filter(scenario, observations(scenario, scenario.pose, sensor_noise[0])).belief
+
+
+def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> SlamEKF:
+    """The filter at ``k = 0``: the scenario's ``[belief]`` exactly, or else the true pose
+    with ``pose_std`` and the landmarks of ``first_observations`` added."""
+    if scenario.belief is not None:
+        return SlamEKF(scenario.belief, scenario.motion, scenario.sensor)
+    ekf = SlamEKF(
+        Belief.for_robot(scenario.pose, np.diag(scenario.pose_std**2)), scenario.motion, scenario.sensor
+    )
+    ekf.update(first_observations)
+    return ekf
+
+
 def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
     """The run's noise, fixed by the seed alone: common random numbers for every planner.
 
@@ -128,29 +157,18 @@ def simulate(
     The same ``seed`` gives the same run, bit for bit apart from timings. ``on_step(k,
     belief)`` is called with the belief at every ``k = 0 … N``.
     """
-    chooser: Planner = get_planner(planner) if isinstance(planner, str) else planner
+    # A private copy: state a planner keeps between decisions stays within this run.
+    chooser: Planner = get_planner(planner) if isinstance(planner, str) else copy.deepcopy(planner)
     horizon = scenario.steps if steps is None else steps
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    motion, sensor, problem = scenario.motion, scenario.sensor, scenario.problem
-    landmarks = scenario.landmarks
+    motion, problem = scenario.motion, scenario.problem
     process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 
-    def sense(pose: Array, k: int) -> dict[int, Array]:
-        z = sensor.observe(pose, landmarks)
-        if scenario.truth_noise:
-            z = z + sensor_noise[k]
-        return {int(i): z[i] for i in np.flatnonzero(sensor.visible(pose, landmarks))}
-
     truth = scenario.pose.copy()
-    if scenario.belief is not None:
-        ekf = SlamEKF(scenario.belief, motion, sensor)
-    else:
-        ekf = SlamEKF(Belief.for_robot(truth, np.diag(scenario.pose_std**2)), motion, sensor)
-        ekf.update(sense(truth, 0))
-
+    ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
     true_poses, est_poses, robot_covs, traces, states = [], [], [], [], []
     controls, indices, seconds = [], [], []
 
@@ -176,7 +194,7 @@ def simulate(
         u = problem.controls[index]
         truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
         ekf.predict(u)
-        ekf.update(sense(truth, k + 1))
+        ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
         controls.append(u)
         indices.append(index)
         record(k + 1)
@@ -193,6 +211,6 @@ def simulate(
         trace=np.array(traces),
         states=np.array(states, dtype=int),
         planning_seconds=np.array(seconds),
-        landmarks=landmarks.copy(),
+        landmarks=scenario.landmarks.copy(),
         final_belief=ekf.belief,
     )

@@ -1,0 +1,74 @@
+"""Built-in objectives: A-, D- and E-optimality of the whole state or the landmarks alone."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+import numpy as np
+
+from activeslam import hookimpl
+from activeslam.models import ROBOT_DIM, Array
+from activeslam.specs import ObjectiveSpec
+
+
+def _trace(covs: Array) -> Array:
+    return np.asarray(np.trace(covs, axis1=-2, axis2=-1))
+
+
+def _trace_per_state(covs: Array) -> Array:
+    return _trace(covs) / covs.shape[-1]
+
+
+def _logdet(covs: Array) -> Array:
+    sign, value = np.linalg.slogdet(covs)
+    return np.where(sign > 0, value, -np.inf)
+
+
+def _max_eig(covs: Array) -> Array:
+    return np.asarray(np.linalg.eigvalsh(covs)[..., -1])
+
+
+class MatrixObjective:
+    """An objective ``f(P)`` of the whole covariance, or of its landmark block alone."""
+
+    def __init__(self, name: str, function: Callable[[Array], Array], landmarks_only: bool) -> None:
+        self.name = name
+        self.function = function
+        self.landmarks_only = landmarks_only
+
+    def __call__(self, covs: Array) -> Array:
+        """Costs of ``covs`` ``(..., n, n)``; an empty landmark block costs 0."""
+        covs = np.asarray(covs, dtype=float)
+        if self.landmarks_only:
+            covs = covs[..., ROBOT_DIM:, ROBOT_DIM:]
+            if covs.shape[-1] == 0:
+                return np.zeros(covs.shape[:-2])
+        return self.function(covs)
+
+    def __repr__(self) -> str:
+        return f"<objective {self.name}>"
+
+
+_OBJECTIVES: list[tuple[str, Callable[[Array], Array], str]] = [
+    ("trace", _trace, "trace(P): the paper's objective, A-optimality"),
+    ("trace_per_state", _trace_per_state, "trace(P)/M: Table I's figure"),
+    ("logdet", _logdet, "log det(P): D-optimality"),
+    ("max_eig", _max_eig, "largest eigenvalue of P: E-optimality"),
+]
+
+
+@hookimpl
+def activeslam_register_objectives() -> list[ObjectiveSpec]:
+    """The four objectives, on the whole state and on the landmark block."""
+    specs = []
+    for name, function, description in _OBJECTIVES:
+        specs.append(ObjectiveSpec(name, partial(MatrixObjective, name, function, False), description))
+        specs.append(
+            ObjectiveSpec(
+                f"landmark_{name}",
+                partial(MatrixObjective, f"landmark_{name}", function, True),
+                f"{description.split(':')[0]} of the landmark block alone",
+            )
+        )
+    return specs
