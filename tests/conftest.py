@@ -14,4 +14,7 @@ os.environ.setdefault(DISABLE_AUTOLOAD_ENV, "1")
 # the project's profiles extend it with an explicit example count.
 settings.register_profile("ci", settings.get_profile("ci"), max_examples=60)
 settings.register_profile("dev", max_examples=30, deadline=None)
-settings.load_profile("ci" if os.environ.get("CI") else "dev")
+settings.register_profile("thorough", max_examples=400, deadline=None)
+settings.load_profile(
+    os.environ.get("ACTIVESLAM_HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev")
+)

@@ -19,6 +19,21 @@ from activeslam.testing.strategies import beliefs, scenarios
 from tolerances import EXACT_TOLERANCE
 
 LOOKAHEAD = ["greedy", "nstep", "mpc", "hybrid", "receding"]
+WITH_HORIZON = {"hybrid", "receding"}
+OBJECTIVES = [
+    "trace",
+    "trace_per_state",
+    "logdet",
+    "max_eig",
+    "landmark_trace",
+    "landmark_trace_per_state",
+    "landmark_logdet",
+    "landmark_max_eig",
+]
+
+
+def lookahead_planner(name):
+    return get_planner(name, horizon=2) if name in WITH_HORIZON else get_planner(name)
 
 
 def controls_of(scenario, planner, seed=0):
@@ -166,15 +181,7 @@ def test_plugins_lists_the_six_planners_and_the_objectives(capsys):
     planners = {e["name"] for e in entries if e["kind"] == "planner"}
     objectives = {e["name"] for e in entries if e["kind"] == "objective"}
     assert {"circular", "greedy", "nstep", "mpc", "hybrid", "receding"} <= planners
-    assert {
-        "trace",
-        "trace_per_state",
-        "logdet",
-        "max_eig",
-        "landmark_trace",
-        "landmark_logdet",
-        "landmark_max_eig",
-    } <= objectives
+    assert set(OBJECTIVES) <= objectives
 
 
 @pytest.mark.parametrize(
@@ -196,16 +203,7 @@ def test_bad_planner_options_are_clear(name, options, message):
 def test_objectives_are_monotone_on_an_example():
     small = np.diag([1.0, 1.0, 1.0, 0.5, 0.5])
     large = small + np.diag([0.0, 0.0, 0.0, 0.1, 0.0])
-    for name in [
-        "trace",
-        "trace_per_state",
-        "logdet",
-        "max_eig",
-        "landmark_trace",
-        "landmark_logdet",
-        "landmark_max_eig",
-        "landmark_trace_per_state",
-    ]:
+    for name in OBJECTIVES:
         objective = get_objective(name)
         assert objective(small[None])[0] <= objective(large[None])[0], name
     assert get_objective("landmark_trace")(np.eye(3)[None])[0] == 0.0

@@ -156,6 +156,29 @@ def _pose_error(run: Any) -> str:
     return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
 
 
+def _add_run_arguments(parser: argparse.ArgumentParser, *, planner_default: str | None) -> None:
+    """SCENARIO, --planner and -o, shared by the commands that run a planner."""
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})",
+    )
+    if planner_default is None:
+        parser.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
+    else:
+        parser.add_argument(
+            "--planner", default=planner_default, help=f"planner name (default {planner_default})"
+        )
+    parser.add_argument(
+        "-o",
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="planner option, value read as TOML (repeatable)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``activeslam`` command."""
     parser = argparse.ArgumentParser(
@@ -168,20 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     plugins.set_defaults(handler=command_plugins)
 
     sim = commands.add_parser("simulate", help="run one closed-loop simulation")
-    sim.add_argument(
-        "scenario",
-        metavar="SCENARIO",
-        help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})",
-    )
-    sim.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
-    sim.add_argument(
-        "-o",
-        "--option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="planner option, value read as TOML (repeatable)",
-    )
+    _add_run_arguments(sim, planner_default=None)
     sim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
@@ -189,35 +199,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(handler=command_simulate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
-    plan.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML file or built-in name")
-    plan.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
+    _add_run_arguments(plan, planner_default=None)
     plan.add_argument(
         "--horizon", type=int, default=None, help="steps left N (default: the scenario's steps)"
     )
     plan.add_argument("--objective", default=None, help="objective name (default: the planner's, trace)")
-    plan.add_argument(
-        "-o",
-        "--option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="planner option, value read as TOML (repeatable)",
-    )
     plan.add_argument("--seed", type=int, default=0, help="seed of the first observation (default 0)")
     plan.add_argument("--json", action="store_true", help="print the decision as JSON")
     plan.set_defaults(handler=command_plan)
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
-    nees.add_argument("scenario", metavar="SCENARIO", help="a scenario TOML file or built-in name")
-    nees.add_argument("--planner", default="circular", help="planner name (default circular)")
-    nees.add_argument(
-        "-o",
-        "--option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="planner option, value read as TOML (repeatable)",
-    )
+    _add_run_arguments(nees, planner_default="circular")
     nees.add_argument("--runs", type=int, default=50, help="Monte Carlo runs (default 50)")
     nees.add_argument("--steps", type=int, default=30, help="steps per run (default 30)")
     nees.add_argument("--seed", type=int, default=0, help="first seed (default 0)")

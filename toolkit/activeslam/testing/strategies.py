@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from ..belief import Belief
-from ..models import LANDMARK_DIM, ROBOT_DIM, Array
+from ..models import LANDMARK_DIM, ROBOT_DIM, Array, wrap_angle
 from ..registry import Registry
 from ..scenario import Scenario, scenario_from_tables
 
@@ -37,10 +37,15 @@ def _floats(low: float, high: float) -> st.SearchStrategy[float]:
     return st.floats(low, high, allow_nan=False, allow_infinity=False)
 
 
+def _headings() -> st.SearchStrategy[float]:
+    """Headings in (−π, π] as :func:`~activeslam.models.wrap_angle` leaves them."""
+    return st.floats(-math.pi, math.pi).map(lambda angle: float(wrap_angle(angle)))
+
+
 def poses(*, extent: float = 10.0) -> st.SearchStrategy[Array]:
     """Poses ``[x, y, φ]`` with ``|x|, |y| ≤ extent`` (default 10) and ``φ ∈ (−π, π]``."""
     _check(extent >= 0.0, f"extent must be non-negative, got {extent}")
-    return st.tuples(_floats(-extent, extent), _floats(-extent, extent), _floats(-math.pi, math.pi)).map(
+    return st.tuples(_floats(-extent, extent), _floats(-extent, extent), _headings()).map(
         lambda p: np.array(p, dtype=float)
     )
 
@@ -220,7 +225,7 @@ def scenarios(
             },
             "sensor": sensor,
             "robot": {
-                "pose": [0.0, 0.0, draw(_floats(-math.pi, math.pi))],
+                "pose": [0.0, 0.0, draw(_headings())],
                 "pose_std": [draw(_floats(1e-3, 0.1)) for _ in range(3)],
             },
             "landmarks": {"positions": landmarks.tolist()},
