@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from .errors import ActiveSlamError, ConfigurationError
@@ -151,6 +152,73 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
+    """The §III.A worked example: bounds on the smallest eigenvalue of the information."""
+    import numpy as np
+
+    from .analysis import PAPER_EXAMPLE, PAPER_REPORTED, worked_example
+
+    std = np.sqrt(PAPER_EXAMPLE["observation_cov"]).tolist()
+    result = worked_example(registry.create("sensor_model", "range_bearing", noise_std=std))
+    if args.json:
+        print(json.dumps({**result, "paper": PAPER_REPORTED, "example": PAPER_EXAMPLE}))
+        return 0
+    print("§III.A: one beacon at (0, 0), I0 = diag[100, 100, 100, 1, 1], R = diag[0.2, 0.1]")
+    print(
+        f"stationary at (5, 5), observing forever:   λ_min → {result['stationary']:.4f}"
+        f"   (paper {PAPER_REPORTED['stationary']})"
+    )
+    for q, value in result["moved"].items():
+        print(
+            f"then at (7, 0), process noise {q:>3} per pose variable: λ_min → {value:.4f}"
+            f"   (paper {PAPER_REPORTED['moved'][q]})"
+        )
+    return 0
+
+
+def command_table1(args: argparse.Namespace, registry: Registry) -> int:
+    """Table I with Fig. 1: circular, greedy and MPC on paper-3 and paper-7."""
+    from . import experiments
+
+    try:
+        steps = [int(s) for s in args.steps.split(",")]
+    except ValueError:
+        raise ConfigurationError(
+            f"--steps must be a comma-separated list of integers, got {args.steps!r}"
+        ) from None
+    table = experiments.table1(
+        seeds=args.seeds, steps=steps, workers=args.workers, progress=_progress_wanted(args)
+    )
+    text = experiments.format_table1(table)
+    if args.out:
+        _write_table1_outputs(table, text, Path(args.out), steps)
+    if args.json:
+        print(json.dumps(table.to_dict()))
+    else:
+        print(text)
+        if args.out:
+            print(f"table, figures and JSON written to {args.out}")
+    return 0
+
+
+def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
+    from . import experiments
+    from .plot import save_figure, table1_paths_figure, trace_band_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table1.txt").write_text(text + "\n", encoding="utf-8")
+    (out / "table1.json").write_text(json.dumps(table.to_dict(), indent=2), encoding="utf-8")
+    shortest, longest = min(steps), max(steps)
+    runs = {
+        key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
+    }
+    save_figure(table1_paths_figure(runs, experiments.SIM_NAMES), out / "fig1.png")
+    save_figure(
+        trace_band_figure(experiments.trace_histories(table, longest), experiments.SIM_NAMES),
+        out / "trace.png",
+    )
+
+
 def _pose_error(run: Any) -> str:
     error = run.est_poses[-1] - run.true_poses[-1]
     return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
@@ -207,6 +275,18 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--seed", type=int, default=0, help="seed of the first observation (default 0)")
     plan.add_argument("--json", action="store_true", help="print the decision as JSON")
     plan.set_defaults(handler=command_plan)
+
+    info = commands.add_parser("info-example", help="the §III.A information-matrix example")
+    info.add_argument("--json", action="store_true", help="print JSON")
+    info.set_defaults(handler=command_info_example)
+
+    table = commands.add_parser("table1", help="reproduce Table I and Fig. 1 of the paper")
+    table.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
+    table.add_argument("--steps", default="50,500", help="run lengths, comma-separated (default 50,500)")
+    table.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    table.add_argument("--out", metavar="DIR", help="write table1.txt, table1.json, fig1.png, trace.png")
+    table.add_argument("--json", action="store_true", help="print JSON")
+    table.set_defaults(handler=command_table1)
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
     _add_run_arguments(nees, planner_default="circular")

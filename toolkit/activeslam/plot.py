@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 
 from .belief import Ellipse
+from .models import Array
 from .simulate import Run
 
 
@@ -47,6 +49,52 @@ def run_figure(run: Run, *, confidence: float = 0.95) -> Figure:
     ax = figure.add_subplot()
     draw_run(ax, run, confidence=confidence)
     ax.legend(loc="best", fontsize="small")
+    return figure
+
+
+def table1_paths_figure(runs: dict[tuple[str, int], Run], sim_names: dict[int, str]) -> Figure:
+    """Fig. 1: paths and 95 % landmark ellipses, one row per scenario, one column per Sim."""
+    scenarios = list(dict.fromkeys(scenario for scenario, _ in runs))
+    sims = sorted({sim for _, sim in runs})
+    figure = Figure(figsize=(4.6 * len(sims), 4.4 * len(scenarios)), layout="constrained")
+    axes = figure.subplots(len(scenarios), len(sims), squeeze=False)
+    for row, scenario in enumerate(scenarios):
+        for column, sim in enumerate(sims):
+            run = runs[(scenario, sim)]
+            draw_run(
+                axes[row][column],
+                run,
+                title=f"{scenario}, {sim_names[sim]}\ntrace(P)/M = {run.final_trace_per_state:.4g}",
+            )
+    axes[0][0].legend(loc="best", fontsize="x-small")
+    return figure
+
+
+def trace_band_figure(histories: dict[tuple[str, int], Array], sim_names: dict[int, str]) -> Figure:
+    """trace(P)/M against time: mean and 95 % t-interval of the mean over seeds, per Sim."""
+    from scipy import stats
+
+    scenarios = list(dict.fromkeys(scenario for scenario, _ in histories))
+    figure = Figure(figsize=(6.0 * len(scenarios), 4.2), layout="constrained")
+    axes = figure.subplots(1, len(scenarios), squeeze=False)[0]
+    for ax, scenario in zip(axes, scenarios, strict=True):
+        for sim in sorted(s for name, s in histories if name == scenario):
+            values = histories[(scenario, sim)]
+            steps = np.arange(values.shape[1])
+            mean = values.mean(axis=0)
+            half = (
+                stats.t.ppf(0.975, values.shape[0] - 1)
+                * values.std(axis=0, ddof=1)
+                / np.sqrt(values.shape[0])
+            )
+            ax.plot(steps, mean, label=sim_names[sim])
+            ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
+        ax.set_yscale("log")
+        ax.set_xlabel("step k")
+        ax.set_ylabel("trace(P)/M")
+        ax.set_title(f"{scenario}: mean and 95 % CI over {values.shape[0]} seeds")
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize="small")
     return figure
 
 
