@@ -1,0 +1,77 @@
+"""Table I: the command, its JSON and figures, and the statistics behind it."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from activeslam import ConfigurationError
+from activeslam.cli import main
+from activeslam.experiments import mean_ci, paired, table1
+
+ROW_FIELDS = {"sim", "planner", "steps", "landmarks", "controls", "mean", "ci95", "seeds"}
+
+
+def test_table1_command_writes_table_figures_and_json(capsys, tmp_path):
+    out = tmp_path / "results"
+    assert main(["table1", "--seeds", "2", "--steps", "50", "--out", str(out), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    rows = result["rows"]
+    assert len(rows) == 6
+    assert all(set(row) >= ROW_FIELDS for row in rows)
+    assert {(r["sim"], r["landmarks"]) for r in rows} == {(s, m) for s in (0, 1, 2) for m in (3, 7)}
+    assert {r["planner"] for r in rows} == {"circular", "greedy", "hybrid"}
+    for row in rows:
+        low, high = row["ci95"]
+        assert low <= row["mean"] <= high
+        assert row["seeds"] == 2
+        assert row["controls"] == (None if row["sim"] == 0 else row["landmarks"])
+    comparisons = {(p["scenario"], p["comparison"]) for p in result["paired"]}
+    assert ("paper-7", "mpc vs greedy") in comparisons
+    for name in ("fig1.png", "trace.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    assert "Sim" in (out / "table1.txt").read_text()
+    assert json.loads((out / "table1.json").read_text())["rows"] == rows
+
+
+def test_every_planner_meets_the_same_seeds():
+    table = table1(seeds=2, steps=[5], workers=1)
+    seeds = {}
+    for summary in table.summaries:
+        seeds.setdefault((summary.spec.scenario, summary.spec.sim), set()).add(summary.spec.seed)
+    assert set(map(frozenset, seeds.values())) == {frozenset({0, 1})}
+
+
+def test_mean_ci_is_the_student_t_interval():
+    values = [1.0, 2.0, 4.0, 7.0]
+    mean, low, high = mean_ci(values)
+    expected = stats.t.interval(0.95, 3, loc=np.mean(values), scale=stats.sem(values))
+    assert mean == pytest.approx(3.5)
+    assert (low, high) == pytest.approx(expected)
+
+
+def test_paired_statistics():
+    result = paired("a vs b", [1.0, 2.0, 3.0], [2.0, 2.5, 2.0])
+    assert result["win_rate"] == pytest.approx(2 / 3)
+    assert result["mean_difference"] == pytest.approx((-1.0 - 0.5 + 1.0) / 3)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["table1", "--seeds", "1"], "seeds must be an integer of at least 2"),
+        (["table1", "--steps", "50,abc"], "--steps must be a comma-separated list"),
+        (["table1", "--steps", "0"], "steps must be positive"),
+    ],
+)
+def test_bad_table1_arguments(capsys, argv, message):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_table1_rejects_bad_seeds_in_the_api():
+    with pytest.raises(ConfigurationError):
+        table1(seeds=True)
