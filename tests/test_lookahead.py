@@ -129,3 +129,52 @@ def test_zero_landmarks_and_bad_sequences():
         engine.rollout(alone, [5])
     with pytest.raises(ConfigurationError, match="horizon must be at least 1"):
         engine.search(alone, 0)
+
+
+@settings(max_examples=30)
+@given(
+    belief=beliefs(max_landmarks=4),
+    controls=control_sets(max_size=3),
+    max_range=st.sampled_from([None, 6.0, 12.0]),
+    objective=st.sampled_from(["trace", "trace_per_state", "landmark_trace", "logdet"]),
+)
+def test_numba_backend_equals_the_numpy_reference(belief, controls, max_range, objective):
+    """Both backends give the same covariances, leaf objectives and optimum."""
+    from activeslam import get_sensor_model
+
+    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.03], max_range=max_range)
+    problem = PlanningProblem(load_scenario("paper-3").motion, sensor, controls)
+    engines = [LookaheadEngine(problem, get_objective(objective), backend=b) for b in ("numpy", "numba")]
+    sequence = list(range(controls.shape[0]))
+    reference, fast = (engine.rollout(belief, sequence) for engine in engines)
+    for (pose_a, cov_a), (pose_b, cov_b) in zip(reference, fast, strict=True):
+        np.testing.assert_array_equal(pose_a, pose_b)
+        assert relative_error(cov_b, cov_a) <= EXACT_TOLERANCE
+    found = [engine.search(belief, 2) for engine in engines]
+    assert found[0].indices == found[1].indices
+    assert found[1].objective == pytest.approx(found[0].objective, rel=EXACT_TOLERANCE, abs=EXACT_TOLERANCE)
+
+
+@settings(max_examples=30)
+@given(
+    belief=beliefs(min_landmarks=1, max_landmarks=4),
+    controls=control_sets(max_size=3),
+    objective=st.sampled_from(["trace", "trace_per_state", "landmark_trace", "landmark_trace_per_state"]),
+)
+def test_leaf_shortcut_equals_the_objective_of_the_updated_matrix(belief, controls, objective):
+    """Leaves evaluate w · diag(P⁺) without forming P⁺: it must equal f(P⁺)."""
+    scenario = load_scenario("paper-3")
+    problem = PlanningProblem(scenario.motion, scenario.sensor, controls)
+    function = get_objective(objective)
+    for backend in ("numpy", "numba"):
+        engine = LookaheadEngine(problem, function, backend=backend)
+        sequence = [0] * 3
+        _, cov = engine.rollout(belief, sequence)[-1]
+        assert engine.evaluate(belief, sequence) == pytest.approx(
+            float(function(cov[None])[0]), rel=EXACT_TOLERANCE, abs=EXACT_TOLERANCE
+        )
+
+
+def test_an_unknown_backend_is_a_clear_error():
+    with pytest.raises(ConfigurationError, match="backend must be one of numpy, numba"):
+        LookaheadEngine(load_scenario("paper-3").problem, TRACE, backend="cuda")

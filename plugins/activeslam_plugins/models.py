@@ -136,12 +136,13 @@ class RangeBearing:
 
     def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
         """Landmarks within ``max_range`` and the field of view (all, when unset)."""
-        z = self.observe(pose, landmarks)
-        seen = z[..., 0] > 0.0
+        dx, dy, heading = self._offsets(pose, landmarks)
+        distance = np.hypot(dx, dy)
+        seen = distance > 0.0
         if self.max_range is not None:
-            seen &= z[..., 0] <= self.max_range
+            seen &= distance <= self.max_range
         if self.field_of_view is not None:
-            seen &= np.abs(z[..., 1]) <= 0.5 * self.field_of_view
+            seen &= np.abs(wrap_angle(np.arctan2(dy, dx) - heading)) <= 0.5 * self.field_of_view
         return np.asarray(seen)
 
     def residual(self, z: Array, z_predicted: Array) -> Array:

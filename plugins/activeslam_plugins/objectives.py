@@ -32,10 +32,30 @@ def _max_eig(covs: Array) -> Array:
 class MatrixObjective:
     """An objective ``f(P)`` of the whole covariance, or of its landmark block alone."""
 
-    def __init__(self, name: str, function: Callable[[Array], Array], landmarks_only: bool) -> None:
+    def __init__(
+        self,
+        name: str,
+        function: Callable[[Array], Array],
+        landmarks_only: bool,
+        weight: Callable[[int], float] | None = None,
+    ) -> None:
         self.name = name
         self.function = function
         self.landmarks_only = landmarks_only
+        self.weight = weight
+
+    def diagonal_weights(self, num_states: int) -> Array | None:
+        """``w`` with ``f(P) = w · diag(P)`` for the trace family, else ``None``.
+
+        The look-ahead engine then evaluates leaves without forming the updated matrix.
+        """
+        if self.weight is None:
+            return None
+        weights = np.zeros(num_states)
+        first = ROBOT_DIM if self.landmarks_only else 0
+        if num_states > first:
+            weights[first:] = self.weight(num_states - first)
+        return weights
 
     def __call__(self, covs: Array) -> Array:
         """Costs of ``covs`` ``(..., n, n)``; an empty landmark block costs 0."""
@@ -50,11 +70,11 @@ class MatrixObjective:
         return f"<objective {self.name}>"
 
 
-_OBJECTIVES: list[tuple[str, Callable[[Array], Array], str]] = [
-    ("trace", _trace, "trace(P): the paper's objective, A-optimality"),
-    ("trace_per_state", _trace_per_state, "trace(P)/M: Table I's figure"),
-    ("logdet", _logdet, "log det(P): D-optimality"),
-    ("max_eig", _max_eig, "largest eigenvalue of P: E-optimality"),
+_OBJECTIVES: list[tuple[str, Callable[[Array], Array], str, Callable[[int], float] | None]] = [
+    ("trace", _trace, "trace(P): the paper's objective, A-optimality", lambda count: 1.0),
+    ("trace_per_state", _trace_per_state, "trace(P)/M: Table I's figure", lambda count: 1.0 / count),
+    ("logdet", _logdet, "log det(P): D-optimality", None),
+    ("max_eig", _max_eig, "largest eigenvalue of P: E-optimality", None),
 ]
 
 
@@ -62,12 +82,14 @@ _OBJECTIVES: list[tuple[str, Callable[[Array], Array], str]] = [
 def activeslam_register_objectives() -> list[ObjectiveSpec]:
     """The four objectives, on the whole state and on the landmark block."""
     specs = []
-    for name, function, description in _OBJECTIVES:
-        specs.append(ObjectiveSpec(name, partial(MatrixObjective, name, function, False), description))
+    for name, function, description, weight in _OBJECTIVES:
+        specs.append(
+            ObjectiveSpec(name, partial(MatrixObjective, name, function, False, weight), description)
+        )
         specs.append(
             ObjectiveSpec(
                 f"landmark_{name}",
-                partial(MatrixObjective, f"landmark_{name}", function, True),
+                partial(MatrixObjective, f"landmark_{name}", function, True, weight),
                 f"{description.split(':')[0]} of the landmark block alone",
             )
         )

@@ -5,22 +5,38 @@ landmarks in the state that the sensor's ``visible`` says are seen from the *pre
 pose are used, and the covariance is updated with zero innovation, so the mean moves by
 prediction only (eq. 15). Landmarks not yet in the state are not predicted.
 
-The engine evaluates the whole tree of control sequences over ``U`` level by level:
-each node is computed once from its parent (prefix sharing), all the nodes of a level in
-one ``(B, n, n)`` batch, and levels too large for the memory budget in chunks. The models'
-own vectorised methods do the math, as in :class:`~activeslam.ekf.SlamEKF`.
+The engine evaluates the whole tree of control sequences over ``U`` level by level: each
+node once, from its parent (prefix sharing), all the children of a chunk of parents in
+one batch, and no more nodes at a time than the memory budget allows. The models' own
+vectorised methods give poses, Jacobians and visibility, as in
+:class:`~activeslam.ekf.SlamEKF`; the covariance algebra uses the structure of the
+problem:
+
+- prediction changes only the robot rows and columns of ``P``;
+- only the visible landmarks enter the update, and each one's rows of ``H`` touch the
+  robot and that landmark alone, so ``P Hᵀ`` and ``S`` come from ``3 + 2`` columns per
+  landmark instead of a dense ``H``;
+- ``S = L Lᵀ`` (Cholesky) and the update is ``P − VᵀV`` with ``V = L⁻¹ H P``;
+- at the leaves of the tree only the objective is needed: for the trace family
+  (``f(P) = w · diag P``) it is ``w · diag P⁻ − Σ w V²`` and the updated matrix is never
+  formed.
+
+Two backends do that algebra: ``numpy`` (the reference) and, when numba is installed,
+``numba`` (compiled loops over nodes; see :mod:`activeslam._kernels`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .belief import Belief
 from .errors import ConfigurationError
-from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel
+from .models import LANDMARK_DIM, ROBOT_DIM, Array
 from .options import integer, real_number
 from .planning import Objective, PlanningProblem
 
@@ -31,55 +47,174 @@ sequence in lexicographic order of control indices wins a tie."""
 DEFAULT_MEMORY_MB = 512.0
 """Default bound on the working memory of one search."""
 
-_WORKING_COPIES = 4
-"""Arrays of a node's size alive at once while a level is expanded (covariance, the
-repeated parent, gain and temporaries), used to size chunks."""
+BACKENDS = ("numpy", "numba")
+
+Indices = NDArray[np.integer[Any]]
+Mask = NDArray[np.bool_]
 
 
-def predict_nodes(motion: MotionModel, poses: Array, covs: Array, controls: Array) -> tuple[Array, Array]:
-    """Eq. (5) on a batch: only the robot rows and columns of each ``P`` change.
+def default_backend() -> str:
+    """``numba`` when it can be imported, else ``numpy``."""
+    try:
+        from . import _kernels  # noqa: F401
+    except ImportError:
+        return "numpy"
+    return "numba"
 
-    ``covs`` is overwritten; pass a copy if the input must be kept.
+
+@dataclass(frozen=True, eq=False)
+class Children:
+    """The model quantities of a batch of children, shared by both backends."""
+
+    parent_of: Indices
+    """``(B,)`` index of each child's parent in the parent batch."""
+    poses: Array
+    """``(B, 3)`` predicted poses."""
+    f1: Array
+    """``(B, 3, 3)`` ``∂f/∂pose``."""
+    f2: Array
+    """``(B, 3, q)`` ``∂f/∂d``."""
+    seen: Mask
+    """``(B, m)`` landmarks in the state visible from the predicted pose."""
+    h_robot: Array
+    """``(B, m, k, 3)`` observation Jacobians of every landmark in the state."""
+    h_landmark: Array
+    """``(B, m, k, 2)``."""
+
+
+def children_of(
+    problem: PlanningProblem, poses: Array, landmarks: Array, parent_of: Indices, controls: Array
+) -> Children:
+    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models."""
+    motion, sensor = problem.motion, problem.sensor
+    start = poses[parent_of]
+    f1, f2 = motion.jacobians(start, controls)
+    predicted = motion.step(start, controls)
+    if landmarks.shape[0] == 0:
+        batch, k = parent_of.shape[0], sensor.obs_dim
+        return Children(
+            parent_of,
+            predicted,
+            f1,
+            f2,
+            np.zeros((batch, 0), dtype=bool),
+            np.zeros((batch, 0, k, ROBOT_DIM)),
+            np.zeros((batch, 0, k, LANDMARK_DIM)),
+        )
+    seen = sensor.visible(predicted, landmarks)
+    h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
+    return Children(parent_of, predicted, f1, f2, seen, h_robot, h_landmark)
+
+
+class NumpyAlgebra:
+    """The reference covariance algebra, vectorised over the batch with numpy."""
+
+    name = "numpy"
+
+    def __init__(self, motion_noise: Array, sensor_noise: Array) -> None:
+        self.motion_noise = motion_noise
+        self.sensor_noise = sensor_noise
+
+    @staticmethod
+    def _visible(c: Children) -> tuple[Indices, Array, Array]:
+        """Slots ``(B, v)`` of the visible landmarks (padded) and their Jacobians, zero on pads."""
+        visible = int(c.seen.sum(axis=1).max()) if c.seen.size else 0
+        slots = np.argsort(~c.seen, axis=1, kind="stable")[:, :visible]
+        mask = np.take_along_axis(c.seen, slots, axis=1)[:, :, None, None]
+        index = slots[:, :, None, None]
+        h_robot = np.where(mask, np.take_along_axis(c.h_robot, index, axis=1), 0.0)
+        h_landmark = np.where(mask, np.take_along_axis(c.h_landmark, index, axis=1), 0.0)
+        return slots, h_robot, h_landmark
+
+    def _predicted_rows(self, covs: Array, c: Children, slots: Indices) -> tuple[Array, Array]:
+        """Robot rows ``(B, 3, n)`` and visible landmark rows ``(B, v, 2, n)`` of ``P⁻``."""
+        f1t = np.swapaxes(c.f1, -1, -2)
+        robot = c.f1 @ covs[c.parent_of, :ROBOT_DIM, :]
+        noise = c.f2 @ self.motion_noise @ np.swapaxes(c.f2, -1, -2)
+        robot[:, :, :ROBOT_DIM] = robot[:, :, :ROBOT_DIM] @ f1t + noise
+        rows = ROBOT_DIM + LANDMARK_DIM * slots[:, :, None] + np.arange(LANDMARK_DIM)
+        landmark = covs[c.parent_of[:, None, None], rows, :]
+        landmark[..., :ROBOT_DIM] = landmark[..., :ROBOT_DIM] @ f1t[:, None]
+        return robot, landmark
+
+    def _whitened(self, covs: Array, c: Children) -> tuple[Array, Array]:
+        """``V = L⁻¹ H P⁻`` with ``L Lᵀ = S``, and the robot rows of ``P⁻``."""
+        slots, h_robot, h_landmark = self._visible(c)
+        robot, landmark = self._predicted_rows(covs, c, slots)
+        batch, visible, k = h_robot.shape[:3]
+        n = covs.shape[-1]
+        if visible == 0:
+            return np.zeros((batch, 0, n)), robot
+        per_landmark = (h_robot.reshape(batch, visible * k, ROBOT_DIM) @ robot).reshape(batch, visible, k, n)
+        per_landmark += h_landmark @ landmark
+        hp = per_landmark.reshape(batch, visible * k, n)
+        columns = ROBOT_DIM + LANDMARK_DIM * slots[:, None, :, None] + np.arange(LANDMARK_DIM)
+        at_landmarks = np.take_along_axis(hp[:, :, None, :], columns, axis=3)  # (B, vk, v, 2)
+        s = hp[:, :, :ROBOT_DIM] @ np.swapaxes(h_robot.reshape(batch, visible * k, ROBOT_DIM), -1, -2)
+        s += np.swapaxes(np.swapaxes(at_landmarks, 1, 2) @ np.swapaxes(h_landmark, -1, -2), 1, 2).reshape(
+            batch, visible * k, visible * k
+        )
+        s += np.kron(np.eye(visible), self.sensor_noise)
+        return forward_substitute(np.asarray(np.linalg.cholesky(s), dtype=float), hp), robot
+
+    def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
+        whitened, robot = self._whitened(covs, c)
+        diagonal = np.diagonal(covs, axis1=1, axis2=2)[c.parent_of].copy()
+        diagonal[:, :ROBOT_DIM] = np.diagonal(robot[:, :, :ROBOT_DIM], axis1=1, axis2=2)
+        return np.asarray(diagonal @ weights - (whitened**2).sum(axis=1) @ weights)
+
+    def child_covariances(self, covs: Array, c: Children) -> Array:
+        """``P⁺`` of every child, ``(B, n, n)``."""
+        whitened, robot = self._whitened(covs, c)
+        children = covs[c.parent_of]
+        children[:, :ROBOT_DIM, :] = robot
+        children[:, ROBOT_DIM:, :ROBOT_DIM] = np.swapaxes(robot[:, :, ROBOT_DIM:], -1, -2)
+        if whitened.shape[1]:
+            children -= np.swapaxes(whitened, -1, -2) @ whitened
+        return 0.5 * (children + np.swapaxes(children, -1, -2))
+
+
+def forward_substitute(lower: Array, rhs: Array) -> Array:
+    """``X`` with ``lower @ X = rhs`` for a batch of lower-triangular ``lower``.
+
+    Loops over the small dimension and vectorises over the batch (numpy has no batched
+    triangular solve).
     """
-    f1, f2 = motion.jacobians(poses, controls)
-    robot = slice(0, ROBOT_DIM)
-    rest = slice(ROBOT_DIM, None)
-    noise = f2 @ motion.noise_cov @ np.swapaxes(f2, -1, -2)
-    covs[:, robot, robot] = f1 @ covs[:, robot, robot] @ np.swapaxes(f1, -1, -2) + noise
-    cross = f1 @ covs[:, robot, rest]
-    covs[:, robot, rest] = cross
-    covs[:, rest, robot] = np.swapaxes(cross, -1, -2)
-    return motion.step(poses, controls), covs
+    out = np.empty_like(rhs)
+    for p in range(rhs.shape[1]):
+        row = rhs[:, p : p + 1, :]
+        if p:
+            row = row - lower[:, p : p + 1, :p] @ out[:, :p, :]
+        out[:, p : p + 1, :] = row / lower[:, p, p, None, None]
+    return out
 
 
-def update_nodes(sensor: SensorModel, poses: Array, covs: Array, landmarks: Array) -> Array:
-    """Eq. (7)–(8) with zero innovation for the landmarks visible from each pose.
+def algebra(problem: PlanningProblem, backend: str) -> Algebra:
+    """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
+    if backend == "numpy":
+        return NumpyAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
+    if backend == "numba":
+        try:
+            from ._kernels import NumbaAlgebra
+        except ImportError as exc:
+            raise ConfigurationError(f"backend 'numba' needs numba installed: {exc}") from None
+        return NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
+    raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 
-    A landmark that is not visible gets zero rows in ``H``, which leaves ``P`` exactly as
-    an update without it would. Uses the block structure of ``H`` (each landmark's rows
-    touch the robot and that landmark only) to form ``P Hᵀ`` and ``S``.
-    """
-    m = landmarks.shape[0]
-    if m == 0:
-        return covs
-    batch, n = covs.shape[0], covs.shape[1]
-    k = sensor.obs_dim
-    seen = sensor.visible(poses, landmarks)[..., None, None]
-    h_robot, h_landmark = sensor.jacobians(poses, landmarks)
-    h_robot = np.where(seen, h_robot, 0.0)
-    h_landmark = np.where(seen, h_landmark, 0.0)
-    landmark_columns = covs[:, :, ROBOT_DIM:].reshape(batch, n, m, LANDMARK_DIM)
-    pht = np.einsum("bni,bmki->bnmk", covs[:, :, :ROBOT_DIM], h_robot) + np.einsum(
-        "bnmi,bmki->bnmk", landmark_columns, h_landmark
-    )
-    pht = pht.reshape(batch, n, m * k)
-    hpht = np.einsum("bmki,bij->bmkj", h_robot, pht[:, :ROBOT_DIM]) + np.einsum(
-        "bmki,bmij->bmkj", h_landmark, pht[:, ROBOT_DIM:].reshape(batch, m, LANDMARK_DIM, m * k)
-    )
-    innovation_cov = hpht.reshape(batch, m * k, m * k) + np.kron(np.eye(m), sensor.noise_cov)
-    gain_t = np.linalg.solve(innovation_cov, np.swapaxes(pht, -1, -2))
-    updated = covs - pht @ gain_t
-    return 0.5 * (updated + np.swapaxes(updated, -1, -2))
+
+class Algebra(Protocol):
+    """What a backend computes for a batch of children."""
+
+    name: str
+
+    def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of every child."""
+        ...
+
+    def child_covariances(self, covs: Array, c: Children) -> Array:
+        """``P⁺`` of every child."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -104,14 +239,18 @@ class _Best:
     def offer(self, values: Array, leaves: Array) -> None:
         finite = np.where(np.isnan(values), np.inf, values)
         low = float(finite.min())
-        if low < self.value - TIE_TOLERANCE * abs(self.value) or self.leaf < 0:
+        if self.leaf < 0 or low < self.value - TIE_TOLERANCE * abs(self.value):
             threshold = low + TIE_TOLERANCE * abs(low)
             first = int(np.flatnonzero(finite <= threshold)[0])
             self.value, self.leaf = float(finite[first]), int(leaves[first])
 
 
 class LookaheadEngine:
-    """Exhaustive search of ``U^N`` by covariance-only prediction (eq. 16)."""
+    """Exhaustive search of ``U^N`` by covariance-only prediction (eq. 16).
+
+    ``max_memory_mb`` bounds the arrays of one search (default 512); ``backend`` is
+    ``numpy``, ``numba`` or ``None`` for the fastest available.
+    """
 
     def __init__(
         self,
@@ -119,35 +258,62 @@ class LookaheadEngine:
         objective: Objective,
         *,
         max_memory_mb: float = DEFAULT_MEMORY_MB,
+        backend: str | None = None,
     ) -> None:
         self.problem = problem
         self.objective = objective
         self.max_bytes = real_number("max_memory_mb", max_memory_mb, strictly_positive=True) * 2**20
+        self.backend = default_backend() if backend is None else backend
+        self.algebra = algebra(problem, self.backend)
+
+    def _weights(self, num_states: int) -> Array | None:
+        weights = getattr(self.objective, "diagonal_weights", None)
+        return None if weights is None else weights(num_states)
+
+    def _expand(
+        self, poses: Array, covs: Array, landmarks: Array, parent_of: Indices, controls: Array, *, leaf: bool
+    ) -> tuple[Array, Array]:
+        """Children's poses and either their objectives (``leaf``) or covariances."""
+        c = children_of(self.problem, poses, landmarks, parent_of, controls)
+        weights = self._weights(covs.shape[-1]) if leaf else None
+        if weights is not None:
+            return c.poses, self.algebra.leaf_values(covs, c, weights)
+        children = self.algebra.child_covariances(covs, c)
+        if leaf:
+            return c.poses, np.asarray(self.objective(children), dtype=float)
+        return c.poses, children
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence, one node at a time."""
+        """``(pose, P)`` after each step of one control sequence."""
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
         path = []
         for u in controls:
-            poses, covs = predict_nodes(self.problem.motion, poses, covs, u[None])
-            covs = update_nodes(self.problem.sensor, poses, covs, landmarks)
+            poses, covs = self._expand(
+                poses, covs, landmarks, np.zeros(1, dtype=np.int64), u[None], leaf=False
+            )
             path.append((poses[0].copy(), covs[0].copy()))
         return path
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
-        """Objective after the last step of one control sequence."""
-        _, cov = self.rollout(belief, indices)[-1]
-        return float(self.objective(cov[None])[0])
+        """Objective after the last step of one control sequence (as the search computes it)."""
+        controls = self._controls(indices)
+        poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
+        landmarks = belief.landmark_means
+        one = np.zeros(1, dtype=np.int64)
+        for u in controls[:-1]:
+            poses, covs = self._expand(poses, covs, landmarks, one, u[None], leaf=False)
+        _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True)
+        return float(values[0])
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
         """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
-        n = belief.num_states
-        node_bytes = 8 * (n * n + n * 2 * belief.num_landmarks + ROBOT_DIM) * _WORKING_COPIES
-        chunk = max(int(self.max_bytes // (node_bytes * horizon * count)), 1)
+        n, m = belief.num_states, belief.num_landmarks
+        child_bytes = 8 * (2 * n * n + 6 * m * n + 4 * m * m + 64)
+        chunk = max(int(self.max_bytes // (child_bytes * horizon * count)), 1)
         landmarks = belief.landmark_means
         best = _Best()
         evaluated = 0
@@ -155,19 +321,18 @@ class LookaheadEngine:
         def visit(poses: Array, covs: Array, prefixes: Array, depth: int) -> None:
             nonlocal evaluated
             parents = poses.shape[0]
-            child_poses = np.repeat(poses, count, axis=0)
-            child_covs = np.repeat(covs, count, axis=0)
+            parent_of = np.repeat(np.arange(parents), count)
             controls = np.tile(self.problem.controls, (parents, 1))
-            child_poses, child_covs = predict_nodes(self.problem.motion, child_poses, child_covs, controls)
-            child_covs = update_nodes(self.problem.sensor, child_poses, child_covs, landmarks)
             leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
-            evaluated += child_poses.shape[0]
-            if depth + 1 == horizon:
-                best.offer(np.asarray(self.objective(child_covs), dtype=float), leaves)
+            evaluated += parent_of.shape[0]
+            last = depth + 1 == horizon
+            child_poses, result = self._expand(poses, covs, landmarks, parent_of, controls, leaf=last)
+            if last:
+                best.offer(result, leaves)
                 return
             for start in range(0, child_poses.shape[0], chunk):
                 part = slice(start, start + chunk)
-                visit(child_poses[part], child_covs[part], leaves[part], depth + 1)
+                visit(child_poses[part], result[part], leaves[part], depth + 1)
 
         visit(belief.robot_mean[None, :].copy(), belief.cov[None].copy(), np.zeros(1, dtype=np.int64), 0)
         return SearchResult(self._digits(best.leaf, count, horizon), best.value, evaluated)

@@ -1,0 +1,190 @@
+"""Compiled covariance algebra of the look-ahead engine (numba), node by node.
+
+The same steps as :class:`activeslam.lookahead.NumpyAlgebra`, which stays the reference
+(a test holds the two equal): predicted robot rows, ``H P⁻`` from the robot and landmark
+columns each observation touches, ``S`` and its Cholesky factor, ``V = L⁻¹ H P⁻``, then
+either the leaf objective ``w · diag P⁻ − Σ w V²`` or ``P⁺ = P⁻ − VᵀV``. Outputs are
+allocated by numpy (so that memory accounting sees them) and filled in place. Importing
+this module raises ``ImportError`` when numba is not installed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit
+
+if TYPE_CHECKING:
+    from .lookahead import Children
+    from .models import Array
+
+
+@njit(cache=True, fastmath=True)
+def _whiten(p, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows):  # type: ignore[no-untyped-def]
+    """Fill ``robot`` (3 × n) with the predicted robot rows and the first ``size`` rows of
+    ``hp`` with ``V``; returns ``size`` (observation rows of the visible landmarks)."""
+    n = p.shape[0]
+    k = h_robot.shape[1]
+    q_dim = f2.shape[1]
+    for i in range(3):
+        for col in range(n):
+            robot[i, col] = f[i, 0] * p[0, col] + f[i, 1] * p[1, col] + f[i, 2] * p[2, col]
+    for i in range(3):
+        t0, t1, t2 = robot[i, 0], robot[i, 1], robot[i, 2]
+        for j in range(3):
+            noise = 0.0
+            for a in range(q_dim):
+                for b in range(q_dim):
+                    noise += f2[i, a] * sigma[a, b] * f2[j, b]
+            robot[i, j] = t0 * f[j, 0] + t1 * f[j, 1] + t2 * f[j, 2] + noise
+    visible = 0
+    for landmark in range(seen.shape[0]):
+        if seen[landmark]:
+            rows[visible] = landmark
+            visible += 1
+    for j in range(visible):
+        slot = rows[j]
+        row0 = 3 + 2 * slot
+        for kk in range(k):
+            r = j * k + kk
+            a0, a1, a2 = h_robot[slot, kk, 0], h_robot[slot, kk, 1], h_robot[slot, kk, 2]
+            b0, b1 = h_landmark[slot, kk, 0], h_landmark[slot, kk, 1]
+            for col in range(3):
+                l0 = p[row0, 0] * f[col, 0] + p[row0, 1] * f[col, 1] + p[row0, 2] * f[col, 2]
+                l1 = p[row0 + 1, 0] * f[col, 0] + p[row0 + 1, 1] * f[col, 1] + p[row0 + 1, 2] * f[col, 2]
+                hp[r, col] = a0 * robot[0, col] + a1 * robot[1, col] + a2 * robot[2, col] + b0 * l0 + b1 * l1
+            for col in range(3, n):
+                hp[r, col] = (
+                    a0 * robot[0, col]
+                    + a1 * robot[1, col]
+                    + a2 * robot[2, col]
+                    + b0 * p[row0, col]
+                    + b1 * p[row0 + 1, col]
+                )
+    size = visible * k
+    for a in range(size):
+        for j in range(visible):
+            slot = rows[j]
+            col0 = 3 + 2 * slot
+            for kk in range(k):
+                b = j * k + kk
+                if b > a:
+                    break
+                s[a, b] = (
+                    hp[a, 0] * h_robot[slot, kk, 0]
+                    + hp[a, 1] * h_robot[slot, kk, 1]
+                    + hp[a, 2] * h_robot[slot, kk, 2]
+                    + hp[a, col0] * h_landmark[slot, kk, 0]
+                    + hp[a, col0 + 1] * h_landmark[slot, kk, 1]
+                )
+    for j in range(visible):
+        for a in range(k):
+            for b in range(a + 1):
+                s[j * k + a, j * k + b] += noise_cov[a, b]
+    for j in range(size):
+        total = s[j, j]
+        for t in range(j):
+            total -= s[j, t] * s[j, t]
+        s[j, j] = math.sqrt(total)
+        for i in range(j + 1, size):
+            total = s[i, j]
+            for t in range(j):
+                total -= s[i, t] * s[j, t]
+            s[i, j] = total / s[j, j]
+    for a in range(size):
+        for b in range(a):
+            factor = s[a, b]
+            for col in range(n):
+                hp[a, col] -= factor * hp[b, col]
+        inverse = 1.0 / s[a, a]
+        for col in range(n):
+            hp[a, col] *= inverse
+    return size
+
+
+@njit(cache=True, fastmath=True)
+def _leaf_values(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, weights, out):  # type: ignore[no-untyped-def]
+    batch, n = parent_of.shape[0], covs.shape[1]
+    most = h_robot.shape[1] * h_robot.shape[2]
+    robot = np.empty((3, n))
+    hp = np.empty((most, n))
+    s = np.empty((most, most))
+    rows = np.empty(h_robot.shape[1], dtype=np.int64)
+    for c in range(batch):
+        p = covs[parent_of[c]]
+        size = _whiten(
+            p, f1[c], f2[c], sigma, seen[c], h_robot[c], h_landmark[c], noise_cov, robot, hp, s, rows
+        )
+        value = 0.0
+        for col in range(n):
+            diagonal = robot[col, col] if col < 3 else p[col, col]
+            reduction = 0.0
+            for a in range(size):
+                reduction += hp[a, col] * hp[a, col]
+            value += weights[col] * (diagonal - reduction)
+        out[c] = value
+
+
+@njit(cache=True, fastmath=True)
+def _child_covariances(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, out):  # type: ignore[no-untyped-def]
+    batch, n = parent_of.shape[0], covs.shape[1]
+    most = h_robot.shape[1] * h_robot.shape[2]
+    robot = np.empty((3, n))
+    hp = np.empty((most, n))
+    s = np.empty((most, most))
+    rows = np.empty(h_robot.shape[1], dtype=np.int64)
+    for c in range(batch):
+        p = covs[parent_of[c]]
+        size = _whiten(
+            p, f1[c], f2[c], sigma, seen[c], h_robot[c], h_landmark[c], noise_cov, robot, hp, s, rows
+        )
+        child = out[c]
+        for i in range(n):
+            for j in range(i + 1):
+                if i < 3:
+                    base = robot[i, j]
+                elif j < 3:
+                    base = robot[j, i]
+                else:
+                    base = p[i, j]
+                for a in range(size):
+                    base -= hp[a, i] * hp[a, j]
+                child[i, j] = base
+                child[j, i] = base
+
+
+class NumbaAlgebra:
+    """The engine's covariance algebra as compiled loops over nodes."""
+
+    name = "numba"
+
+    def __init__(self, motion_noise: Array, sensor_noise: Array) -> None:
+        self.motion_noise = np.ascontiguousarray(motion_noise, dtype=float)
+        self.sensor_noise = np.ascontiguousarray(sensor_noise, dtype=float)
+
+    def _arguments(self, covs: Array, c: Children) -> tuple[Array, ...]:
+        return (
+            np.ascontiguousarray(covs),
+            np.ascontiguousarray(c.parent_of, dtype=np.int64),
+            np.ascontiguousarray(c.f1),
+            np.ascontiguousarray(c.f2),
+            self.motion_noise,
+            np.ascontiguousarray(c.seen, dtype=np.bool_),
+            np.ascontiguousarray(c.h_robot),
+            np.ascontiguousarray(c.h_landmark),
+            self.sensor_noise,
+        )
+
+    def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
+        out = np.empty(c.parent_of.shape[0])
+        _leaf_values(*self._arguments(covs, c), np.ascontiguousarray(weights, dtype=float), out)
+        return out
+
+    def child_covariances(self, covs: Array, c: Children) -> Array:
+        """``P⁺`` of every child, ``(B, n, n)``."""
+        out = np.empty((c.parent_of.shape[0], covs.shape[1], covs.shape[2]))
+        _child_covariances(*self._arguments(covs, c), out)
+        return out
