@@ -41,7 +41,7 @@ def test_every_planner_meets_the_same_seeds():
     table = table1(seeds=2, steps=[5], workers=1)
     seeds = {}
     for summary in table.summaries:
-        seeds.setdefault((summary.spec.scenario, summary.spec.sim), set()).add(summary.spec.seed)
+        seeds.setdefault((summary.spec.scenario, summary.spec.planner), set()).add(summary.spec.seed)
     assert set(map(frozenset, seeds.values())) == {frozenset({0, 1})}
 
 

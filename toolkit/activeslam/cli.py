@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from concurrent.futures import Executor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -176,8 +178,28 @@ def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+@contextmanager
+def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int | None]]:
+    """The executor of ``--workers`` / ``--dask``: ``(None, workers)`` for the local pool."""
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers must be at least 1, got {args.workers}")
+    if args.dask is None:
+        yield None, args.workers
+        return
+    from .sweep import dask_executor
+
+    with dask_executor(args.dask, workers=args.workers) as executor:
+        yield executor, None
+
+
+def _open_store(path: str) -> Any:
+    from .store import ResultStore
+
+    return ResultStore(path)
+
+
 def command_table1(args: argparse.Namespace, registry: Registry) -> int:
-    """Table I with Fig. 1: circular, greedy and MPC on paper-3 and paper-7."""
+    """Table I with Fig. 1: the built-in ``table1`` sweep, then its table and figures."""
     from . import experiments
 
     try:
@@ -186,9 +208,21 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         raise ConfigurationError(
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
-    table = experiments.table1(
-        seeds=args.seeds, steps=steps, workers=args.workers, progress=_progress_wanted(args)
-    )
+    experiments.table1_sweep(args.seeds, steps)  # bad --seeds or --steps fail before a store is made
+    store = _open_store(args.db) if args.db else None
+    try:
+        with _executor(args) as (executor, workers):
+            table = experiments.table1(
+                seeds=args.seeds,
+                steps=steps,
+                executor=executor,
+                workers=workers,
+                progress=_progress_wanted(args),
+                store=store,
+            )
+    finally:
+        if store is not None:
+            store.close()
     text = experiments.format_table1(table)
     if args.out:
         _write_table1_outputs(table, text, Path(args.out), steps)
@@ -212,10 +246,94 @@ def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) ->
     runs = {
         key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
     }
-    save_figure(table1_paths_figure(runs, experiments.SIM_NAMES), out / "fig1.png")
+    save_figure(table1_paths_figure(runs, table.sim_names), out / "fig1.png")
+    histories = experiments.trace_histories(table, longest)
     save_figure(
-        trace_band_figure(experiments.trace_histories(table, longest), experiments.SIM_NAMES),
+        trace_band_figure({(scenario, table.sim_names[sim]): h for (scenario, sim), h in histories.items()}),
         out / "trace.png",
+    )
+
+
+def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
+    """Run a sweep into a results store: only the runs the store lacks."""
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
+    with _executor(args) as (executor, workers), _open_store(args.db) as store:
+        try:
+            result = run_sweep(
+                sweep,
+                store,
+                executor=executor,
+                workers=workers,
+                progress=_progress_wanted(args),
+                retry_failed=args.retry_failed,
+            )
+        except KeyboardInterrupt:
+            print(
+                f"activeslam sweep: interrupted; {len(store)} runs are stored in {args.db}; "
+                "run the same command again to resume",
+                file=sys.stderr,
+            )
+            return 130
+    if args.json:
+        print(json.dumps({**result.to_dict(), "source": sweep.source, "db": args.db}))
+        return 0
+    merged = f" ({sweep.duplicates} listed twice, run once)" if sweep.duplicates else ""
+    print(f"sweep {sweep.name} ({sweep.source}): {result.runs} runs{merged}")
+    print(
+        f"{result.already_stored} already stored, {result.ran} ran ({result.failed} failed) "
+        f"in {result.seconds:.1f} s"
+    )
+    note = f", {result.failed_in_store} of them failed" if result.failed_in_store else ""
+    print(
+        f"store {args.db}: all {result.runs} runs of the sweep stored{note}; see: activeslam report {args.db}"
+    )
+    return 0
+
+
+def command_report(args: argparse.Namespace, registry: Registry) -> int:
+    """Statistics of a results store, and with ``--out`` its figures."""
+    from .report import Report, format_report, report_figures
+    from .store import ResultStore
+    from .sweep import OWN_METRIC
+
+    with ResultStore(args.db, create=False) as store:
+        defaults = store.report_defaults()
+        outcomes = store.outcomes()
+    metric = args.metric or defaults.get("metric") or OWN_METRIC
+    baseline = args.baseline or defaults.get("baseline")
+    report = Report.of(outcomes, metric=metric, baseline=baseline)
+    text = format_report(report, title=args.db)
+    if args.out:
+        from .plot import save_figure
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "report.txt").write_text(text + "\n", encoding="utf-8")
+        (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2), encoding="utf-8")
+        for name, figure in report_figures(report).items():
+            save_figure(figure, out / name)
+    if args.json:
+        print(json.dumps(report.to_dict()))
+        return 0
+    print(text)
+    if args.out:
+        print(f"\nreport.txt, report.json, distribution.png and trace.png written to {args.out}")
+    return 0
+
+
+def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """--workers and --dask, shared by the commands that run studies."""
+    parser.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: CPU count; 1: in this process)"
+    )
+    parser.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="run on a Dask cluster: a scheduler address (tcp://host:8786), or 'local' for a "
+        "LocalCluster of --workers processes on this machine",
     )
 
 
@@ -283,10 +401,35 @@ def build_parser() -> argparse.ArgumentParser:
     table = commands.add_parser("table1", help="reproduce Table I and Fig. 1 of the paper")
     table.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
     table.add_argument("--steps", default="50,500", help="run lengths, comma-separated (default 50,500)")
-    table.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    _add_executor_arguments(table)
+    table.add_argument("--db", metavar="FILE.sqlite", help="keep the runs in this results store (and resume)")
     table.add_argument("--out", metavar="DIR", help="write table1.txt, table1.json, fig1.png, trace.png")
     table.add_argument("--json", action="store_true", help="print JSON")
     table.set_defaults(handler=command_table1)
+
+    sweep = commands.add_parser("sweep", help="run a sweep into a results store, resuming where it stopped")
+    sweep.add_argument("sweep", metavar="SWEEP", help="a sweep TOML file or a built-in name (table1)")
+    sweep.add_argument(
+        "--db", required=True, metavar="FILE.sqlite", help="the results store (created if new)"
+    )
+    _add_executor_arguments(sweep)
+    sweep.add_argument("--retry-failed", action="store_true", help="run the runs stored as failed again")
+    sweep.add_argument("--json", action="store_true", help="print JSON")
+    sweep.set_defaults(handler=command_sweep)
+
+    report = commands.add_parser("report", help="statistics and figures of a results store")
+    report.add_argument("db", metavar="FILE.sqlite", help="a results store")
+    report.add_argument(
+        "--baseline", default=None, help="planner to compare with (default: the sweep's [report] baseline)"
+    )
+    report.add_argument(
+        "--metric",
+        default=None,
+        help="'objective' (each run's own) or an objective name (default: the sweep's [report] metric)",
+    )
+    report.add_argument("--out", metavar="DIR", help="write report.txt, report.json and figures")
+    report.add_argument("--json", action="store_true", help="print JSON")
+    report.set_defaults(handler=command_report)
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
     _add_run_arguments(nees, planner_default="circular")

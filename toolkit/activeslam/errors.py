@@ -32,3 +32,18 @@ class UnknownComponentError(ConfigurationError, LookupError):
         self.kind = kind
         self.name = name
         self.known = sorted(known)
+
+
+class SweepError(ConfigurationError):
+    """A sweep file or table is invalid; the message names file and field."""
+
+
+class StoreError(ActiveSlamError):
+    """A results store cannot be used (missing, not a store, another schema version)."""
+
+
+class ExecutorError(ActiveSlamError):
+    """The executor running a study failed (a cluster that cannot be reached or went away).
+
+    Every run finished before it is stored; running the study again resumes it.
+    """

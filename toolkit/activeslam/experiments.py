@@ -1,42 +1,51 @@
-"""Monte Carlo experiments: Table I of the paper (Sim 0 circular, 1 greedy, 2 MPC).
+"""Table I of the paper (Sim 0 circular, 1 greedy, 2 MPC) as a built-in sweep plus report.
 
-Every planner runs on the same seeds (common random numbers), so planners are compared
-pair by pair. Runs are independent and go through any ``concurrent.futures.Executor``.
+Table I is the built-in sweep ``table1`` (``activeslam/sweeps/table1.toml``): every
+planner runs on the same seeds (common random numbers), so planners are compared pair by
+pair. It runs like any sweep, over a process pool or a Dask cluster, into a results store
+(in memory unless one is given, so a stored Table I resumes), and the table is built from
+the stored runs. The run-level API lives in :mod:`activeslam.runs`, the executor loop in
+:mod:`activeslam.sweep` and the statistics in :mod:`activeslam.report`; the names below
+are re-exported for convenience.
 """
 
 from __future__ import annotations
 
-import os
 import time
-from collections.abc import Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import stats
-from tqdm.auto import tqdm
 
-from .errors import ConfigurationError
-from .registry import get_planner
-from .scenario import load_scenario
-from .simulate import Run, simulate
+from .errors import ActiveSlamError, ConfigurationError
+from .report import group_outcomes, mean_ci, paired
+from .runs import RunFailure, RunSpec, RunSummary, full_run, run_spec
+from .store import ResultStore
+from .sweep import Sweep, builtin_sweep_tables, run_all, run_sweep, sweep_from_tables
 
-MPC_HORIZON = 3
-"""``N0`` of Sim 2: the paper's MPC over a 500-step horizon cannot search ``U^500``
-exhaustively, so Table I runs the §V.D hybrid (receding ``N0``, then shrinking)."""
+__all__ = [
+    "PAPER_TABLE1",
+    "SIMS",
+    "Cell",
+    "RunSpec",
+    "RunSummary",
+    "Table1",
+    "figure_specs",
+    "format_table1",
+    "full_run",
+    "mean_ci",
+    "paired",
+    "run_all",
+    "run_spec",
+    "table1",
+    "table1_sweep",
+    "trace_histories",
+]
 
-
-@dataclass(frozen=True)
-class Table1Scenario:
-    """One half of Table I: a built-in scenario and the circle used as its Sim 0 path."""
-
-    name: str
-    circular_index: int
-    """Row of ``U`` the circular baseline applies: the smallest left turn of the set."""
-
-
-TABLE1_SCENARIOS = (Table1Scenario("paper-3", 2), Table1Scenario("paper-7", 4))
+SIMS = {"circular": 0, "greedy": 1, "hybrid": 2}
+"""Table I's Sim number of each planner of the ``table1`` sweep."""
 
 PAPER_TABLE1: dict[tuple[int, int, int], float] = {
     (0, 50, 3): 0.0325, (0, 500, 3): 0.0047, (0, 50, 7): 0.0197, (0, 500, 7): 0.0016,
@@ -46,88 +55,16 @@ PAPER_TABLE1: dict[tuple[int, int, int], float] = {
 """The paper's Table I, keyed by (Sim, Loop, Mrk), for comparison only."""
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """Everything that fixes one run: it is all a worker needs."""
-
-    scenario: str
-    planner: str
-    options: tuple[tuple[str, Any], ...]
-    steps: int
-    seed: int
-    sim: int = -1
-    """Table I's Sim number, or −1 outside Table I."""
-
-
-@dataclass(frozen=True)
-class RunSummary:
-    """What an experiment keeps of a run."""
-
-    spec: RunSpec
-    final_trace_per_state: float
-    trace_per_state: list[float]
-    median_decision_seconds: float
-
-
-def run_spec(spec: RunSpec) -> RunSummary:
-    """Run one spec (top-level, so process pools can send it to workers)."""
-    run = full_run(spec)
-    return RunSummary(
-        spec=spec,
-        final_trace_per_state=run.final_trace_per_state,
-        trace_per_state=(run.trace / run.states).tolist(),
-        median_decision_seconds=float(np.median(run.planning_seconds)),
-    )
-
-
-def full_run(spec: RunSpec) -> Run:
-    """The whole :class:`~activeslam.simulate.Run` of a spec (for figures)."""
-    scenario = load_scenario(spec.scenario)
-    planner = get_planner(spec.planner, **dict(spec.options))
-    return simulate(scenario, planner, steps=spec.steps, seed=spec.seed)
-
-
-def run_all(
-    specs: Sequence[RunSpec],
-    *,
-    executor: Executor | None = None,
-    workers: int | None = None,
-    progress: bool = False,
-) -> list[RunSummary]:
-    """Every spec run, in the order given. ``executor`` defaults to a process pool of
-    ``workers`` (default: the CPU count); ``workers=1`` runs in this process."""
-    bar = tqdm(total=len(specs), desc="runs", unit="run", disable=not progress)
-    try:
-        if executor is None and (workers or os.cpu_count() or 1) <= 1:
-            results = []
-            for spec in specs:
-                results.append(run_spec(spec))
-                bar.update()
-            return results
-        own = executor is None
-        pool = executor if executor is not None else ProcessPoolExecutor(max_workers=workers)
-        try:
-            futures = {pool.submit(run_spec, spec): index for index, spec in enumerate(specs)}
-            done: dict[int, RunSummary] = {}
-            for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                bar.update()
-            return [done[index] for index in range(len(specs))]
-        finally:
-            if own:
-                pool.shutdown()
-    finally:
-        bar.close()
-
-
-def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
-    """Mean and two-sided Student-t confidence interval; the interval is NaN for one value."""
-    data = np.asarray(values, dtype=float)
-    mean = float(data.mean())
-    if data.size < 2:
-        return mean, float("nan"), float("nan")
-    half = float(stats.t.ppf(0.5 + confidence / 2, data.size - 1) * data.std(ddof=1) / np.sqrt(data.size))
-    return mean, mean - half, mean + half
+def table1_sweep(seeds: int = 20, steps: Sequence[int] = (50, 500)) -> Sweep:
+    """The built-in ``table1`` sweep with seeds ``0 … seeds − 1`` and run lengths ``steps``."""
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
+        raise ConfigurationError(f"seeds must be an integer of at least 2 (for a CI), got {seeds!r}")
+    if not steps or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in steps):
+        raise ConfigurationError(f"steps must be positive integers, got {list(steps)!r}")
+    tables = builtin_sweep_tables("table1")
+    tables["seeds"] = seeds
+    tables["steps"] = list(steps)
+    return sweep_from_tables(tables, source="built-in sweep table1", name="table1")
 
 
 @dataclass(frozen=True)
@@ -159,19 +96,6 @@ class Cell:
         }
 
 
-def paired(name: str, better: Sequence[float], baseline: Sequence[float]) -> dict[str, Any]:
-    """Paired comparison on common seeds: how often and by how much ``better`` wins."""
-    a, b = np.asarray(better), np.asarray(baseline)
-    mean, low, high = mean_ci(a - b)
-    return {
-        "comparison": name,
-        "win_rate": float(np.mean(a < b)),
-        "mean_difference": mean,
-        "ci95": [low, high],
-        "mean_relative_difference": float(np.mean((a - b) / b)),
-    }
-
-
 @dataclass(frozen=True)
 class Table1:
     """Table I and the runs behind it."""
@@ -179,6 +103,13 @@ class Table1:
     cells: list[Cell]
     summaries: list[RunSummary]
     seconds: float
+    mpc_horizon: int | None = None
+    """``N0`` of Sim 2 (the hybrid planner's ``horizon``)."""
+
+    @property
+    def sim_names(self) -> dict[int, str]:
+        """Legend names of the three Sims."""
+        return {0: "Sim 0: circular", 1: "Sim 1: greedy", 2: f"Sim 2: MPC (hybrid, N0 = {self.mpc_horizon})"}
 
     def cell(self, sim: int, scenario: str, steps: int) -> Cell:
         """The cell of one Sim, scenario and run length."""
@@ -203,29 +134,11 @@ class Table1:
         """The JSON object of ``activeslam table1 --json``."""
         return {
             "metric": "trace(P)/M at the last step",
-            "mpc_horizon": MPC_HORIZON,
+            "mpc_horizon": self.mpc_horizon,
             "rows": [c.row() for c in self.cells],
             "paired": self.comparisons(),
             "seconds": self.seconds,
         }
-
-
-def table1_specs(seeds: Iterable[int], steps: Sequence[int]) -> list[RunSpec]:
-    """The runs of Table I: 3 planners × 2 scenarios × run lengths × seeds."""
-    specs: list[RunSpec] = []
-    for scenario in TABLE1_SCENARIOS:
-        planners: list[tuple[int, str, dict[str, Any]]] = [
-            (0, "circular", {"index": scenario.circular_index}),
-            (1, "greedy", {}),
-            (2, "hybrid", {"horizon": MPC_HORIZON}),
-        ]
-        for length in steps:
-            for sim, name, options in planners:
-                specs.extend(
-                    RunSpec(scenario.name, name, tuple(sorted(options.items())), length, seed, sim)
-                    for seed in seeds
-                )
-    return specs
 
 
 def table1(
@@ -235,31 +148,49 @@ def table1(
     executor: Executor | None = None,
     workers: int | None = None,
     progress: bool = False,
+    store: ResultStore | None = None,
 ) -> Table1:
-    """Run Table I with seeds ``0 … seeds − 1`` for every planner."""
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
-        raise ConfigurationError(f"seeds must be an integer of at least 2 (for a CI), got {seeds!r}")
-    if not steps or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in steps):
-        raise ConfigurationError(f"steps must be positive integers, got {list(steps)!r}")
+    """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
+    ``store`` (default: one in memory), skipping the runs it holds, then the table."""
+    sweep = table1_sweep(seeds, steps)
     started = time.perf_counter()
-    specs = table1_specs(range(seeds), steps)
-    summaries = run_all(specs, executor=executor, workers=workers, progress=progress)
-    grouped: dict[tuple[int, str, int], list[float]] = {}
-    for summary in summaries:
-        key = (summary.spec.sim, summary.spec.scenario, summary.spec.steps)
-        grouped.setdefault(key, []).append(summary.final_trace_per_state)
+    own = store is None
+    target = ResultStore(":memory:") if store is None else store
+    try:
+        run_sweep(sweep, target, executor=executor, workers=workers, progress=progress)
+        outcomes = target.outcomes(spec.key for spec in sweep.runs)
+    finally:
+        if own:
+            target.close()
+    failures = [o for o in outcomes if isinstance(o, RunFailure)]
+    if failures:
+        first = failures[0]
+        raise ActiveSlamError(
+            f"Table I: {len(failures)} runs failed; first: {first.spec.planner} on {first.spec.scenario}, "
+            f"seed {first.spec.seed}: {first.error}"
+        )
+    summaries = [o for o in outcomes if isinstance(o, RunSummary)]
     cells = []
-    for (sim, scenario_name, length), values in grouped.items():
-        scenario = load_scenario(scenario_name)
+    for group in group_outcomes(summaries):
+        scenario = group.summaries[0].spec.load_scenario()
+        sim = SIMS[group.name]
         controls = None if sim == 0 else int(scenario.controls.shape[0])
-        planner = next(s.spec.planner for s in summaries if s.spec.sim == sim)
-        cells.append(Cell(sim, planner, scenario_name, length, scenario.num_landmarks, controls, values))
-    return Table1(cells, summaries, time.perf_counter() - started)
+        ordered = sorted(group.summaries, key=lambda s: s.spec.seed)
+        values = [s.final_trace_per_state for s in ordered]
+        cells.append(
+            Cell(sim, group.name, group.scenario, group.steps, scenario.num_landmarks, controls, values)
+        )
+    horizons = {dict(s.spec.options).get("horizon") for s in summaries if SIMS[s.spec.planner] == 2}
+    return Table1(
+        cells, summaries, time.perf_counter() - started, horizons.pop() if len(horizons) == 1 else None
+    )
 
 
 def format_table1(table: Table1) -> str:
     """Table I in the paper's layout, with 95 % intervals and the paper's values."""
-    halves = [[c for c in table.cells if c.scenario == s.name] for s in TABLE1_SCENARIOS]
+    halves = [
+        [c for c in table.cells if c.scenario == s] for s in dict.fromkeys(c.scenario for c in table.cells)
+    ]
     seeds = len(table.cells[0].values)
 
     def text(cell: Cell) -> str:
@@ -274,7 +205,7 @@ def format_table1(table: Table1) -> str:
     header = "Loop  Mrk  Ctr  Result mean [95 % CI]          (paper)"
     lines = [
         f"Table I: trace(P)/M at the end of the run, {seeds} seeds per cell (same seeds for all);",
-        f"Sim 0 = circular, 1 = greedy, 2 = MPC (hybrid, N0 = {MPC_HORIZON}).",
+        f"Sim 0 = circular, 1 = greedy, 2 = MPC (hybrid, N0 = {table.mpc_horizon}).",
         "",
         f"Sim  {header}  |  {header}",
     ]
@@ -297,19 +228,16 @@ def format_table1(table: Table1) -> str:
 def figure_specs(table: Table1, steps: int, seed: int = 0) -> dict[tuple[str, int], RunSpec]:
     """Specs of the runs drawn in Fig. 1: one seed, each scenario and Sim."""
     return {
-        (s.spec.scenario, s.spec.sim): s.spec
+        (s.spec.scenario, SIMS[s.spec.planner]): s.spec
         for s in table.summaries
         if s.spec.steps == steps and s.spec.seed == seed
     }
 
 
 def trace_histories(table: Table1, steps: int) -> dict[tuple[str, int], np.ndarray]:
-    """``(seeds, steps + 1)`` trace(P)/M histories by scenario and Sim."""
+    """``(seeds, steps + 1)`` trace(P)/M histories by scenario and Sim, seeds in order."""
     found: dict[tuple[str, int], list[list[float]]] = {}
-    for s in table.summaries:
+    for s in sorted(table.summaries, key=lambda s: s.spec.seed):
         if s.spec.steps == steps:
-            found.setdefault((s.spec.scenario, s.spec.sim), []).append(s.trace_per_state)
-    return {key: np.array(value) for key, value in found.items()}
-
-
-SIM_NAMES = {0: "Sim 0: circular", 1: "Sim 1: greedy", 2: f"Sim 2: MPC (hybrid, N0 = {MPC_HORIZON})"}
+            found.setdefault((s.spec.scenario, SIMS[s.spec.planner]), []).append(s.trace_per_state)
+    return {key: np.array(value) for key, value in sorted(found.items())}

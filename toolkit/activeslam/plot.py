@@ -70,31 +70,66 @@ def table1_paths_figure(runs: dict[tuple[str, int], Run], sim_names: dict[int, s
     return figure
 
 
-def trace_band_figure(histories: dict[tuple[str, int], Array], sim_names: dict[int, str]) -> Figure:
-    """trace(P)/M against time: mean and 95 % t-interval of the mean over seeds, per Sim."""
+def _panels(count: int, width: float, height: float) -> tuple[Figure, list[Axes]]:
+    columns = min(count, 3)
+    rows = -(-count // columns)
+    figure = Figure(figsize=(width * columns, height * rows), layout="constrained")
+    axes = list(figure.subplots(rows, columns, squeeze=False).flat)
+    for ax in axes[count:]:
+        ax.set_visible(False)
+    return figure, axes[:count]
+
+
+def trace_band_figure(histories: dict[tuple[str, str], Array]) -> Figure:
+    """trace(P)/M against time, one panel per first key and one curve per second key:
+    mean and 95 % t-interval of the mean over the rows (seeds) of each ``(seeds, steps + 1)``
+    array (no band for one seed)."""
     from scipy import stats
 
-    scenarios = list(dict.fromkeys(scenario for scenario, _ in histories))
-    figure = Figure(figsize=(6.0 * len(scenarios), 4.2), layout="constrained")
-    axes = figure.subplots(1, len(scenarios), squeeze=False)[0]
-    for ax, scenario in zip(axes, scenarios, strict=True):
-        for sim in sorted(s for name, s in histories if name == scenario):
-            values = histories[(scenario, sim)]
+    panels = list(dict.fromkeys(panel for panel, _ in histories))
+    figure, axes = _panels(len(panels), 6.0, 4.2)
+    for ax, panel in zip(axes, panels, strict=True):
+        for (name, label), values in histories.items():
+            if name != panel:
+                continue
             steps = np.arange(values.shape[1])
             mean = values.mean(axis=0)
-            half = (
-                stats.t.ppf(0.975, values.shape[0] - 1)
-                * values.std(axis=0, ddof=1)
-                / np.sqrt(values.shape[0])
-            )
-            ax.plot(steps, mean, label=sim_names[sim])
-            ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
+            ax.plot(steps, mean, label=label)
+            if values.shape[0] > 1:
+                half = (
+                    stats.t.ppf(0.975, values.shape[0] - 1)
+                    * values.std(axis=0, ddof=1)
+                    / np.sqrt(values.shape[0])
+                )
+                ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
+        seeds = sorted({v.shape[0] for (name, _), v in histories.items() if name == panel})
         ax.set_yscale("log")
         ax.set_xlabel("step k")
         ax.set_ylabel("trace(P)/M")
-        ax.set_title(f"{scenario}: mean and 95 % CI over {values.shape[0]} seeds")
+        band = f"mean and 95 % CI over {'/'.join(map(str, seeds))} seeds"
+        ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize="small")
+    return figure
+
+
+def distribution_figure(values: dict[tuple[str, str], list[float]], metric: str) -> Figure:
+    """The final ``metric`` per planner: a box and every run as a dot, one panel per first
+    key, one box per second key."""
+    panels = list(dict.fromkeys(panel for panel, _ in values))
+    figure, axes = _panels(len(panels), 5.0, 4.0)
+    jitter = np.random.default_rng(0)
+    for ax, panel in zip(axes, panels, strict=True):
+        labels = [label for name, label in values if name == panel]
+        data = [np.asarray(values[(panel, label)], dtype=float) for label in labels]
+        data = [d[np.isfinite(d)] for d in data]
+        ax.boxplot(data, showfliers=False)
+        for position, d in enumerate(data, start=1):
+            ax.plot(position + jitter.uniform(-0.12, 0.12, d.size), d, ".", color="tab:blue", alpha=0.5, ms=4)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, ha="right", fontsize="small")
+        ax.set_ylabel(metric)
+        ax.set_title(panel, fontsize="medium")
+        ax.grid(True, axis="y", lw=0.3)
     return figure
 
 

@@ -1,0 +1,330 @@
+"""Statistics of stored runs: per scenario × steps × objective × planner, mean with a 95 %
+Student-t interval, paired differences against a baseline planner on common seeds, and
+the median time of one decision."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from .errors import ConfigurationError
+from .runs import Outcome, RunFailure, RunSummary
+from .sweep import OWN_METRIC, planner_label
+
+
+def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
+    """Mean and two-sided Student-t confidence interval; the interval is NaN for one value."""
+    data = np.asarray(values, dtype=float)
+    mean = float(data.mean())
+    if data.size < 2:
+        return mean, float("nan"), float("nan")
+    half = float(stats.t.ppf(0.5 + confidence / 2, data.size - 1) * data.std(ddof=1) / np.sqrt(data.size))
+    return mean, mean - half, mean + half
+
+
+def paired(name: str, better: Sequence[float], baseline: Sequence[float]) -> dict[str, Any]:
+    """Paired comparison on common seeds: how often and by how much ``better`` wins (the
+    relative difference is taken against ``|baseline|``, so its sign is the difference's)."""
+    a, b = np.asarray(better), np.asarray(baseline)
+    mean, low, high = mean_ci(a - b)
+    return {
+        "comparison": name,
+        "win_rate": float(np.mean(a < b)),
+        "mean_difference": mean,
+        "ci95": [low, high],
+        "mean_relative_difference": float(np.mean((a - b) / np.abs(b))),
+    }
+
+
+GroupKey = tuple[str, int, str]
+"""``(scenario, steps, objective)``: the runs a report compares planners on."""
+
+
+@dataclass
+class Group:
+    """The stored runs of one planner (with its options) on one scenario, run length and
+    objective."""
+
+    scenario: str
+    steps: int
+    objective: str
+    planner: str
+    """The planner's label: its name, with its options if it has any."""
+    name: str
+    """The planner's registered name."""
+    summaries: list[RunSummary] = field(default_factory=list)
+    failures: list[RunFailure] = field(default_factory=list)
+
+    @property
+    def key(self) -> GroupKey:
+        """The group's scenario, run length and objective."""
+        return (self.scenario, self.steps, self.objective)
+
+    def values(self, metric: str) -> dict[int, float]:
+        """The final ``metric`` of each successful run, by seed (NaN where not finite)."""
+        found = {}
+        for summary in self.summaries:
+            name = summary.spec.objective if metric == OWN_METRIC else metric
+            if name not in summary.final_objectives:
+                raise ConfigurationError(
+                    f"metric {metric!r} is not stored with the runs; stored: "
+                    + ", ".join([OWN_METRIC, *sorted(summary.final_objectives)])
+                )
+            value = summary.final_objectives[name]
+            found[summary.spec.seed] = float("nan") if value is None else value
+        return found
+
+    def median_decision_seconds(self) -> float | None:
+        """Median time of one decision over every decision of every run."""
+        times = [t for s in self.summaries for t in s.decision_seconds]
+        return float(np.median(times)) if times else None
+
+    def histories(self) -> np.ndarray:
+        """``(runs, steps + 1)`` trace(P)/M over time, by seed."""
+        ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
+        return np.array([s.trace_per_state for s in ordered])
+
+
+def group_outcomes(outcomes: Iterable[Outcome]) -> list[Group]:
+    """Outcomes grouped by scenario, steps, objective and planner label, sorted in that order."""
+    groups: dict[tuple[str, int, str, str], Group] = {}
+    for outcome in outcomes:
+        spec = outcome.spec
+        label = planner_label(spec.planner, spec.options)
+        key = (spec.scenario, spec.steps, spec.objective, label)
+        group = groups.setdefault(key, Group(spec.scenario, spec.steps, spec.objective, label, spec.planner))
+        if isinstance(outcome, RunSummary):
+            group.summaries.append(outcome)
+        else:
+            group.failures.append(outcome)
+    return [groups[key] for key in sorted(groups)]
+
+
+def _number(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else value
+
+
+@dataclass(frozen=True)
+class Report:
+    """The statistics of a set of outcomes for one metric and baseline."""
+
+    groups: list[Group]
+    metric: str
+    baseline: str | None
+
+    @classmethod
+    def of(
+        cls, outcomes: Iterable[Outcome], *, metric: str = OWN_METRIC, baseline: str | None = None
+    ) -> Report:
+        """The report of ``outcomes``; ``baseline`` is a planner label or a planner name."""
+        groups = group_outcomes(outcomes)
+        if baseline is not None and not any(baseline in (g.planner, g.name) for g in groups):
+            known = sorted({g.planner for g in groups} | {g.name for g in groups})
+            raise ConfigurationError(
+                f"baseline {baseline!r} is none of the stored planners: {', '.join(known)}"
+            )
+        report = cls(groups, metric, baseline)
+        for group in groups:
+            group.values(metric)  # an unknown metric fails here, before anything is printed
+        return report
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One row per group: runs, failures, mean and 95 % interval, median decision time."""
+        rows = []
+        for group in self.groups:
+            values = list(group.values(self.metric).values())
+            mean, low, high = mean_ci(values) if values else (math.nan, math.nan, math.nan)
+            rows.append(
+                {
+                    "scenario": group.scenario,
+                    "steps": group.steps,
+                    "objective": group.objective,
+                    "planner": group.planner,
+                    "runs": len(group.summaries),
+                    "failed": len(group.failures),
+                    "mean": _number(mean),
+                    "ci95": [_number(low), _number(high)],
+                    "median_decision_seconds": group.median_decision_seconds(),
+                }
+            )
+        return rows
+
+    def baseline_of(self, key: GroupKey) -> Group | None:
+        """The baseline's group among the groups of ``key``: by label, else by a unique name."""
+        if self.baseline is None:
+            return None
+        candidates = [g for g in self.groups if g.key == key]
+        exact = [g for g in candidates if g.planner == self.baseline]
+        named = [g for g in candidates if g.name == self.baseline]
+        if exact:
+            return exact[0]
+        return named[0] if len(named) == 1 else None
+
+    def comparisons(self) -> list[dict[str, Any]]:
+        """Each planner against the baseline on the seeds both have, per scenario, steps and
+        objective (a wins a seed when its metric is lower)."""
+        rows = []
+        for group in self.groups:
+            base = self.baseline_of(group.key)
+            if base is None or base is group:
+                continue
+            mine, theirs = group.values(self.metric), base.values(self.metric)
+            seeds = sorted(set(mine) & set(theirs))
+            if not seeds:
+                continue
+            with np.errstate(divide="ignore", invalid="ignore"):
+                result = paired(
+                    f"{group.planner} vs {base.planner}", [mine[s] for s in seeds], [theirs[s] for s in seeds]
+                )
+            rows.append(
+                {
+                    "scenario": group.scenario,
+                    "steps": group.steps,
+                    "objective": group.objective,
+                    "planner": group.planner,
+                    "baseline": base.planner,
+                    "seeds": len(seeds),
+                    **result,
+                    "mean_difference": _number(result["mean_difference"]),
+                    "ci95": [_number(v) for v in result["ci95"]],
+                    "mean_relative_difference": _number(result["mean_relative_difference"]),
+                }
+            )
+        return rows
+
+    def failures(self) -> list[dict[str, Any]]:
+        """Every failed run: its planner, scenario, steps, objective, seed and error."""
+        return [
+            {
+                "key": f.spec.key,
+                "scenario": f.spec.scenario,
+                "steps": f.spec.steps,
+                "objective": f.spec.objective,
+                "planner": g.planner,
+                "seed": f.spec.seed,
+                "error": f.error,
+            }
+            for g in self.groups
+            for f in g.failures
+        ]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``activeslam report --json``."""
+        return {
+            "metric": self.metric,
+            "baseline": self.baseline,
+            "runs": sum(len(g.summaries) + len(g.failures) for g in self.groups),
+            "failed": sum(len(g.failures) for g in self.groups),
+            "rows": self.rows(),
+            "paired": self.comparisons(),
+            "failures": self.failures(),
+        }
+
+
+def _fmt(value: float | None, spec: str = ".5g") -> str:
+    return "—" if value is None else format(value, spec)
+
+
+def format_report(report: Report, *, title: str = "") -> str:
+    """The report as text tables for people."""
+    data = report.to_dict()
+    metric = "each run's own objective" if report.metric == OWN_METRIC else report.metric
+    lines = [
+        f"{title}{': ' if title else ''}{data['runs']} runs, {data['failed']} failed; "
+        f"metric: {metric} at the last step",
+        "",
+    ]
+    header = ["scenario", "steps", "objective", "planner", "runs", "failed", "mean [95 % CI]", "decision"]
+    table = [
+        [
+            r["scenario"],
+            str(r["steps"]),
+            r["objective"],
+            r["planner"],
+            str(r["runs"]),
+            str(r["failed"]),
+            f"{_fmt(r['mean'])} [{_fmt(r['ci95'][0])}, {_fmt(r['ci95'][1])}]",
+            "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
+        ]
+        for r in data["rows"]
+    ]
+    lines += _columns(header, table)
+    if report.baseline is None:
+        lines += [
+            "",
+            "No baseline: give --baseline PLANNER (or [report] baseline in the sweep) "
+            "for paired differences.",
+        ]
+    elif data["paired"]:
+        lines += [
+            "",
+            f"Paired against {report.baseline} on common seeds (a wins a seed when its metric is lower):",
+        ]
+        header = [
+            "scenario",
+            "steps",
+            "objective",
+            "planner",
+            "seeds",
+            "wins",
+            "mean difference [95 % CI]",
+            "relative",
+        ]
+        table = [
+            [
+                p["scenario"],
+                str(p["steps"]),
+                p["objective"],
+                p["planner"],
+                str(p["seeds"]),
+                f"{100 * p['win_rate']:.1f} %",
+                f"{_fmt(p['mean_difference'], '+.3e')} "
+                f"[{_fmt(p['ci95'][0], '+.3e')}, {_fmt(p['ci95'][1], '+.3e')}]",
+                "—"
+                if p["mean_relative_difference"] is None
+                else f"{100 * p['mean_relative_difference']:+.1f} %",
+            ]
+            for p in data["paired"]
+        ]
+        lines += _columns(header, table)
+    if data["failures"]:
+        lines += ["", "Failed runs:"]
+        for failure in data["failures"][:20]:
+            lines.append(
+                f"  {failure['planner']} on {failure['scenario']}, {failure['steps']} steps, "
+                f"seed {failure['seed']}: {failure['error']}"
+            )
+        if len(data["failures"]) > 20:
+            lines.append(f"  … and {len(data['failures']) - 20} more (see --json)")
+    return "\n".join(lines)
+
+
+def _columns(header: list[str], rows: list[list[str]]) -> list[str]:
+    widths = [max(len(cell) for cell in column) for column in zip(header, *rows, strict=True)]
+    return [
+        "  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=True)).rstrip()
+        for row in [header, ["-" * w for w in widths], *rows]
+    ]
+
+
+def report_figures(report: Report) -> dict[str, Any]:
+    """``distribution.png`` (the final metric per planner) and ``trace.png`` (trace(P)/M
+    over time per planner), one panel per scenario, steps and objective."""
+    from .plot import distribution_figure, trace_band_figure
+
+    def panel(group: Group) -> str:
+        return f"{group.scenario}, {group.steps} steps, objective {group.objective}"
+
+    ran = [g for g in report.groups if g.summaries]
+    metric = "final objective" if report.metric == OWN_METRIC else f"final {report.metric}"
+    return {
+        "distribution.png": distribution_figure(
+            {(panel(g), g.planner): list(g.values(report.metric).values()) for g in ran}, metric
+        ),
+        "trace.png": trace_band_figure({(panel(g), g.planner): g.histories() for g in ran}),
+    }

@@ -1,0 +1,287 @@
+"""One run of a study: what fixes it (:class:`RunSpec`), its stable key, and its outcome.
+
+A spec carries the scenario's tables, so a worker on another machine needs no file; its
+key is the SHA-256 of the canonical JSON of every parameter and the seed, so the same key
+gives the same result on any worker. A run that raises becomes a :class:`RunFailure`
+with its message instead of an exception, so one bad run never stops a study.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import inspect
+import json
+import math
+import os
+import socket
+import time
+import traceback
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigurationError
+from .registry import Registry, default_registry
+from .scenario import Scenario, load_scenario, scenario_from_tables
+from .simulate import Run, simulate
+
+KEY_VERSION = 1
+"""Part of every key: bumped when what a key stands for changes, so old rows are not reused."""
+
+
+def canonical_json(value: Any) -> str:
+    """``value`` as JSON with sorted keys and no spaces: equal values, equal text.
+
+    TOML dates and times become ISO 8601 strings; NaN and infinities are refused.
+    """
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_plain)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dt.date | dt.time):
+        return value.isoformat()
+    if isinstance(value, Mapping):
+        return dict(value)
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{value!r} cannot be part of a run's parameters")
+
+
+def planner_takes_objective(name: str, registry: Registry | None = None) -> bool:
+    """Whether planner ``name``'s factory accepts an ``objective`` option."""
+    factory = (registry or default_registry()).spec("planner", name).factory
+    parameters = inspect.signature(factory).parameters.values()
+    return any(p.name == "objective" or p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything that fixes one run: it is all a worker needs."""
+
+    scenario: str
+    """Built-in scenario name or file path; once :meth:`resolved`, the scenario's name."""
+    planner: str
+    options: tuple[tuple[str, Any], ...] = ()
+    """The planner's options, sorted by name (``objective`` is a field of its own)."""
+    steps: int = 50
+    seed: int = 0
+    objective: str = "trace"
+    """What the planner minimises: passed as its ``objective`` option when it takes one."""
+    tables: str = ""
+    """The scenario's TOML tables as canonical JSON; empty until :meth:`resolved`."""
+
+    def __post_init__(self) -> None:
+        options = tuple(sorted((str(k), v) for k, v in self.options))
+        if "objective" in dict(options):
+            raise ConfigurationError(
+                f"planner {self.planner!r}: give the objective as the run's objective, not as an option"
+            )
+        object.__setattr__(self, "options", options)
+
+    def resolved(self, registry: Registry | None = None) -> RunSpec:
+        """This spec with the scenario's tables filled in (loading it by name or path)."""
+        if self.tables:
+            return self
+        scenario = load_scenario(self.scenario, registry=registry)
+        return replace(self, scenario=scenario.name, tables=canonical_json(dict(scenario.document)))
+
+    def params(self) -> dict[str, Any]:
+        """The parameters the key is the hash of (a resolved spec's)."""
+        if not self.tables:
+            raise ConfigurationError(f"run of {self.scenario!r}: resolve the spec before taking its key")
+        return {
+            "key_version": KEY_VERSION,
+            "scenario": self.scenario,
+            "tables": json.loads(self.tables),
+            "planner": self.planner,
+            "options": dict(self.options),
+            "objective": self.objective,
+            "steps": self.steps,
+            "seed": self.seed,
+        }
+
+    @property
+    def key(self) -> str:
+        """SHA-256 (hex) of :meth:`params` as canonical JSON: stable across processes and machines."""
+        return hashlib.sha256(canonical_json(self.params()).encode()).hexdigest()
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> RunSpec:
+        """The spec that :meth:`params` came from."""
+        return cls(
+            scenario=params["scenario"],
+            planner=params["planner"],
+            options=tuple(params["options"].items()),
+            steps=params["steps"],
+            seed=params["seed"],
+            objective=params["objective"],
+            tables=canonical_json(params["tables"]),
+        )
+
+    def load_scenario(self, registry: Registry | None = None) -> Scenario:
+        """The scenario, from the tables when resolved, else by name or path."""
+        if not self.tables:
+            return load_scenario(self.scenario, registry=registry)
+        return scenario_from_tables(
+            json.loads(self.tables), source=f"scenario {self.scenario}", name=self.scenario, registry=registry
+        )
+
+    def planner_options(self, registry: Registry | None = None) -> dict[str, Any]:
+        """The options the planner is built with: ``options``, and ``objective`` if it takes one."""
+        options = dict(self.options)
+        if planner_takes_objective(self.planner, registry):
+            options["objective"] = self.objective
+        return options
+
+
+def worker_name() -> str:
+    """``host:pid`` of this process, recorded with each outcome."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a study keeps of a finished run."""
+
+    spec: RunSpec
+    final_trace: float
+    """``trace(P_N|N)``."""
+    final_trace_per_state: float
+    """``trace(P_N|N) / M``, Table I's figure."""
+    trace_per_state: list[float]
+    """``trace(P_k|k) / M_k`` for ``k = 0 … N``."""
+    decision_seconds: list[float]
+    """Wall-clock time of each of the ``N`` decisions."""
+    final_objectives: dict[str, float | None]
+    """Every registered objective evaluated on ``P_N|N`` (``None`` where not finite)."""
+    states: int
+    """``M`` at the end."""
+    seconds: float = 0.0
+    """Wall-clock time of the whole run."""
+    worker: str = field(default="", compare=False)
+
+    @property
+    def median_decision_seconds(self) -> float:
+        """Median time of one decision."""
+        return float(np.median(self.decision_seconds))
+
+    @property
+    def final_objective(self) -> float | None:
+        """The run's own objective on ``P_N|N``."""
+        return self.final_objectives.get(self.spec.objective)
+
+    def result(self) -> dict[str, Any]:
+        """The deterministic part of the outcome (no timings, no worker): equal for equal keys."""
+        return {
+            "status": "ok",
+            "final_trace": self.final_trace,
+            "final_trace_per_state": self.final_trace_per_state,
+            "trace_per_state": self.trace_per_state,
+            "final_objectives": self.final_objectives,
+            "states": self.states,
+        }
+
+
+@dataclass(frozen=True)
+class RunFailure:
+    """A run that raised: its error is the outcome, and the study goes on."""
+
+    spec: RunSpec
+    error: str
+    """``Type: message`` of the exception."""
+    traceback: str = ""
+    seconds: float = 0.0
+    worker: str = field(default="", compare=False)
+
+    def result(self) -> dict[str, Any]:
+        """The deterministic part of the outcome."""
+        return {"status": "failed", "error": self.error}
+
+
+Outcome = RunSummary | RunFailure
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def _plain_objectives(registry: Registry) -> list[str]:
+    """Registered objectives that need no option (those are the ones a run can evaluate)."""
+    names = []
+    for name, entry in sorted(registry.components("objective").items()):
+        try:
+            inspect.signature(entry.spec.factory).bind()
+        except TypeError:
+            continue
+        names.append(name)
+    return names
+
+
+def full_run(spec: RunSpec, registry: Registry | None = None) -> Run:
+    """The whole :class:`~activeslam.simulate.Run` of a spec (for figures)."""
+    scenario = spec.load_scenario(registry)
+    planner = (registry or default_registry()).create(
+        "planner", spec.planner, **spec.planner_options(registry)
+    )
+    return simulate(scenario, planner, steps=spec.steps, seed=spec.seed)
+
+
+def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
+    """Run one spec; errors propagate (see :func:`attempt` for the form studies use)."""
+    registry = registry or default_registry()
+    started = time.perf_counter()
+    run = full_run(spec, registry)
+    cov = run.final_belief.cov
+    objectives = {
+        name: _finite(float(registry.create("objective", name)(cov))) for name in _plain_objectives(registry)
+    }
+    return RunSummary(
+        spec=spec,
+        final_trace=run.final_trace,
+        final_trace_per_state=run.final_trace_per_state,
+        trace_per_state=(run.trace / run.states).tolist(),
+        decision_seconds=run.planning_seconds.tolist(),
+        final_objectives=objectives,
+        states=int(run.states[-1]),
+        seconds=time.perf_counter() - started,
+        worker=worker_name(),
+    )
+
+
+def attempt(spec: RunSpec) -> Outcome:
+    """Run one spec in whatever process this is, as studies do: BLAS pinned to one thread,
+    and an exception recorded as a :class:`RunFailure` (top-level, so executors can ship it)."""
+    pin_blas_threads()
+    return outcome_of(spec)
+
+
+def outcome_of(spec: RunSpec) -> Outcome:
+    """:func:`run_spec`, with an exception recorded as a :class:`RunFailure`."""
+    started = time.perf_counter()
+    try:
+        return run_spec(spec)
+    except Exception as exc:
+        return RunFailure(
+            spec=spec,
+            error=f"{type(exc).__name__}: {exc}",
+            traceback=traceback.format_exc(),
+            seconds=time.perf_counter() - started,
+            worker=worker_name(),
+        )
+
+
+def pin_blas_threads() -> None:
+    """Limit every BLAS and OpenMP pool loaded in this process to one thread.
+
+    Workers run one run per core; a BLAS pool per worker would oversubscribe the cores,
+    and a different thread count may change the last bits of a result. Called before each
+    run, so libraries loaded late are pinned too.
+    """
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)

@@ -1,0 +1,282 @@
+"""The results store: one SQLite file, one row per run, keyed by the run's hash.
+
+Only the process driving a study writes, one transaction per finished run, in WAL mode
+with full synchronisation: a study killed at any moment leaves every run it finished
+stored and none half-written, and starting it again runs only the missing keys. The
+schema is versioned (``meta.schema_version``) and documented in ``docs/studies.md``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import sqlite3
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .errors import StoreError
+from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
+
+SCHEMA_VERSION = 1
+"""Version of the tables below; a store of another version is refused, not guessed at."""
+
+SCHEMA = """
+CREATE TABLE meta (
+    name  TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE runs (
+    key                   TEXT PRIMARY KEY,
+    params                TEXT NOT NULL,
+    scenario              TEXT NOT NULL,
+    planner               TEXT NOT NULL,
+    options               TEXT NOT NULL,
+    objective             TEXT NOT NULL,
+    steps                 INTEGER NOT NULL,
+    seed                  INTEGER NOT NULL,
+    status                TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+    error                 TEXT,
+    traceback             TEXT,
+    final_trace           REAL,
+    final_trace_per_state REAL,
+    final_objectives      TEXT,
+    states                INTEGER,
+    trace_per_state       TEXT,
+    decision_seconds      TEXT,
+    seconds               REAL NOT NULL,
+    worker                TEXT NOT NULL,
+    version               TEXT NOT NULL,
+    finished_at           TEXT NOT NULL
+);
+CREATE INDEX runs_group ON runs (scenario, steps, objective, planner);
+CREATE TABLE sweeps (
+    id         INTEGER PRIMARY KEY AUTOINCREMENT,
+    name       TEXT NOT NULL,
+    source     TEXT NOT NULL,
+    document   TEXT NOT NULL,
+    runs       INTEGER NOT NULL,
+    started_at TEXT NOT NULL
+);
+"""
+
+COLUMNS = (
+    "key",
+    "params",
+    "scenario",
+    "planner",
+    "options",
+    "objective",
+    "steps",
+    "seed",
+    "status",
+    "error",
+    "traceback",
+    "final_trace",
+    "final_trace_per_state",
+    "final_objectives",
+    "states",
+    "trace_per_state",
+    "decision_seconds",
+    "seconds",
+    "worker",
+    "version",
+    "finished_at",
+)
+
+_INSERT = (
+    f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' for _ in COLUMNS)}) "
+    "ON CONFLICT (key) DO UPDATE SET "
+    + ", ".join(f"{c} = excluded.{c}" for c in COLUMNS if c != "key")
+    + " WHERE runs.status = 'failed'"
+)
+"""A key is stored once; only a failed row may be replaced (``--retry-failed``)."""
+
+
+def _now() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
+
+
+class ResultStore:
+    """An SQLite results store, created on first use (``create=False``: it must exist).
+
+    ``":memory:"`` gives a store that lives as long as the object. Use it as a context
+    manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+        self.path = str(path)
+        memory = self.path == ":memory:"
+        if not memory and not create and not Path(self.path).is_file():
+            raise StoreError(f"{self.path}: no such results store")
+        try:
+            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=60.0)
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: cannot be opened: {exc}") from None
+        try:
+            self._prepare(create=create, memory=memory)
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise StoreError(f"{self.path}: not a results store ({exc})") from None
+        except StoreError:
+            self._db.close()
+            raise
+
+    def _prepare(self, *, create: bool, memory: bool) -> None:
+        tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not memory:
+            self._db.execute("PRAGMA journal_mode = WAL")
+        self._db.execute("PRAGMA synchronous = FULL")
+        if not tables:
+            if not create:
+                raise StoreError(f"{self.path}: an empty database, not a results store")
+            with self._transaction():
+                for statement in SCHEMA.split(";"):
+                    if statement.strip():
+                        self._db.execute(statement)
+                self._db.executemany(
+                    "INSERT INTO meta (name, value) VALUES (?, ?)",
+                    [
+                        ("schema_version", str(SCHEMA_VERSION)),
+                        ("created_by", f"activeslam {__version__}"),
+                        ("created_at", _now()),
+                    ],
+                )
+            return
+        if "meta" not in tables:
+            raise StoreError(f"{self.path}: an SQLite database but not an activeslam results store")
+        found = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+        if found is None or found[0] != str(SCHEMA_VERSION):
+            raise StoreError(
+                f"{self.path}: results store schema version {found[0] if found else 'missing'}; "
+                f"this activeslam reads version {SCHEMA_VERSION}"
+            )
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        self._db.execute("COMMIT")
+
+    def close(self) -> None:
+        """Close the database (everything put is already committed)."""
+        self._db.close()
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def journal_mode(self) -> str:
+        """SQLite's journal mode (``wal`` for a file)."""
+        return str(self._db.execute("PRAGMA journal_mode").fetchone()[0])
+
+    def meta(self) -> dict[str, str]:
+        """The ``meta`` table: ``schema_version``, ``created_by``, ``created_at``."""
+        return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+
+    def stored(self) -> dict[str, str]:
+        """Status (``ok`` or ``failed``) of every stored key."""
+        return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+
+    def __len__(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+    def put(self, outcome: Outcome) -> bool:
+        """Store one outcome in its own transaction; ``False`` if the key was already stored
+        (a failed row is replaced by a newer outcome)."""
+        spec = outcome.spec
+        row: dict[str, Any] = dict.fromkeys(COLUMNS)
+        row.update(
+            key=spec.key,
+            params=canonical_json(spec.params()),
+            scenario=spec.scenario,
+            planner=spec.planner,
+            options=canonical_json(dict(spec.options)),
+            objective=spec.objective,
+            steps=spec.steps,
+            seed=spec.seed,
+            seconds=outcome.seconds,
+            worker=outcome.worker,
+            version=__version__,
+            finished_at=_now(),
+        )
+        if isinstance(outcome, RunSummary):
+            row.update(
+                status="ok",
+                final_trace=outcome.final_trace,
+                final_trace_per_state=outcome.final_trace_per_state,
+                final_objectives=canonical_json(outcome.final_objectives),
+                states=outcome.states,
+                trace_per_state=json.dumps(outcome.trace_per_state),
+                decision_seconds=json.dumps(outcome.decision_seconds),
+            )
+        else:
+            row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
+        with self._transaction():
+            cursor = self._db.execute(_INSERT, [row[c] for c in COLUMNS])
+        return cursor.rowcount > 0
+
+    def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
+        """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
+        in the order they were stored."""
+        if keys is None:
+            rows = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs ORDER BY rowid").fetchall()
+            return [_outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
+        found: list[Outcome] = []
+        for key in keys:
+            r = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs WHERE key = ?", (key,)).fetchone()
+            if r is not None:
+                found.append(_outcome(dict(zip(COLUMNS, r, strict=True))))
+        return found
+
+    def results(self) -> dict[str, dict[str, Any]]:
+        """The deterministic part of every stored outcome by key (for comparing stores)."""
+        return {o.spec.key: {"params": o.spec.params(), **o.result()} for o in self.outcomes()}
+
+    def record_sweep(self, name: str, source: str, document: Mapping[str, Any], runs: int) -> None:
+        """Note that a sweep started on this store (its ``[report]`` table gives report defaults)."""
+        with self._transaction():
+            self._db.execute(
+                "INSERT INTO sweeps (name, source, document, runs, started_at) VALUES (?, ?, ?, ?, ?)",
+                (name, source, canonical_json(dict(document)), runs, _now()),
+            )
+
+    def report_defaults(self) -> dict[str, Any]:
+        """The ``[report]`` table of the latest sweep started on this store (may be empty)."""
+        row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
+        if row is None:
+            return {}
+        report = json.loads(row[0]).get("report", {})
+        return dict(report) if isinstance(report, dict) else {}
+
+
+def _outcome(row: Mapping[str, Any]) -> Outcome:
+    spec = RunSpec.from_params(json.loads(row["params"]))
+    if row["status"] == "failed":
+        return RunFailure(
+            spec=spec,
+            error=row["error"],
+            traceback=row["traceback"] or "",
+            seconds=row["seconds"],
+            worker=row["worker"],
+        )
+    return RunSummary(
+        spec=spec,
+        final_trace=row["final_trace"],
+        final_trace_per_state=row["final_trace_per_state"],
+        trace_per_state=json.loads(row["trace_per_state"]),
+        decision_seconds=json.loads(row["decision_seconds"]),
+        final_objectives=json.loads(row["final_objectives"]),
+        states=row["states"],
+        seconds=row["seconds"],
+        worker=row["worker"],
+    )

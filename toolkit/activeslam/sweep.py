@@ -1,0 +1,640 @@
+"""Sweeps: grids of runs from a TOML file, run over an executor into a results store.
+
+A sweep file lists scenarios, planners (with options), objectives, run lengths and seeds,
+as one grid or as several ``[[grid]]`` tables whose runs add up; see ``docs/studies.md``.
+It is checked whole before anything runs, and every error names the file and the field.
+
+:func:`run_sweep` skips the keys already in the store and runs the rest over any
+``concurrent.futures.Executor``: a local process pool by default (a worker that dies is
+resubmitted), or a ``dask.distributed`` client (:func:`dask_executor`), which retries a
+task whose worker died on another worker. Each finished run is stored at once, by this
+process only.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+import tomllib
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, Future, wait
+from concurrent.futures.process import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from .errors import ActiveSlamError, ConfigurationError, ExecutorError, ScenarioError, SweepError
+from .options import integer
+from .registry import Registry, default_registry
+from .runs import Outcome, RunFailure, RunSpec, RunSummary, attempt, canonical_json, outcome_of
+from .scenario import Scenario, load_scenario
+from .store import ResultStore
+
+GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
+TOP_KEYS = GRID_KEYS | {"name", "grid", "report"}
+REPORT_KEYS = {"baseline", "metric"}
+PLANNER_KEYS = {"name", "options"}
+OWN_METRIC = "objective"
+"""The report metric meaning "each run's own objective at the end"."""
+
+DEFAULT_RETRIES = 2
+"""Times a run whose worker process died is submitted again before it is recorded failed."""
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """A validated sweep: its runs, expanded and without duplicates, in file order."""
+
+    name: str
+    source: str
+    runs: tuple[RunSpec, ...]
+    duplicates: int
+    """Runs listed more than once (by several grids) and kept once."""
+    baseline: str | None
+    """``[report] baseline``: the planner the report compares the others with."""
+    metric: str
+    """``[report] metric``: ``objective`` (each run's own) or an objective's name."""
+    document: Mapping[str, Any]
+    """The TOML tables as read."""
+
+
+def builtin_sweeps() -> list[str]:
+    """Names of the sweeps shipped with activeslam."""
+    folder = resources.files("activeslam") / "sweeps"
+    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_sweep_tables(name: str) -> dict[str, Any]:
+    """The tables of built-in sweep ``name`` as read (to change before :func:`sweep_from_tables`)."""
+    if name not in builtin_sweeps():
+        raise SweepError(f"no built-in sweep {name!r}; built-in: {', '.join(builtin_sweeps())}")
+    return tomllib.loads((resources.files("activeslam") / "sweeps" / f"{name}.toml").read_text("utf-8"))
+
+
+def load_sweep(name_or_path: str | Path, *, registry: Registry | None = None) -> Sweep:
+    """A sweep file by path, or a built-in sweep by name."""
+    path = Path(name_or_path)
+    if path.is_file():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SweepError(f"{path}: cannot be read: {exc}") from None
+        try:
+            document = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SweepError(f"{path}: not valid TOML: {exc}") from None
+        return sweep_from_tables(
+            document, source=str(path), name=path.stem, folder=path.parent, registry=registry
+        )
+    name = str(name_or_path)
+    if name in builtin_sweeps():
+        return sweep_from_tables(builtin_sweep_tables(name), source=f"built-in sweep {name}", name=name)
+    raise SweepError(
+        f"{name}: no such file, and no built-in sweep of that name; built-in: {', '.join(builtin_sweeps())}"
+    )
+
+
+def sweep_from_tables(
+    document: Mapping[str, Any],
+    *,
+    source: str = "<tables>",
+    name: str = "sweep",
+    folder: Path | None = None,
+    registry: Registry | None = None,
+) -> Sweep:
+    """A sweep from parsed tables; scenario paths are relative to ``folder`` (else the
+    working directory), and names that are no file are built-in scenarios."""
+    return _Reader(document, source, folder, registry or default_registry()).sweep(name)
+
+
+class _Reader:
+    """Validates a sweep document; every error names the source and the field."""
+
+    def __init__(self, document: Mapping[str, Any], source: str, folder: Path | None, registry: Registry):
+        self.document = document
+        self.source = source
+        self.folder = folder
+        self.registry = registry
+        self.scenarios: dict[str, Scenario] = {}
+
+    def fail(self, where: str, message: str) -> SweepError:
+        return SweepError(f"{self.source}: {where}: {message}" if where else f"{self.source}: {message}")
+
+    def sweep(self, default_name: str) -> Sweep:
+        document = self.document
+        self.check_keys(document, TOP_KEYS, "")
+        name = document.get("name", default_name)
+        if not isinstance(name, str) or not name.strip():
+            raise self.fail("name", f"must be a non-empty string, got {name!r}")
+        grids = document.get("grid")
+        if grids is None:
+            tables: list[tuple[str, Mapping[str, Any]]] = [("", {})]
+        elif isinstance(grids, list) and grids and all(isinstance(g, Mapping) for g in grids):
+            tables = [(f"grid[{i}].", grid) for i, grid in enumerate(grids)]
+        else:
+            raise self.fail("grid", f"must be one or more [[grid]] tables, got {grids!r}")
+        runs: dict[str, RunSpec] = {}
+        listed = 0
+        planners: set[str] = set()
+        for prefix, grid in tables:
+            self.check_keys(grid, GRID_KEYS, prefix.rstrip("."))
+            for spec in self.expand(prefix, grid):
+                listed += 1
+                planners.update({spec.planner, planner_label(spec.planner, spec.options)})
+                runs.setdefault(spec.key, spec)
+        baseline, metric = self.report(planners)
+        return Sweep(
+            name=name,
+            source=self.source,
+            runs=tuple(runs.values()),
+            duplicates=listed - len(runs),
+            baseline=baseline,
+            metric=metric,
+            document=MappingProxyType(dict(document)),
+        )
+
+    def check_keys(self, table: Mapping[str, Any], allowed: set[str], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                field = f"{where}.{key}" if where else key
+                raise self.fail(field, f"unknown field; expected: {', '.join(sorted(allowed))}")
+
+    def value(self, prefix: str, grid: Mapping[str, Any], key: str) -> tuple[str, Any]:
+        """A grid's own value of ``key``, else the top level's; and the field it came from."""
+        if key in grid:
+            return prefix + key, grid[key]
+        if key in self.document and key != "grid":
+            return key, self.document[key]
+        return "", None
+
+    def expand(self, prefix: str, grid: Mapping[str, Any]) -> Iterator[RunSpec]:
+        where, scenarios_value = self.value(prefix, grid, "scenarios")
+        if where == "":
+            raise self.fail(prefix + "scenarios" if prefix else "", "missing field scenarios")
+        scenarios = [
+            self.scenario(f"{where}[{i}]", s) for i, s in enumerate(self.strings(where, scenarios_value))
+        ]
+        where, planners_value = self.value(prefix, grid, "planners")
+        if where == "":
+            raise self.fail(prefix + "planners" if prefix else "", "missing field planners")
+        if not isinstance(planners_value, list) or not planners_value:
+            raise self.fail(where, f"must be a non-empty list of planners, got {planners_value!r}")
+        where_objectives, objectives_value = self.value(prefix, grid, "objectives")
+        objectives = (
+            ["trace"]
+            if where_objectives == ""
+            else [
+                self.objective(f"{where_objectives}[{i}]", o)
+                for i, o in enumerate(self.strings(where_objectives, objectives_value))
+            ]
+        )
+        planners = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        where_steps, steps_value = self.value(prefix, grid, "steps")
+        where_seeds, seeds_value = self.value(prefix, grid, "seeds")
+        if where_seeds == "":
+            raise self.fail(
+                prefix + "seeds" if prefix else "seeds",
+                "missing; give a count (seeds 0 … count − 1), a list of seeds, or {start, count}",
+            )
+        seeds = self.seeds(where_seeds, seeds_value)
+        for scenario in scenarios:
+            lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
+            tables = canonical_json(dict(scenario.document))
+            for length in lengths:
+                for objective in objectives:
+                    for planner, options in planners:
+                        for seed in seeds:
+                            yield RunSpec(scenario.name, planner, options, length, seed, objective, tables)
+
+    def strings(self, where: str, value: Any) -> list[str]:
+        values = [value] if isinstance(value, str) else value
+        if not isinstance(values, list) or not values or not all(isinstance(v, str) for v in values):
+            raise self.fail(where, f"must be a name or a non-empty list of names, got {value!r}")
+        return values
+
+    def scenario(self, where: str, value: str) -> Scenario:
+        if value not in self.scenarios:
+            candidate = self.folder / value if self.folder is not None else None
+            target: str | Path = candidate if candidate is not None and candidate.is_file() else value
+            try:
+                self.scenarios[value] = load_scenario(target, registry=self.registry)
+            except ScenarioError as exc:
+                raise self.fail(where, str(exc)) from None
+        return self.scenarios[value]
+
+    def objective(self, where: str, value: str) -> str:
+        known = self.registry.components("objective")
+        if value not in known:
+            raise self.fail(where, f"unknown objective {value!r}; known: {', '.join(sorted(known))}")
+        return value
+
+    def planner(
+        self, where: str, value: Any, objectives: Sequence[str]
+    ) -> tuple[str, tuple[tuple[str, Any], ...]]:
+        if isinstance(value, str):
+            value = {"name": value}
+        if not isinstance(value, Mapping):
+            raise self.fail(where, f"must be a planner name or a table {{name, options}}, got {value!r}")
+        self.check_keys(value, PLANNER_KEYS, where)
+        name, options = value.get("name"), value.get("options", {})
+        if not isinstance(name, str):
+            raise self.fail(f"{where}.name", f"must be a planner name, got {name!r}")
+        if not isinstance(options, Mapping):
+            raise self.fail(f"{where}.options", f"must be a table of options, got {options!r}")
+        if "objective" in options:
+            raise self.fail(f"{where}.options.objective", "set the objectives field instead")
+        try:
+            spec = RunSpec("", name, tuple(options.items()), objective=objectives[0])
+            self.registry.create("planner", name, **spec.planner_options(self.registry))
+        except ConfigurationError as exc:
+            raise self.fail(where, str(exc)) from None
+        return name, spec.options
+
+    def steps(self, where: str, value: Any) -> list[int]:
+        values = value if isinstance(value, list) else [value]
+        try:
+            if not values:
+                raise ConfigurationError("must not be empty")
+            return [
+                integer(f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1)
+                for i, v in enumerate(values)
+            ]
+        except ConfigurationError as exc:
+            raise self.fail(where, f"run lengths: {exc}") from None
+
+    def seeds(self, where: str, value: Any) -> list[int]:
+        try:
+            if isinstance(value, Mapping):
+                self.check_keys(value, {"start", "count"}, where)
+                start = integer(f"{where}.start", value.get("start", 0), minimum=0)
+                count = integer(f"{where}.count", value.get("count"), minimum=1)
+                return list(range(start, start + count))
+            if isinstance(value, list):
+                seeds = [integer(f"{where}[{i}]", v, minimum=0) for i, v in enumerate(value)]
+                if not seeds or len(set(seeds)) != len(seeds):
+                    raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
+                return seeds
+            return list(range(integer(where, value, minimum=1)))
+        except ConfigurationError as exc:
+            raise self.fail(where, str(exc)) from None
+
+    def report(self, planners: set[str]) -> tuple[str | None, str]:
+        table = self.document.get("report", {})
+        if not isinstance(table, Mapping):
+            raise self.fail("report", f"must be a table, got {table!r}")
+        self.check_keys(table, REPORT_KEYS, "report")
+        baseline = table.get("baseline")
+        if baseline is not None and baseline not in planners:
+            raise self.fail(
+                "report.baseline",
+                f"{baseline!r} is none of the sweep's planners: {', '.join(sorted(planners))}",
+            )
+        metric = table.get("metric", OWN_METRIC)
+        if not isinstance(metric, str):
+            raise self.fail("report.metric", f"must be {OWN_METRIC!r} or an objective name, got {metric!r}")
+        if metric != OWN_METRIC:
+            self.objective("report.metric", metric)
+        return baseline, metric
+
+
+def planner_label(name: str, options: Sequence[tuple[str, Any]]) -> str:
+    """How reports name a planner with its options: ``hybrid(horizon=3)``, or just ``greedy``."""
+    if not options:
+        return name
+    return f"{name}({', '.join(f'{k}={canonical_json(v)}' for k, v in options)})"
+
+
+# --- running -------------------------------------------------------------------------------
+
+
+class _Progress:
+    """A bar with runs done, failed and left, and tqdm's estimate of the time left."""
+
+    def __init__(self, total: int, *, enabled: bool, desc: str) -> None:
+        self.failed = 0
+        self.bar = tqdm(total=total, desc=desc, unit="run", disable=not enabled, dynamic_ncols=True)
+        self._show()
+
+    def _show(self) -> None:
+        self.bar.set_postfix_str(f"failed {self.failed}, left {self.bar.total - self.bar.n}", refresh=False)
+
+    def done(self, outcome: Outcome) -> None:
+        self.failed += isinstance(outcome, RunFailure)
+        self.bar.update()
+        self._show()
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def local_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` fresh processes (spawned: no state inherited from this one)."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def _died(spec: RunSpec, times: int) -> RunFailure:
+    return RunFailure(
+        spec=spec,
+        error=f"WorkerDied: the worker process died while running this run ({times} times, "
+        f"the last ones with no other run beside it)",
+    )
+
+
+def execute(
+    specs: Sequence[RunSpec],
+    record: Callable[[Outcome], None],
+    *,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+    retries: int = DEFAULT_RETRIES,
+    desc: str = "runs",
+) -> None:
+    """Run every spec once and hand each outcome to ``record`` as soon as it is there.
+
+    ``executor`` given: everything is submitted to it at once (a Dask client schedules and
+    retries itself). Otherwise a local process pool of ``workers`` (default: the CPU
+    count), or this process for ``workers=1``. When a pool process dies, the runs it may
+    have held are submitted again, one at a time, to a new pool; a run whose process
+    dies more than ``retries`` times is recorded as failed.
+    """
+    if workers is not None:
+        workers = integer("workers", workers, minimum=1)
+    shown = _Progress(len(specs), enabled=progress, desc=desc)
+
+    def finish(outcome: Outcome) -> None:
+        record(outcome)
+        shown.done(outcome)
+
+    try:
+        if not specs:
+            return
+        if executor is not None:
+            _run_on(executor, specs, finish)
+        elif (workers or os.cpu_count() or 1) <= 1:
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(limits=1):
+                for spec in specs:
+                    finish(outcome_of(spec))
+        else:
+            _run_on_pool(workers or os.cpu_count() or 1, specs, finish, retries)
+    finally:
+        shown.close()
+
+
+def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
+    """The outcome of a finished future; infrastructure errors other than a dead worker
+    (Dask's ``KilledWorker``, say) are recorded as the run's failure."""
+    if future.cancelled():
+        raise ExecutorError(f"the executor cancelled run {spec.key[:12]} ({spec.planner} on {spec.scenario})")
+    error = future.exception()
+    if error is None:
+        return future.result()
+    if isinstance(error, CancelledError):
+        raise ExecutorError(f"the executor cancelled run {spec.key[:12]}: {error}")
+    if isinstance(error, BrokenExecutor | OSError):
+        raise ExecutorError(f"the executor failed: {type(error).__name__}: {error}")
+    return RunFailure(spec=spec, error=f"{type(error).__name__}: {error}")
+
+
+def _run_on(executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None]) -> None:
+    futures = {executor.submit(attempt, spec): spec for spec in specs}
+    try:
+        while futures:
+            done, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for future in done:
+                finish(_result(future, futures.pop(future)))
+    finally:
+        for future in futures:
+            future.cancel()
+
+
+def _run_on_pool(
+    workers: int, specs: Sequence[RunSpec], finish: Callable[[Outcome], None], retries: int
+) -> None:
+    """Up to ``2 × workers`` runs in flight. When a process dies the pool breaks and every run
+    in flight is a suspect: suspects then run alone in a new pool, so a run that kills its
+    worker is charged with it and the others complete."""
+    pending = deque(specs)
+    suspects: deque[RunSpec] = deque()
+    deaths: dict[str, int] = {}
+    in_flight: dict[Future[Outcome], RunSpec] = {}
+    fruitless = 0
+    pool = local_pool(workers)
+    try:
+        while pending or suspects or in_flight:
+            isolating = bool(suspects) or any(spec.key in deaths for spec in in_flight.values())
+            queue, limit = (suspects, 1) if isolating else (pending, 2 * workers)
+            broken = False
+            while queue and len(in_flight) < limit:
+                spec = queue.popleft()
+                try:
+                    in_flight[pool.submit(attempt, spec)] = spec
+                except BrokenExecutor:
+                    queue.appendleft(spec)
+                    broken = True
+                    break
+            if not broken:
+                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                for future in done:
+                    if isinstance(future.exception(), BrokenExecutor):
+                        broken = True
+                    else:
+                        finish(_result(future, in_flight.pop(future)))
+                        fruitless = 0
+            if not broken:
+                continue
+            lost = []
+            for future, spec in in_flight.items():
+                if _succeeded(future):
+                    finish(future.result())
+                else:
+                    lost.append(spec)
+            in_flight.clear()
+            for spec in lost:
+                deaths[spec.key] = deaths.get(spec.key, 0) + 1
+                if deaths[spec.key] > retries:
+                    finish(_died(spec, deaths[spec.key]))
+                else:
+                    suspects.append(spec)
+            fruitless = 0 if lost else fruitless + 1
+            if fruitless > retries:
+                raise ExecutorError("the local process pool keeps breaking before it runs anything")
+            pool.shutdown(wait=True, cancel_futures=True)
+            pool = local_pool(workers)
+    finally:
+        for future in in_flight:
+            future.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _succeeded(future: Future[Outcome]) -> bool:
+    return future.done() and not future.cancelled() and future.exception() is None
+
+
+def run_all(
+    specs: Sequence[RunSpec],
+    *,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+) -> list[RunSummary]:
+    """Every spec run, in the order given, with no store (see :func:`execute`).
+
+    A run that failed raises :class:`~activeslam.errors.ActiveSlamError` with its message.
+    """
+    scenarios: dict[str, RunSpec] = {}
+    resolved = []
+    for spec in specs:
+        if not spec.tables:
+            known = scenarios.get(spec.scenario) or spec.resolved()
+            scenarios[spec.scenario] = known
+            spec = RunSpec(
+                known.scenario,
+                spec.planner,
+                spec.options,
+                spec.steps,
+                spec.seed,
+                spec.objective,
+                known.tables,
+            )
+        resolved.append(spec)
+    outcomes: dict[str, Outcome] = {}
+    unique = list({spec.key: spec for spec in resolved}.values())
+    execute(
+        unique,
+        lambda o: outcomes.__setitem__(o.spec.key, o),
+        executor=executor,
+        workers=workers,
+        progress=progress,
+    )
+    ordered = [outcomes[spec.key] for spec in resolved]
+    failures = [o for o in ordered if isinstance(o, RunFailure)]
+    if failures:
+        first = failures[0]
+        raise ActiveSlamError(
+            f"{len(failures)} of {len(specs)} runs failed; first: {first.spec.planner} on "
+            f"{first.spec.scenario}, seed {first.spec.seed}: {first.error}"
+        )
+    return [o for o in ordered if isinstance(o, RunSummary)]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What one call of :func:`run_sweep` did."""
+
+    name: str
+    runs: int
+    """Runs in the sweep."""
+    already_stored: int
+    ran: int
+    failed: int
+    """Runs of this call that were recorded as failed."""
+    failed_in_store: int
+    """The sweep's runs stored as failed, after this call."""
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``activeslam sweep --json``."""
+        return {
+            "sweep": self.name,
+            "runs": self.runs,
+            "already_stored": self.already_stored,
+            "ran": self.ran,
+            "failed": self.failed,
+            "failed_in_store": self.failed_in_store,
+            "seconds": self.seconds,
+        }
+
+
+def run_sweep(
+    sweep: Sweep,
+    store: ResultStore,
+    *,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = False,
+    retry_failed: bool = False,
+) -> SweepResult:
+    """Run the sweep's runs that ``store`` lacks (and its failed ones with ``retry_failed``),
+    storing each outcome as it arrives; see :func:`execute` for ``executor`` and ``workers``."""
+    started = time.perf_counter()
+    stored = store.stored()
+    todo = [
+        spec
+        for spec in sweep.runs
+        if spec.key not in stored or (retry_failed and stored[spec.key] == "failed")
+    ]
+    store.record_sweep(sweep.name, sweep.source, sweep.document, len(sweep.runs))
+    failed = 0
+
+    def record(outcome: Outcome) -> None:
+        nonlocal failed
+        store.put(outcome)
+        failed += isinstance(outcome, RunFailure)
+
+    execute(todo, record, executor=executor, workers=workers, progress=progress, desc=sweep.name)
+    now = store.stored()
+    return SweepResult(
+        name=sweep.name,
+        runs=len(sweep.runs),
+        already_stored=len(sweep.runs) - len(todo),
+        ran=len(todo),
+        failed=failed,
+        failed_in_store=sum(now.get(spec.key) == "failed" for spec in sweep.runs),
+        seconds=time.perf_counter() - started,
+    )
+
+
+LOCAL = "local"
+"""``--dask local``: a ``LocalCluster`` of worker processes on this machine (loopback)."""
+
+
+@contextmanager
+def dask_executor(address: str, *, workers: int | None = None, timeout: float = 30.0) -> Iterator[Executor]:
+    """A ``concurrent.futures`` executor on a Dask cluster: the scheduler at ``address``
+    (``tcp://host:8786``), or for ``"local"`` a ``LocalCluster`` of ``workers``
+    single-threaded processes (default: the CPU count) listening on 127.0.0.1."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigurationError(
+            "--dask needs the 'distributed' package: pip install 'activeslam[dask]'"
+        ) from None
+    cluster = None
+    try:
+        if address == LOCAL:
+            count = integer("workers", workers if workers is not None else (os.cpu_count() or 1), minimum=1)
+            cluster = LocalCluster(
+                n_workers=count,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+            )
+            client = Client(cluster)
+        else:
+            if workers is not None:
+                raise ConfigurationError(
+                    "--workers sizes the local pool or --dask local; "
+                    "an existing Dask cluster has its own workers"
+                )
+            try:
+                client = Client(address, timeout=timeout)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ExecutorError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+        try:
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
