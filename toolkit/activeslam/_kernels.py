@@ -119,11 +119,10 @@ def _leaf_values(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, nois
         )
         value = 0.0
         for col in range(n):
-            diagonal = robot[col, col] if col < 3 else p[col, col]
-            reduction = 0.0
-            for a in range(size):
-                reduction += hp[a, col] * hp[a, col]
-            value += weights[col] * (diagonal - reduction)
+            value += weights[col] * (robot[col, col] if col < 3 else p[col, col])
+        for a in range(size):
+            for col in range(n):
+                value -= weights[col] * hp[a, col] * hp[a, col]
         out[c] = value
 
 
@@ -142,17 +141,20 @@ def _child_covariances(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark
         )
         child = out[c]
         for i in range(n):
-            for j in range(i + 1):
-                if i < 3:
-                    base = robot[i, j]
-                elif j < 3:
-                    base = robot[j, i]
-                else:
-                    base = p[i, j]
-                for a in range(size):
-                    base -= hp[a, i] * hp[a, j]
-                child[i, j] = base
-                child[j, i] = base
+            for j in range(n):
+                child[i, j] = p[i, j]
+        for i in range(3):
+            for j in range(n):
+                child[i, j] = robot[i, j]
+                child[j, i] = robot[i, j]
+        for a in range(size):
+            for i in range(n):
+                factor = hp[a, i]
+                for j in range(i + 1):
+                    child[i, j] -= factor * hp[a, j]
+        for i in range(n):
+            for j in range(i):
+                child[j, i] = child[i, j]
 
 
 class NumbaAlgebra:
@@ -166,21 +168,21 @@ class NumbaAlgebra:
 
     def _arguments(self, covs: Array, c: Children) -> tuple[Array, ...]:
         return (
-            np.ascontiguousarray(covs),
-            np.ascontiguousarray(c.parent_of, dtype=np.int64),
-            np.ascontiguousarray(c.f1),
-            np.ascontiguousarray(c.f2),
+            covs,
+            c.parent_of,
+            c.f1,
+            c.f2,
             self.motion_noise,
-            np.ascontiguousarray(c.seen, dtype=np.bool_),
-            np.ascontiguousarray(c.h_robot),
-            np.ascontiguousarray(c.h_landmark),
+            c.seen,
+            c.h_robot,
+            c.h_landmark,
             self.sensor_noise,
         )
 
     def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
         """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
         out = np.empty(c.parent_of.shape[0])
-        _leaf_values(*self._arguments(covs, c), np.ascontiguousarray(weights, dtype=float), out)
+        _leaf_values(*self._arguments(covs, c), weights, out)
         return out
 
     def child_covariances(self, covs: Array, c: Children) -> Array:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import Any, Protocol
 
 import numpy as np
@@ -53,6 +54,7 @@ Indices = NDArray[np.integer[Any]]
 Mask = NDArray[np.bool_]
 
 
+@cache
 def default_backend() -> str:
     """``numba`` when it can be imported, else ``numpy``."""
     try:
@@ -237,12 +239,10 @@ class _Best:
         self.leaf = -1
 
     def offer(self, values: Array, leaves: Array) -> None:
-        finite = np.where(np.isnan(values), np.inf, values)
-        low = float(finite.min())
+        low = float(np.nanmin(values)) if values.size else np.inf
         if self.leaf < 0 or low < self.value - TIE_TOLERANCE * abs(self.value):
-            threshold = low + TIE_TOLERANCE * abs(low)
-            first = int(np.flatnonzero(finite <= threshold)[0])
-            self.value, self.leaf = float(finite[first]), int(leaves[first])
+            first = int(np.argmax(values <= low + TIE_TOLERANCE * abs(low)))
+            self.value, self.leaf = float(values[first]), int(leaves[first])
 
 
 class LookaheadEngine:
@@ -271,12 +271,20 @@ class LookaheadEngine:
         return None if weights is None else weights(num_states)
 
     def _expand(
-        self, poses: Array, covs: Array, landmarks: Array, parent_of: Indices, controls: Array, *, leaf: bool
+        self,
+        poses: Array,
+        covs: Array,
+        landmarks: Array,
+        parent_of: Indices,
+        controls: Array,
+        *,
+        leaf: bool,
+        weights: Array | None = None,
     ) -> tuple[Array, Array]:
-        """Children's poses and either their objectives (``leaf``) or covariances."""
+        """Children's poses and either their objectives (``leaf``; from the diagonal
+        ``weights`` when the objective has them) or their covariances."""
         c = children_of(self.problem, poses, landmarks, parent_of, controls)
-        weights = self._weights(covs.shape[-1]) if leaf else None
-        if weights is not None:
+        if leaf and weights is not None:
             return c.poses, self.algebra.leaf_values(covs, c, weights)
         children = self.algebra.child_covariances(covs, c)
         if leaf:
@@ -304,7 +312,8 @@ class LookaheadEngine:
         one = np.zeros(1, dtype=np.int64)
         for u in controls[:-1]:
             poses, covs = self._expand(poses, covs, landmarks, one, u[None], leaf=False)
-        _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True)
+        weights = self._weights(belief.num_states)
+        _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True, weights=weights)
         return float(values[0])
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
@@ -315,6 +324,7 @@ class LookaheadEngine:
         child_bytes = 8 * (2 * n * n + 6 * m * n + 4 * m * m + 64)
         chunk = max(int(self.max_bytes // (child_bytes * horizon * count)), 1)
         landmarks = belief.landmark_means
+        weights = self._weights(n)
         best = _Best()
         evaluated = 0
 
@@ -326,7 +336,9 @@ class LookaheadEngine:
             leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
             evaluated += parent_of.shape[0]
             last = depth + 1 == horizon
-            child_poses, result = self._expand(poses, covs, landmarks, parent_of, controls, leaf=last)
+            child_poses, result = self._expand(
+                poses, covs, landmarks, parent_of, controls, leaf=last, weights=weights
+            )
             if last:
                 best.offer(result, leaves)
                 return

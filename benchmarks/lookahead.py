@@ -1,0 +1,243 @@
+"""Per-decision time of the look-ahead engine against the naive filterpy enumeration.
+
+    python benchmarks/lookahead.py --json bench.json [--quick] [--closed-loop]
+
+For each case (landmarks m, controls |U|, horizon N) the naive search (naive.py: deep-copy
+a filterpy EKF per sequence and step it N times) and the engine make the same decision
+from the same belief, interleaved, several repetitions; the medians and their ratio are
+reported, with the tree nodes, the engine's peak memory (tracemalloc) and whether both
+found the same optimum (objective to 1e-9 relative, the same tie-broken sequence). The
+naive search is skipped where it would take over a minute (estimated from the previous
+horizon), and the row says so.
+
+m = 3 and m = 7 are the paper-shaped scenarios (every landmark visible, as in the paper's
+§VI). m = 20 and m = 50 are larger maps (a jittered grid, 6 m apart) seen through a 9 m
+sensor range, so about as many landmarks are observed per step as in paper-7 while the
+state grows; one more row has m = 50 all visible (the dense, cubic case).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import subprocess
+import sys
+import time
+import tracemalloc
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from naive import naive_search  # noqa: E402
+
+from activeslam import Belief, get_objective, get_sensor_model, load_scenario  # noqa: E402
+from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine, default_backend  # noqa: E402
+from activeslam.planning import PlanningProblem  # noqa: E402
+from activeslam.simulate import initial_belief  # noqa: E402
+
+SAME_OPTIMUM = 1e-9
+"""Relative agreement required of the two optimal objectives."""
+BASELINE_LIMIT_S = 60.0
+"""Skip the naive search where it would take longer than this."""
+TURN_RATES = {3: [-0.4, 0.0, 0.4], 7: [-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6]}
+
+
+@dataclass(frozen=True)
+class Problem:
+    label: str
+    belief: Belief
+    problem: PlanningProblem
+    visible: str
+
+
+def paper_problem(m: int, controls: int) -> Problem:
+    scenario = load_scenario(f"paper-{m}")
+    u = np.array([[1.0, turn] for turn in TURN_RATES[controls]])
+    return Problem(f"paper-{m}", initial_belief(scenario, 0),
+                   PlanningProblem(scenario.motion, scenario.sensor, u), "all")
+
+
+def map_problem(m: int, controls: int, max_range: float | None) -> Problem:
+    """A jittered grid of m landmarks 6 m apart around the robot, all in the state."""
+    rng = np.random.default_rng(m)
+    side = math.ceil(math.sqrt(m))
+    grid = np.array([(i, j) for i in range(side) for j in range(side)][:m], dtype=float)
+    landmarks = 6.0 * (grid - grid.mean(axis=0)) + rng.uniform(-1.5, 1.5, size=(m, 2)) + [0.5, 0.5]
+    n = 3 + 2 * m
+    spread = rng.normal(scale=0.05, size=(n, 6))
+    variances = np.concatenate([[1e-4, 1e-4, 1e-5], np.full(2 * m, 0.05)])
+    cov = spread @ spread.T + np.diag(variances)
+    belief = Belief(np.concatenate([[0.0, 0.0, 0.0], landmarks.ravel()]), cov, tuple(range(m)))
+    base = load_scenario("paper-7")
+    sensor = get_sensor_model("range_bearing", noise_std=[1.5, 0.02], max_range=max_range)
+    u = np.array([[1.0, turn] for turn in TURN_RATES[controls]])
+    seen = int(sensor.visible(np.zeros(3), landmarks).sum())
+    label = f"map-{m}" + ("" if max_range is None else f" ({max_range:g} m range)")
+    return Problem(label, belief, PlanningProblem(base.motion, sensor, u),
+                   "all" if max_range is None else f"{seen} at start")
+
+
+TRACE = get_objective("trace")
+
+
+def engine_decision(case: Problem, horizon: int) -> tuple[tuple[int, ...], float, int]:
+    """One decision as a planner makes it: a new engine over the problem, one search."""
+    engine = LookaheadEngine(case.problem, TRACE)
+    found = engine.search(case.belief, horizon)
+    return found.indices, found.objective, found.nodes
+
+
+def peak_mb(case: Problem, horizon: int) -> float:
+    tracemalloc.start()
+    engine_decision(case, horizon)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def timed(function, *args):  # noqa: ANN001, ANN201
+    started = time.perf_counter()
+    result = function(*args)
+    return time.perf_counter() - started, result
+
+
+def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int) -> dict:
+    count = case.problem.controls.shape[0]
+    run_baseline = estimate_s is None or estimate_s <= BASELINE_LIMIT_S
+    baseline_times, engine_times = [], []
+    baseline_result = engine_result = None
+    reps = repeats if (estimate_s or 0.0) < 2.0 else 3
+    for _ in range(reps if run_baseline else repeats):
+        if run_baseline:
+            seconds, baseline_result = timed(naive_search, case.belief, case.problem, horizon)
+            baseline_times.append(seconds)
+        seconds, engine_result = timed(engine_decision, case, horizon)
+        engine_times.append(seconds)
+    assert engine_result is not None
+    indices, objective, nodes = engine_result
+    row = {
+        "problem": case.label, "visible": case.visible, "m": case.belief.num_landmarks,
+        "states": case.belief.num_states, "controls": count, "horizon": horizon,
+        "engine_s": statistics.median(engine_times), "nodes": nodes,
+        "engine_s_per_node": statistics.median(engine_times) / nodes,
+        "peak_mb": peak_mb(case, horizon), "repeats": len(engine_times),
+    }
+    if run_baseline:
+        assert baseline_result is not None
+        row["baseline_s"] = statistics.median(baseline_times)
+        row["ratio"] = row["baseline_s"] / row["engine_s"]
+        row["same_optimum"] = bool(
+            baseline_result[0] == indices
+            and abs(baseline_result[1] - objective) <= SAME_OPTIMUM * abs(baseline_result[1])
+        )
+    else:
+        row.update(baseline_s=None, ratio=None, same_optimum=None,
+                   skipped=f"naive search estimated at {estimate_s:.0f} s > {BASELINE_LIMIT_S:.0f} s")
+    return row
+
+
+def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
+    rows = []
+    for case, horizons in cases:
+        engine_decision(case, 1)  # compile / warm caches outside the timings
+        per_step = None
+        for horizon in horizons:
+            count = case.problem.controls.shape[0]
+            estimate = None if per_step is None else per_step * count**horizon * horizon
+            row = measure(case, horizon, estimate, repeats)
+            if row["baseline_s"] is not None:
+                per_step = row["baseline_s"] / (count**horizon * horizon)
+            rows.append(row)
+            print(format_row(row), flush=True)
+    return rows
+
+
+def format_row(row: dict) -> str:
+    baseline = "skipped" if row["baseline_s"] is None else f"{row['baseline_s']:9.4f}"
+    ratio = "—" if row["ratio"] is None else f"{row['ratio']:8.1f}×"
+    same = {True: "yes", False: "NO", None: "—"}[row["same_optimum"]]
+    return (f"{row['problem']:<20} {row['states']:>4} {row['controls']:>2} {row['horizon']:>2} "
+            f"{row['nodes']:>8} {baseline:>10} {row['engine_s']:10.5f} {ratio:>10} "
+            f"{row['peak_mb']:8.1f} {same:>5}")
+
+
+def find(rows: list[dict], problem: str, controls: int, horizon: int) -> dict:
+    return next(r for r in rows if r["problem"] == problem and r["controls"] == controls
+                and r["horizon"] == horizon)
+
+
+def goals(rows: list[dict]) -> list[dict]:
+    def ratio_goal(name: str, row: dict, target: float) -> dict:
+        return {"goal": name, "target": target, "measured": row["ratio"],
+                "met": row["ratio"] is not None and row["ratio"] >= target}
+
+    results = [
+        ratio_goal("m=7, |U|=7, N=5: >= 200x", find(rows, "paper-7", 7, 5), 200),
+        ratio_goal("m=3, |U|=7, N=5: >= 300x", find(rows, "paper-3", 7, 5), 300),
+        ratio_goal("N=1, m=7, |U|=7: >= 20x", find(rows, "paper-7", 7, 1), 20),
+        ratio_goal("m=50, |U|=3, N=4: >= 100x", find(rows, "map-50 (9 m range)", 3, 4), 100),
+    ]
+    small = find(rows, "paper-7", 3, 4)
+    for label in ("map-50 (9 m range)", "map-50"):
+        large = find(rows, label, 3, 4)
+        exponent = math.log(large["engine_s_per_node"] / small["engine_s_per_node"]) / math.log(
+            large["states"] / small["states"])
+        results.append({"goal": f"cost per node, m=7 -> {label}, |U|=3, N=4: exponent < 3",
+                        "target": 3.0, "measured": exponent, "met": exponent < 3.0})
+    deep = find(rows, "paper-7", 7, 7)
+    results.append({"goal": "m=7, |U|=7, N=7 within the memory setting (MB)", "target": DEFAULT_MEMORY_MB,
+                    "measured": deep["peak_mb"], "met": deep["peak_mb"] <= DEFAULT_MEMORY_MB})
+    compared = [r for r in rows if r["same_optimum"] is not None]
+    results.append({"goal": "every compared case: the same optimum and sequence",
+                    "target": len(compared), "measured": sum(r["same_optimum"] for r in compared),
+                    "met": all(r["same_optimum"] for r in compared)})
+    return results
+
+
+def closed_loop() -> dict:
+    """Wall time of ``activeslam table1 --seeds 20`` (the closed loop users feel)."""
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "activeslam", "table1", "--seeds", "20", "--json"],
+                   check=True, capture_output=True)
+    return {"command": "activeslam table1 --seeds 20", "seconds": time.perf_counter() - started}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
+    parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
+    parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
+    parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
+    args = parser.parse_args()
+    horizons = [1, 2, 3] if args.quick else [1, 2, 3, 4, 5, 6]
+    cases: list[tuple[Problem, list[int]]] = []
+    for controls in (3, 7):
+        cases.append((paper_problem(3, controls), horizons))
+        cases.append((paper_problem(7, controls), horizons + ([] if args.quick else [7])))
+        cases.append((map_problem(20, controls, 9.0), horizons))
+        cases.append((map_problem(50, controls, 9.0), horizons))
+    cases.append((map_problem(50, 3, None), [4] if not args.quick else [2]))
+    print(f"engine backend: {default_backend()}; medians of interleaved repetitions")
+    print(f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
+          f"{'ratio':>10} {'peak MB':>8} {'same':>5}")
+    rows = sweep(cases, args.repeats)
+    result: dict = {"backend": default_backend(), "rows": rows}
+    if not args.quick:
+        result["goals"] = goals(rows)
+        print()
+        for goal in result["goals"]:
+            print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")
+    if args.closed_loop:
+        result["closed_loop"] = closed_loop()
+        print(f"\n{result['closed_loop']['command']}: {result['closed_loop']['seconds']:.1f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
