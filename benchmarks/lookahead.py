@@ -18,6 +18,13 @@ state grows; one more row has m = 50 all visible (the dense, cubic case).
 
 from __future__ import annotations
 
+import os
+
+# Both sides single-threaded: OpenBLAS threads fighting over a shared 2-core machine make
+# the naive search's n × n matrix products erratic, and the engine's kernels use no BLAS.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
 import argparse
 import json
 import math
@@ -33,12 +40,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from naive import naive_search  # noqa: E402
+from naive import naive_search
 
-from activeslam import Belief, get_objective, get_sensor_model, load_scenario  # noqa: E402
-from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine, default_backend  # noqa: E402
-from activeslam.planning import PlanningProblem  # noqa: E402
-from activeslam.simulate import initial_belief  # noqa: E402
+from activeslam import Belief, get_objective, get_sensor_model, load_scenario
+from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine, default_backend
+from activeslam.planning import PlanningProblem
+from activeslam.simulate import initial_belief
 
 SAME_OPTIMUM = 1e-9
 """Relative agreement required of the two optimal objectives."""
@@ -58,8 +65,9 @@ class Problem:
 def paper_problem(m: int, controls: int) -> Problem:
     scenario = load_scenario(f"paper-{m}")
     u = np.array([[1.0, turn] for turn in TURN_RATES[controls]])
-    return Problem(f"paper-{m}", initial_belief(scenario, 0),
-                   PlanningProblem(scenario.motion, scenario.sensor, u), "all")
+    return Problem(
+        f"paper-{m}", initial_belief(scenario, 0), PlanningProblem(scenario.motion, scenario.sensor, u), "all"
+    )
 
 
 def map_problem(m: int, controls: int, max_range: float | None) -> Problem:
@@ -78,8 +86,12 @@ def map_problem(m: int, controls: int, max_range: float | None) -> Problem:
     u = np.array([[1.0, turn] for turn in TURN_RATES[controls]])
     seen = int(sensor.visible(np.zeros(3), landmarks).sum())
     label = f"map-{m}" + ("" if max_range is None else f" ({max_range:g} m range)")
-    return Problem(label, belief, PlanningProblem(base.motion, sensor, u),
-                   "all" if max_range is None else f"{seen} at start")
+    return Problem(
+        label,
+        belief,
+        PlanningProblem(base.motion, sensor, u),
+        "all" if max_range is None else f"{seen} at start",
+    )
 
 
 TRACE = get_objective("trace")
@@ -100,7 +112,7 @@ def peak_mb(case: Problem, horizon: int) -> float:
     return peak / 2**20
 
 
-def timed(function, *args):  # noqa: ANN001, ANN201
+def timed(function, *args):
     started = time.perf_counter()
     result = function(*args)
     return time.perf_counter() - started, result
@@ -121,11 +133,17 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
     assert engine_result is not None
     indices, objective, nodes = engine_result
     row = {
-        "problem": case.label, "visible": case.visible, "m": case.belief.num_landmarks,
-        "states": case.belief.num_states, "controls": count, "horizon": horizon,
-        "engine_s": statistics.median(engine_times), "nodes": nodes,
+        "problem": case.label,
+        "visible": case.visible,
+        "m": case.belief.num_landmarks,
+        "states": case.belief.num_states,
+        "controls": count,
+        "horizon": horizon,
+        "engine_s": statistics.median(engine_times),
+        "nodes": nodes,
         "engine_s_per_node": statistics.median(engine_times) / nodes,
-        "peak_mb": peak_mb(case, horizon), "repeats": len(engine_times),
+        "peak_mb": peak_mb(case, horizon),
+        "repeats": len(engine_times),
     }
     if run_baseline:
         assert baseline_result is not None
@@ -136,8 +154,12 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
             and abs(baseline_result[1] - objective) <= SAME_OPTIMUM * abs(baseline_result[1])
         )
     else:
-        row.update(baseline_s=None, ratio=None, same_optimum=None,
-                   skipped=f"naive search estimated at {estimate_s:.0f} s > {BASELINE_LIMIT_S:.0f} s")
+        row.update(
+            baseline_s=None,
+            ratio=None,
+            same_optimum=None,
+            skipped=f"naive search estimated at {estimate_s:.0f} s > {BASELINE_LIMIT_S:.0f} s",
+        )
     return row
 
 
@@ -161,20 +183,27 @@ def format_row(row: dict) -> str:
     baseline = "skipped" if row["baseline_s"] is None else f"{row['baseline_s']:9.4f}"
     ratio = "—" if row["ratio"] is None else f"{row['ratio']:8.1f}×"
     same = {True: "yes", False: "NO", None: "—"}[row["same_optimum"]]
-    return (f"{row['problem']:<20} {row['states']:>4} {row['controls']:>2} {row['horizon']:>2} "
-            f"{row['nodes']:>8} {baseline:>10} {row['engine_s']:10.5f} {ratio:>10} "
-            f"{row['peak_mb']:8.1f} {same:>5}")
+    return (
+        f"{row['problem']:<20} {row['states']:>4} {row['controls']:>2} {row['horizon']:>2} "
+        f"{row['nodes']:>8} {baseline:>10} {row['engine_s']:10.5f} {ratio:>10} "
+        f"{row['peak_mb']:8.1f} {same:>5}"
+    )
 
 
 def find(rows: list[dict], problem: str, controls: int, horizon: int) -> dict:
-    return next(r for r in rows if r["problem"] == problem and r["controls"] == controls
-                and r["horizon"] == horizon)
+    return next(
+        r for r in rows if r["problem"] == problem and r["controls"] == controls and r["horizon"] == horizon
+    )
 
 
 def goals(rows: list[dict]) -> list[dict]:
     def ratio_goal(name: str, row: dict, target: float) -> dict:
-        return {"goal": name, "target": target, "measured": row["ratio"],
-                "met": row["ratio"] is not None and row["ratio"] >= target}
+        return {
+            "goal": name,
+            "target": target,
+            "measured": row["ratio"],
+            "met": row["ratio"] is not None and row["ratio"] >= target,
+        }
 
     results = [
         ratio_goal("m=7, |U|=7, N=5: >= 200x", find(rows, "paper-7", 7, 5), 200),
@@ -186,24 +215,45 @@ def goals(rows: list[dict]) -> list[dict]:
     for label in ("map-50 (9 m range)", "map-50"):
         large = find(rows, label, 3, 4)
         exponent = math.log(large["engine_s_per_node"] / small["engine_s_per_node"]) / math.log(
-            large["states"] / small["states"])
-        results.append({"goal": f"cost per node, m=7 -> {label}, |U|=3, N=4: exponent < 3",
-                        "target": 3.0, "measured": exponent, "met": exponent < 3.0})
+            large["states"] / small["states"]
+        )
+        results.append(
+            {
+                "goal": f"cost per node, m=7 -> {label}, |U|=3, N=4: exponent < 3",
+                "target": 3.0,
+                "measured": exponent,
+                "met": exponent < 3.0,
+            }
+        )
     deep = find(rows, "paper-7", 7, 7)
-    results.append({"goal": "m=7, |U|=7, N=7 within the memory setting (MB)", "target": DEFAULT_MEMORY_MB,
-                    "measured": deep["peak_mb"], "met": deep["peak_mb"] <= DEFAULT_MEMORY_MB})
+    results.append(
+        {
+            "goal": "m=7, |U|=7, N=7 within the memory setting (MB)",
+            "target": DEFAULT_MEMORY_MB,
+            "measured": deep["peak_mb"],
+            "met": deep["peak_mb"] <= DEFAULT_MEMORY_MB,
+        }
+    )
     compared = [r for r in rows if r["same_optimum"] is not None]
-    results.append({"goal": "every compared case: the same optimum and sequence",
-                    "target": len(compared), "measured": sum(r["same_optimum"] for r in compared),
-                    "met": all(r["same_optimum"] for r in compared)})
+    results.append(
+        {
+            "goal": "every compared case: the same optimum and sequence",
+            "target": len(compared),
+            "measured": sum(r["same_optimum"] for r in compared),
+            "met": all(r["same_optimum"] for r in compared),
+        }
+    )
     return results
 
 
 def closed_loop() -> dict:
     """Wall time of ``activeslam table1 --seeds 20`` (the closed loop users feel)."""
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "activeslam", "table1", "--seeds", "20", "--json"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "activeslam", "table1", "--seeds", "20", "--json"],
+        check=True,
+        capture_output=True,
+    )
     return {"command": "activeslam table1 --seeds 20", "seconds": time.perf_counter() - started}
 
 
@@ -223,8 +273,10 @@ def main() -> None:
         cases.append((map_problem(50, controls, 9.0), horizons))
     cases.append((map_problem(50, 3, None), [4] if not args.quick else [2]))
     print(f"engine backend: {default_backend()}; medians of interleaved repetitions")
-    print(f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
-          f"{'ratio':>10} {'peak MB':>8} {'same':>5}")
+    print(
+        f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
+        f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
+    )
     rows = sweep(cases, args.repeats)
     result: dict = {"backend": default_backend(), "rows": rows}
     if not args.quick:

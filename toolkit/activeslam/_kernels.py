@@ -11,7 +11,7 @@ this module raises ``ImportError`` when numba is not installed.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numba import njit
@@ -22,15 +22,21 @@ if TYPE_CHECKING:
 
 
 @njit(cache=True, fastmath=True)
-def _whiten(p, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows):  # type: ignore[no-untyped-def]
+def _whiten(p, row_of, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows):  # type: ignore[no-untyped-def]
     """Fill ``robot`` (3 × n) with the predicted robot rows and the first ``size`` rows of
-    ``hp`` with ``V``; returns ``size`` (observation rows of the visible landmarks)."""
-    n = p.shape[0]
+    ``hp`` with ``V``; returns ``size`` (observation rows of the visible landmarks).
+
+    Row ``i`` of the parent covariance is ``p[row_of[i]]``: the whole matrix with
+    ``row_of = 0 … n−1``, or only the rows a node's children read.
+    """
+    n = p.shape[1]
     k = h_robot.shape[1]
     q_dim = f2.shape[1]
     for i in range(3):
         for col in range(n):
-            robot[i, col] = f[i, 0] * p[0, col] + f[i, 1] * p[1, col] + f[i, 2] * p[2, col]
+            robot[i, col] = (
+                f[i, 0] * p[row_of[0], col] + f[i, 1] * p[row_of[1], col] + f[i, 2] * p[row_of[2], col]
+            )
     for i in range(3):
         t0, t1, t2 = robot[i, 0], robot[i, 1], robot[i, 2]
         for j in range(3):
@@ -46,14 +52,15 @@ def _whiten(p, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s,
             visible += 1
     for j in range(visible):
         slot = rows[j]
-        row0 = 3 + 2 * slot
+        row0 = row_of[3 + 2 * slot]
+        row1 = row_of[4 + 2 * slot]
         for kk in range(k):
             r = j * k + kk
             a0, a1, a2 = h_robot[slot, kk, 0], h_robot[slot, kk, 1], h_robot[slot, kk, 2]
             b0, b1 = h_landmark[slot, kk, 0], h_landmark[slot, kk, 1]
             for col in range(3):
                 l0 = p[row0, 0] * f[col, 0] + p[row0, 1] * f[col, 1] + p[row0, 2] * f[col, 2]
-                l1 = p[row0 + 1, 0] * f[col, 0] + p[row0 + 1, 1] * f[col, 1] + p[row0 + 1, 2] * f[col, 2]
+                l1 = p[row1, 0] * f[col, 0] + p[row1, 1] * f[col, 1] + p[row1, 2] * f[col, 2]
                 hp[r, col] = a0 * robot[0, col] + a1 * robot[1, col] + a2 * robot[2, col] + b0 * l0 + b1 * l1
             for col in range(3, n):
                 hp[r, col] = (
@@ -61,7 +68,7 @@ def _whiten(p, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s,
                     + a1 * robot[1, col]
                     + a2 * robot[2, col]
                     + b0 * p[row0, col]
-                    + b1 * p[row0 + 1, col]
+                    + b1 * p[row1, col]
                 )
     size = visible * k
     for a in range(size):
@@ -105,39 +112,168 @@ def _whiten(p, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s,
 
 
 @njit(cache=True, fastmath=True)
+def _leaf_value(p, row_of, diagonal, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, weights, work):  # type: ignore[no-untyped-def]
+    """``w · diag(P⁺)`` of one leaf whose parent has rows ``p[row_of]`` and ``diagonal``."""
+    robot, hp, s, rows = work
+    size = _whiten(p, row_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows)
+    n = p.shape[1]
+    value = 0.0
+    for col in range(n):
+        value += weights[col] * (robot[col, col] if col < 3 else diagonal[col])
+    for a in range(size):
+        for col in range(n):
+            value -= weights[col] * hp[a, col] * hp[a, col]
+    return value
+
+
+@njit(cache=True)
+def _workspace(n, landmarks, k):  # type: ignore[no-untyped-def]
+    most = landmarks * k
+    return (
+        np.empty((3, n)),
+        np.empty((most, n)),
+        np.empty((most, most)),
+        np.empty(landmarks, dtype=np.int64),
+    )
+
+
+@njit(cache=True, fastmath=True)
 def _leaf_values(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, weights, out):  # type: ignore[no-untyped-def]
-    batch, n = parent_of.shape[0], covs.shape[1]
-    most = h_robot.shape[1] * h_robot.shape[2]
-    robot = np.empty((3, n))
-    hp = np.empty((most, n))
-    s = np.empty((most, most))
-    rows = np.empty(h_robot.shape[1], dtype=np.int64)
-    for c in range(batch):
+    n = covs.shape[1]
+    work = _workspace(n, h_robot.shape[1], h_robot.shape[2])
+    identity = np.arange(n)
+    diagonal = np.empty(n)
+    for c in range(parent_of.shape[0]):
+        p = covs[parent_of[c]]
+        for col in range(n):
+            diagonal[col] = p[col, col]
+        out[c] = _leaf_value(
+            p,
+            identity,
+            diagonal,
+            f1[c],
+            f2[c],
+            sigma,
+            seen[c],
+            h_robot[c],
+            h_landmark[c],
+            noise_cov,
+            weights,
+            work,
+        )
+
+
+@njit(cache=True, fastmath=True)
+def _grandchild_leaf_values(  # type: ignore[no-untyped-def]
+    covs,
+    parent_of,
+    f1,
+    f2,
+    sigma,
+    seen,
+    h_robot,
+    h_landmark,
+    leaf_f1,
+    leaf_f2,
+    leaf_seen,
+    leaf_h_robot,
+    leaf_h_landmark,
+    noise_cov,
+    weights,
+    count,
+    out,
+):
+    """Leaf objectives two levels down. Of each middle node only the rows its ``count``
+    children read (robot, and the landmarks any of them sees) and the diagonal are formed:
+    ``P⁺[i, :] = P⁻[i, :] − V[:, i]ᵀ V``."""
+    n = covs.shape[1]
+    work = _workspace(n, h_robot.shape[1], h_robot.shape[2])
+    robot, hp, s, rows = work
+    identity = np.arange(n)
+    row_of = np.zeros(n, dtype=np.int64)
+    part = np.empty((n, n))
+    diagonal = np.empty(n)
+    for c in range(parent_of.shape[0]):
         p = covs[parent_of[c]]
         size = _whiten(
-            p, f1[c], f2[c], sigma, seen[c], h_robot[c], h_landmark[c], noise_cov, robot, hp, s, rows
+            p,
+            identity,
+            f1[c],
+            f2[c],
+            sigma,
+            seen[c],
+            h_robot[c],
+            h_landmark[c],
+            noise_cov,
+            robot,
+            hp,
+            s,
+            rows,
         )
-        value = 0.0
-        for col in range(n):
-            value += weights[col] * (robot[col, col] if col < 3 else p[col, col])
-        for a in range(size):
-            for col in range(n):
-                value -= weights[col] * hp[a, col] * hp[a, col]
-        out[c] = value
+        wanted = 0
+        for i in range(n):
+            needed = i < 3
+            if not needed:
+                landmark = (i - 3) // 2
+                for leaf in range(c * count, (c + 1) * count):
+                    if leaf_seen[leaf, landmark]:
+                        needed = True
+                        break
+            if needed:
+                row_of[i] = wanted
+                for col in range(n):
+                    if i < 3:
+                        part[wanted, col] = robot[i, col]
+                    elif col < 3:
+                        part[wanted, col] = robot[col, i]
+                    else:
+                        part[wanted, col] = p[i, col]
+                for a in range(size):
+                    factor = hp[a, i]
+                    for col in range(n):
+                        part[wanted, col] -= factor * hp[a, col]
+                wanted += 1
+            diagonal[i] = robot[i, i] if i < 3 else p[i, i]
+            for a in range(size):
+                diagonal[i] -= hp[a, i] * hp[a, i]
+        for leaf in range(c * count, (c + 1) * count):
+            out[leaf] = _leaf_value(
+                part,
+                row_of,
+                diagonal,
+                leaf_f1[leaf],
+                leaf_f2[leaf],
+                sigma,
+                leaf_seen[leaf],
+                leaf_h_robot[leaf],
+                leaf_h_landmark[leaf],
+                noise_cov,
+                weights,
+                work,
+            )
 
 
 @njit(cache=True, fastmath=True)
 def _child_covariances(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, out):  # type: ignore[no-untyped-def]
     batch, n = parent_of.shape[0], covs.shape[1]
-    most = h_robot.shape[1] * h_robot.shape[2]
-    robot = np.empty((3, n))
-    hp = np.empty((most, n))
-    s = np.empty((most, most))
-    rows = np.empty(h_robot.shape[1], dtype=np.int64)
+    robot, hp, s, rows = _workspace(n, h_robot.shape[1], h_robot.shape[2])
+    identity = np.arange(n)
     for c in range(batch):
         p = covs[parent_of[c]]
         size = _whiten(
-            p, f1[c], f2[c], sigma, seen[c], h_robot[c], h_landmark[c], noise_cov, robot, hp, s, rows
+            p,
+            identity,
+            f1[c],
+            f2[c],
+            sigma,
+            seen[c],
+            h_robot[c],
+            h_landmark[c],
+            noise_cov,
+            robot,
+            hp,
+            s,
+            rows,
         )
         child = out[c]
         for i in range(n):
@@ -166,7 +302,7 @@ class NumbaAlgebra:
         self.motion_noise = np.ascontiguousarray(motion_noise, dtype=float)
         self.sensor_noise = np.ascontiguousarray(sensor_noise, dtype=float)
 
-    def _arguments(self, covs: Array, c: Children) -> tuple[Array, ...]:
+    def _arguments(self, covs: Array, c: Children) -> tuple[np.ndarray[Any, Any], ...]:
         return (
             covs,
             c.parent_of,
@@ -183,6 +319,24 @@ class NumbaAlgebra:
         """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
         out = np.empty(c.parent_of.shape[0])
         _leaf_values(*self._arguments(covs, c), weights, out)
+        return out
+
+    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of ``leaf``, the children of ``mid``, themselves children of ``covs``."""
+        out = np.empty(leaf.parent_of.shape[0])
+        count = leaf.parent_of.shape[0] // max(mid.parent_of.shape[0], 1)
+        _grandchild_leaf_values(
+            *self._arguments(covs, mid)[:-1],
+            leaf.f1,
+            leaf.f2,
+            leaf.seen,
+            leaf.h_robot,
+            leaf.h_landmark,
+            self.sensor_noise,
+            weights,
+            count,
+            out,
+        )
         return out
 
     def child_covariances(self, covs: Array, c: Children) -> Array:

@@ -176,6 +176,10 @@ class NumpyAlgebra:
             children -= np.swapaxes(whitened, -1, -2) @ whitened
         return 0.5 * (children + np.swapaxes(children, -1, -2))
 
+    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` two levels down, through the middle nodes' full covariances."""
+        return self.leaf_values(self.child_covariances(covs, mid), leaf, weights)
+
 
 def forward_substitute(lower: Array, rhs: Array) -> Array:
     """``X`` with ``lower @ X = rhs`` for a batch of lower-triangular ``lower``.
@@ -216,6 +220,11 @@ class Algebra(Protocol):
 
     def child_covariances(self, covs: Array, c: Children) -> Array:
         """``P⁺`` of every child."""
+        ...
+
+    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of the children ``leaf`` of the children ``mid`` (``count`` each,
+        in order) of the nodes ``covs``."""
         ...
 
 
@@ -334,6 +343,23 @@ class LookaheadEngine:
             parent_of = np.repeat(np.arange(parents), count)
             controls = np.tile(self.problem.controls, (parents, 1))
             leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
+            if weights is not None and depth + 2 == horizon:
+                # The last two levels at once: a backend may then form of each middle node
+                # only the rows its children read.
+                piece = max(chunk // count, 1)
+                if parents > piece:
+                    for start in range(0, parents, piece):
+                        part = slice(start, start + piece)
+                        visit(poses[part], covs[part], prefixes[part], depth)
+                    return
+                mid = children_of(self.problem, poses, landmarks, parent_of, controls)
+                grand_parent_of = np.repeat(np.arange(parent_of.shape[0]), count)
+                grand_controls = np.tile(self.problem.controls, (parent_of.shape[0], 1))
+                leaf = children_of(self.problem, mid.poses, landmarks, grand_parent_of, grand_controls)
+                evaluated += parent_of.shape[0] + grand_parent_of.shape[0]
+                values = self.algebra.grandchild_leaf_values(covs, mid, leaf, weights)
+                best.offer(values, (leaves[:, None] * count + np.arange(count)).ravel())
+                return
             evaluated += parent_of.shape[0]
             last = depth + 1 == horizon
             child_poses, result = self._expand(
