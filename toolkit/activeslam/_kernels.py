@@ -22,13 +22,18 @@ if TYPE_CHECKING:
 
 
 @njit(cache=True, fastmath=True)
-def _whiten(p, row_of, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows):  # type: ignore[no-untyped-def]
-    """Fill ``robot`` (3 × n) with the predicted robot rows and the first ``size`` rows of
-    ``hp`` with ``V``; returns ``size`` (observation rows of the visible landmarks).
+def _whiten(p, row_of, kids, node, noises, work):  # type: ignore[no-untyped-def]
+    """Fill ``robot`` (3 × n) with child ``node``'s predicted robot rows and the first
+    ``size`` rows of ``hp`` with ``V``; returns ``size`` (rows of the visible landmarks).
 
     Row ``i`` of the parent covariance is ``p[row_of[i]]``: the whole matrix with
     ``row_of = 0 … n−1``, or only the rows a node's children read.
     """
+    _, all_f1, all_f2, all_seen, all_h_robot, all_h_landmark = kids
+    f, f2, seen = all_f1[node], all_f2[node], all_seen[node]
+    h_robot, h_landmark = all_h_robot[node], all_h_landmark[node]
+    sigma, noise_cov = noises
+    robot, hp, s, rows = work
     n = p.shape[1]
     k = h_robot.shape[1]
     q_dim = f2.shape[1]
@@ -111,23 +116,10 @@ def _whiten(p, row_of, f, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot
     return size
 
 
-@njit(cache=True, fastmath=True)
-def _leaf_value(p, row_of, diagonal, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, weights, work):  # type: ignore[no-untyped-def]
-    """``w · diag(P⁺)`` of one leaf whose parent has rows ``p[row_of]`` and ``diagonal``."""
-    robot, hp, s, rows = work
-    size = _whiten(p, row_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, robot, hp, s, rows)
-    n = p.shape[1]
-    value = 0.0
-    for col in range(n):
-        value += weights[col] * (robot[col, col] if col < 3 else diagonal[col])
-    for a in range(size):
-        for col in range(n):
-            value -= weights[col] * hp[a, col] * hp[a, col]
-    return value
-
-
 @njit(cache=True)
-def _workspace(n, landmarks, k):  # type: ignore[no-untyped-def]
+def _workspace(n, kids):  # type: ignore[no-untyped-def]
+    """Scratch arrays for nodes of ``n`` states: robot rows, ``V``, ``S`` and slots."""
+    landmarks, k = kids[4].shape[1], kids[4].shape[2]
     most = landmarks * k
     return (
         np.empty((3, n)),
@@ -138,84 +130,57 @@ def _workspace(n, landmarks, k):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, fastmath=True)
-def _leaf_values(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, weights, out):  # type: ignore[no-untyped-def]
-    n = covs.shape[1]
-    work = _workspace(n, h_robot.shape[1], h_robot.shape[2])
-    identity = np.arange(n)
-    diagonal = np.empty(n)
-    for c in range(parent_of.shape[0]):
-        p = covs[parent_of[c]]
+def _leaf_value(p, row_of, diagonal, kids, node, noises, weights, work):  # type: ignore[no-untyped-def]
+    """``w · diag(P⁺)`` of one leaf whose parent has rows ``p[row_of]`` and ``diagonal``."""
+    size = _whiten(p, row_of, kids, node, noises, work)
+    robot, hp = work[0], work[1]
+    n = p.shape[1]
+    value = 0.0
+    for col in range(n):
+        value += weights[col] * (robot[col, col] if col < 3 else diagonal[col])
+    for a in range(size):
         for col in range(n):
-            diagonal[col] = p[col, col]
-        out[c] = _leaf_value(
-            p,
-            identity,
-            diagonal,
-            f1[c],
-            f2[c],
-            sigma,
-            seen[c],
-            h_robot[c],
-            h_landmark[c],
-            noise_cov,
-            weights,
-            work,
-        )
+            value -= weights[col] * hp[a, col] * hp[a, col]
+    return value
 
 
 @njit(cache=True, fastmath=True)
-def _grandchild_leaf_values(  # type: ignore[no-untyped-def]
-    covs,
-    parent_of,
-    f1,
-    f2,
-    sigma,
-    seen,
-    h_robot,
-    h_landmark,
-    leaf_f1,
-    leaf_f2,
-    leaf_seen,
-    leaf_h_robot,
-    leaf_h_landmark,
-    noise_cov,
-    weights,
-    count,
-    out,
-):
+def _leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-def]
+    n = covs.shape[1]
+    work = _workspace(n, kids)
+    identity = np.arange(n)
+    diagonal = np.empty(n)
+    parent_of = kids[0]
+    for node in range(parent_of.shape[0]):
+        p = covs[parent_of[node]]
+        for col in range(n):
+            diagonal[col] = p[col, col]
+        out[node] = _leaf_value(p, identity, diagonal, kids, node, noises, weights, work)
+
+
+@njit(cache=True, fastmath=True)
+def _grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # type: ignore[no-untyped-def]
     """Leaf objectives two levels down. Of each middle node only the rows its ``count``
     children read (robot, and the landmarks any of them sees) and the diagonal are formed:
     ``P⁺[i, :] = P⁻[i, :] − V[:, i]ᵀ V``."""
     n = covs.shape[1]
-    work = _workspace(n, h_robot.shape[1], h_robot.shape[2])
-    robot, hp, s, rows = work
+    work = _workspace(n, mid)
+    robot, hp = work[0], work[1]
+    leaf_seen = leaves[3]
     identity = np.arange(n)
     row_of = np.zeros(n, dtype=np.int64)
     part = np.empty((n, n))
     diagonal = np.empty(n)
-    for c in range(parent_of.shape[0]):
-        p = covs[parent_of[c]]
-        size = _whiten(
-            p,
-            identity,
-            f1[c],
-            f2[c],
-            sigma,
-            seen[c],
-            h_robot[c],
-            h_landmark[c],
-            noise_cov,
-            robot,
-            hp,
-            s,
-            rows,
-        )
+    parent_of = mid[0]
+    for node in range(parent_of.shape[0]):
+        p = covs[parent_of[node]]
+        size = _whiten(p, identity, mid, node, noises, work)
         wanted = 0
         for i in range(n):
             needed = i < 3
             if not needed:
                 landmark = (i - 3) // 2
-                for leaf in range(c * count, (c + 1) * count):
+                for leaf in range(node * count, (node + 1) * count):
                     if leaf_seen[leaf, landmark]:
                         needed = True
                         break
@@ -236,46 +201,21 @@ def _grandchild_leaf_values(  # type: ignore[no-untyped-def]
             diagonal[i] = robot[i, i] if i < 3 else p[i, i]
             for a in range(size):
                 diagonal[i] -= hp[a, i] * hp[a, i]
-        for leaf in range(c * count, (c + 1) * count):
-            out[leaf] = _leaf_value(
-                part,
-                row_of,
-                diagonal,
-                leaf_f1[leaf],
-                leaf_f2[leaf],
-                sigma,
-                leaf_seen[leaf],
-                leaf_h_robot[leaf],
-                leaf_h_landmark[leaf],
-                noise_cov,
-                weights,
-                work,
-            )
+        for leaf in range(node * count, (node + 1) * count):
+            out[leaf] = _leaf_value(part, row_of, diagonal, leaves, leaf, noises, weights, work)
 
 
 @njit(cache=True, fastmath=True)
-def _child_covariances(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark, noise_cov, out):  # type: ignore[no-untyped-def]
-    batch, n = parent_of.shape[0], covs.shape[1]
-    robot, hp, s, rows = _workspace(n, h_robot.shape[1], h_robot.shape[2])
+def _child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
+    n = covs.shape[1]
+    work = _workspace(n, kids)
+    robot, hp = work[0], work[1]
     identity = np.arange(n)
-    for c in range(batch):
-        p = covs[parent_of[c]]
-        size = _whiten(
-            p,
-            identity,
-            f1[c],
-            f2[c],
-            sigma,
-            seen[c],
-            h_robot[c],
-            h_landmark[c],
-            noise_cov,
-            robot,
-            hp,
-            s,
-            rows,
-        )
-        child = out[c]
+    parent_of = kids[0]
+    for node in range(parent_of.shape[0]):
+        p = covs[parent_of[node]]
+        size = _whiten(p, identity, kids, node, noises, work)
+        child = out[node]
         for i in range(n):
             for j in range(n):
                 child[i, j] = p[i, j]
@@ -293,54 +233,36 @@ def _child_covariances(covs, parent_of, f1, f2, sigma, seen, h_robot, h_landmark
                 child[j, i] = child[i, j]
 
 
+def _kids(c: Children) -> tuple[np.ndarray[Any, Any], ...]:
+    return (c.parent_of, c.f1, c.f2, c.seen, c.h_robot, c.h_landmark)
+
+
 class NumbaAlgebra:
     """The engine's covariance algebra as compiled loops over nodes."""
 
     name = "numba"
 
     def __init__(self, motion_noise: Array, sensor_noise: Array) -> None:
-        self.motion_noise = np.ascontiguousarray(motion_noise, dtype=float)
-        self.sensor_noise = np.ascontiguousarray(sensor_noise, dtype=float)
-
-    def _arguments(self, covs: Array, c: Children) -> tuple[np.ndarray[Any, Any], ...]:
-        return (
-            covs,
-            c.parent_of,
-            c.f1,
-            c.f2,
-            self.motion_noise,
-            c.seen,
-            c.h_robot,
-            c.h_landmark,
-            self.sensor_noise,
+        self.noises = (
+            np.ascontiguousarray(motion_noise, dtype=float),
+            np.ascontiguousarray(sensor_noise, dtype=float),
         )
 
     def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
         """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
         out = np.empty(c.parent_of.shape[0])
-        _leaf_values(*self._arguments(covs, c), weights, out)
+        _leaf_values(covs, _kids(c), self.noises, weights, out)
         return out
 
     def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
         """``w · diag(P⁺)`` of ``leaf``, the children of ``mid``, themselves children of ``covs``."""
         out = np.empty(leaf.parent_of.shape[0])
         count = leaf.parent_of.shape[0] // max(mid.parent_of.shape[0], 1)
-        _grandchild_leaf_values(
-            *self._arguments(covs, mid)[:-1],
-            leaf.f1,
-            leaf.f2,
-            leaf.seen,
-            leaf.h_robot,
-            leaf.h_landmark,
-            self.sensor_noise,
-            weights,
-            count,
-            out,
-        )
+        _grandchild_leaf_values(covs, _kids(mid), _kids(leaf), self.noises, weights, count, out)
         return out
 
     def child_covariances(self, covs: Array, c: Children) -> Array:
         """``P⁺`` of every child, ``(B, n, n)``."""
         out = np.empty((c.parent_of.shape[0], covs.shape[1], covs.shape[2]))
-        _child_covariances(*self._arguments(covs, c), out)
+        _child_covariances(covs, _kids(c), self.noises, out)
         return out
