@@ -75,3 +75,40 @@ def test_bad_table1_arguments(capsys, argv, message):
 def test_table1_rejects_bad_seeds_in_the_api():
     with pytest.raises(ConfigurationError):
         table1(seeds=True)
+
+
+def test_table1_is_a_built_in_sweep_kept_in_a_store_and_reported(capsys, tmp_path):
+    db = tmp_path / "table1.sqlite"
+    argv = ["table1", "--seeds", "2", "--steps", "5", "--workers", "1", "--db", str(db), "--json"]
+    assert main(argv) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert main(argv) == 0  # everything is stored: nothing runs again
+    second = json.loads(capsys.readouterr().out)
+    assert second["rows"] == first["rows"]
+    assert main(["report", str(db), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (report["metric"], report["runs"]) == ("trace_per_state", 12)
+    means = {(r["scenario"], r["planner"].split("(")[0]): r["mean"] for r in report["rows"]}
+    assert {(r["scenario"], r["planner"]): r["mean"] for r in first["rows"]} == pytest.approx(means)
+    assert {p["baseline"] for p in report["paired"]} == {"circular(index=2)", "circular(index=4)"}
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["table1", "--workers", "0"], "--workers must be at least 1"),
+        (["table1", "--dask", "tcp://127.0.0.1:9", "--workers", "2"], "an existing Dask cluster has its own"),
+    ],
+)
+def test_bad_executor_arguments(capsys, argv, message):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_an_unreachable_dask_scheduler_is_a_clear_error():
+    from activeslam.errors import ExecutorError
+    from activeslam.sweep import dask_executor
+
+    unreachable = dask_executor("tcp://127.0.0.1:9", timeout=1)
+    with pytest.raises(ExecutorError, match=r"cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
+        unreachable.__enter__()

@@ -177,13 +177,13 @@ class _Reader:
     def expand(self, prefix: str, grid: Mapping[str, Any]) -> Iterator[RunSpec]:
         where, scenarios_value = self.value(prefix, grid, "scenarios")
         if where == "":
-            raise self.fail(prefix + "scenarios" if prefix else "", "missing field scenarios")
+            raise self.fail("", f"missing field {prefix}scenarios")
         scenarios = [
             self.scenario(f"{where}[{i}]", s) for i, s in enumerate(self.strings(where, scenarios_value))
         ]
         where, planners_value = self.value(prefix, grid, "planners")
         if where == "":
-            raise self.fail(prefix + "planners" if prefix else "", "missing field planners")
+            raise self.fail("", f"missing field {prefix}planners")
         if not isinstance(planners_value, list) or not planners_value:
             raise self.fail(where, f"must be a non-empty list of planners, got {planners_value!r}")
         where_objectives, objectives_value = self.value(prefix, grid, "objectives")
@@ -261,13 +261,13 @@ class _Reader:
         values = value if isinstance(value, list) else [value]
         try:
             if not values:
-                raise ConfigurationError("must not be empty")
+                raise ConfigurationError(f"{where} must not be empty")
             return [
                 integer(f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1)
                 for i, v in enumerate(values)
             ]
         except ConfigurationError as exc:
-            raise self.fail(where, f"run lengths: {exc}") from None
+            raise SweepError(f"{self.source}: {exc}") from None
 
     def seeds(self, where: str, value: Any) -> list[int]:
         try:
@@ -282,8 +282,10 @@ class _Reader:
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
             return list(range(integer(where, value, minimum=1)))
+        except SweepError:
+            raise
         except ConfigurationError as exc:
-            raise self.fail(where, str(exc)) from None
+            raise SweepError(f"{self.source}: {exc}") from None
 
     def report(self, planners: set[str]) -> tuple[str | None, str]:
         table = self.document.get("report", {})

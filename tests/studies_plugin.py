@@ -1,0 +1,48 @@
+"""A test-only plugin for the studies tests, installed as a fake distribution with an
+``activeslam`` entry point (see ``installed_study_plugin`` in ``test_studies.py``), so that
+worker processes find it the way they find any third-party plugin.
+
+``fragile`` drives a circle, but at its first decision it misbehaves when landmark 0's
+first estimate lies east of ``threshold`` (which seeds those are follows from the seed):
+``mode = "raise"`` raises, ``"exit"`` kills its worker process, ``"exit-once"`` kills it
+only the first time (a flag file in the folder ``marker`` remembers), then runs normally.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from activeslam import PlannerSpec, hookimpl
+from activeslam_plugins.planners import Circular
+
+
+class Fragile(Circular):
+    name = "fragile"
+
+    def __init__(self, index=0, threshold=0.0, mode="raise", marker=""):
+        super().__init__(index)
+        self.threshold = float(threshold)
+        self.mode = mode
+        self.marker = marker
+        self.started = False
+
+    def plan(self, belief, steps_left, problem):
+        if not self.started:
+            self.started = True
+            x = float(belief.landmark_means[0, 0])
+            if x > self.threshold:
+                if self.mode == "raise":
+                    raise RuntimeError(f"fragile: landmark 0 first seen at x = {x!r}")
+                if self.mode == "exit":
+                    os._exit(13)
+                flag = Path(self.marker) / f"died-at-{x!r}"
+                if not flag.exists():
+                    flag.touch()
+                    os._exit(13)
+        return super().plan(belief, steps_left, problem)
+
+
+@hookimpl
+def activeslam_register_planners():
+    return [PlannerSpec("fragile", Fragile, "a circle that fails on some seeds (tests only)")]

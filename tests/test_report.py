@@ -1,0 +1,94 @@
+"""The report: groups, intervals, paired differences on common seeds, failures, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from activeslam import ConfigurationError
+from activeslam.cli import main
+from activeslam.report import Report, format_report, paired
+from activeslam.runs import RunFailure, RunSpec, RunSummary
+from activeslam.store import ResultStore
+
+TABLES = '{"run":{"steps":3}}'
+
+
+def summary(planner, seed, value, *, options=(), objective="trace", steps=3):
+    spec = RunSpec("s", planner, options, steps, seed, objective, TABLES)
+    return RunSummary(
+        spec=spec,
+        final_trace=value,
+        final_trace_per_state=value / 5,
+        trace_per_state=[1.0, 0.5, 0.3, value / 5],
+        decision_seconds=[0.001 * (seed + 1)] * 3,
+        final_objectives={"trace": value, "trace_per_state": value / 5, "logdet": -value},
+        states=5,
+    )
+
+
+def outcomes():
+    base = [summary("circular", s, v, options=(("index", 2),)) for s, v in enumerate([4.0, 5.0, 6.0, 5.5])]
+    better = [summary("greedy", s, v) for s, v in enumerate([3.0, 4.5, 6.5])]  # seed 3 missing
+    failed = RunFailure(RunSpec("s", "greedy", (), 3, 3, "trace", TABLES), "RuntimeError: no")
+    return [*base, *better, failed]
+
+
+def test_rows_are_means_with_t_intervals_and_median_decision_times():
+    report = Report.of(outcomes())
+    rows = {r["planner"]: r for r in report.rows()}
+    assert set(rows) == {"circular(index=2)", "greedy"}
+    greedy = rows["greedy"]
+    assert (greedy["runs"], greedy["failed"]) == (3, 1)
+    assert greedy["mean"] == pytest.approx(14 / 3)
+    low, high = stats.t.interval(0.95, 2, loc=14 / 3, scale=stats.sem([3.0, 4.5, 6.5]))
+    assert greedy["ci95"] == pytest.approx([low, high])
+    assert greedy["median_decision_seconds"] == pytest.approx(0.002)
+    assert report.to_dict()["failures"][0]["error"] == "RuntimeError: no"
+
+
+def test_paired_differences_use_the_common_seeds_and_the_baseline_by_name_or_label():
+    for baseline in ("circular", "circular(index=2)"):
+        (row,) = Report.of(outcomes(), baseline=baseline).comparisons()
+        assert (row["planner"], row["baseline"], row["seeds"]) == ("greedy", "circular(index=2)", 3)
+        assert row == {**row, **paired(row["comparison"], [3.0, 4.5, 6.5], [4.0, 5.0, 6.0])}
+        assert row["win_rate"] == pytest.approx(2 / 3)
+        assert row["mean_difference"] == pytest.approx(np.mean([-1.0, -0.5, 0.5]))
+
+
+def test_the_metric_is_the_runs_objective_or_any_stored_one():
+    report = Report.of(outcomes(), metric="logdet")
+    assert {r["planner"]: r["mean"] for r in report.rows()}["greedy"] == pytest.approx(-14 / 3)
+    logdet = summary("greedy", 0, 2.0, objective="logdet")
+    (row,) = Report.of([logdet]).rows()
+    assert (row["objective"], row["mean"]) == ("logdet", -2.0)
+    assert row["ci95"] == [None, None]  # one run: no interval
+
+
+def test_relative_differences_keep_the_sign_of_the_difference():
+    assert paired("a vs b", [-12.0], [-10.0])["mean_relative_difference"] == pytest.approx(-0.2)
+
+
+def test_bad_metric_or_baseline_is_a_clear_error():
+    with pytest.raises(ConfigurationError, match=r"metric 'mse' is not stored.*logdet"):
+        Report.of(outcomes(), metric="mse")
+    with pytest.raises(ConfigurationError, match=r"baseline 'mpc' is none of the stored planners: circular"):
+        Report.of(outcomes(), baseline="mpc")
+
+
+def test_the_text_report(tmp_path, capsys):
+    text = format_report(Report.of(outcomes(), baseline="circular"), title="t")
+    assert text.startswith("t: 8 runs, 1 failed; metric: each run's own objective")
+    assert "Paired against circular" in text
+    assert "greedy on s, 3 steps, seed 3: RuntimeError: no" in text
+    db = tmp_path / "r.sqlite"
+    with ResultStore(db) as store:
+        for outcome in outcomes():
+            store.put(outcome)
+    assert main(["report", str(db), "--metric", "mse"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("activeslam report: error: metric 'mse' is not stored")
+    assert len(err.strip().splitlines()) == 1
+    assert main(["report", str(db)]) == 0
+    assert "No baseline" in capsys.readouterr().out
