@@ -1,13 +1,11 @@
-"""Named tolerances of the numerical comparisons in the test suite."""
+"""Named tolerances of the numerical comparisons in the test suite.
 
-FINITE_DIFFERENCE_STEP = 1e-6
-"""Central-difference step for checking Jacobians."""
+Those the conformance kit also uses are its own (:mod:`activeslam.testing.numerics`).
+"""
 
-JACOBIAN_TOLERANCE = 1e-5
-"""Absolute agreement of an analytic Jacobian with central differences."""
+from activeslam.testing.numerics import FINITE_DIFFERENCE_STEP, JACOBIAN_TOLERANCE, PSD_TOLERANCE
 
-PSD_TOLERANCE = 1e-10
-"""Smallest eigenvalue (relative to the largest) still counted as non-negative."""
+__all__ = ["EXACT_TOLERANCE", "FINITE_DIFFERENCE_STEP", "JACOBIAN_TOLERANCE", "PSD_TOLERANCE"]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""

@@ -40,6 +40,7 @@ class Circular:
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """Always row ``index`` of ``U`` (negative indices count from the end)."""
         started = time.perf_counter()
+        integer("steps_left", steps_left, minimum=1)
         count = problem.controls.shape[0]
         if not -count <= self.index < count:
             raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")

@@ -1,7 +1,12 @@
 """Hypothesis strategies for activeslam: valid, well-conditioned cases by construction.
 
 Every bound is keyword-only, has a documented default and is checked when the strategy is
-built, so a bad bound fails at once rather than deep inside a test.
+built, so a bad bound fails at once (with a :class:`ValueError` naming it) rather than
+deep inside a test. Nothing is filtered: landmarks are placed apart from the robot and
+from each other, and covariances are built from bounded eigenvalues.
+
+Models are looked up by name through the registry (the built-in ``unicycle`` and
+``range_bearing``), never imported.
 """
 
 from __future__ import annotations
@@ -15,22 +20,46 @@ from hypothesis.extra import numpy as hnp
 
 from ..belief import Belief
 from ..models import LANDMARK_DIM, ROBOT_DIM, Array, wrap_angle
-from ..registry import Registry
+from ..planning import PlanningProblem
+from ..registry import Registry, default_registry
 from ..scenario import Scenario, scenario_from_tables
 
 __all__ = [
     "beliefs",
     "control_sets",
     "landmark_layouts",
+    "planning_problems",
     "poses",
     "scenarios",
     "spd_matrices",
 ]
 
+TURN_RATE_STEP = 0.01
+"""Grid of the turn rates :func:`control_sets` draws, so two controls differ by at least this."""
+
 
 def _check(condition: bool, message: str) -> None:
     if not condition:
         raise ValueError(message)
+
+
+def _check_number(name: str, value: Any) -> float:
+    _check(
+        isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value),
+        f"{name} must be a finite number, got {value!r}",
+    )
+    return float(value)
+
+
+def _check_integer(name: str, value: Any) -> int:
+    _check(
+        isinstance(value, int) and not isinstance(value, bool), f"{name} must be an integer, got {value!r}"
+    )
+    return int(value)
+
+
+def _check_choice(name: str, value: Any) -> None:
+    _check(value is None or isinstance(value, bool), f"{name} must be True, False or None, got {value!r}")
 
 
 def _floats(low: float, high: float) -> st.SearchStrategy[float]:
@@ -44,6 +73,7 @@ def _headings() -> st.SearchStrategy[float]:
 
 def poses(*, extent: float = 10.0) -> st.SearchStrategy[Array]:
     """Poses ``[x, y, φ]`` with ``|x|, |y| ≤ extent`` (default 10) and ``φ ∈ (−π, π]``."""
+    extent = _check_number("extent", extent)
     _check(extent >= 0.0, f"extent must be non-negative, got {extent}")
     return st.tuples(_floats(-extent, extent), _floats(-extent, extent), _headings()).map(
         lambda p: np.array(p, dtype=float)
@@ -64,18 +94,27 @@ def landmark_layouts(
     Defaults: 0 to 5 landmarks, 1 m to 15 m from the origin, at least ``min_separation``
     (0.5 m) apart, so none sits on the robot at ``center`` or on another landmark.
     """
+    min_landmarks = _check_integer("min_landmarks", min_landmarks)
+    max_landmarks = _check_integer("max_landmarks", max_landmarks)
     _check(
         0 <= min_landmarks <= max_landmarks,
         f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}",
     )
+    min_distance = _check_number("min_distance", min_distance)
+    max_distance = _check_number("max_distance", max_distance)
     _check(
         0.0 < min_distance <= max_distance,
         f"need 0 < min_distance <= max_distance, got {min_distance}, {max_distance}",
     )
+    min_separation = _check_number("min_separation", min_separation)
     _check(min_separation >= 0.0, f"min_separation must be non-negative, got {min_separation}")
     origin = np.asarray(center, dtype=float)
-    _check(origin.shape == (2,), f"center must be a point [x, y], got {center!r}")
-    # Landmarks sit in separate angular sectors, which keeps them apart by construction.
+    _check(
+        origin.shape == (2,) and bool(np.all(np.isfinite(origin))),
+        f"center must be a finite point [x, y], got {center!r}",
+    )
+    # Landmarks sit in separate angular sectors, at least half a sector apart in angle and
+    # at least min_distance out, which keeps them min_separation apart by construction.
     sector = 2.0 * math.pi / max(max_landmarks, 1)
     _check(
         max_landmarks <= 1 or 2.0 * min_distance * math.sin(0.25 * sector) >= min_separation,
@@ -102,9 +141,13 @@ def spd_matrices(
     """Symmetric positive-definite ``size × size`` matrices with eigenvalues in the bounds.
 
     Built as ``Q diag(λ) Qᵀ`` with a random rotation ``Q`` and log-uniform ``λ``, so the
-    condition number never exceeds ``max_eigenvalue / min_eigenvalue`` (default 10⁴).
+    condition number never exceeds ``max_eigenvalue / min_eigenvalue`` (default 10⁻³ to 10,
+    so 10⁴).
     """
+    size = _check_integer("size", size)
     _check(size >= 1, f"size must be at least 1, got {size}")
+    min_eigenvalue = _check_number("min_eigenvalue", min_eigenvalue)
+    max_eigenvalue = _check_number("max_eigenvalue", max_eigenvalue)
     _check(
         0.0 < min_eigenvalue <= max_eigenvalue,
         f"need 0 < min_eigenvalue <= max_eigenvalue, got {min_eigenvalue}, {max_eigenvalue}",
@@ -133,20 +176,28 @@ def control_sets(
 ) -> st.SearchStrategy[Array]:
     """Control sets ``U`` of ``[v, γ]`` rows: one speed, distinct turn rates.
 
-    Defaults: 1 to 5 controls, speed 0.2 to 2 m/s, turn rates within ±1 rad/s, at least
-    0.01 rad/s apart.
+    Defaults: 1 to 5 controls, speed 0.2 to 2 m/s, turn rates within ±1 rad/s, on a grid
+    of :data:`TURN_RATE_STEP` (0.01 rad/s), so no two controls coincide.
     """
+    min_size = _check_integer("min_size", min_size)
+    max_size = _check_integer("max_size", max_size)
     _check(1 <= min_size <= max_size, f"need 1 <= min_size <= max_size, got {min_size}, {max_size}")
+    min_speed = _check_number("min_speed", min_speed)
+    max_speed = _check_number("max_speed", max_speed)
     _check(0.0 <= min_speed <= max_speed, f"need 0 <= min_speed <= max_speed, got {min_speed}, {max_speed}")
+    max_turn_rate = _check_number("max_turn_rate", max_turn_rate)
     _check(max_turn_rate >= 0.0, f"max_turn_rate must be non-negative, got {max_turn_rate}")
-    grid = max(int(2 * max_turn_rate / 0.01), 0) + 1
-    _check(grid >= max_size, "max_turn_rate too small for max_size distinct turn rates")
+    grid = int(2 * max_turn_rate / TURN_RATE_STEP) + 1
+    _check(
+        grid >= max_size,
+        f"max_turn_rate {max_turn_rate} is too small for {max_size} turn rates {TURN_RATE_STEP} apart",
+    )
 
     @st.composite
     def control_set(draw: st.DrawFn) -> Array:
         speed = draw(_floats(min_speed, max_speed))
         steps = draw(st.lists(st.integers(0, grid - 1), min_size=min_size, max_size=max_size, unique=True))
-        turns = [-max_turn_rate + 0.01 * s for s in steps]
+        turns = [-max_turn_rate + TURN_RATE_STEP * s for s in steps]
         return np.array([[speed, turn] for turn in turns], dtype=float)
 
     return control_set()
@@ -157,30 +208,106 @@ def beliefs(
     min_landmarks: int = 0,
     max_landmarks: int = 4,
     extent: float = 10.0,
+    min_distance: float = 1.0,
+    max_distance: float = 15.0,
     min_variance: float = 1e-4,
     max_variance: float = 1.0,
+    max_landmark_id: int | None = None,
 ) -> st.SearchStrategy[Belief]:
-    """Beliefs whose landmark means lie 1 m to 15 m from the estimated pose.
+    """Beliefs whose landmark means lie ``min_distance … max_distance`` from the pose.
 
-    Defaults: 0 to 4 landmarks, pose within ±``extent`` (10 m), covariance eigenvalues in
-    ``min_variance … max_variance`` (10⁻⁴ to 1).
+    Defaults: 0 to 4 landmarks, 1 m to 15 m from the estimated pose (itself within
+    ±``extent``, 10 m), covariance eigenvalues in ``min_variance … max_variance`` (10⁻⁴ to
+    1). Landmark ids are ``0 … m−1`` in slot order when ``max_landmark_id`` is ``None``
+    (the default); otherwise distinct ids from ``0 … max_landmark_id`` in any order, for
+    testing that nothing confuses ids with slots.
     """
-    _check(
-        0 <= min_landmarks <= max_landmarks,
-        f"need 0 <= min_landmarks <= max_landmarks, got {min_landmarks}, {max_landmarks}",
+    layouts = landmark_layouts(
+        min_landmarks=min_landmarks,
+        max_landmarks=max_landmarks,
+        min_distance=min_distance,
+        max_distance=max_distance,
     )
+    pose_strategy = poses(extent=extent)
+    covariances = {
+        m: spd_matrices(
+            ROBOT_DIM + LANDMARK_DIM * m, min_eigenvalue=min_variance, max_eigenvalue=max_variance
+        )
+        for m in range(min_landmarks, max_landmarks + 1)
+    }
+    if max_landmark_id is not None:
+        max_landmark_id = _check_integer("max_landmark_id", max_landmark_id)
+        _check(
+            max_landmark_id + 1 >= max_landmarks,
+            f"max_landmark_id {max_landmark_id} leaves too few ids for {max_landmarks} landmarks",
+        )
 
     @st.composite
     def belief(draw: st.DrawFn) -> Belief:
-        pose = draw(poses(extent=extent))
-        landmarks = draw(
-            landmark_layouts(min_landmarks=min_landmarks, max_landmarks=max_landmarks, center=pose[:2])
-        )
-        n = ROBOT_DIM + LANDMARK_DIM * landmarks.shape[0]
-        cov = draw(spd_matrices(n, min_eigenvalue=min_variance, max_eigenvalue=max_variance))
-        return Belief(np.concatenate([pose, landmarks.ravel()]), cov, tuple(range(landmarks.shape[0])))
+        pose = draw(pose_strategy)
+        landmarks = pose[:2] + draw(layouts)
+        m = landmarks.shape[0]
+        cov = draw(covariances[m])
+        if max_landmark_id is None:
+            ids = tuple(range(m))
+        else:
+            ids = tuple(draw(st.lists(st.integers(0, max_landmark_id), min_size=m, max_size=m, unique=True)))
+        return Belief(np.concatenate([pose, landmarks.ravel()]), cov, ids)
 
     return belief()
+
+
+def _motion_table(draw: st.DrawFn) -> dict[str, Any]:
+    """Options of the built-in unicycle: ``dt`` 0.2 to 1.5 s, noise std up to 0.2, 0.05."""
+    return {
+        "model": "unicycle",
+        "dt": draw(_floats(0.2, 1.5)),
+        "noise_std": [draw(_floats(0.0, 0.2)), draw(_floats(0.0, 0.05))],
+    }
+
+
+def _sensor_table(draw: st.DrawFn, limited_range: bool | None) -> dict[str, Any]:
+    """Options of the built-in range-bearing sensor, with a 4 to 10 m range when limited."""
+    table: dict[str, Any] = {
+        "model": "range_bearing",
+        "noise_std": [draw(_floats(0.05, 2.0)), draw(_floats(0.005, 0.1))],
+    }
+    if draw(st.booleans()) if limited_range is None else limited_range:
+        table["max_range"] = draw(_floats(4.0, 10.0))
+    return table
+
+
+def _built(registry: Registry, kind: str, table: dict[str, Any]) -> Any:
+    options = dict(table)
+    return registry.create(kind, options.pop("model"), **options)
+
+
+def planning_problems(
+    *,
+    min_controls: int = 1,
+    max_controls: int = 3,
+    limited_range: bool | None = None,
+    registry: Registry | None = None,
+) -> st.SearchStrategy[PlanningProblem]:
+    """Planning problems with the built-in unicycle and range-bearing models.
+
+    Defaults: 1 to 3 controls from :func:`control_sets`; ``dt`` 0.2 to 1.5 s; process
+    noise std up to (0.2, 0.05); sensor noise std (0.05 to 2, 0.005 to 0.1); a
+    ``max_range`` of 4 to 10 m drawn or not when ``limited_range`` is ``None`` (the
+    default), always with ``True``, never with ``False``.
+    """
+    sets = control_sets(min_size=min_controls, max_size=max_controls)
+    _check_choice("limited_range", limited_range)
+
+    @st.composite
+    def problem(draw: st.DrawFn) -> PlanningProblem:
+        chosen = registry or default_registry()
+        motion = _built(chosen, "motion_model", _motion_table(draw))
+        sensor = _built(chosen, "sensor_model", _sensor_table(draw, limited_range))
+        controls = draw(sets)
+        return PlanningProblem(motion, sensor, controls)
+
+    return problem()
 
 
 def scenarios(
@@ -195,34 +322,32 @@ def scenarios(
 ) -> st.SearchStrategy[Scenario]:
     """Scenarios with the built-in unicycle and range-bearing models.
 
-    ``truth_noise`` and ``limited_range`` (a ``max_range`` that hides some landmarks at
-    times) are drawn when ``None``. ``exact_belief`` adds a ``[belief]`` whose mean is the
-    truth (pose and every landmark), for tests under Assumption III.
+    Defaults: 1 to 4 landmarks 2 m to 12 m from the start, 1 to 4 controls, 1 to 10 steps,
+    unlimited range. ``truth_noise`` and ``limited_range`` (a ``max_range`` of 4 to 10 m
+    that hides some landmarks at times) are drawn when ``None``. ``exact_belief`` adds a
+    ``[belief]`` whose mean is the truth (pose and every landmark), for tests under
+    Assumption III.
     """
-    _check(max_controls >= 1, f"max_controls must be at least 1, got {max_controls}")
+    layouts = landmark_layouts(
+        min_landmarks=min_landmarks, max_landmarks=max_landmarks, min_distance=2.0, max_distance=12.0
+    )
+    _check(
+        isinstance(max_controls, int) and max_controls >= 1,
+        f"max_controls must be at least 1, got {max_controls!r}",
+    )
+    sets = control_sets(max_size=max_controls)
+    _check_choice("truth_noise", truth_noise)
+    _check_choice("limited_range", limited_range)
+    _check(isinstance(exact_belief, bool), f"exact_belief must be True or False, got {exact_belief!r}")
 
     @st.composite
     def scenario(draw: st.DrawFn) -> Scenario:
-        landmarks = draw(
-            landmark_layouts(
-                min_landmarks=min_landmarks, max_landmarks=max_landmarks, min_distance=2.0, max_distance=12.0
-            )
-        )
-        controls = draw(control_sets(max_size=max_controls))
-        limited = draw(st.booleans()) if limited_range is None else limited_range
-        sensor: dict[str, Any] = {
-            "model": "range_bearing",
-            "noise_std": [draw(_floats(0.05, 2.0)), draw(_floats(0.005, 0.1))],
-        }
-        if limited:
-            sensor["max_range"] = draw(_floats(4.0, 10.0))
+        landmarks = draw(layouts)
+        controls = draw(sets)
+        sensor = _sensor_table(draw, limited_range)
         noisy = draw(st.booleans()) if truth_noise is None else truth_noise
         tables: dict[str, Any] = {
-            "motion": {
-                "model": "unicycle",
-                "dt": draw(_floats(0.2, 1.5)),
-                "noise_std": [draw(_floats(0.0, 0.2)), draw(_floats(0.0, 0.05))],
-            },
+            "motion": _motion_table(draw),
             "sensor": sensor,
             "robot": {
                 "pose": [0.0, 0.0, draw(_headings())],

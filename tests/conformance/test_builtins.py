@@ -1,0 +1,36 @@
+"""The built-in components pass the conformance kit, as a third party's must.
+
+One test per (component, check): every component the registry holds, built with its
+defaults, and the configurations whose behaviour the defaults do not reach (a sensor
+with a limited range and field of view, so that visibility is exercised; the fixed-horizon
+planners with a horizon longer than the steps left).
+"""
+
+from __future__ import annotations
+
+from activeslam import get_planner, get_sensor_model
+from activeslam.registry import Registry, get_plugin_manager
+from activeslam.testing import parametrize_with_checks
+
+REGISTRY = Registry(get_plugin_manager(autoload=False))
+
+CONFIGURED = [
+    get_sensor_model("range_bearing", noise_std=[0.3, 0.02], max_range=8.0, field_of_view=2.0),
+    get_planner("receding", horizon=5, objective="logdet"),
+    get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
+]
+
+
+def test_every_registered_component_is_covered():
+    """All four kinds are present, so the parametrisation below is not vacuous."""
+    assert {entry.kind for entry in REGISTRY.listing()} == {
+        "planner",
+        "motion_model",
+        "sensor_model",
+        "objective",
+    }
+
+
+@parametrize_with_checks([entry.spec for entry in REGISTRY.listing()] + CONFIGURED)
+def test_built_in_component_passes(component, check):
+    check(component)

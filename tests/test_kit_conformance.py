@@ -1,0 +1,573 @@
+"""The conformance kit catches what it claims to: one deliberately broken component per check.
+
+Each broken component below is a plausible plugin bug. For every check of the kit there is
+one here that the check must fail, with a message that names the component, the check and
+the smallest counter-example hypothesis found. The rest tests the runners: capabilities,
+known failures as data, and the pytest parametrisation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from activeslam import (
+    ConfigurationError,
+    ObjectiveSpec,
+    PlannerCapabilities,
+    PlannerSpec,
+    PlanResult,
+    get_objective,
+    get_planner,
+)
+from activeslam.lookahead import LookaheadEngine
+from activeslam.models import wrap_angle
+from activeslam.options import integer
+from activeslam.registry import default_registry
+from activeslam.testing import (
+    CheckOutcome,
+    ConformanceError,
+    check_motion_model,
+    check_objective,
+    check_planner,
+    check_sensor_model,
+    checks_for,
+    parametrize_with_checks,
+    registered_checks,
+)
+from activeslam.testing import conformance as kit
+from activeslam_plugins.models import RangeBearing, Unicycle
+
+FEW = 25
+"""Examples per check: a broken component fails on almost every case, so few are needed."""
+
+
+def result(problem, indices, objective=None):
+    return PlanResult.from_indices(problem, tuple(indices), objective=objective, nodes=0, seconds=0.0)
+
+
+# --------------------------------------------------------------------------------------
+# Broken planners
+
+
+class Miscounted:
+    """Reports two planned indices for a one-control sequence."""
+
+    name = "miscounted"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        return PlanResult(problem.controls[0].copy(), problem.controls[:1].copy(), (0, 0), None, 0, 0.0)
+
+
+class Blended:
+    """Applies the mean of U, which is not one of its controls."""
+
+    name = "blended"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        mean = problem.controls.mean(axis=0)
+        return PlanResult(mean, mean[None], (0,), None, 0, 0.0)
+
+
+class Regularising:
+    """Adds a little to the belief's diagonal in place before planning."""
+
+    name = "regularising"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        cov = belief.cov
+        cov.setflags(write=True)
+        cov += 1e-9 * np.eye(cov.shape[0])
+        return result(problem, [0])
+
+
+class RoundRobin:
+    """Cycles through U with a counter shared by every instance."""
+
+    name = "round_robin"
+    calls = 0
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        RoundRobin.calls += 1
+        return result(problem, [RoundRobin.calls % problem.controls.shape[0]])
+
+
+class StaleObjective:
+    """Searches the whole horizon but reports the objective after the first step."""
+
+    name = "stale_objective"
+
+    def __init__(self):
+        self.objective = get_objective("trace")
+
+    def plan(self, belief, steps_left, problem):
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        engine = LookaheadEngine(problem, self.objective)
+        found = engine.search(belief, steps_left)
+        return result(problem, found.indices, objective=engine.evaluate(belief, found.indices[:1]))
+
+
+class NearestLandmark:
+    """Turns by the slot of the nearest landmark: assumes there is one."""
+
+    name = "nearest_landmark"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        distances = np.linalg.norm(belief.landmark_means - belief.robot_mean[:2], axis=1)
+        return result(problem, [int(np.argmin(distances)) % problem.controls.shape[0]])
+
+
+class RunnerUp:
+    """Takes the second straightest control: assumes U has two."""
+
+    name = "runner_up"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        order = np.argsort(np.abs(problem.controls[:, 1]), kind="stable")
+        return result(problem, [int(order[1])])
+
+
+class Discounted:
+    """Weighs the future by 1 / (steps_left − 1): breaks on the last step."""
+
+    name = "discounted"
+
+    def plan(self, belief, steps_left, problem):
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        weight = 1 / (steps_left - 1)
+        return result(problem, [int(weight) % problem.controls.shape[0]])
+
+
+class Lenient:
+    """Never looks at steps_left, so nonsense is accepted silently."""
+
+    name = "lenient"
+
+    def plan(self, belief, steps_left, problem):
+        return result(problem, [0])
+
+
+# --------------------------------------------------------------------------------------
+# Broken motion models
+
+
+class LopsidedNoise(Unicycle):
+    """Σ with a cross term on one side only."""
+
+    name = "lopsided_noise"
+
+    @property
+    def noise_cov(self):
+        return np.array([[0.01, 0.001], [0.0, 0.0025]])
+
+
+class Unwrapped(Unicycle):
+    """Forgets to wrap the heading."""
+
+    name = "unwrapped"
+
+    def step(self, pose, control, noise=None):
+        u = np.asarray(control, dtype=float) + (0.0 if noise is None else noise)
+        moved = super().step(pose, control, noise)
+        moved[..., 2] = np.asarray(pose)[..., 2] + u[..., 1] * self.dt
+        return moved
+
+
+class SignSlip(Unicycle):
+    """F1 with the wrong sign on ∂x/∂φ."""
+
+    name = "sign_slip"
+
+    def jacobians(self, pose, control):
+        f1, f2 = super().jacobians(pose, control)
+        f1[..., 0, 2] *= -1.0
+        return f1, f2
+
+
+class FirstPoseOnly(Unicycle):
+    """Written for one pose: a batch gets its first element's step everywhere."""
+
+    name = "first_pose_only"
+
+    def step(self, pose, control, noise=None):
+        pose, control = np.asarray(pose, dtype=float), np.asarray(control, dtype=float)
+        first_noise = None if noise is None else np.asarray(noise).reshape(-1, self.noise_dim)[0]
+        moved = super().step(pose.reshape(-1, 3)[0], control.reshape(-1, 2)[0], first_noise)
+        return np.broadcast_to(moved, np.broadcast_shapes(pose.shape, (3,))).copy()
+
+
+# --------------------------------------------------------------------------------------
+# Broken sensor models
+
+
+class IndefiniteNoise(RangeBearing):
+    """R with a correlation larger than the variances allow."""
+
+    name = "indefinite_noise"
+
+    @property
+    def noise_cov(self):
+        return np.array([[0.04, 0.1], [0.1, 0.0004]])
+
+
+class HeadingSign(RangeBearing):
+    """∂θ/∂φ = +1 instead of −1."""
+
+    name = "heading_sign"
+
+    def jacobians(self, pose, landmarks):
+        h_robot, h_landmark = super().jacobians(pose, landmarks)
+        h_robot[..., 1, 2] = 1.0
+        return h_robot, h_landmark
+
+
+class InverseSign(RangeBearing):
+    """∂g/∂θ with the wrong sign."""
+
+    name = "inverse_sign"
+
+    def inverse_jacobians(self, pose, z):
+        g_robot, g_z = super().inverse_jacobians(pose, z)
+        g_z[..., :, 1] *= -1.0
+        return g_robot, g_z
+
+
+class FirstPoseVisibility(RangeBearing):
+    """Visibility from the first pose of a batch only."""
+
+    name = "first_pose_visibility"
+
+    def visible(self, pose, landmarks):
+        return super().visible(np.asarray(pose).reshape(-1, 3)[0], landmarks)
+
+
+class MirroredInverse(RangeBearing):
+    """Inverse observation at φ − θ instead of φ + θ."""
+
+    name = "mirrored_inverse"
+
+    def inverse(self, pose, z):
+        mirrored = np.array(z, dtype=float)
+        mirrored[..., 1] = -mirrored[..., 1]
+        return super().inverse(pose, mirrored)
+
+
+class SaturatingRange(RangeBearing):
+    """Readings saturate at 95 % of max_range, as a cheap lidar's do: a far landmark's inverse
+    observation lands in range."""
+
+    name = "saturating_range"
+
+    def observe(self, pose, landmarks):
+        z = super().observe(pose, landmarks)
+        z[..., 0] = np.minimum(z[..., 0], 0.95 * self.max_range)
+        return z
+
+    def visible(self, pose, landmarks):
+        distance = np.linalg.norm(
+            np.asarray(landmarks) - np.asarray(pose)[..., None, :2], axis=-1
+        )  # the true distance, not the saturated range
+        return distance <= self.max_range
+
+
+# --------------------------------------------------------------------------------------
+# Broken objectives
+
+
+def summed(covs):
+    """One number for the whole batch."""
+    return np.trace(covs, axis1=-2, axis2=-1).sum()
+
+
+def normalised(covs):
+    """Trace relative to the batch's largest: depends on the rest of the batch."""
+    traces = np.trace(covs, axis1=-2, axis2=-1)
+    return traces / traces.max()
+
+
+def information(covs):
+    """trace(P⁻¹): the information, which falls as P grows."""
+    return np.trace(np.linalg.inv(covs), axis1=-2, axis2=-1)
+
+
+LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True)
+
+BROKEN = {
+    "check_plan_result_shapes": PlannerSpec("miscounted", Miscounted, "reports too many indices"),
+    "check_control_in_u": PlannerSpec("blended", Blended, "applies the mean of U"),
+    "check_inputs_not_mutated": PlannerSpec("regularising", Regularising, "edits the belief in place"),
+    "check_same_input_same_plan": PlannerSpec("round_robin", RoundRobin, "shares a counter"),
+    "check_objective_matches_rollout": PlannerSpec(
+        "stale_objective", StaleObjective, "reports the first step's objective", LOOKS_AHEAD
+    ),
+    "check_zero_landmarks": NearestLandmark(),
+    "check_single_control": RunnerUp(),
+    "check_every_horizon": Discounted(),
+    "check_invalid_input_raises": Lenient(),
+    "check_motion_noise_cov_symmetric_psd": LopsidedNoise(),
+    "check_motion_step_conventions": Unwrapped(),
+    "check_motion_jacobians_match_finite_differences": SignSlip(dt=0.7),
+    "check_motion_batch_matches_single": FirstPoseOnly(),
+    "check_sensor_noise_cov_symmetric_psd": IndefiniteNoise(),
+    "check_sensor_jacobians_match_finite_differences": HeadingSign(),
+    "check_inverse_jacobians_match_finite_differences": InverseSign(),
+    "check_sensor_batch_matches_single": FirstPoseVisibility(max_range=8.0),
+    "check_inverse_observation_round_trip": MirroredInverse(),
+    "check_visibility_consistent_with_inverse": SaturatingRange(max_range=6.0),
+    "check_objective_shapes": ObjectiveSpec("summed", lambda: summed, "one number per batch"),
+    "check_objective_batch_matches_single": ObjectiveSpec(
+        "normalised", lambda: normalised, "relative to the batch"
+    ),
+    "check_objective_loewner_monotone": ObjectiveSpec("information", lambda: information, "trace(P⁻¹)"),
+}
+"""Each check of the kit, and a broken component it must catch."""
+
+
+def test_every_check_has_a_broken_component():
+    assert set(BROKEN) == {check.name for check in registered_checks()}
+
+
+@pytest.mark.parametrize(("check_name", "broken"), BROKEN.items(), ids=list(BROKEN))
+def test_each_check_catches_its_broken_component(check_name, broken):
+    check = next(c for c in registered_checks() if c.name == check_name)
+    assert check in checks_for(broken), "the broken component's capabilities must select the check"
+    with pytest.raises(ConformanceError) as caught:
+        check.function(broken, max_examples=FEW)
+    error = caught.value
+    label = f"{check.kind.replace('_', ' ')} {broken.name!r}"
+    assert error.checks == (check_name,)
+    assert error.component == label
+    text = str(error)
+    assert text.startswith(f"{label} fails {check_name}: ")
+    assert "smallest counter-example found:" in text
+    assert error.counterexample
+
+
+def failure(check, component):
+    with pytest.raises(ConformanceError) as caught:
+        check(component, max_examples=FEW)
+    return caught.value
+
+
+def test_counter_examples_are_shrunk_to_the_cause():
+    """The smallest case shows what breaks: no landmark, one control, the last step."""
+    assert "belief.landmark_ids = ()" in failure(kit.check_zero_landmarks, NearestLandmark()).counterexample
+    single = failure(kit.check_single_control, RunnerUp())
+    assert "IndexError" in single.message
+    assert "with steps_left=1" in failure(kit.check_every_horizon, Discounted()).message
+    lenient = failure(kit.check_invalid_input_raises, Lenient())
+    assert "steps_left=0 was accepted" in lenient.message
+    mutated = failure(kit.check_inputs_not_mutated, Regularising())
+    assert "changed belief.cov" in mutated.message
+    noise = failure(kit.check_motion_noise_cov_symmetric_psd, LopsidedNoise())
+    assert "not symmetric" in noise.message
+    assert "noise_cov = [[0.01, 0.001], [0.0, 0.0025]]" in noise.counterexample
+
+
+def test_each_broken_planner_passes_the_checks_it_does_not_target():
+    """The checks are specific: a planner that only mishandles steps_left fails only that."""
+    outcomes = check_planner(
+        Lenient(),
+        expected_failed_checks={"check_invalid_input_raises": "ignores steps_left"},
+        max_examples=FEW,
+    )
+    statuses = {o.check: o.status for o in outcomes}
+    assert statuses.pop("check_invalid_input_raises") == "expected failure"
+    assert set(statuses.values()) == {"passed"}
+
+
+# --------------------------------------------------------------------------------------
+# The runners
+
+
+def test_check_planner_reports_every_check_that_applies():
+    spec = default_registry().spec("planner", "greedy")
+    outcomes = check_planner(spec, max_examples=5)
+    assert [o.check for o in outcomes] == [c.name for c in checks_for(spec)]
+    assert all(o == CheckOutcome(o.check, "passed") for o in outcomes)
+
+
+def test_checks_are_chosen_by_capabilities():
+    def names(capabilities):
+        return {c.name for c in checks_for(PlannerSpec("p", Lenient, "p", capabilities))}
+
+    everything = {c.name for c in registered_checks("planner")}
+    assert names(PlannerCapabilities(looks_ahead=True)) == everything
+    assert names(PlannerCapabilities()) == everything - {"check_objective_matches_rollout"}
+    assert "check_same_input_same_plan" not in names(PlannerCapabilities(stochastic=True))
+
+
+def test_an_instance_takes_its_capabilities_from_itself_or_its_registered_spec():
+    assert "check_objective_matches_rollout" in {c.name for c in checks_for(get_planner("mpc"))}
+
+    class Declares(Lenient):
+        capabilities = PlannerCapabilities(stochastic=True)
+
+    assert "check_same_input_same_plan" not in {c.name for c in checks_for(Declares())}
+
+    class Impostor(Lenient):
+        name = "mpc"  # a registered name, but not the registered factory
+
+    assert "check_objective_matches_rollout" not in {c.name for c in checks_for(Impostor())}
+
+
+def test_several_failures_are_reported_together():
+    with pytest.raises(ConformanceError) as caught:
+        check_planner(Discounted(), max_examples=FEW)
+    error = caught.value
+    assert {"check_every_horizon", "check_plan_result_shapes"} <= set(error.checks)
+    assert "planner 'discounted' fails check_plan_result_shapes" in str(error)
+    assert "ZeroDivisionError" in str(error)
+
+
+def test_a_known_failure_that_passes_is_an_error():
+    with pytest.raises(ConformanceError, match=r"check_control_in_u passed, but expected_failed_checks says"):
+        check_planner(
+            default_registry().spec("planner", "circular"),
+            expected_failed_checks={"check_control_in_u": "it was broken once"},
+            max_examples=5,
+        )
+
+
+@pytest.mark.parametrize(
+    ("expected", "message"),
+    [
+        ({"check_nonsense": "why"}, r"names \['check_nonsense'\], which are not checks of planner 'lenient'"),
+        ({"check_objective_matches_rollout": "why"}, r"not checks of planner 'lenient'.*check_control_in_u"),
+        ({"check_control_in_u": ""}, r"expected_failed_checks\['check_control_in_u'\] must give the reason"),
+        (["check_control_in_u"], "must map check names to reasons"),
+    ],
+)
+def test_bad_expected_failures_are_clear(expected, message):
+    with pytest.raises(ConfigurationError, match=message):
+        check_planner(Lenient(), expected_failed_checks=expected, max_examples=5)
+
+
+def test_wrong_kinds_and_non_components_are_refused():
+    with pytest.raises(TypeError, match="needs a planner, got sensor model 'range_bearing'"):
+        check_planner(RangeBearing())
+    with pytest.raises(TypeError, match="a component must be a spec"):
+        check_sensor_model(42)
+    with pytest.raises(TypeError, match="needs a motion model, got objective 'trace'"):
+        check_motion_model(get_objective("trace"))
+    with pytest.raises(ConfigurationError, match="max_examples must be a positive integer"):
+        check_objective(get_objective("trace"), max_examples=0)
+    with pytest.raises(ConfigurationError, match="unknown component kind 'robot'"):
+        registered_checks("robot")
+
+
+def test_a_plain_function_is_checked_as_an_objective():
+    outcomes = check_objective(
+        information, expected_failed_checks={"check_objective_loewner_monotone": "falls as P grows"}
+    )
+    assert {o.check: o.status for o in outcomes} == {
+        "check_objective_shapes": "passed",
+        "check_objective_batch_matches_single": "passed",
+        "check_objective_loewner_monotone": "expected failure",
+    }
+
+
+def test_a_spec_that_needs_options_says_so():
+    class NeedsWidth(Lenient):
+        def __init__(self, width):
+            self.width = width
+
+    with pytest.raises(ConformanceError, match=r"fails construction: building it with no options raised"):
+        kit.check_control_in_u(PlannerSpec("needs_width", NeedsWidth, "needs an option"))
+
+
+def test_a_nondeterministic_failure_is_reported_as_such():
+    class Sometimes(Lenient):
+        """Fails on every other call, whatever the input."""
+
+        name = "sometimes"
+        calls = 0
+
+        def plan(self, belief, steps_left, problem):
+            Sometimes.calls += 1
+            if Sometimes.calls % 2:
+                raise RuntimeError("odd call")
+            return super().plan(belief, steps_left, problem)
+
+    with pytest.raises(ConformanceError, match=r"planner 'sometimes' fails check_control_in_u"):
+        kit.check_control_in_u(Sometimes(), max_examples=FEW)
+
+
+def test_the_kit_does_not_import_pytest_until_asked():
+    import subprocess
+    import sys
+
+    code = "import sys, activeslam.testing; assert 'pytest' not in sys.modules, 'pytest was imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# --------------------------------------------------------------------------------------
+# parametrize_with_checks
+
+
+def params_of(mark):
+    assert mark.args[0] == ("component", "check")
+    return mark.args[1]
+
+
+def test_parametrize_gives_one_readable_test_per_component_and_check():
+    greedy = default_registry().spec("planner", "greedy")
+    params = params_of(parametrize_with_checks([greedy, get_planner("greedy"), get_objective("trace")]))
+    ids = [p.id for p in params]
+    planner_checks = [c.name for c in checks_for(greedy)]
+    assert ids == (
+        [f"planner-greedy-{name}" for name in planner_checks]
+        + [f"planner-greedy#2-{name}" for name in planner_checks]
+        + [f"objective-trace-{c.name}" for c in registered_checks("objective")]
+    )
+    assert all(not p.marks for p in params)
+    component, check = params[0].values
+    assert component is greedy
+    assert check is kit.check_plan_result_shapes
+
+
+def test_parametrize_marks_known_failures_strictly():
+    expected = {"check_invalid_input_raises": "ignores steps_left"}
+    params = params_of(parametrize_with_checks([Lenient()], expected_failed_checks=expected, max_examples=3))
+    marked = [p for p in params if p.marks]
+    assert [p.id for p in marked] == ["planner-lenient-check_invalid_input_raises"]
+    (mark,) = marked[0].marks
+    assert mark.name == "xfail"
+    assert mark.kwargs == {"reason": "ignores steps_left", "raises": ConformanceError, "strict": True}
+    _, check = marked[0].values
+    assert check.keywords == {"max_examples": 3}
+
+
+def test_parametrize_takes_known_failures_per_component():
+    def known(component):
+        return {"check_invalid_input_raises": "ignores steps_left"} if component.name == "lenient" else None
+
+    params = params_of(
+        parametrize_with_checks([Lenient(), get_planner("greedy")], expected_failed_checks=known)
+    )
+    assert [p.id for p in params if p.marks] == ["planner-lenient-check_invalid_input_raises"]
+    with pytest.raises(ConfigurationError, match="check_nonsense"):
+        parametrize_with_checks([Lenient()], expected_failed_checks={"check_nonsense": "x"})
+
+
+@parametrize_with_checks(
+    [Lenient()], expected_failed_checks={"check_invalid_input_raises": "ignores steps_left"}, max_examples=FEW
+)
+def test_parametrize_runs_in_pytest(component, check):
+    """The kit's own decorator at work: the known failure is a strict xfail, the rest pass."""
+    check(component)
+
+
+def test_the_heading_convention_used_by_the_motion_checks():
+    """The kit wraps heading differences as the models do; a full turn counts as none."""
+    from activeslam.testing.numerics import wrapped_heading_difference
+
+    a = np.array([1.0, 2.0, np.pi - 0.01])
+    b = np.array([0.5, 2.0, -np.pi + 0.01])
+    np.testing.assert_allclose(wrapped_heading_difference(a, b), [0.5, 0.0, wrap_angle(-0.02)])
