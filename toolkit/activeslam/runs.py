@@ -19,6 +19,7 @@ import time
 import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -105,7 +106,7 @@ class RunSpec:
             "seed": self.seed,
         }
 
-    @property
+    @cached_property
     def key(self) -> str:
         """SHA-256 (hex) of :meth:`params` as canonical JSON: stable across processes and machines."""
         return hashlib.sha256(canonical_json(self.params()).encode()).hexdigest()

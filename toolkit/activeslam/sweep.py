@@ -19,7 +19,15 @@ import time
 import tomllib
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, CancelledError, Executor, Future, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    BrokenExecutor,
+    CancelledError,
+    Executor,
+    Future,
+    as_completed,
+    wait,
+)
 from concurrent.futures.process import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -410,10 +418,8 @@ def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
 def _run_on(executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None]) -> None:
     futures = {executor.submit(attempt, spec): spec for spec in specs}
     try:
-        while futures:
-            done, _ = wait(futures, return_when=FIRST_COMPLETED)
-            for future in done:
-                finish(_result(future, futures.pop(future)))
+        for future in as_completed(futures):
+            finish(_result(future, futures.pop(future)))
     finally:
         for future in futures:
             future.cancel()
@@ -472,10 +478,10 @@ def _run_on_pool(
                 raise ExecutorError("the local process pool keeps breaking before it runs anything")
             pool.shutdown(wait=True, cancel_futures=True)
             pool = local_pool(workers)
-    finally:
-        for future in in_flight:
-            future.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:  # an interrupt, or the store failing: do not wait for the runs in flight
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _succeeded(future: Future[Outcome]) -> bool:
