@@ -367,11 +367,14 @@ class Check:
     """The public ``check_*`` function; call it with the component."""
     applies: Callable[[PlannerCapabilities], bool]
     """Whether it applies to a component with these capabilities."""
+    when: str
+    """When it applies, in words: ``always``, ``looks_ahead`` or ``not stochastic``."""
 
     @property
     def summary(self) -> str:
-        """The first line of the check's docstring: the property it holds."""
-        return (self.function.__doc__ or "").strip().splitlines()[0]
+        """The first paragraph of the check's docstring: the property it holds, on one line."""
+        first = (self.function.__doc__ or "").strip().split("\n\n")[0]
+        return " ".join(first.split())
 
 
 _CHECKS: dict[str, Check] = {}
@@ -382,10 +385,10 @@ def _always(capabilities: PlannerCapabilities) -> bool:
 
 
 def _register(
-    kind: str, applies: Callable[[PlannerCapabilities], bool] = _always
+    kind: str, applies: Callable[[PlannerCapabilities], bool] = _always, when: str = "always"
 ) -> Callable[[Callable[..., None]], Callable[..., None]]:
     def decorate(function: Callable[..., None]) -> Callable[..., None]:
-        _CHECKS[function.__name__] = Check(function.__name__, kind, function, applies)
+        _CHECKS[function.__name__] = Check(function.__name__, kind, function, applies, when)
         return function
 
     return decorate
@@ -412,17 +415,11 @@ def _planner_cases(
     problems: st.SearchStrategy[PlanningProblem] | None,
     *,
     max_landmarks: int = 3,
-    min_controls: int = 1,
-    max_controls: int = 3,
     with_steps_left: bool = True,
 ) -> st.SearchStrategy[_Case]:
     """Beliefs of 0 to ``max_landmarks`` landmarks (ids not equal to slots), ``steps_left``
-    from 1 to :data:`MAX_STEPS_LEFT`, and problems of 1 to 3 controls."""
-    chosen = (
-        problems
-        if problems is not None
-        else strategies.planning_problems(min_controls=min_controls, max_controls=max_controls)
-    )
+    from 1 to :data:`MAX_STEPS_LEFT`, and problems (default: of 1 to 3 controls)."""
+    chosen = problems if problems is not None else strategies.planning_problems(max_controls=3)
     drawn: dict[str, st.SearchStrategy[Any]] = {
         "belief": strategies.beliefs(max_landmarks=max_landmarks, max_landmark_id=20)
     }
@@ -492,7 +489,12 @@ def _valid_result(subject: _Subject, case: _Case, steps_left: int | None = None)
 
 
 @_register("planner")
-def check_plan_result_shapes(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
+def check_plan_result_shapes(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
     """``plan`` returns a PlanResult of the right shapes, its sequence made of rows of ``U``.
 
     ``control`` is ``(control_dim,)``; ``sequence`` is ``(L, control_dim)`` with ``L ≥ 1``
@@ -512,7 +514,12 @@ def check_plan_result_shapes(planner: Any, *, max_examples: int | None = None, p
 
 
 @_register("planner")
-def check_control_in_u(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
+def check_control_in_u(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
     """The control to apply is exactly a row of ``U``."""
     subject = _subject(planner, "planner")
 
@@ -558,7 +565,12 @@ def _changed(before: Any, after: Any, path: str) -> str:
 
 
 @_register("planner")
-def check_inputs_not_mutated(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
+def check_inputs_not_mutated(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
     """``plan`` leaves the belief, the problem's ``U`` and its models as they were."""
     subject = _subject(planner, "planner")
 
@@ -589,9 +601,12 @@ def _not_stochastic(capabilities: PlannerCapabilities) -> bool:
     return not capabilities.stochastic
 
 
-@_register("planner", applies=_not_stochastic)
+@_register("planner", applies=_not_stochastic, when="not stochastic")
 def check_same_input_same_plan(
-    planner: Any, *, max_examples: int | None = None, problems: Any = None
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
 ) -> None:
     """Two fresh copies of a non-stochastic planner give the same plan for the same input."""
     subject = _subject(planner, "planner")
@@ -629,9 +644,12 @@ def _looks_ahead(capabilities: PlannerCapabilities) -> bool:
     return capabilities.looks_ahead
 
 
-@_register("planner", applies=_looks_ahead)
+@_register("planner", applies=_looks_ahead, when="looks_ahead")
 def check_objective_matches_rollout(
-    planner: Any, *, max_examples: int | None = None, problems: Any = None
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
 ) -> None:
     """The predicted objective equals the engine's rollout of the returned sequence.
 
@@ -658,7 +676,12 @@ def check_objective_matches_rollout(
 
 
 @_register("planner")
-def check_zero_landmarks(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
+def check_zero_landmarks(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
     """A belief with no landmark in the state (the robot alone) gets a valid plan."""
     subject = _subject(planner, "planner")
     _run(
@@ -671,7 +694,12 @@ def check_zero_landmarks(planner: Any, *, max_examples: int | None = None, probl
 
 
 @_register("planner")
-def check_single_control(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
+def check_single_control(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
     """With one control in ``U`` the plan is that control, at every step of the sequence."""
     subject = _subject(planner, "planner")
 
@@ -689,8 +717,13 @@ def check_single_control(planner: Any, *, max_examples: int | None = None, probl
 
 
 @_register("planner")
-def check_every_horizon(planner: Any, *, max_examples: int | None = None, problems: Any = None) -> None:
-    """Every ``steps_left`` from 1 to :data:`MAX_STEPS_LEFT`, on one belief, gets a valid plan."""
+def check_every_horizon(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+) -> None:
+    """Every ``steps_left`` from 1 to 4 (:data:`MAX_STEPS_LEFT`), on one belief, gets a valid plan."""
     subject = _subject(planner, "planner")
 
     def prop(case: _Case) -> None:
@@ -708,7 +741,10 @@ def check_every_horizon(planner: Any, *, max_examples: int | None = None, proble
 
 @_register("planner")
 def check_invalid_input_raises(
-    planner: Any, *, max_examples: int | None = None, problems: Any = None
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
 ) -> None:
     """A ``steps_left`` that is not a positive integer raises ValueError or TypeError naming it.
 
@@ -794,7 +830,7 @@ def _noise_for(model: Any) -> st.SearchStrategy[Array]:
 
 @_register("motion_model")
 def check_motion_noise_cov_symmetric_psd(
-    motion_model: Any, *, max_examples: int | None = None, controls: Any = None
+    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
 ) -> None:
     """``noise_cov`` Σ is a finite, symmetric, positive semi-definite ``noise_dim`` square matrix."""
     subject = _subject(motion_model, "motion_model")
@@ -804,7 +840,7 @@ def check_motion_noise_cov_symmetric_psd(
 
 @_register("motion_model")
 def check_motion_step_conventions(
-    motion_model: Any, *, max_examples: int | None = None, controls: Any = None
+    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
 ) -> None:
     """``step`` returns a finite ``[x, y, φ]`` with φ in (−π, π]; ``noise=None`` means zero noise."""
     subject = _subject(motion_model, "motion_model")
@@ -835,7 +871,7 @@ def check_motion_step_conventions(
 
 @_register("motion_model")
 def check_motion_jacobians_match_finite_differences(
-    motion_model: Any, *, max_examples: int | None = None, controls: Any = None
+    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
 ) -> None:
     """``jacobians`` F1 = ∂f/∂pose and F2 = ∂f/∂noise (at zero noise) equal central differences."""
     subject = _subject(motion_model, "motion_model")
@@ -868,7 +904,7 @@ def _batch_shape() -> st.SearchStrategy[tuple[int, int]]:
 
 @_register("motion_model")
 def check_motion_batch_matches_single(
-    motion_model: Any, *, max_examples: int | None = None, controls: Any = None
+    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
 ) -> None:
     """``step`` and ``jacobians`` on a ``(b1, b2)`` batch equal the calls one pose at a time."""
     subject = _subject(motion_model, "motion_model")
@@ -1239,6 +1275,7 @@ def _run_all(
     subject = _subject(component, kind)
     applicable = checks_for(subject)
     expected = _expected(subject, expected_failed_checks, applicable)
+    _build(subject)  # a component that cannot be built fails once, not once per check
     outcomes: list[CheckOutcome] = []
     failures: list[ConformanceError] = []
     surprises: list[str] = []
