@@ -207,6 +207,18 @@ def count_runs(db: Path) -> int:
             return 0
 
 
+def living_in_group(group: int) -> list[int]:
+    """Processes of process group ``group`` that are still running (not zombies)."""
+    import psutil
+
+    found = []
+    for p in psutil.process_iter(["status"]):
+        with contextlib.suppress(psutil.Error, ProcessLookupError):
+            if os.getpgid(p.pid) == group and p.info["status"] != psutil.STATUS_ZOMBIE:
+                found.append(p.pid)
+    return found
+
+
 @pytest.mark.parametrize(
     "executor", [["--workers", "2"], ["--dask", "local", "--workers", "2"]], ids=["pool", "dask"]
 )
@@ -224,6 +236,10 @@ def test_a_killed_sweep_resumes_without_loss_or_duplicates(tmp_path, capsys, kil
         assert process.poll() is None, process.stderr.read().decode() if process.stderr else ""
         os.kill(process.pid, signal.SIGKILL)
         process.wait()
+        deadline = time.monotonic() + 20
+        while living_in_group(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert living_in_group(process.pid) == []  # its workers ended with it
     finally:
         with contextlib.suppress(ProcessLookupError):  # its worker processes, orphaned by the kill
             os.killpg(process.pid, signal.SIGKILL)

@@ -14,7 +14,9 @@ process only.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import os
+import threading
 import time
 import tomllib
 from collections import deque
@@ -345,8 +347,26 @@ class _Progress:
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` fresh processes (spawned: no state inherited from this one)."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    """A pool of ``workers`` fresh processes (spawned: no state inherited from this one)
+    that end with the process that made them, even when it is killed."""
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_exit_with_parent
+    )
+
+
+def _exit_with_parent() -> None:
+    """In a pool worker: exit as soon as the parent is gone (a killed sweep leaves no worker
+    behind; its queues' pipes would keep an orphan waiting for ever)."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+    sentinel = parent.sentinel
+
+    def watch() -> None:
+        multiprocessing.connection.wait([sentinel])
+        os._exit(1)
+
+    threading.Thread(target=watch, name="activeslam-parent-watch", daemon=True).start()
 
 
 def _died(spec: RunSpec, times: int) -> RunFailure:
