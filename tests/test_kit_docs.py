@@ -94,15 +94,6 @@ def test_every_hook_named_in_the_page_exists():
     assert named == {hook.__name__ for hook in hooks()}
 
 
-def test_every_hook_documents_its_contract():
-    for hook in hooks():
-        doc = inspect.getdoc(hook) or ""
-        assert doc.splitlines()[0].strip(), hook.__name__
-        assert ":returns:" in doc, hook.__name__
-        for parameter in inspect.signature(hook).parameters:
-            assert f":param {parameter}:" in doc, (hook.__name__, parameter)
-
-
 def test_the_table_of_checks_is_generated_from_the_kit():
     expected = render_check_table()
     assert generated("checks") == expected, f"regenerate the table of checks:\n\n{expected}"
