@@ -213,3 +213,20 @@ def test_a_missing_sweep_names_the_built_in_ones(capsys, tmp_path):
     assert "no built-in sweep of that name; built-in: table1" in capsys.readouterr().err
     with pytest.raises(SweepError, match="no built-in sweep 'nope'"):
         builtin_sweep_tables("nope")
+
+
+def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
+    import re
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```toml\n(.*?)```", page, re.S)
+    assert len(blocks) == 3
+    scenario = resources.files("activeslam") / "scenarios" / "paper-3.toml"
+    (tmp_path / "my-world.toml").write_text(scenario.read_text("utf-8"))
+    counts = []
+    for i, block in enumerate(blocks):
+        path = tmp_path / f"doc-{i}.toml"
+        path.write_text(block)
+        counts.append(len(load_sweep(path).runs))
+    assert counts == [1280, 160, 240]  # as the page says: 2 × 2 × 2 × 4 × 40, …, 240
