@@ -7,6 +7,7 @@ import contextlib
 import json
 import os
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -67,9 +68,18 @@ def plugin_environment(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dask_local(plugin_environment):
-    """A real ``LocalCluster`` of two single-threaded worker processes on 127.0.0.1."""
-    with dask_executor("local", workers=2) as executor:
+    """A real ``LocalCluster`` of two single-threaded worker processes on 127.0.0.1, started
+    while Dask's default dashboard port 8787 is taken (as by another cluster)."""
+    with socket.socket() as blocker:
+        with contextlib.suppress(OSError):  # if it is taken already, so much the better
+            blocker.bind(("127.0.0.1", 8787))
+            blocker.listen()
+        context = dask_executor("local", workers=2)
+        executor = context.__enter__()
+    try:
         yield executor
+    finally:
+        context.__exit__(None, None, None)
 
 
 def fragile_threshold(scenario: str, seeds: range) -> float:
@@ -266,8 +276,9 @@ def test_the_sweep_and_report_commands(tmp_path, capsys):
     )
     db = tmp_path / "study.sqlite"
     assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1"]) == 0
-    out = capsys.readouterr().out
-    assert "0 already stored, 32 ran (0 failed)" in out
+    captured = capsys.readouterr()
+    assert "0 already stored, 32 ran (0 failed)" in captured.out
+    assert captured.err == ""  # no progress bar when stderr is not a terminal
     assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1"]) == 0
     assert "32 already stored, 0 ran" in capsys.readouterr().out
 

@@ -331,16 +331,18 @@ class _Progress:
 
     def __init__(self, total: int, *, enabled: bool, desc: str) -> None:
         self.failed = 0
+        self.left = total
         self.bar = tqdm(total=total, desc=desc, unit="run", disable=not enabled, dynamic_ncols=True)
-        self._show()
+        self.bar.set_postfix_str(self._postfix(), refresh=False)
 
-    def _show(self) -> None:
-        self.bar.set_postfix_str(f"failed {self.failed}, left {self.bar.total - self.bar.n}", refresh=False)
+    def _postfix(self) -> str:
+        return f"failed {self.failed}, left {self.left}"
 
     def done(self, outcome: Outcome) -> None:
         self.failed += isinstance(outcome, RunFailure)
+        self.left -= 1
+        self.bar.set_postfix_str(self._postfix(), refresh=False)  # shown by the update
         self.bar.update()
-        self._show()
 
     def close(self) -> None:
         self.bar.close()
@@ -646,7 +648,7 @@ def dask_executor(address: str, *, workers: int | None = None, timeout: float = 
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
-                dashboard_address=None,
+                dashboard_address="127.0.0.1:0",  # loopback too, on a free port (8787 may be taken)
             )
             client = Client(cluster)
         else:
