@@ -27,7 +27,7 @@ Two backends do that algebra: ``numpy`` (the reference) and, when numba is insta
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import Any, Protocol
@@ -196,19 +196,6 @@ def forward_substitute(lower: Array, rhs: Array) -> Array:
     return out
 
 
-def algebra(problem: PlanningProblem, backend: str) -> Algebra:
-    """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
-    if backend == "numpy":
-        return NumpyAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
-    if backend == "numba":
-        try:
-            from ._kernels import NumbaAlgebra
-        except ImportError as exc:
-            raise ConfigurationError(f"backend 'numba' needs numba installed: {exc}") from None
-        return NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
-    raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-
-
 class Algebra(Protocol):
     """What a backend computes for a batch of children."""
 
@@ -226,6 +213,24 @@ class Algebra(Protocol):
         """``w · diag(P⁺)`` of the children ``leaf`` of the children ``mid`` (``count`` each,
         in order) of the nodes ``covs``."""
         ...
+
+
+def algebra(problem: PlanningProblem, backend: str) -> Algebra:
+    """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
+    if backend not in BACKENDS:
+        raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return _algebra_class(backend)(problem.motion.noise_cov, problem.sensor.noise_cov)
+
+
+@cache
+def _algebra_class(backend: str) -> Callable[[Array, Array], Algebra]:
+    if backend == "numpy":
+        return NumpyAlgebra
+    try:
+        from ._kernels import NumbaAlgebra
+    except ImportError as exc:
+        raise ConfigurationError(f"backend 'numba' needs numba installed: {exc}") from None
+    return NumbaAlgebra
 
 
 @dataclass(frozen=True)
@@ -248,7 +253,7 @@ class _Best:
         self.leaf = -1
 
     def offer(self, values: Array, leaves: Array) -> None:
-        low = float(np.nanmin(values)) if values.size else np.inf
+        low = float(np.fmin.reduce(values)) if values.size else np.inf  # NaN-ignoring minimum
         if self.leaf < 0 or low < self.value - TIE_TOLERANCE * abs(self.value):
             first = int(np.argmax(values <= low + TIE_TOLERANCE * abs(low)))
             self.value, self.leaf = float(values[first]), int(leaves[first])
