@@ -123,7 +123,10 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
     run_baseline = estimate_s is None or estimate_s <= BASELINE_LIMIT_S
     baseline_times, engine_times = [], []
     baseline_result = engine_result = None
-    reps = repeats if (estimate_s or 0.0) < 2.0 else 3
+    # Fast cases get more repetitions (their medians are noisier), slow ones three.
+    reps = (
+        3 if (estimate_s or 0.0) >= 2.0 else min(max(repeats, int(3.0 / max(estimate_s or 0.05, 0.05))), 15)
+    )
     for _ in range(reps if run_baseline else repeats):
         if run_baseline:
             seconds, baseline_result = timed(naive_search, case.belief, case.problem, horizon)
@@ -257,13 +260,40 @@ def closed_loop() -> dict:
     return {"command": "activeslam table1 --seeds 20", "seconds": time.perf_counter() - started}
 
 
+def markdown(path: str) -> str:
+    """The rows and goals of a JSON result as the Markdown tables of docs/performance.md."""
+    result = json.loads(Path(path).read_text(encoding="utf-8"))
+    lines = [
+        "| problem | visible | n | U | N | nodes | naive s | engine s | ratio | peak MB | same optimum |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in result["rows"]:
+        naive = r.get("skipped", "—") if r["baseline_s"] is None else f"{r['baseline_s']:.4g}"
+        ratio = "—" if r["ratio"] is None else f"{r['ratio']:.1f}×"
+        same = {True: "yes", False: "no", None: "—"}[r["same_optimum"]]
+        lines.append(
+            f"| {r['problem']} | {r['visible']} | {r['states']} | {r['controls']} | {r['horizon']} | "
+            f"{r['nodes']} | {naive} | {r['engine_s']:.3g} | {ratio} | {r['peak_mb']:.1f} | {same} |"
+        )
+    if "goals" in result:
+        lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
+        lines += [
+            f"| {g['goal']} | {g['measured']:.3g} | {'yes' if g['met'] else 'no'} |" for g in result["goals"]
+        ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
     parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
     parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
+    parser.add_argument("--markdown", metavar="FILE", help="print a JSON result as Markdown tables, and stop")
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown(args.markdown))
+        return
     horizons = [1, 2, 3] if args.quick else [1, 2, 3, 4, 5, 6]
     cases: list[tuple[Problem, list[int]]] = []
     for controls in (3, 7):
