@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from activeslam import ConfigurationError
+from activeslam import ActiveSlamError, ConfigurationError
 from activeslam.cli import main
 from activeslam.experiments import mean_ci, paired, table1
 
@@ -112,3 +112,15 @@ def test_an_unreachable_dask_scheduler_is_a_clear_error():
     unreachable = dask_executor("tcp://127.0.0.1:9", timeout=1)
     with pytest.raises(ExecutorError, match=r"cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
         unreachable.__enter__()
+
+
+def test_failed_runs_are_one_clear_error_naming_the_first():
+    from activeslam.runs import RunFailure, RunSpec
+    from activeslam.sweep import summaries_or_error
+
+    spec = RunSpec("paper-3", "greedy", (), 5, 7)
+    with pytest.raises(
+        ActiveSlamError, match=r"1 of 1 runs of Table I failed; first: greedy on paper-3, seed 7: boom"
+    ):
+        summaries_or_error([RunFailure(spec, "boom")], "Table I")
+    assert summaries_or_error([], "Table I") == []

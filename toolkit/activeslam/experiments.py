@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ActiveSlamError, ConfigurationError
+from .errors import ConfigurationError
 from .report import group_outcomes, mean_ci, paired
-from .runs import RunFailure, RunSpec, RunSummary, full_run, run_spec
+from .runs import RunSpec, RunSummary, full_run, run_spec
 from .store import ResultStore
-from .sweep import Sweep, builtin_sweep_tables, run_all, run_sweep, sweep_from_tables
+from .sweep import Sweep, builtin_sweep_tables, run_all, run_sweep, summaries_or_error, sweep_from_tables
 
 __all__ = [
     "PAPER_TABLE1",
@@ -162,14 +162,7 @@ def table1(
     finally:
         if own:
             target.close()
-    failures = [o for o in outcomes if isinstance(o, RunFailure)]
-    if failures:
-        first = failures[0]
-        raise ActiveSlamError(
-            f"Table I: {len(failures)} runs failed; first: {first.spec.planner} on {first.spec.scenario}, "
-            f"seed {first.spec.seed}: {first.error}"
-        )
-    summaries = [o for o in outcomes if isinstance(o, RunSummary)]
+    summaries = summaries_or_error(outcomes, "Table I")
     cells = []
     for group in group_outcomes(summaries):
         scenario = group.summaries[0].spec.load_scenario()

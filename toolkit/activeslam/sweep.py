@@ -546,15 +546,20 @@ def run_all(
         workers=workers,
         progress=progress,
     )
-    ordered = [outcomes[spec.key] for spec in resolved]
-    failures = [o for o in ordered if isinstance(o, RunFailure)]
+    return summaries_or_error([outcomes[spec.key] for spec in resolved], "the batch")
+
+
+def summaries_or_error(outcomes: Sequence[Outcome], what: str) -> list[RunSummary]:
+    """The summaries of ``outcomes``; if any run failed, an error naming how many of
+    ``what`` failed and the first failure."""
+    failures = [o for o in outcomes if isinstance(o, RunFailure)]
     if failures:
         first = failures[0]
         raise ActiveSlamError(
-            f"{len(failures)} of {len(specs)} runs failed; first: {first.spec.planner} on "
+            f"{len(failures)} of {len(outcomes)} runs of {what} failed; first: {first.spec.planner} on "
             f"{first.spec.scenario}, seed {first.spec.seed}: {first.error}"
         )
-    return [o for o in ordered if isinstance(o, RunSummary)]
+    return [o for o in outcomes if isinstance(o, RunSummary)]
 
 
 @dataclass(frozen=True)
