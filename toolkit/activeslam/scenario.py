@@ -6,10 +6,8 @@ built whole or not at all.
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeVar
@@ -18,6 +16,7 @@ import numpy as np
 
 from .belief import Belief
 from .errors import ConfigurationError, ScenarioError, UnknownComponentError
+from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .options import integer, real_array
 from .planning import PlanningProblem
@@ -73,26 +72,14 @@ class Scenario:
 
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with activeslam."""
-    folder = resources.files("activeslam") / "scenarios"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+    return builtin_names("scenarios")
 
 
 def load_scenario(name_or_path: str | Path, *, registry: Registry | None = None) -> Scenario:
     """A built-in scenario by name, or a scenario TOML file by path."""
-    path = Path(name_or_path)
-    if path.is_file():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"{path}: cannot be read: {exc}") from None
-        return parse_scenario(text, source=str(path), name=path.stem, registry=registry)
-    name = str(name_or_path)
-    if name in builtin_scenarios():
-        text = (resources.files("activeslam") / "scenarios" / f"{name}.toml").read_text("utf-8")
-        return parse_scenario(text, source=f"built-in scenario {name}", name=name, registry=registry)
-    raise ScenarioError(
-        f"{name}: no such file, and no built-in scenario of that name; "
-        f"built-in: {', '.join(builtin_scenarios())}"
+    document = read_toml(name_or_path, folder="scenarios", kind="scenario", error=ScenarioError)
+    return scenario_from_tables(
+        document.tables, source=document.source, name=document.name, registry=registry
     )
 
 
@@ -104,11 +91,9 @@ def parse_scenario(
     registry: Registry | None = None,
 ) -> Scenario:
     """A scenario from TOML text; ``source`` names it in error messages."""
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    return scenario_from_tables(document, source=source, name=name, registry=registry)
+    return scenario_from_tables(
+        parse_toml(text, source, ScenarioError), source=source, name=name, registry=registry
+    )
 
 
 def scenario_from_tables(

@@ -18,7 +18,6 @@ import multiprocessing.connection
 import os
 import threading
 import time
-import tomllib
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import (
@@ -33,7 +32,6 @@ from concurrent.futures import (
 from concurrent.futures.process import ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -41,6 +39,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from .errors import ActiveSlamError, ConfigurationError, ExecutorError, ScenarioError, SweepError
+from .files import builtin_names, read_builtin, read_toml
 from .options import integer
 from .registry import Registry, default_registry
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, attempt, canonical_json, outcome_of
@@ -77,37 +76,19 @@ class Sweep:
 
 def builtin_sweeps() -> list[str]:
     """Names of the sweeps shipped with activeslam."""
-    folder = resources.files("activeslam") / "sweeps"
-    return sorted(p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml"))
+    return builtin_names("sweeps")
 
 
 def builtin_sweep_tables(name: str) -> dict[str, Any]:
     """The tables of built-in sweep ``name`` as read (to change before :func:`sweep_from_tables`)."""
-    if name not in builtin_sweeps():
-        raise SweepError(f"no built-in sweep {name!r}; built-in: {', '.join(builtin_sweeps())}")
-    return tomllib.loads((resources.files("activeslam") / "sweeps" / f"{name}.toml").read_text("utf-8"))
+    return read_builtin("sweeps", name, "sweep", SweepError)
 
 
 def load_sweep(name_or_path: str | Path, *, registry: Registry | None = None) -> Sweep:
     """A sweep file by path, or a built-in sweep by name."""
-    path = Path(name_or_path)
-    if path.is_file():
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise SweepError(f"{path}: cannot be read: {exc}") from None
-        try:
-            document = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise SweepError(f"{path}: not valid TOML: {exc}") from None
-        return sweep_from_tables(
-            document, source=str(path), name=path.stem, folder=path.parent, registry=registry
-        )
-    name = str(name_or_path)
-    if name in builtin_sweeps():
-        return sweep_from_tables(builtin_sweep_tables(name), source=f"built-in sweep {name}", name=name)
-    raise SweepError(
-        f"{name}: no such file, and no built-in sweep of that name; built-in: {', '.join(builtin_sweeps())}"
+    document = read_toml(name_or_path, folder="sweeps", kind="sweep", error=SweepError)
+    return sweep_from_tables(
+        document.tables, source=document.source, name=document.name, folder=document.folder, registry=registry
     )
 
 
