@@ -28,8 +28,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from activeslam.executors import SweepResult, dask_executor, local_pool, run_sweep
 from activeslam.store import ResultStore
-from activeslam.sweep import Sweep, SweepResult, dask_executor, local_pool, run_sweep, sweep_from_tables
+from activeslam.sweepfile import Sweep, sweep_from_tables
 
 
 def study(seeds: int, steps: int) -> Sweep:

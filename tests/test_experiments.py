@@ -107,7 +107,7 @@ def test_bad_executor_arguments(capsys, argv, message):
 
 def test_an_unreachable_dask_scheduler_is_a_clear_error():
     from activeslam.errors import ExecutorError
-    from activeslam.sweep import dask_executor
+    from activeslam.executors import dask_executor
 
     unreachable = dask_executor("tcp://127.0.0.1:9", timeout=1)
     with pytest.raises(ExecutorError, match=r"cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
@@ -115,8 +115,8 @@ def test_an_unreachable_dask_scheduler_is_a_clear_error():
 
 
 def test_failed_runs_are_one_clear_error_naming_the_first():
+    from activeslam.executors import summaries_or_error
     from activeslam.runs import RunFailure, RunSpec
-    from activeslam.sweep import summaries_or_error
 
     spec = RunSpec("paper-3", "greedy", (), 5, 7)
     with pytest.raises(

@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 from activeslam.cli import main
+from activeslam.executors import dask_executor, run_sweep
 from activeslam.registry import DISABLE_AUTOLOAD_ENV, default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
 from activeslam.simulate import initial_belief
 from activeslam.store import ResultStore
-from activeslam.sweep import dask_executor, run_sweep, sweep_from_tables
+from activeslam.sweepfile import sweep_from_tables
 
 TESTS = Path(__file__).resolve().parent
 
@@ -200,7 +201,7 @@ seeds = 10
 @pytest.fixture(scope="module")
 def killed_sweep(tmp_path_factory):
     """The sweep file to kill, and the results of the same sweep never interrupted."""
-    from activeslam.sweep import load_sweep
+    from activeslam.sweepfile import load_sweep
 
     path = tmp_path_factory.mktemp("killed") / "killed.toml"
     path.write_text(KILLED_SWEEP)

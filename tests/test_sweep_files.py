@@ -10,14 +10,8 @@ from activeslam import ConfigurationError
 from activeslam.cli import main
 from activeslam.errors import SweepError
 from activeslam.experiments import SIMS, table1_sweep
-from activeslam.runs import RunSpec, canonical_json
-from activeslam.sweep import (
-    builtin_sweep_tables,
-    builtin_sweeps,
-    load_sweep,
-    planner_label,
-    sweep_from_tables,
-)
+from activeslam.runs import RunSpec, canonical_json, planner_label
+from activeslam.sweepfile import builtin_sweep_tables, builtin_sweeps, load_sweep, sweep_from_tables
 
 GRID = {
     "scenarios": ["paper-3", "paper-7"],

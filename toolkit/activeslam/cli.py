@@ -186,7 +186,7 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
     if args.dask is None:
         yield None, args.workers
         return
-    from .sweep import dask_executor
+    from .executors import dask_executor
 
     with dask_executor(args.dask, workers=args.workers) as executor:
         yield executor, None
@@ -256,7 +256,8 @@ def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) ->
 
 def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     """Run a sweep into a results store: only the runs the store lacks."""
-    from .sweep import load_sweep, run_sweep
+    from .executors import run_sweep
+    from .sweepfile import load_sweep
 
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
     with _executor(args) as (executor, workers), _open_store(args.db) as store:
@@ -295,8 +296,8 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
 def command_report(args: argparse.Namespace, registry: Registry) -> int:
     """Statistics of a results store, and with ``--out`` its figures."""
     from .report import Report, format_report, report_figures
+    from .runs import OWN_METRIC
     from .store import ResultStore
-    from .sweep import OWN_METRIC
 
     with ResultStore(args.db, create=False) as store:
         defaults = store.report_defaults()

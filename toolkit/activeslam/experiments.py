@@ -5,7 +5,7 @@ planner runs on the same seeds (common random numbers), so planners are compared
 pair. It runs like any sweep, over a process pool or a Dask cluster, into a results store
 (in memory unless one is given, so a stored Table I resumes), and the table is built from
 the stored runs. The run-level API lives in :mod:`activeslam.runs`, the executor loop in
-:mod:`activeslam.sweep` and the statistics in :mod:`activeslam.report`; the names below
+:mod:`activeslam.executors` and the statistics in :mod:`activeslam.report`; the names below
 are re-exported for convenience.
 """
 
@@ -20,10 +20,11 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigurationError
+from .executors import run_all, run_sweep, summaries_or_error
 from .report import group_outcomes, mean_ci, paired
 from .runs import RunSpec, RunSummary, full_run, run_spec
 from .store import ResultStore
-from .sweep import Sweep, builtin_sweep_tables, run_all, run_sweep, summaries_or_error, sweep_from_tables
+from .sweepfile import Sweep, builtin_sweep_tables, sweep_from_tables
 
 __all__ = [
     "PAPER_TABLE1",

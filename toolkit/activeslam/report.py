@@ -13,8 +13,7 @@ import numpy as np
 from scipy import stats
 
 from .errors import ConfigurationError
-from .runs import Outcome, RunFailure, RunSummary
-from .sweep import OWN_METRIC, planner_label
+from .runs import OWN_METRIC, Outcome, RunFailure, RunSummary, planner_label
 
 
 def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:

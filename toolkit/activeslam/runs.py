@@ -17,7 +17,7 @@ import os
 import socket
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -28,6 +28,9 @@ from .errors import ConfigurationError
 from .registry import Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
+
+OWN_METRIC = "objective"
+"""The report metric meaning "each run's own objective at the end"."""
 
 KEY_VERSION = 1
 """Part of every key: bumped when what a key stands for changes, so old rows are not reused."""
@@ -51,6 +54,13 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"{value!r} cannot be part of a run's parameters")
+
+
+def planner_label(name: str, options: Sequence[tuple[str, Any]]) -> str:
+    """How reports name a planner with its options: ``hybrid(horizon=3)``, or just ``greedy``."""
+    if not options:
+        return name
+    return f"{name}({', '.join(f'{k}={canonical_json(v)}' for k, v in options)})"
 
 
 def planner_takes_objective(name: str, registry: Registry | None = None) -> bool:

@@ -1,0 +1,266 @@
+"""Sweep files: grids of runs from a TOML file, checked whole before anything runs.
+
+A sweep file lists scenarios, planners (with options), objectives, run lengths and seeds,
+as one grid or as several ``[[grid]]`` tables whose runs add up; see ``docs/studies.md``.
+Every error names the file and the field. Running a sweep is :mod:`activeslam.executors`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from .errors import ConfigurationError, ScenarioError, SweepError
+from .files import builtin_names, read_builtin, read_toml
+from .options import integer
+from .registry import Registry, default_registry
+from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
+from .scenario import Scenario, load_scenario
+
+GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
+TOP_KEYS = GRID_KEYS | {"name", "grid", "report"}
+REPORT_KEYS = {"baseline", "metric"}
+PLANNER_KEYS = {"name", "options"}
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """A validated sweep: its runs, expanded and without duplicates, in file order."""
+
+    name: str
+    source: str
+    runs: tuple[RunSpec, ...]
+    duplicates: int
+    """Runs listed more than once (by several grids) and kept once."""
+    baseline: str | None
+    """``[report] baseline``: the planner the report compares the others with."""
+    metric: str
+    """``[report] metric``: ``objective`` (each run's own) or an objective's name."""
+    document: Mapping[str, Any]
+    """The TOML tables as read."""
+
+
+def builtin_sweeps() -> list[str]:
+    """Names of the sweeps shipped with activeslam."""
+    return builtin_names("sweeps")
+
+
+def builtin_sweep_tables(name: str) -> dict[str, Any]:
+    """The tables of built-in sweep ``name`` as read (to change before :func:`sweep_from_tables`)."""
+    return read_builtin("sweeps", name, "sweep", SweepError)
+
+
+def load_sweep(name_or_path: str | Path, *, registry: Registry | None = None) -> Sweep:
+    """A sweep file by path, or a built-in sweep by name."""
+    document = read_toml(name_or_path, folder="sweeps", kind="sweep", error=SweepError)
+    return sweep_from_tables(
+        document.tables, source=document.source, name=document.name, folder=document.folder, registry=registry
+    )
+
+
+def sweep_from_tables(
+    document: Mapping[str, Any],
+    *,
+    source: str = "<tables>",
+    name: str = "sweep",
+    folder: Path | None = None,
+    registry: Registry | None = None,
+) -> Sweep:
+    """A sweep from parsed tables; scenario paths are relative to ``folder`` (else the
+    working directory), and names that are no file are built-in scenarios."""
+    return _Reader(document, source, folder, registry or default_registry()).sweep(name)
+
+
+class _Reader:
+    """Validates a sweep document; every error names the source and the field."""
+
+    def __init__(self, document: Mapping[str, Any], source: str, folder: Path | None, registry: Registry):
+        self.document = document
+        self.source = source
+        self.folder = folder
+        self.registry = registry
+        self.scenarios: dict[str, Scenario] = {}
+
+    def fail(self, where: str, message: str) -> SweepError:
+        return SweepError(f"{self.source}: {where}: {message}" if where else f"{self.source}: {message}")
+
+    def sweep(self, default_name: str) -> Sweep:
+        document = self.document
+        self.check_keys(document, TOP_KEYS, "")
+        name = document.get("name", default_name)
+        if not isinstance(name, str) or not name.strip():
+            raise self.fail("name", f"must be a non-empty string, got {name!r}")
+        grids = document.get("grid")
+        if grids is None:
+            tables: list[tuple[str, Mapping[str, Any]]] = [("", {})]
+        elif isinstance(grids, list) and grids and all(isinstance(g, Mapping) for g in grids):
+            tables = [(f"grid[{i}].", grid) for i, grid in enumerate(grids)]
+        else:
+            raise self.fail("grid", f"must be one or more [[grid]] tables, got {grids!r}")
+        runs: dict[str, RunSpec] = {}
+        listed = 0
+        planners: set[str] = set()
+        for prefix, grid in tables:
+            self.check_keys(grid, GRID_KEYS, prefix.rstrip("."))
+            for spec in self.expand(prefix, grid):
+                listed += 1
+                planners.update({spec.planner, planner_label(spec.planner, spec.options)})
+                runs.setdefault(spec.key, spec)
+        baseline, metric = self.report(planners)
+        return Sweep(
+            name=name,
+            source=self.source,
+            runs=tuple(runs.values()),
+            duplicates=listed - len(runs),
+            baseline=baseline,
+            metric=metric,
+            document=MappingProxyType(dict(document)),
+        )
+
+    def check_keys(self, table: Mapping[str, Any], allowed: set[str], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                field = f"{where}.{key}" if where else key
+                raise self.fail(field, f"unknown field; expected: {', '.join(sorted(allowed))}")
+
+    def value(self, prefix: str, grid: Mapping[str, Any], key: str) -> tuple[str, Any]:
+        """A grid's own value of ``key``, else the top level's; and the field it came from."""
+        if key in grid:
+            return prefix + key, grid[key]
+        if key in self.document and key != "grid":
+            return key, self.document[key]
+        return "", None
+
+    def expand(self, prefix: str, grid: Mapping[str, Any]) -> Iterator[RunSpec]:
+        where, scenarios_value = self.value(prefix, grid, "scenarios")
+        if where == "":
+            raise self.fail("", f"missing field {prefix}scenarios")
+        scenarios = [
+            self.scenario(f"{where}[{i}]", s) for i, s in enumerate(self.strings(where, scenarios_value))
+        ]
+        where, planners_value = self.value(prefix, grid, "planners")
+        if where == "":
+            raise self.fail("", f"missing field {prefix}planners")
+        if not isinstance(planners_value, list) or not planners_value:
+            raise self.fail(where, f"must be a non-empty list of planners, got {planners_value!r}")
+        where_objectives, objectives_value = self.value(prefix, grid, "objectives")
+        objectives = (
+            ["trace"]
+            if where_objectives == ""
+            else [
+                self.objective(f"{where_objectives}[{i}]", o)
+                for i, o in enumerate(self.strings(where_objectives, objectives_value))
+            ]
+        )
+        planners = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        where_steps, steps_value = self.value(prefix, grid, "steps")
+        where_seeds, seeds_value = self.value(prefix, grid, "seeds")
+        if where_seeds == "":
+            raise self.fail(
+                prefix + "seeds" if prefix else "seeds",
+                "missing; give a count (seeds 0 … count − 1), a list of seeds, or {start, count}",
+            )
+        seeds = self.seeds(where_seeds, seeds_value)
+        for scenario in scenarios:
+            lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
+            tables = canonical_json(dict(scenario.document))
+            for length in lengths:
+                for objective in objectives:
+                    for planner, options in planners:
+                        for seed in seeds:
+                            yield RunSpec(scenario.name, planner, options, length, seed, objective, tables)
+
+    def strings(self, where: str, value: Any) -> list[str]:
+        values = [value] if isinstance(value, str) else value
+        if not isinstance(values, list) or not values or not all(isinstance(v, str) for v in values):
+            raise self.fail(where, f"must be a name or a non-empty list of names, got {value!r}")
+        return values
+
+    def scenario(self, where: str, value: str) -> Scenario:
+        if value not in self.scenarios:
+            candidate = self.folder / value if self.folder is not None else None
+            target: str | Path = candidate if candidate is not None and candidate.is_file() else value
+            try:
+                self.scenarios[value] = load_scenario(target, registry=self.registry)
+            except ScenarioError as exc:
+                raise self.fail(where, str(exc)) from None
+        return self.scenarios[value]
+
+    def objective(self, where: str, value: str) -> str:
+        known = self.registry.components("objective")
+        if value not in known:
+            raise self.fail(where, f"unknown objective {value!r}; known: {', '.join(sorted(known))}")
+        return value
+
+    def planner(
+        self, where: str, value: Any, objectives: Sequence[str]
+    ) -> tuple[str, tuple[tuple[str, Any], ...]]:
+        if isinstance(value, str):
+            value = {"name": value}
+        if not isinstance(value, Mapping):
+            raise self.fail(where, f"must be a planner name or a table {{name, options}}, got {value!r}")
+        self.check_keys(value, PLANNER_KEYS, where)
+        name, options = value.get("name"), value.get("options", {})
+        if not isinstance(name, str):
+            raise self.fail(f"{where}.name", f"must be a planner name, got {name!r}")
+        if not isinstance(options, Mapping):
+            raise self.fail(f"{where}.options", f"must be a table of options, got {options!r}")
+        if "objective" in options:
+            raise self.fail(f"{where}.options.objective", "set the objectives field instead")
+        try:
+            spec = RunSpec("", name, tuple(options.items()), objective=objectives[0])
+            self.registry.create("planner", name, **spec.planner_options(self.registry))
+        except ConfigurationError as exc:
+            raise self.fail(where, str(exc)) from None
+        return name, spec.options
+
+    def steps(self, where: str, value: Any) -> list[int]:
+        values = value if isinstance(value, list) else [value]
+        try:
+            if not values:
+                raise ConfigurationError(f"{where} must not be empty")
+            return [
+                integer(f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1)
+                for i, v in enumerate(values)
+            ]
+        except ConfigurationError as exc:
+            raise SweepError(f"{self.source}: {exc}") from None
+
+    def seeds(self, where: str, value: Any) -> list[int]:
+        try:
+            if isinstance(value, Mapping):
+                self.check_keys(value, {"start", "count"}, where)
+                start = integer(f"{where}.start", value.get("start", 0), minimum=0)
+                count = integer(f"{where}.count", value.get("count"), minimum=1)
+                return list(range(start, start + count))
+            if isinstance(value, list):
+                seeds = [integer(f"{where}[{i}]", v, minimum=0) for i, v in enumerate(value)]
+                if not seeds or len(set(seeds)) != len(seeds):
+                    raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
+                return seeds
+            return list(range(integer(where, value, minimum=1)))
+        except SweepError:
+            raise
+        except ConfigurationError as exc:
+            raise SweepError(f"{self.source}: {exc}") from None
+
+    def report(self, planners: set[str]) -> tuple[str | None, str]:
+        table = self.document.get("report", {})
+        if not isinstance(table, Mapping):
+            raise self.fail("report", f"must be a table, got {table!r}")
+        self.check_keys(table, REPORT_KEYS, "report")
+        baseline = table.get("baseline")
+        if baseline is not None and baseline not in planners:
+            raise self.fail(
+                "report.baseline",
+                f"{baseline!r} is none of the sweep's planners: {', '.join(sorted(planners))}",
+            )
+        metric = table.get("metric", OWN_METRIC)
+        if not isinstance(metric, str):
+            raise self.fail("report.metric", f"must be {OWN_METRIC!r} or an objective name, got {metric!r}")
+        if metric != OWN_METRIC:
+            self.objective("report.metric", metric)
+        return baseline, metric
