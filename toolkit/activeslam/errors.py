@@ -34,6 +34,22 @@ class UnknownComponentError(ConfigurationError, LookupError):
         self.known = sorted(known)
 
 
+class SearchTooLargeError(ConfigurationError):
+    """An exhaustive search would evaluate more tree nodes than its ``max_nodes`` allows.
+
+    Raised before any node is evaluated, so a refused search costs nothing.
+    """
+
+    def __init__(self, nodes: int, max_nodes: int, controls: int, horizon: int) -> None:
+        super().__init__(
+            f"an exhaustive search of {controls}^{horizon} control sequences evaluates {nodes:.3g} nodes, "
+            f"over the limit max_nodes = {max_nodes:.3g}; shorten the search (--steps-left, or a "
+            f"fixed-horizon planner such as hybrid with -o horizon=N) or raise the limit (-o max_nodes=…)"
+        )
+        self.nodes = nodes
+        self.max_nodes = max_nodes
+
+
 class SweepError(ConfigurationError):
     """A sweep file or table is invalid; the message names file and field."""
 

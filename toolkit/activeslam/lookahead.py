@@ -36,10 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .belief import Belief
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SearchTooLargeError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
 from .options import integer, real_number
-from .planning import Objective, PlanningProblem
+from .planning import DiagonalObjective, Objective, PlanningProblem
 
 TIE_TOLERANCE = 1e-12
 """Objectives within this relative distance of the best count as tied; the first
@@ -47,6 +47,10 @@ sequence in lexicographic order of control indices wins a tie."""
 
 DEFAULT_MEMORY_MB = 512.0
 """Default bound on the working memory of one search."""
+
+DEFAULT_MAX_NODES = 50_000_000
+"""Default bound on the tree nodes of one exhaustive search (about a minute's work at
+m = 7, |U| = 7 on one core); a larger search is refused before it starts."""
 
 BACKENDS = ("numpy", "numba")
 
@@ -262,8 +266,10 @@ class _Best:
 class LookaheadEngine:
     """Exhaustive search of ``U^N`` by covariance-only prediction (eq. 16).
 
-    ``max_memory_mb`` bounds the arrays of one search (default 512); ``backend`` is
-    ``numpy``, ``numba`` or ``None`` for the fastest available.
+    ``max_memory_mb`` bounds the arrays of one search (default 512); ``max_nodes`` the
+    tree nodes one search may evaluate (:data:`DEFAULT_MAX_NODES`; a larger search raises
+    :class:`~activeslam.errors.SearchTooLargeError` at once); ``backend`` is ``numpy``,
+    ``numba`` or ``None`` for the fastest available.
     """
 
     def __init__(
@@ -272,17 +278,25 @@ class LookaheadEngine:
         objective: Objective,
         *,
         max_memory_mb: float = DEFAULT_MEMORY_MB,
+        max_nodes: int = DEFAULT_MAX_NODES,
         backend: str | None = None,
     ) -> None:
         self.problem = problem
         self.objective = objective
         self.max_bytes = real_number("max_memory_mb", max_memory_mb, strictly_positive=True) * 2**20
+        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
         self.backend = default_backend() if backend is None else backend
         self.algebra = algebra(problem, self.backend)
 
     def _weights(self, num_states: int) -> Array | None:
-        weights = getattr(self.objective, "diagonal_weights", None)
-        return None if weights is None else weights(num_states)
+        if not isinstance(self.objective, DiagonalObjective):
+            return None
+        return self.objective.diagonal_weights(num_states)
+
+    def node_count(self, horizon: int) -> int:
+        """Tree nodes below the root of a search of ``U^horizon``: ``Σ_{d=1..N} |U|^d``."""
+        count = self.problem.controls.shape[0]
+        return count * horizon if count == 1 else (count ** (horizon + 1) - count) // (count - 1)
 
     def _expand(
         self,
@@ -334,6 +348,9 @@ class LookaheadEngine:
         """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
+        nodes = self.node_count(horizon)
+        if nodes > self.max_nodes:
+            raise SearchTooLargeError(nodes, self.max_nodes, count, horizon)
         n, m = belief.num_states, belief.num_landmarks
         child_bytes = 8 * (2 * n * n + 6 * m * n + 4 * m * m + 64)
         chunk = max(int(self.max_bytes // (child_bytes * horizon * count)), 1)

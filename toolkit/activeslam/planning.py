@@ -73,6 +73,22 @@ class Objective(Protocol):
 
 
 @runtime_checkable
+class DiagonalObjective(Objective, Protocol):
+    """An objective linear in the diagonal of ``P``: ``f(P) = w · diag(P)`` (the trace family).
+
+    Optional: an objective that has :meth:`diagonal_weights` lets the look-ahead engine
+    evaluate the leaves of its search tree without forming their covariances, which is
+    several times faster. The conformance kit checks that the weights reproduce the
+    objective (``check_objective_diagonal_weights``).
+    """
+
+    def diagonal_weights(self, num_states: int) -> Array | None:
+        """``w`` of shape ``(num_states,)`` with ``f(P) = w · diag(P)`` for every ``P`` of that
+        size, or ``None`` where the objective is not of that form (the engine then forms ``P``)."""
+        ...
+
+
+@runtime_checkable
 class Planner(Protocol):
     """Chooses the next control; must not mutate its arguments."""
 
