@@ -33,8 +33,36 @@ def test_plugins_json_lists_the_built_ins(capsys):
 def test_plugins_table_for_people(capsys):
     code, out, _ = run_cli(capsys, "plugins")
     assert code == 0
-    assert out.splitlines()[0].split() == ["kind", "name", "origin", "description"]
+    assert out.splitlines()[0].split() == ["kind", "name", "/", "option", "origin", "description"]
     assert "circular" in out
+    assert "index = 0" in out  # each option with its default and its docstring line
+    assert "Row of U driven at every step" in out
+
+
+def test_plugins_json_lists_options_with_defaults(capsys):
+    code, out, _ = run_cli(capsys, "plugins", "--json")
+    assert code == 0
+    entries = {(e["kind"], e["name"]): e for e in json.loads(out)}
+    hybrid = {o["name"]: o for o in entries[("planner", "hybrid")]["options"]}
+    assert hybrid["horizon"] == {
+        "name": "horizon",
+        "required": False,
+        "default": 3,
+        "description": "N0, the steps searched while more than N0 are left.",
+    }
+    assert hybrid["objective"]["default"] == "trace"
+    unicycle = {o["name"]: o for o in entries[("motion_model", "unicycle")]["options"]}
+    assert unicycle["noise_std"]["default"] == [0.1, 0.05]
+    assert entries[("objective", "trace")]["options"] == []
+
+
+def test_version(capsys):
+    from activeslam import __version__
+
+    with pytest.raises(SystemExit) as stopped:
+        main(["--version"])
+    assert stopped.value.code == 0
+    assert capsys.readouterr().out.strip() == f"activeslam {__version__}"
 
 
 def test_simulate_json_has_the_documented_fields(capsys):

@@ -142,12 +142,12 @@ def test_ci_runs_every_command_of_the_walkthrough():
         assert any(command in line for line in ci), f".ci/run does not run {command!r}"
 
 
-def test_ci_runs_the_three_lines_that_run_the_kit():
+def test_ci_runs_the_lines_that_run_the_kit():
     section = PAGE.read_text("utf-8").split("### 5. Run the conformance kit", 1)[1]
     block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    three = [line for line in block.splitlines() if line.strip()]
-    assert len(three) == 3
-    assert f'python -c "{"; ".join(three)}"' in normalised_ci_lines()
+    lines = [line.replace('"', "'") for line in block.splitlines() if line.strip()]
+    assert lines[-1].startswith("check_planner(")
+    assert f'python -c "{"; ".join(lines)}"' in normalised_ci_lines()
 
 
 if __name__ == "__main__":

@@ -132,7 +132,7 @@ def test_nstep_applies_its_first_plan_open_loop():
 
 
 def test_plan_command_objective_is_the_minimum_over_all_sequences(capsys):
-    assert main(["plan", "paper-7", "--planner", "nstep", "--horizon", "4", "--json"]) == 0
+    assert main(["plan", "paper-7", "--planner", "nstep", "--steps-left", "4", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert {"sequence", "sequence_indices", "objective", "nodes", "seconds"} <= set(record)
     assert len(record["sequence"]) == len(record["sequence_indices"]) == 4
@@ -148,7 +148,7 @@ def test_plan_command_objective_is_the_minimum_over_all_sequences(capsys):
 
 
 def test_plan_command_greedy_objective_is_that_of_one_step(capsys):
-    assert main(["plan", "paper-3", "--planner", "greedy", "--horizon", "5", "--json"]) == 0
+    assert main(["plan", "paper-3", "--planner", "greedy", "--steps-left", "5", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     scenario = load_scenario("paper-3")
     engine = LookaheadEngine(scenario.problem, get_objective("trace"))

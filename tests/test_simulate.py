@@ -112,11 +112,11 @@ def test_a_control_outside_u_is_a_clear_error():
 @pytest.mark.parametrize(("keyword", "value"), [("steps", 0), ("steps", 2.5), ("seed", -1)])
 def test_bad_run_settings_are_rejected(keyword, value):
     with pytest.raises(ConfigurationError, match=keyword):
-        simulate(load_scenario("paper-3"), "circular", **{keyword: value})
+        simulate(load_scenario("paper-3"), get_planner("circular"), **{keyword: value})
 
 
 def test_run_record_is_json_ready():
-    run = simulate(load_scenario("paper-3"), "circular", steps=4, seed=0)
+    run = simulate(load_scenario("paper-3"), get_planner("circular"), steps=4, seed=0)
     record = run.to_dict()
     assert len(record["trace"]) == 5
     assert record["final_trace"] == pytest.approx(record["trace"][-1])

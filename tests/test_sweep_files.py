@@ -9,7 +9,7 @@ import pytest
 from activeslam import ConfigurationError
 from activeslam.cli import main
 from activeslam.errors import SweepError
-from activeslam.experiments import SIMS, table1_sweep
+from activeslam.experiments import sim_labels, sim_numbers, table1_sweep
 from activeslam.runs import RunSpec, canonical_json, planner_label
 from activeslam.sweepfile import builtin_sweep_tables, builtin_sweeps, load_sweep, sweep_from_tables
 
@@ -117,7 +117,13 @@ def test_the_built_in_table1_sweep():
         ("paper-7", "circular(index=4)"),
         *((s, p) for s in ("paper-3", "paper-7") for p in ("greedy", "hybrid(horizon=3)")),
     }
-    assert {r.planner for r in sweep.runs} == set(SIMS)
+    assert sim_numbers(sweep) == {
+        "circular(index=2)": 0,
+        "circular(index=4)": 0,
+        "greedy": 1,
+        "hybrid(horizon=3)": 2,
+    }
+    assert sim_labels(sweep) == {0: "circular", 1: "greedy", 2: "mpc"}
     small = table1_sweep(seeds=2, steps=[5])
     assert len(small.runs) == 12
     assert {r.steps for r in small.runs} == {5}
@@ -224,3 +230,14 @@ def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
         path.write_text(block)
         counts.append(len(load_sweep(path).runs))
     assert counts == [1280, 160, 240]  # as the page says: 2 × 2 × 2 × 4 × 40, …, 240
+
+
+def test_a_planner_keeps_one_label_and_labels_are_strings():
+    tables = {"scenarios": ["paper-3"], "seeds": 2, "steps": 3}
+    planners = [{"name": "greedy", "label": "one"}, {"name": "greedy", "label": "two"}]
+    with pytest.raises(SweepError, match=r"planners\[1\]\.label: greedy is labelled 'one' already"):
+        sweep_from_tables({**tables, "planners": planners})
+    with pytest.raises(SweepError, match=r"planners\[0\]\.label: must be a non-empty string"):
+        sweep_from_tables({**tables, "planners": [{"name": "greedy", "label": 3}]})
+    with pytest.raises(SweepError, match="keep_paths: must be true or false"):
+        sweep_from_tables({**tables, "planners": ["greedy"], "keep_paths": "yes"})

@@ -18,6 +18,13 @@ class Unicycle:
 
     ``x' = x + (v+δv) T cos(φ + (γ+δγ) T)``, likewise ``y'`` with ``sin``, and
     ``φ' = φ + (γ+δγ) T``.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling time ``T`` [s].
+    noise_std : pair of float
+        Standard deviations ``[σ_v, σ_γ]`` of the speed [m/s] and turn-rate [rad/s] noise.
     """
 
     name = "unicycle"
@@ -77,6 +84,15 @@ class RangeBearing:
     """Range and bearing to each landmark, eq. (20), with optional range and field of view.
 
     Bearing is ``atan2(dy, dx) − φ`` wrapped to (−π, π]; ``R = diag(σ_r², σ_θ²)``.
+
+    Parameters
+    ----------
+    noise_std : pair of float
+        Standard deviations ``[σ_r, σ_θ]`` of range [m] and bearing [rad].
+    max_range : float, optional
+        Landmarks farther than this [m] are not seen (default: no limit).
+    field_of_view : float, optional
+        Full angle [rad] of the sensor's view, centred on the heading (default: all around).
     """
 
     name = "range_bearing"

@@ -78,6 +78,10 @@ _OBJECTIVES: list[tuple[str, Callable[[Array], Array], str, Callable[[int], floa
 ]
 
 
+TRACE = MatrixObjective("trace", _trace, False, _OBJECTIVES[0][3])
+"""trace(P), the default objective of the built-in planners."""
+
+
 @hookimpl
 def activeslam_register_objectives() -> list[ObjectiveSpec]:
     """The four objectives, on the whole state and on the landmark block."""

@@ -22,15 +22,22 @@ from typing import Any
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
 from activeslam.options import integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
-from activeslam.registry import get_objective
 from activeslam.specs import PlannerCapabilities, PlannerSpec
+
+from .objectives import TRACE
 
 
 class Circular:
-    """The baseline path: the same control from ``U`` at every step (a circle for a unicycle)."""
+    """The baseline path: the same control from ``U`` at every step (a circle for a unicycle).
+
+    Parameters
+    ----------
+    index : int
+        Row of ``U`` driven at every step (negative counts from the end).
+    """
 
     name = "circular"
 
@@ -53,15 +60,33 @@ class LookaheadPlanner(ABC):
     """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
 
     Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`).
+
+    Parameters
+    ----------
+    objective : Objective
+        What the search minimises at the end of its horizon (default trace(P)).
+    max_memory_mb : float
+        Bound on the working memory of one search, in MiB.
+    max_nodes : int
+        Largest search tree (predicted filter steps) allowed; a larger one is refused at once.
     """
 
     name = "lookahead"
 
-    def __init__(self, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB) -> None:
-        if not isinstance(objective, str):
-            raise ConfigurationError(f"objective must be an objective name, got {objective!r}")
-        self.objective: Objective = get_objective(objective)
+    def __init__(
+        self,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        if objective is not None and not isinstance(objective, Objective):
+            raise ConfigurationError(
+                f"objective must be an Objective (resolve a name with activeslam.get_objective), "
+                f"got {objective!r}"
+            )
+        self.objective: Objective = TRACE if objective is None else objective
         self.max_memory_mb = real_number("max_memory_mb", max_memory_mb, strictly_positive=True)
+        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
 
     @abstractmethod
     def horizon_for(self, steps_left: int) -> int:
@@ -71,7 +96,9 @@ class LookaheadPlanner(ABC):
         """The first control of the best sequence over the chosen horizon."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(problem, self.objective, max_memory_mb=self.max_memory_mb)
+        engine = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
         found = engine.search(belief, self.horizon_for(steps_left))
         return PlanResult.from_indices(
             problem,
@@ -111,8 +138,13 @@ class NStep(LookaheadPlanner):
 
     name = "nstep"
 
-    def __init__(self, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB) -> None:
-        super().__init__(objective, max_memory_mb)
+    def __init__(
+        self,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        super().__init__(objective, max_memory_mb, max_nodes)
         self._plan: PlanResult | None = None
         self._applied = 0
 
@@ -136,14 +168,30 @@ class NStep(LookaheadPlanner):
 
 
 class Hybrid(LookaheadPlanner):
-    """§V.D: receding horizon ``N0`` while more than ``N0`` steps are left, then shrinking."""
+    """§V.D: receding horizon ``N0`` while more than ``N0`` steps are left, then shrinking.
+
+    Parameters
+    ----------
+    horizon : int
+        ``N0``, the steps searched while more than ``N0`` are left.
+    objective : Objective
+        What the search minimises at the end of its horizon (default trace(P)).
+    max_memory_mb : float
+        Bound on the working memory of one search, in MiB.
+    max_nodes : int
+        Largest search tree (predicted filter steps) allowed; a larger one is refused at once.
+    """
 
     name = "hybrid"
 
     def __init__(
-        self, horizon: Any = 3, objective: Any = "trace", max_memory_mb: Any = DEFAULT_MEMORY_MB
+        self,
+        horizon: Any = 3,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
     ) -> None:
-        super().__init__(objective, max_memory_mb)
+        super().__init__(objective, max_memory_mb, max_nodes)
         self.horizon = integer("horizon", horizon, minimum=1)
 
     def horizon_for(self, steps_left: int) -> int:
@@ -161,7 +209,7 @@ class Receding(Hybrid):
         return self.horizon
 
 
-LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False)
+LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True)
 
 
 @hookimpl

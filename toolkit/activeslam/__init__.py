@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from importlib.metadata import version as _installed_version
+
 from .belief import Belief, Ellipse
 from .ekf import SlamEKF
 from .errors import (
@@ -33,7 +35,8 @@ from .specs import (
     SensorModelSpec,
 )
 
-__version__ = "0.1.0"
+__version__: str = _installed_version("activeslam")
+"""The installed distribution's version (``pyproject.toml`` holds the only copy)."""
 
 __all__ = [
     "ActiveSlamError",

@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import chi2
 
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
-
-SYMMETRY_TOLERANCE = 1e-9
-"""Largest ``|P − Pᵀ|`` relative to ``max|P|`` accepted as symmetric."""
+from .numerics import is_symmetric
 
 
 class Ellipse(NamedTuple):
@@ -69,8 +67,7 @@ class Belief:
         ids = tuple(int(i) for i in ids)
         if len(set(ids)) != len(ids):
             raise ValueError(f"belief landmark ids must be unique, got {ids}")
-        scale = max(float(np.max(np.abs(cov))), 1.0)
-        if np.max(np.abs(cov - cov.T)) > SYMMETRY_TOLERANCE * scale:
+        if not is_symmetric(cov):
             raise ValueError("belief cov must be symmetric")
         mean.flags.writeable = False
         cov.flags.writeable = False
@@ -132,6 +129,17 @@ class Belief:
     def landmark_ellipses(self, confidence: float = 0.95) -> list[Ellipse]:
         """Confidence ellipses of every landmark, in slot order."""
         return [self.landmark_ellipse(i, confidence) for i in self.landmark_ids]
+
+    def summary(self) -> dict[str, Any]:
+        """The robot's and each landmark's mean and covariance block, JSON-ready (the
+        cross-covariances are left out)."""
+        return {
+            "robot": {"mean": self.robot_mean.tolist(), "cov": self.robot_cov.tolist()},
+            "landmarks": [
+                {"id": i, "mean": self.landmark_mean(i).tolist(), "cov": self.landmark_cov(i).tolist()}
+                for i in self.landmark_ids
+            ],
+        }
 
     @classmethod
     def for_robot(cls, pose: ArrayLike, pose_cov: ArrayLike) -> Belief:

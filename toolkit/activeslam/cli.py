@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
@@ -11,11 +12,14 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
 from .options import parse_option
 from .registry import Registry, default_registry
+from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
+from .specs import REQUIRED, OptionDoc
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -38,26 +42,65 @@ def _progress_wanted(args: argparse.Namespace) -> bool:
     return not args.json and sys.stderr.isatty()
 
 
+def _option_record(option: OptionDoc) -> dict[str, Any]:
+    """An option as JSON: a default only where it has one (``required`` says which)."""
+    record: dict[str, Any] = {"name": option.name, "required": option.default is REQUIRED}
+    if option.default is not REQUIRED:
+        record["default"] = _plain(option.default)
+    record["description"] = option.description
+    return record
+
+
+def _plain(value: Any) -> Any:
+    """A default as JSON can hold it (tuples as lists, anything else as its text)."""
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    return repr(value)
+
+
 def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
-    """List every component with kind, name, origin and description."""
-    entries = [
-        {"kind": e.kind, "name": e.spec.name, "origin": e.origin, "description": e.spec.description}
+    """List every component with kind, name, origin, description and options."""
+    entries: list[dict[str, Any]] = [
+        {
+            "kind": e.kind,
+            "name": e.spec.name,
+            "origin": e.origin,
+            "description": e.spec.description,
+            "options": [_option_record(o) for o in e.spec.options()],
+        }
         for e in registry.listing()
     ]
     if args.json:
         print(json.dumps(entries, indent=2))
-    else:
-        _print_table(
-            [[e["kind"], e["name"], e["origin"], e["description"]] for e in entries],
-            ["kind", "name", "origin", "description"],
-        )
+        return 0
+    rows = []
+    for e in entries:
+        rows.append([e["kind"], e["name"], e["origin"], e["description"]])
+        for option in e["options"]:
+            default = "(required)" if option["required"] else f"= {json.dumps(option['default'])}"
+            rows.append(["", f"  {option['name']} {default}", "", option["description"]])
+    _print_table(rows, ["kind", "name / option", "origin", "description"])
     return 0
+
+
+def _planner(args: argparse.Namespace, registry: Registry) -> Any:
+    """The planner of ``--planner``, ``-o`` and ``--objective`` (given twice is an error)."""
+    options = _options(args.option)
+    if args.objective is not None:
+        if "objective" in options:
+            raise ConfigurationError("give the objective once: --objective or -o objective=…, not both")
+        options["objective"] = args.objective
+    if "objective" in options and not planner_takes_objective(args.planner, registry):
+        raise ConfigurationError(f"planner {args.planner!r} minimises no objective; drop --objective")
+    return registry.create("planner", args.planner, **options)
 
 
 def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
     scenario = load_scenario(args.scenario, registry=registry)
-    planner = registry.create("planner", args.planner, **_options(args.option))
+    planner = _planner(args, registry)
     run = simulate(scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args))
     if args.plot:
         from .plot import run_figure, save_figure
@@ -78,18 +121,28 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def _steps(count: int) -> str:
+    return f"{count} step{'' if count == 1 else 's'}"
+
+
 def command_plan(args: argparse.Namespace, registry: Registry) -> int:
-    """One decision from the scenario's initial belief with ``--horizon`` steps left."""
+    """One decision from the scenario's initial belief with ``--steps-left`` steps left."""
     from .simulate import initial_belief
 
+    if args.horizon is not None:
+        print(
+            "activeslam plan: warning: --horizon is deprecated and will be removed in 0.3; "
+            "it means --steps-left (a planner's N0 is -o horizon=N)",
+            file=sys.stderr,
+        )
+        if args.steps_left is not None:
+            raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
     scenario = load_scenario(args.scenario, registry=registry)
-    options = _options(args.option)
-    if args.objective is not None:
-        options["objective"] = args.objective
-    planner = registry.create("planner", args.planner, **options)
-    steps_left = scenario.steps if args.horizon is None else args.horizon
+    planner = _planner(args, registry)
+    given = args.steps_left if args.steps_left is not None else args.horizon
+    steps_left = scenario.steps if given is None else given
     if steps_left < 1:
-        raise ConfigurationError(f"--horizon must be at least 1, got {steps_left}")
+        raise ConfigurationError(f"--steps-left must be at least 1, got {steps_left}")
     result = planner.plan(initial_belief(scenario, args.seed), steps_left, scenario.problem)
     record = {
         "scenario": scenario.name,
@@ -105,7 +158,8 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     if args.json:
         print(json.dumps(record))
         return 0
-    print(f"planner {args.planner} on {scenario.name}, {steps_left} steps left")
+    whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
+    print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
     print(f"control now          {record['control']}")
     print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
@@ -119,7 +173,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     from .consistency import nees_study
 
     scenario = load_scenario(args.scenario, registry=registry)
-    planner = registry.create("planner", args.planner, **_options(args.option))
+    planner = _planner(args, registry)
     summary = nees_study(
         scenario, planner, runs=args.runs, steps=args.steps, seed=args.seed, progress=_progress_wanted(args)
     )
@@ -145,7 +199,10 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
         f"robot-pose NEES on {scenario.name}, planner {args.planner}: {summary.runs} runs "
         f"of {summary.steps} steps (seeds {args.seed}…{args.seed + summary.runs - 1})"
     )
-    print(f"95 % interval of the run-average NEES   [{low:.3f}, {high:.3f}]  (consistent: 3)")
+    print(
+        f"95 % interval of the run-average NEES   [{low:.3f}, {high:.3f}]  "
+        "(a consistent filter averages 3, the pose's dimension)"
+    )
     print(f"run-average NEES averaged over steps    {summary.time_average:.3f}")
     print(f"steps whose run-average is inside       {100 * summary.fraction_inside:.1f} %")
     marks = sorted({1, *range(0, summary.steps + 1, max(summary.steps // 5, 1))} - {0})
@@ -160,8 +217,10 @@ def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
 
     from .analysis import PAPER_EXAMPLE, PAPER_REPORTED, worked_example
 
-    std = np.sqrt(PAPER_EXAMPLE["observation_cov"]).tolist()
-    result = worked_example(registry.create("sensor_model", "range_bearing", noise_std=std))
+    sensor = load_scenario(INFO_EXAMPLE_SCENARIO, registry=registry).sensor
+    if not np.allclose(np.diag(sensor.noise_cov), PAPER_EXAMPLE["observation_cov"]):
+        raise ConfigurationError(f"scenario {INFO_EXAMPLE_SCENARIO!r}: its sensor's R is not the example's")
+    result = worked_example(sensor)
     if args.json:
         print(json.dumps({**result, "paper": PAPER_REPORTED, "example": PAPER_EXAMPLE}))
         return 0
@@ -176,6 +235,10 @@ def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
             f"   (paper {PAPER_REPORTED['moved'][q]})"
         )
     return 0
+
+
+INFO_EXAMPLE_SCENARIO = "info-example"
+"""The built-in scenario whose sensor the §III.A example uses."""
 
 
 @contextmanager
@@ -343,19 +406,14 @@ def _pose_error(run: Any) -> str:
     return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
 
 
-def _add_run_arguments(parser: argparse.ArgumentParser, *, planner_default: str | None) -> None:
-    """SCENARIO, --planner and -o, shared by the commands that run a planner."""
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """SCENARIO, --planner, -o and --objective, shared by the commands that run a planner."""
     parser.add_argument(
         "scenario",
         metavar="SCENARIO",
         help=f"a scenario TOML file or a built-in name ({', '.join(builtin_scenarios())})",
     )
-    if planner_default is None:
-        parser.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
-    else:
-        parser.add_argument(
-            "--planner", default=planner_default, help=f"planner name (default {planner_default})"
-        )
+    parser.add_argument("--planner", required=True, help="planner name (see 'activeslam plugins')")
     parser.add_argument(
         "-o",
         "--option",
@@ -364,6 +422,11 @@ def _add_run_arguments(parser: argparse.ArgumentParser, *, planner_default: str 
         metavar="KEY=VALUE",
         help="planner option, value read as TOML (repeatable)",
     )
+    parser.add_argument(
+        "--objective",
+        default=None,
+        help="what the planner minimises, an objective's name (default: trace; see 'activeslam plugins')",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -371,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="activeslam", description="Active EKF-SLAM: simulate and plan robot trajectories."
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     plugins = commands.add_parser("plugins", help="list planners, models and objectives")
@@ -378,7 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     plugins.set_defaults(handler=command_plugins)
 
     sim = commands.add_parser("simulate", help="run one closed-loop simulation")
-    _add_run_arguments(sim, planner_default=None)
+    _add_run_arguments(sim)
     sim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
@@ -386,11 +450,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(handler=command_simulate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
-    _add_run_arguments(plan, planner_default=None)
+    _add_run_arguments(plan)
     plan.add_argument(
-        "--horizon", type=int, default=None, help="steps left N (default: the scenario's steps)"
+        "--steps-left", type=int, default=None, help="steps left N (default: the scenario's steps)"
     )
-    plan.add_argument("--objective", default=None, help="objective name (default: the planner's, trace)")
+    plan.add_argument("--horizon", type=int, default=None, help="deprecated alias of --steps-left")
     plan.add_argument("--seed", type=int, default=0, help="seed of the first observation (default 0)")
     plan.add_argument("--json", action="store_true", help="print the decision as JSON")
     plan.set_defaults(handler=command_plan)
@@ -433,7 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.set_defaults(handler=command_report)
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
-    _add_run_arguments(nees, planner_default="circular")
+    _add_run_arguments(nees)
     nees.add_argument("--runs", type=int, default=50, help="Monte Carlo runs (default 50)")
     nees.add_argument("--steps", type=int, default=30, help="steps per run (default 30)")
     nees.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
@@ -451,3 +515,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ActiveSlamError as exc:
         print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

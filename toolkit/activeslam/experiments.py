@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -22,13 +22,12 @@ import numpy as np
 from .errors import ConfigurationError
 from .executors import run_all, run_sweep, summaries_or_error
 from .report import group_outcomes, mean_ci, paired
-from .runs import RunSpec, RunSummary, full_run, run_spec
+from .runs import RunSpec, RunSummary, full_run, planner_label, run_spec
 from .store import ResultStore
 from .sweepfile import Sweep, builtin_sweep_tables, sweep_from_tables
 
 __all__ = [
     "PAPER_TABLE1",
-    "SIMS",
     "Cell",
     "RunSpec",
     "RunSummary",
@@ -44,9 +43,6 @@ __all__ = [
     "table1_sweep",
     "trace_histories",
 ]
-
-SIMS = {"circular": 0, "greedy": 1, "hybrid": 2}
-"""Table I's Sim number of each planner of the ``table1`` sweep."""
 
 PAPER_TABLE1: dict[tuple[int, int, int], float] = {
     (0, 50, 3): 0.0325, (0, 500, 3): 0.0047, (0, 50, 7): 0.0197, (0, 500, 7): 0.0016,
@@ -97,6 +93,21 @@ class Cell:
         }
 
 
+def sim_numbers(sweep: Sweep) -> dict[str, int]:
+    """Table I's Sim number of each planner of ``sweep``: its place in its grid's list
+    (by :func:`~activeslam.runs.planner_label`)."""
+    return {label: sim for planners in sweep.grid_planners for sim, label in enumerate(planners)}
+
+
+def sim_labels(sweep: Sweep) -> dict[int, str]:
+    """What each Sim is called: the sweep file's label of its planners, else their name."""
+    found: dict[int, set[str]] = {}
+    for planners in sweep.grid_planners:
+        for sim, label in enumerate(planners):
+            found.setdefault(sim, set()).add(sweep.labels.get(label, label.split("(")[0]))
+    return {sim: " / ".join(sorted(names)) for sim, names in found.items()}
+
+
 @dataclass(frozen=True)
 class Table1:
     """Table I and the runs behind it."""
@@ -104,13 +115,24 @@ class Table1:
     cells: list[Cell]
     summaries: list[RunSummary]
     seconds: float
-    mpc_horizon: int | None = None
-    """``N0`` of Sim 2 (the hybrid planner's ``horizon``)."""
+    sims: dict[str, int]
+    """The Sim number of each planner (by its label with options)."""
+    labels: dict[int, str]
+    """What each Sim is called (Sim 0, 1, 2: circular, greedy, MPC in the paper)."""
+
+    def sim_of(self, summary: RunSummary) -> int:
+        """The Sim whose planner made ``summary``."""
+        return self.sims[planner_label(summary.spec.planner, summary.spec.options)]
 
     @property
     def sim_names(self) -> dict[int, str]:
-        """Legend names of the three Sims."""
-        return {0: "Sim 0: circular", 1: "Sim 1: greedy", 2: f"Sim 2: MPC (hybrid, N0 = {self.mpc_horizon})"}
+        """Legend names of the Sims, with the planner behind each."""
+        planners = {self.sim_of(s): s.spec for s in self.summaries}
+        return {
+            sim: f"Sim {sim}: {self.labels[sim]}"
+            + ("" if self.labels[sim] == spec.planner else f" ({planner_label(spec.planner, spec.options)})")
+            for sim, spec in sorted(planners.items())
+        }
 
     def cell(self, sim: int, scenario: str, steps: int) -> Cell:
         """The cell of one Sim, scenario and run length."""
@@ -120,12 +142,9 @@ class Table1:
         """Paired statistics per scenario and run length: MPC vs greedy, each vs circular."""
         rows = []
         for scenario, steps in dict.fromkeys((c.scenario, c.steps) for c in self.cells):
-            values = {sim: self.cell(sim, scenario, steps).values for sim in (0, 1, 2)}
-            for name, better, baseline in (
-                ("mpc vs greedy", 2, 1),
-                ("greedy vs circular", 1, 0),
-                ("mpc vs circular", 2, 0),
-            ):
+            values = {sim: self.cell(sim, scenario, steps).values for sim in sorted(self.labels)}
+            for better, baseline in ((2, 1), (1, 0), (2, 0)):
+                name = f"{self.labels[better]} vs {self.labels[baseline]}"
                 rows.append(
                     {"scenario": scenario, "steps": steps, **paired(name, values[better], values[baseline])}
                 )
@@ -135,7 +154,7 @@ class Table1:
         """The JSON object of ``activeslam table1 --json``."""
         return {
             "metric": "trace(P)/M at the last step",
-            "mpc_horizon": self.mpc_horizon,
+            "sims": {str(sim): name for sim, name in self.sim_names.items()},
             "rows": [c.row() for c in self.cells],
             "paired": self.comparisons(),
             "seconds": self.seconds,
@@ -164,20 +183,18 @@ def table1(
         if own:
             target.close()
     summaries = summaries_or_error(outcomes, "Table I")
+    table = Table1([], summaries, 0.0, sim_numbers(sweep), sim_labels(sweep))
     cells = []
     for group in group_outcomes(summaries):
         scenario = group.summaries[0].spec.load_scenario()
-        sim = SIMS[group.name]
+        sim = table.sim_of(group.summaries[0])
         controls = None if sim == 0 else int(scenario.controls.shape[0])
         ordered = sorted(group.summaries, key=lambda s: s.spec.seed)
         values = [s.final_trace_per_state for s in ordered]
         cells.append(
             Cell(sim, group.name, group.scenario, group.steps, scenario.num_landmarks, controls, values)
         )
-    horizons = {dict(s.spec.options).get("horizon") for s in summaries if SIMS[s.spec.planner] == 2}
-    return Table1(
-        cells, summaries, time.perf_counter() - started, horizons.pop() if len(horizons) == 1 else None
-    )
+    return replace(table, cells=cells, seconds=time.perf_counter() - started)
 
 
 def format_table1(table: Table1) -> str:
@@ -199,7 +216,7 @@ def format_table1(table: Table1) -> str:
     header = "Loop  Mrk  Ctr  Result mean [95 % CI]          (paper)"
     lines = [
         f"Table I: trace(P)/M at the end of the run, {seeds} seeds per cell (same seeds for all);",
-        f"Sim 0 = circular, 1 = greedy, 2 = MPC (hybrid, N0 = {table.mpc_horizon}).",
+        "; ".join(table.sim_names.values()) + ".",
         "",
         f"Sim  {header}  |  {header}",
     ]
@@ -222,7 +239,7 @@ def format_table1(table: Table1) -> str:
 def figure_specs(table: Table1, steps: int, seed: int = 0) -> dict[tuple[str, int], RunSpec]:
     """Specs of the runs drawn in Fig. 1: one seed, each scenario and Sim."""
     return {
-        (s.spec.scenario, SIMS[s.spec.planner]): s.spec
+        (s.spec.scenario, table.sim_of(s)): s.spec
         for s in table.summaries
         if s.spec.steps == steps and s.spec.seed == seed
     }
@@ -233,5 +250,5 @@ def trace_histories(table: Table1, steps: int) -> dict[tuple[str, int], np.ndarr
     found: dict[tuple[str, int], list[list[float]]] = {}
     for s in sorted(table.summaries, key=lambda s: s.spec.seed):
         if s.spec.steps == steps:
-            found.setdefault((s.spec.scenario, SIMS[s.spec.planner]), []).append(s.trace_per_state)
+            found.setdefault((s.spec.scenario, table.sim_of(s)), []).append(s.trace_per_state)
     return {key: np.array(value) for key, value in sorted(found.items())}

@@ -97,3 +97,18 @@ class Planner(Protocol):
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The decision at a step with ``steps_left`` steps of the horizon remaining."""
         ...
+
+
+@runtime_checkable
+class StochasticPlanner(Planner, Protocol):
+    """A planner that samples: it draws every random number from the generator it is given.
+
+    Optional part of the protocol. :func:`~activeslam.simulate.simulate` calls
+    :meth:`use_rng` on its private copy of the planner before the first decision, with a
+    stream derived from the run's seed (independent of the run's noise), so runs differ by
+    seed and repeat bit for bit.
+    """
+
+    def use_rng(self, rng: np.random.Generator) -> None:
+        """Draw from ``rng`` from now on."""
+        ...

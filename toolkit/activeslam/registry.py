@@ -13,13 +13,15 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, Literal, overload
 
 import pluggy
 
 from . import hookspecs
 from .errors import ConfigurationError, UnknownComponentError
-from .specs import SPEC_TYPES, ComponentSpec
+from .models import MotionModel, SensorModel
+from .planning import Objective, Planner
+from .specs import DEFAULT_OBJECTIVE, SPEC_TYPES, ComponentSpec, PlannerSpec
 
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.models",
@@ -41,6 +43,13 @@ HOOK_OF_KIND: dict[str, str] = {
     "objective": "activeslam_register_objectives",
 }
 SPEC_TYPE_OF_KIND: dict[str, type[ComponentSpec]] = {spec.kind: spec for spec in SPEC_TYPES}
+PROTOCOL_OF_KIND: dict[str, type] = {
+    "planner": Planner,
+    "motion_model": MotionModel,
+    "sensor_model": SensorModel,
+    "objective": Objective,
+}
+"""What a factory of each kind must return (checked on every :meth:`Registry.create`)."""
 
 
 def get_plugin_manager(*, autoload: bool | None = None) -> pluggy.PluginManager:
@@ -128,10 +137,30 @@ class Registry:
             raise UnknownComponentError(kind, name, list(found))
         return found[name].spec
 
+    @overload
+    def create(self, kind: Literal["planner"], name: str, **options: Any) -> Planner: ...
+    @overload
+    def create(self, kind: Literal["motion_model"], name: str, **options: Any) -> MotionModel: ...
+    @overload
+    def create(self, kind: Literal["sensor_model"], name: str, **options: Any) -> SensorModel: ...
+    @overload
+    def create(self, kind: Literal["objective"], name: str, **options: Any) -> Objective: ...
+    @overload
+    def create(self, kind: str, name: str, **options: Any) -> Any: ...
+
     def create(self, kind: str, name: str, **options: Any) -> Any:
-        """Build component ``name`` with keyword ``options``, checked against its factory."""
+        """Build component ``name`` with keyword ``options``, checked against its factory.
+
+        For a planner whose capabilities say ``uses_objective``, an ``objective`` option given
+        by name is resolved in this registry, and a missing one is
+        :data:`~activeslam.specs.DEFAULT_OBJECTIVE`; the factory gets an
+        :class:`~activeslam.planning.Objective`. The built component must be of the kind's
+        protocol (a planner factory returns a :class:`~activeslam.planning.Planner`).
+        """
         spec = self.spec(kind, name)
         label = f"{kind.replace('_', ' ')} {name!r}"
+        if isinstance(spec, PlannerSpec) and spec.capabilities.uses_objective:
+            options = {**options, "objective": self._objective(label, options.get("objective"))}
         try:
             inspect.signature(spec.factory).bind(**options)
         except TypeError as exc:
@@ -140,9 +169,31 @@ class Registry:
                 f"{label}: {exc}; it takes: {', '.join(accepted) or 'no options'}"
             ) from None
         try:
-            return spec.factory(**options)
+            component = spec.factory(**options)
         except ConfigurationError as exc:
             raise ConfigurationError(f"{label}: {exc}") from None
+        protocol = PROTOCOL_OF_KIND[kind]
+        if not isinstance(component, protocol):
+            raise ConfigurationError(
+                f"{label}: its factory returned {component!r}, which is not a {protocol.__name__} "
+                f"(see activeslam.{protocol.__module__.rsplit('.', 1)[-1]}.{protocol.__name__})"
+            )
+        return component
+
+    def _objective(self, label: str, value: Any) -> Objective:
+        """The objective option of a planner: built by name in this registry, or as given."""
+        if value is None:
+            value = DEFAULT_OBJECTIVE
+        if isinstance(value, str):
+            try:
+                return self.create("objective", value)
+            except ConfigurationError as exc:
+                raise ConfigurationError(f"{label}: option objective: {exc}") from None
+        if not isinstance(value, Objective):
+            raise ConfigurationError(
+                f"{label}: option objective must be an objective's name or an Objective, got {value!r}"
+            )
+        return value
 
 
 @cache
@@ -151,21 +202,21 @@ def default_registry() -> Registry:
     return Registry()
 
 
-def get_planner(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+def get_planner(name: str, *, registry: Registry | None = None, **options: Any) -> Planner:
     """A new planner ``name`` built with ``options``."""
     return (registry or default_registry()).create("planner", name, **options)
 
 
-def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> MotionModel:
     """A new motion model ``name`` built with ``options``."""
     return (registry or default_registry()).create("motion_model", name, **options)
 
 
-def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> SensorModel:
     """A new sensor model ``name`` built with ``options``."""
     return (registry or default_registry()).create("sensor_model", name, **options)
 
 
-def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Any:
+def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Objective:
     """Objective ``name`` built with ``options``."""
     return (registry or default_registry()).create("objective", name, **options)

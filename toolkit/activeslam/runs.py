@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
-import inspect
 import json
 import math
 import os
@@ -28,6 +27,7 @@ from .errors import ConfigurationError
 from .registry import Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
+from .specs import DEFAULT_OBJECTIVE, REQUIRED, PlannerSpec
 
 OWN_METRIC = "objective"
 """The report metric meaning "each run's own objective at the end"."""
@@ -64,10 +64,10 @@ def planner_label(name: str, options: Sequence[tuple[str, Any]]) -> str:
 
 
 def planner_takes_objective(name: str, registry: Registry | None = None) -> bool:
-    """Whether planner ``name``'s factory accepts an ``objective`` option."""
-    factory = (registry or default_registry()).spec("planner", name).factory
-    parameters = inspect.signature(factory).parameters.values()
-    return any(p.name == "objective" or p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+    """Whether planner ``name`` minimises an objective given as its ``objective`` option
+    (its capabilities say ``uses_objective``)."""
+    spec = (registry or default_registry()).spec("planner", name)
+    return isinstance(spec, PlannerSpec) and spec.capabilities.uses_objective
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ class RunSpec:
     """The planner's options, sorted by name (``objective`` is a field of its own)."""
     steps: int = 50
     seed: int = 0
-    objective: str = "trace"
+    objective: str = DEFAULT_OBJECTIVE
     """What the planner minimises: passed as its ``objective`` option when it takes one."""
     tables: str = ""
     """The scenario's TOML tables as canonical JSON; empty until :meth:`resolved`."""
@@ -223,14 +223,11 @@ def _finite(value: float) -> float | None:
 
 def _plain_objectives(registry: Registry) -> list[str]:
     """Registered objectives that need no option (those are the ones a run can evaluate)."""
-    names = []
-    for name, entry in sorted(registry.components("objective").items()):
-        try:
-            inspect.signature(entry.spec.factory).bind()
-        except TypeError:
-            continue
-        names.append(name)
-    return names
+    return [
+        name
+        for name, entry in sorted(registry.components("objective").items())
+        if all(option.default is not REQUIRED for option in entry.spec.options())
+    ]
 
 
 def full_run(spec: RunSpec, registry: Registry | None = None) -> Run:

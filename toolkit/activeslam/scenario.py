@@ -18,12 +18,10 @@ from .belief import Belief
 from .errors import ConfigurationError, ScenarioError, UnknownComponentError
 from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
+from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import integer, real_array
 from .planning import PlanningProblem
 from .registry import Registry, default_registry
-
-PSD_TOLERANCE = 1e-12
-"""Smallest eigenvalue, relative to the largest, accepted as non-negative."""
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # table: (required keys, optional keys)
@@ -225,12 +223,12 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
                 f"belief.mean must have {n} entries (pose and {len(ids)} landmarks), got {mean.shape[0]}"
             )
         cov = real_array("belief.cov", table["cov"], (n, n))
-        if not np.allclose(cov, cov.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(cov).max())):
+        if not is_symmetric(cov):
             raise ConfigurationError("belief.cov must be symmetric")
-        eigenvalues = np.linalg.eigvalsh(cov)
-        if eigenvalues[0] < -PSD_TOLERANCE * max(1.0, eigenvalues[-1]):
+        if not is_psd(cov):
             raise ConfigurationError(
-                f"belief.cov must be positive semi-definite; smallest eigenvalue {eigenvalues[0]:.3g}"
+                "belief.cov must be positive semi-definite; smallest eigenvalue "
+                f"{smallest_eigenvalue(cov):.3g}"
             )
         return Belief(mean, cov, tuple(ids))
     except ConfigurationError as exc:

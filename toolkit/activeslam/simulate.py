@@ -21,9 +21,11 @@ from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError
 from .models import Array
-from .planning import Planner, PlanResult
-from .registry import get_planner
+from .planning import Planner, PlanResult, StochasticPlanner
 from .scenario import Scenario
+
+PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
+"""The independent random streams of a run, each derived from its seed alone."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +81,7 @@ class Run:
             "true_poses": self.true_poses.tolist(),
             "est_poses": self.est_poses.tolist(),
             "planning_seconds": self.planning_seconds.tolist(),
+            "final_belief": self.final_belief.summary(),
         }
 
 
@@ -134,7 +137,7 @@ def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]
     obs_dim)`` for every landmark at every step, seen or not.
     """
     motion, sensor = scenario.motion, scenario.sensor
-    process_rng, sensor_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    process_rng, sensor_rng = run_stream(seed, PROCESS_STREAM), run_stream(seed, SENSOR_STREAM)
     process = process_rng.standard_normal((steps, motion.noise_dim)) @ noise_factor(motion.noise_cov).T
     sensed = (
         sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
@@ -143,9 +146,14 @@ def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]
     return process, sensed
 
 
+def run_stream(seed: int, stream: int) -> np.random.Generator:
+    """Random stream ``stream`` of the run with ``seed`` (child ``stream`` of its seed sequence)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
+
+
 def simulate(
     scenario: Scenario,
-    planner: Planner | str,
+    planner: Planner,
     *,
     steps: int | None = None,
     seed: int = 0,
@@ -154,16 +162,23 @@ def simulate(
 ) -> Run:
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
-    The same ``seed`` gives the same run, bit for bit apart from timings. ``on_step(k,
-    belief)`` is called with the belief at every ``k = 0 … N``.
+    The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
+    as a private copy, so state it keeps between decisions stays within this run; a
+    :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
+    ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``.
     """
-    # A private copy: state a planner keeps between decisions stays within this run.
-    chooser: Planner = get_planner(planner) if isinstance(planner, str) else copy.deepcopy(planner)
+    if not isinstance(planner, Planner):
+        raise ConfigurationError(
+            f"planner must be a Planner (build one by name with activeslam.get_planner), got {planner!r}"
+        )
     horizon = scenario.steps if steps is None else steps
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+    chooser = copy.deepcopy(planner)
+    if isinstance(chooser, StochasticPlanner):
+        chooser.use_rng(run_stream(seed, PLANNER_STREAM))
     motion, problem = scenario.motion, scenario.problem
     process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 

@@ -8,7 +8,7 @@ Every error names the file and the field. Running a sweep is :mod:`activeslam.ex
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -19,11 +19,12 @@ from .options import integer
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
 from .scenario import Scenario, load_scenario
+from .specs import DEFAULT_OBJECTIVE
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
-TOP_KEYS = GRID_KEYS | {"name", "grid", "report"}
+TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths"}
 REPORT_KEYS = {"baseline", "metric"}
-PLANNER_KEYS = {"name", "options"}
+PLANNER_KEYS = {"name", "options", "label"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,6 +42,12 @@ class Sweep:
     """``[report] metric``: ``objective`` (each run's own) or an objective's name."""
     document: Mapping[str, Any]
     """The TOML tables as read."""
+    labels: Mapping[str, str] = field(default_factory=dict)
+    """A planner's ``label`` from the file, by its :func:`~activeslam.runs.planner_label`."""
+    grid_planners: tuple[tuple[str, ...], ...] = ()
+    """The planner labels of each grid, in file order."""
+    keep_paths: bool = False
+    """``keep_paths``: store each run's true and estimated poses with its outcome."""
 
 
 def builtin_sweeps() -> list[str]:
@@ -83,6 +90,8 @@ class _Reader:
         self.folder = folder
         self.registry = registry
         self.scenarios: dict[str, Scenario] = {}
+        self.labels: dict[str, str] = {}
+        self.grid_labels: list[str] = []
 
     def fail(self, where: str, message: str) -> SweepError:
         return SweepError(f"{self.source}: {where}: {message}" if where else f"{self.source}: {message}")
@@ -100,15 +109,21 @@ class _Reader:
             tables = [(f"grid[{i}].", grid) for i, grid in enumerate(grids)]
         else:
             raise self.fail("grid", f"must be one or more [[grid]] tables, got {grids!r}")
+        keep_paths = document.get("keep_paths", False)
+        if not isinstance(keep_paths, bool):
+            raise self.fail("keep_paths", f"must be true or false, got {keep_paths!r}")
         runs: dict[str, RunSpec] = {}
         listed = 0
         planners: set[str] = set()
+        grid_planners = []
         for prefix, grid in tables:
             self.check_keys(grid, GRID_KEYS, prefix.rstrip("."))
+            self.grid_labels = []
             for spec in self.expand(prefix, grid):
                 listed += 1
                 planners.update({spec.planner, planner_label(spec.planner, spec.options)})
                 runs.setdefault(spec.key, spec)
+            grid_planners.append(tuple(self.grid_labels))
         baseline, metric = self.report(planners)
         return Sweep(
             name=name,
@@ -118,6 +133,9 @@ class _Reader:
             baseline=baseline,
             metric=metric,
             document=MappingProxyType(dict(document)),
+            labels=MappingProxyType(dict(self.labels)),
+            grid_planners=tuple(grid_planners),
+            keep_paths=keep_paths,
         )
 
     def check_keys(self, table: Mapping[str, Any], allowed: set[str], where: str) -> None:
@@ -148,7 +166,7 @@ class _Reader:
             raise self.fail(where, f"must be a non-empty list of planners, got {planners_value!r}")
         where_objectives, objectives_value = self.value(prefix, grid, "objectives")
         objectives = (
-            ["trace"]
+            [DEFAULT_OBJECTIVE]
             if where_objectives == ""
             else [
                 self.objective(f"{where_objectives}[{i}]", o)
@@ -203,9 +221,11 @@ class _Reader:
         if not isinstance(value, Mapping):
             raise self.fail(where, f"must be a planner name or a table {{name, options}}, got {value!r}")
         self.check_keys(value, PLANNER_KEYS, where)
-        name, options = value.get("name"), value.get("options", {})
+        name, options, label = value.get("name"), value.get("options", {}), value.get("label")
         if not isinstance(name, str):
             raise self.fail(f"{where}.name", f"must be a planner name, got {name!r}")
+        if label is not None and (not isinstance(label, str) or not label.strip()):
+            raise self.fail(f"{where}.label", f"must be a non-empty string, got {label!r}")
         if not isinstance(options, Mapping):
             raise self.fail(f"{where}.options", f"must be a table of options, got {options!r}")
         if "objective" in options:
@@ -215,6 +235,10 @@ class _Reader:
             self.registry.create("planner", name, **spec.planner_options(self.registry))
         except ConfigurationError as exc:
             raise self.fail(where, str(exc)) from None
+        own = planner_label(name, spec.options)
+        if label is not None and self.labels.setdefault(own, label) != label:
+            raise self.fail(f"{where}.label", f"{own} is labelled {self.labels[own]!r} already")
+        self.grid_labels.append(own)
         return name, spec.options
 
     def steps(self, where: str, value: Any) -> list[int]:

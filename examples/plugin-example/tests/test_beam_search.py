@@ -7,6 +7,7 @@ import math
 from activeslam_plugin_example import BeamSearch
 from hypothesis import given, settings
 
+from activeslam import get_objective
 from activeslam.lookahead import LookaheadEngine
 from activeslam.registry import default_registry
 from activeslam.testing import parametrize_with_checks
@@ -18,7 +19,7 @@ SPEC = default_registry().spec("planner", "beam_search")
 the plugin is not installed (or ``ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD`` is set)."""
 
 
-@parametrize_with_checks([SPEC, BeamSearch(width=1, horizon=2, objective="logdet")])
+@parametrize_with_checks([SPEC, BeamSearch(width=1, horizon=2, objective=get_objective("logdet"))])
 def test_beam_search_passes_the_kit(component, check):
     check(component)
 
@@ -33,7 +34,7 @@ def test_the_registry_names_this_distribution_as_its_origin():
 def test_a_wide_enough_beam_is_an_exhaustive_search(belief, problem):
     """Width |U|^(N−1) keeps every prefix, so the beam finds the engine's optimum."""
     count = problem.controls.shape[0]
-    planner = BeamSearch(width=count**2, horizon=3)
+    planner = BeamSearch(width=count**2, horizon=3, objective=get_objective("trace"))
     found = planner.plan(belief, 3, problem)
     best = LookaheadEngine(problem, planner.objective).search(belief, 3)
     assert math.isclose(found.objective, best.objective, rel_tol=ROLLOUT_TOLERANCE)

@@ -7,12 +7,11 @@ from typing import Any
 
 from activeslam import (
     Belief,
-    ConfigurationError,
+    Objective,
     PlannerCapabilities,
     PlannerSpec,
     PlanningProblem,
     PlanResult,
-    get_objective,
     hookimpl,
 )
 from activeslam.lookahead import LookaheadEngine
@@ -25,16 +24,23 @@ class BeamSearch:
     A sequence is scored by the objective of its predicted covariance (the engine's
     rollout); ties go to the lexicographically first sequence. With a width of
     ``len(U) ** (horizon - 1)`` or more it is an exhaustive search.
+
+    Parameters
+    ----------
+    width : int
+        Sequences kept at each depth.
+    horizon : int
+        Steps searched (fewer near the end of the run).
+    objective : Objective
+        What a sequence is scored by; through the registry, a name, by default trace(P).
     """
 
     name = "beam_search"
 
-    def __init__(self, width: Any = 3, horizon: Any = 3, objective: Any = "trace") -> None:
+    def __init__(self, width: Any = 3, horizon: Any = 3, *, objective: Objective) -> None:
         self.width = integer("width", width, minimum=1)
         self.horizon = integer("horizon", horizon, minimum=1)
-        if not isinstance(objective, str):
-            raise ConfigurationError(f"objective must be an objective name, got {objective!r}")
-        self.objective = get_objective(objective)
+        self.objective = objective
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The best sequence the beam finds over ``min(horizon, steps_left)`` steps."""
@@ -66,6 +72,6 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             "beam_search",
             BeamSearch,
             "beam search of width W over N steps, scored by the look-ahead engine",
-            PlannerCapabilities(looks_ahead=True, stochastic=False),
+            PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True),
         )
     ]
