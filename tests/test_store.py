@@ -22,7 +22,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "1"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "2"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -79,7 +79,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 1"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 2"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -95,4 +95,33 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "1"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "2"
+
+
+def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
+    from activeslam.executors import run_sweep
+    from activeslam.sweepfile import sweep_from_tables
+
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "steps": 4, "seeds": 2}
+    with ResultStore(tmp_path / "kept.sqlite") as store:
+        run_sweep(sweep_from_tables({**tables, "keep_paths": True}), store, workers=1)
+        for summary in store.outcomes():
+            true_poses, est_poses = store.paths(summary.spec.key)
+            assert len(true_poses) == len(est_poses) == 5
+            assert all(len(pose) == 3 for pose in true_poses + est_poses)
+    with ResultStore(tmp_path / "plain.sqlite") as store:
+        run_sweep(sweep_from_tables(tables), store, workers=1)
+        assert all(store.paths(o.spec.key) is None for o in store.outcomes())
+
+
+def test_a_version_1_store_is_upgraded_in_place(tmp_path, outcome):
+    path = tmp_path / "old.sqlite"
+    with ResultStore(path) as store:
+        store.put(outcome)
+    with sqlite3.connect(path) as db:  # as activeslam 0.1.0 left it: no paths table
+        db.execute("DROP TABLE paths")
+        db.execute("UPDATE meta SET value = '1' WHERE name = 'schema_version'")
+    with ResultStore(path, create=False) as store:
+        assert store.meta()["schema_version"] == "2"
+        assert store.outcomes() == [outcome]
+        assert store.paths(outcome.spec.key) is None

@@ -329,7 +329,7 @@ def run_sweep(
 
     def record(outcome: Outcome) -> None:
         nonlocal failed
-        store.put(outcome)
+        store.put(outcome, keep_paths=sweep.keep_paths)
         failed += isinstance(outcome, RunFailure)
 
     execute(todo, record, executor=executor, workers=workers, progress=progress, desc=sweep.name)

@@ -175,6 +175,10 @@ class RunSummary:
     seconds: float = 0.0
     """Wall-clock time of the whole run."""
     worker: str = field(default="", compare=False)
+    true_poses: list[list[float]] = field(default_factory=list, compare=False, repr=False)
+    """``(N+1, 3)`` true poses (empty when read back from a store that did not keep them)."""
+    est_poses: list[list[float]] = field(default_factory=list, compare=False, repr=False)
+    """``(N+1, 3)`` estimated poses, likewise."""
 
     @property
     def median_decision_seconds(self) -> float:
@@ -258,6 +262,8 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         states=int(run.states[-1]),
         seconds=time.perf_counter() - started,
         worker=worker_name(),
+        true_poses=run.true_poses.tolist(),
+        est_poses=run.est_poses.tolist(),
     )
 
 

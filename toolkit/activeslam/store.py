@@ -20,10 +20,23 @@ from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 
-SCHEMA_VERSION = 1
-"""Version of the tables below; a store of another version is refused, not guessed at."""
+SCHEMA_VERSION = 2
+"""Version of the tables below; a store of another version is refused, not guessed at
+(except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
-SCHEMA = """
+PATHS_TABLE = """
+CREATE TABLE paths (
+    key        TEXT PRIMARY KEY REFERENCES runs (key),
+    true_poses TEXT NOT NULL,
+    est_poses  TEXT NOT NULL
+)"""
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE}
+"""The statement that upgrades a store of each older version to the next one: version 2
+adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``)."""
+
+SCHEMA = (
+    """
 CREATE TABLE meta (
     name  TEXT PRIMARY KEY,
     value TEXT NOT NULL
@@ -61,6 +74,8 @@ CREATE TABLE sweeps (
     started_at TEXT NOT NULL
 );
 """
+    + PATHS_TABLE
+)
 
 COLUMNS = (
     "key",
@@ -148,7 +163,13 @@ class ResultStore:
         if "meta" not in tables:
             raise StoreError(f"{self.path}: an SQLite database but not an activeslam results store")
         found = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
-        if found is None or found[0] != str(SCHEMA_VERSION):
+        version = found[0] if found else None
+        while version in {str(v) for v in MIGRATIONS}:
+            with self._transaction():
+                self._db.execute(MIGRATIONS[int(version)])
+                version = str(int(version) + 1)
+                self._db.execute("UPDATE meta SET value = ? WHERE name = 'schema_version'", (version,))
+        if version != str(SCHEMA_VERSION):
             raise StoreError(
                 f"{self.path}: results store schema version {found[0] if found else 'missing'}; "
                 f"this activeslam reads version {SCHEMA_VERSION}"
@@ -190,9 +211,10 @@ class ResultStore:
     def __len__(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
-    def put(self, outcome: Outcome) -> bool:
+    def put(self, outcome: Outcome, *, keep_paths: bool = False) -> bool:
         """Store one outcome in its own transaction; ``False`` if the key was already stored
-        (a failed row is replaced by a newer outcome)."""
+        (a failed row is replaced by a newer outcome). ``keep_paths``: also store a finished
+        run's true and estimated poses (:meth:`paths`)."""
         spec = outcome.spec
         row: dict[str, Any] = dict.fromkeys(COLUMNS)
         row.update(
@@ -223,7 +245,18 @@ class ResultStore:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
         with self._transaction():
             cursor = self._db.execute(_INSERT, [row[c] for c in COLUMNS])
+            if cursor.rowcount > 0 and keep_paths and isinstance(outcome, RunSummary):
+                self._db.execute(
+                    "INSERT OR REPLACE INTO paths (key, true_poses, est_poses) VALUES (?, ?, ?)",
+                    (spec.key, json.dumps(outcome.true_poses), json.dumps(outcome.est_poses)),
+                )
         return cursor.rowcount > 0
+
+    def paths(self, key: str) -> tuple[list[list[float]], list[list[float]]] | None:
+        """The true and estimated poses ``(N+1, 3)`` of a run stored with ``keep_paths``,
+        or ``None`` if its poses were not kept."""
+        row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
+        return None if row is None else (json.loads(row[0]), json.loads(row[1]))
 
     def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
         """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
