@@ -1,9 +1,14 @@
-"""SlamEKF: covariance monotonicity, augmentation, filterpy agreement, bad observations."""
+"""SlamEKF: covariance monotonicity, augmentation, filterpy agreement, bad input, failed steps."""
 
 from __future__ import annotations
 
+import inspect
+from pathlib import Path
+
+import filterpy
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -164,3 +169,73 @@ def test_bad_controls_are_rejected_and_change_nothing(control):
     with pytest.raises(ControlError, match="control"):
         ekf.predict(control)
     np.testing.assert_array_equal(ekf.belief.cov, belief.cov)
+
+
+class FailsToInitialise:
+    """The range-bearing sensor, except that adding a landmark to the state fails."""
+
+    def __getattr__(self, name):
+        return getattr(SENSOR, name)
+
+    def inverse(self, pose, z):
+        raise RuntimeError("inverse observation failed")
+
+
+class FailsToMove:
+    """The unicycle, except that moving the pose fails."""
+
+    def __getattr__(self, name):
+        return getattr(MOTION, name)
+
+    def step(self, pose, u, noise=None):
+        raise RuntimeError("motion step failed")
+
+
+def test_an_update_that_fails_after_correcting_changes_nothing():
+    belief = Belief(np.array([0.0, 0.0, 0.0, 3.0, 4.0]), np.eye(5) * 0.1, (0,))
+    ekf = SlamEKF(belief, MOTION, FailsToInitialise())
+    before = snapshot(ekf)
+    with pytest.raises(RuntimeError, match="inverse observation failed"):
+        ekf.update({0: [5.5, 0.9], 9: [2.0, 0.1]})  # landmark 0 corrects, then 9 fails to join
+    after = snapshot(ekf)
+    np.testing.assert_array_equal(after[0], before[0])
+    np.testing.assert_array_equal(after[1], before[1])
+    assert after[2] == before[2]
+
+
+def test_a_prediction_that_fails_in_the_motion_model_changes_nothing():
+    belief = Belief(np.zeros(3), np.eye(3) * 0.1)
+    ekf = SlamEKF(belief, FailsToMove(), SENSOR)
+    with pytest.raises(RuntimeError, match="motion step failed"):
+        ekf.predict([1.0, 0.2])
+    np.testing.assert_array_equal(ekf.belief.mean, belief.mean)
+    np.testing.assert_array_equal(ekf.belief.cov, belief.cov)
+
+
+def test_no_private_attribute_of_filterpy_is_written(monkeypatch):
+    """SlamEKF uses filterpy's public interface only: a probe on the filter's
+    ``__setattr__`` records every attribute set from code outside filterpy itself, through
+    predictions, a correction, landmarks joining the state and rejected input."""
+    filterpy_code = Path(filterpy.__file__).parent
+    written: set[str] = set()
+    set_attribute = ExtendedKalmanFilter.__setattr__
+
+    def recording(self, name, value):
+        caller = inspect.currentframe().f_back
+        if not Path(caller.f_code.co_filename).is_relative_to(filterpy_code):
+            written.add(name)
+        set_attribute(self, name, value)
+
+    monkeypatch.setattr(ExtendedKalmanFilter, "__setattr__", recording)
+    ekf = SlamEKF(Belief(np.array([0.0, 0.0, 0.0, 3.0, 4.0]), np.eye(5) * 0.1, (0,)), MOTION, SENSOR)
+    ekf.predict([1.0, 0.2])
+    ekf.update({0: [4.5, 0.8], 4: [2.0, 0.1]})
+    ekf.predict([1.0, -0.2])
+    ekf.update({0: [4.0, 0.9], 4: [1.8, 0.2], 7: [6.0, -1.0]})
+    with pytest.raises(ObservationError):
+        ekf.update({4: [1.0, float("nan")], 8: [3.0, 0.0]})
+    with pytest.raises(ControlError):
+        ekf.predict([1.0])
+    assert ekf.belief.landmark_ids == (0, 4, 7)
+    assert {"x", "P", "F", "Q"} <= written, f"the probe saw only {sorted(written)}"
+    assert not [name for name in written if name.startswith("_")], f"written: {sorted(written)}"

@@ -1,7 +1,8 @@
 """EKF-SLAM on filterpy's ``ExtendedKalmanFilter`` with an augmented landmark state.
 
-filterpy keeps column vectors, a fixed ``dim_x`` and configures itself by mutation; all of
-that stays behind :class:`SlamEKF`, whose public face is the frozen :class:`Belief`.
+filterpy keeps column vectors and a fixed ``dim_x``; :class:`SlamEKF` keeps the estimate
+itself and runs every step on a fresh ``ExtendedKalmanFilter`` of the current size, through
+filterpy's public interface only. Its public face is the frozen :class:`Belief`.
 """
 
 from __future__ import annotations
@@ -61,13 +62,19 @@ def augmented(mean: Array, cov: Array, sensor: SensorModel, z: Array) -> tuple[A
 
 
 class _MotionModelEKF(ExtendedKalmanFilter):
-    """filterpy's EKF whose state prediction runs the motion model on the robot slice."""
+    """filterpy's EKF holding ``mean`` and ``cov``, its state prediction the motion model's.
+
+    ``predict_x`` is the method filterpy's documentation says to override for a nonlinear
+    prediction; everything else is filterpy's own.
+    """
 
     x: Array
 
-    def __init__(self, motion: MotionModel) -> None:
-        super().__init__(dim_x=ROBOT_DIM, dim_z=0)
+    def __init__(self, motion: MotionModel, mean: Array, cov: Array, dim_z: int = 0) -> None:
+        super().__init__(dim_x=mean.shape[0], dim_z=dim_z)
         self.motion = motion
+        self.x = np.array(mean, dtype=float).reshape(-1, 1)
+        self.P = np.array(cov, dtype=float)
 
     def predict_x(self, u: Array) -> None:
         x = self.x[:, 0].copy()
@@ -80,35 +87,22 @@ class SlamEKF:
 
     One step is :meth:`predict` with the applied control, then :meth:`update` with
     whatever landmarks were observed: known ones correct the estimate, new ones are added
-    from their observation at the updated pose, in ascending id order.
+    from their observation at the updated pose, in ascending id order. Each runs on a fresh
+    filterpy filter of the current size and only its finished result replaces the
+    estimate, so a step that fails changes nothing.
     """
 
     def __init__(self, belief: Belief, motion: MotionModel, sensor: SensorModel) -> None:
         self.motion = motion
         self.sensor = sensor
-        self._kf = _MotionModelEKF(motion)
-        self._landmark_ids: list[int] = []
-        self._set_state(belief.mean, belief.cov, list(belief.landmark_ids))
+        self._mean = np.array(belief.mean, dtype=float)
+        self._cov = np.array(belief.cov, dtype=float)
+        self._landmark_ids = list(belief.landmark_ids)
 
     @property
     def belief(self) -> Belief:
         """The current estimate as an immutable :class:`Belief`."""
-        return Belief(self._kf.x[:, 0], self._kf.P, tuple(self._landmark_ids))
-
-    def _set_state(self, mean: Array, cov: Array, landmark_ids: list[int]) -> None:
-        """Resize everything filterpy keeps to ``len(mean)`` states, in this one place."""
-        n = mean.shape[0]
-        kf = self._kf
-        kf.dim_x = n
-        kf.x = np.array(mean, dtype=float).reshape(n, 1)
-        kf.P = np.array(cov, dtype=float)
-        kf._I = np.eye(n)
-        kf.F = np.eye(n)
-        kf.Q = np.zeros((n, n))
-        kf.K = np.zeros((n, 0))
-        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
-        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
-        self._landmark_ids = list(landmark_ids)
+        return Belief(self._mean, self._cov, tuple(self._landmark_ids))
 
     def predict(self, control: ArrayLike) -> None:
         """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``."""
@@ -116,15 +110,17 @@ class SlamEKF:
             u = real_array("control", control, (self.motion.control_dim,))
         except ConfigurationError as exc:
             raise ControlError(str(exc)) from None
-        kf = self._kf
-        n = kf.dim_x
-        f1, f2 = self.motion.jacobians(kf.x[ROBOT, 0], u)
-        kf.F = np.eye(n)
-        kf.F[ROBOT, ROBOT] = f1
-        kf.Q = np.zeros((n, n))
-        kf.Q[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
+        n = self._mean.shape[0]
+        f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
+        transition = np.eye(n)
+        transition[ROBOT, ROBOT] = f1
+        process_noise = np.zeros((n, n))
+        process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
+        kf = _MotionModelEKF(self.motion, self._mean, self._cov)
+        kf.F = transition
+        kf.Q = process_noise
         kf.predict(u=u)
-        kf.P = symmetrised(kf.P)
+        self._mean, self._cov = kf.x[:, 0], symmetrised(kf.P)
 
     def update(self, observations: Mapping[Any, ArrayLike]) -> None:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
@@ -137,17 +133,12 @@ class SlamEKF:
             (self._landmark_ids.index(i), z) for i, z in checked.items() if i in self._landmark_ids
         )
         new = sorted((i, z) for i, z in checked.items() if i not in self._landmark_ids)
-        saved = (self._kf.x.copy(), self._kf.P.copy(), list(self._landmark_ids))
-        try:
-            if known:
-                self._correct([slot for slot, _ in known], np.stack([z for _, z in known]))
-            mean, cov = self._kf.x[:, 0], self._kf.P
-            for _, z in new:
-                mean, cov = augmented(mean, cov, self.sensor, z)
-            self._set_state(mean, cov, self._landmark_ids + [i for i, _ in new])
-        except Exception:
-            self._set_state(saved[0][:, 0], saved[1], saved[2])
-            raise
+        mean, cov = self._mean, self._cov
+        if known:
+            mean, cov = self._corrected([slot for slot, _ in known], np.stack([z for _, z in known]))
+        for _, z in new:
+            mean, cov = augmented(mean, cov, self.sensor, z)
+        self._mean, self._cov, self._landmark_ids = mean, cov, self._landmark_ids + [i for i, _ in new]
 
     def _checked(self, observations: Mapping[Any, ArrayLike]) -> dict[int, Array]:
         """Validated copies of the observations, or :class:`ObservationError`."""
@@ -179,9 +170,9 @@ class SlamEKF:
             checked[int(landmark_id)] = z
         return checked
 
-    def _correct(self, slots: list[int], z: Array) -> None:
-        """filterpy's EKF update (Joseph form) with the stacked ``z`` of known landmarks."""
-        kf = self._kf
+    def _corrected(self, slots: list[int], z: Array) -> tuple[Array, Array]:
+        """Mean and covariance after filterpy's EKF update (Joseph form) with the stacked
+        ``z`` of the known landmarks in ``slots``."""
         k = self.sensor.obs_dim
         sensor = self.sensor
 
@@ -197,8 +188,9 @@ class SlamEKF:
         def residual(z_column: Array, z_predicted: Array) -> Array:
             return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(-1, 1)
 
-        kf.dim_z = k * len(slots)
+        kf = _MotionModelEKF(self.motion, self._mean, self._cov, dim_z=k * len(slots))
         noise = np.kron(np.eye(len(slots)), sensor.noise_cov)
         kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
-        kf.x[2, 0] = wrap_angle(kf.x[2, 0])
-        kf.P = symmetrised(kf.P)
+        mean = kf.x[:, 0]
+        mean[2] = wrap_angle(mean[2])
+        return mean, symmetrised(kf.P)
