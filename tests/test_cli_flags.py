@@ -16,34 +16,13 @@ def run(capsys, *argv):
     return code, captured.out, captured.err
 
 
-def test_simulate_takes_an_objective(capsys):
-    code, out, _ = run(
-        capsys,
-        "simulate",
-        "paper-3",
-        "--planner",
-        "greedy",
-        "--objective",
-        "logdet",
-        "--steps",
-        "3",
-        "--json",
-    )
+@pytest.mark.parametrize("objective", [["--objective", "logdet"], ["-o", "objective=logdet"]])
+def test_simulate_takes_an_objective(capsys, objective):
+    argv = ["simulate", "paper-3", "--planner", "greedy", "--steps", "4", "--json"]
+    code, out, _ = run(capsys, *argv, *objective)
     assert code == 0
-    by_logdet = json.loads(out)["control_indices"]
-    code, out, _ = run(
-        capsys,
-        "simulate",
-        "paper-3",
-        "--planner",
-        "greedy",
-        "-o",
-        "objective=logdet",
-        "--steps",
-        "3",
-        "--json",
-    )
-    assert json.loads(out)["control_indices"] == by_logdet
+    code, by_trace, _ = run(capsys, *argv)
+    assert json.loads(out)["control_indices"] != json.loads(by_trace)["control_indices"]
 
 
 @pytest.mark.parametrize(

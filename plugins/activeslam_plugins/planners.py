@@ -137,16 +137,10 @@ class NStep(LookaheadPlanner):
     """
 
     name = "nstep"
-
-    def __init__(
-        self,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        super().__init__(objective, max_memory_mb, max_nodes)
-        self._plan: PlanResult | None = None
-        self._applied = 0
+    _plan: PlanResult | None = None
+    """The plan of this run's first decision (set on the instance when made)."""
+    _applied = 0
+    """Controls of ``_plan`` handed out so far."""
 
     def horizon_for(self, steps_left: int) -> int:
         """All the steps left (used once, at the first decision)."""
@@ -174,12 +168,6 @@ class Hybrid(LookaheadPlanner):
     ----------
     horizon : int
         ``N0``, the steps searched while more than ``N0`` are left.
-    objective : Objective
-        What the search minimises at the end of its horizon (default trace(P)).
-    max_memory_mb : float
-        Bound on the working memory of one search, in MiB.
-    max_nodes : int
-        Largest search tree (predicted filter steps) allowed; a larger one is refused at once.
     """
 
     name = "hybrid"
