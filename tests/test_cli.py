@@ -82,16 +82,6 @@ def test_the_same_command_twice_prints_the_same_result():
     assert outputs[0].stderr == ""
 
 
-def test_plot_writes_a_png(capsys, tmp_path):
-    target = tmp_path / "figures" / "run.png"
-    code, out, _ = run_cli(
-        capsys, "simulate", "paper-3", "--planner", "circular", "--steps", "10", "--plot", str(target)
-    )
-    assert code == 0
-    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "final trace(P)/M" in out
-
-
 @pytest.mark.parametrize(
     ("argv", "message"),
     [

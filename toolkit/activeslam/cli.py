@@ -62,7 +62,7 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     if args.plot:
         from .plot import run_figure, save_figure
 
-        save_figure(run_figure(run), args.plot)
+        save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
     if args.json:
         print(json.dumps(run.to_dict()))
         return 0
@@ -247,11 +247,10 @@ def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) ->
         key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
     }
     save_figure(table1_paths_figure(runs, table.sim_names), out / "fig1.png")
-    histories = experiments.trace_histories(table, longest)
-    save_figure(
-        trace_band_figure({(scenario, table.sim_names[sim]): h for (scenario, sim), h in histories.items()}),
-        out / "trace.png",
-    )
+    curves: dict[str, dict[str, Any]] = {}
+    for (scenario, sim), history in experiments.trace_histories(table, longest).items():
+        curves.setdefault(scenario, {})[table.sim_names[sim]] = history
+    save_figure(trace_band_figure(curves), out / "trace.png")
 
 
 def command_sweep(args: argparse.Namespace, registry: Registry) -> int:

@@ -1,62 +1,239 @@
-"""Figures of runs: paths and 95 % uncertainty ellipses."""
+"""Figures of runs and studies: paths with 95 % uncertainty ellipses (one run, Fig. 1),
+trace(P)/M over time with 95 % bands, and the spread of a final metric per planner."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
+from matplotlib.patches import Wedge
+from matplotlib.ticker import MaxNLocator
 
 from .belief import Ellipse
-from .models import Array
+from .models import Array, SensorModel
+from .runs import OWN_METRIC
 from .simulate import Run
 
+TRUTH_COLOR = "black"
+ROBOT_COLOR = "tab:blue"
+LANDMARK_COLOR = "tab:red"
+SENSOR_COLOR = "tab:green"
 
-def _draw_ellipse(ax: Axes, ellipse: Ellipse, **style: object) -> None:
+_MATRIX_LABELS = {
+    "trace": "trace({P})",
+    "trace_per_state": "trace({P})/{M}",
+    "logdet": "log det({P})",
+    "max_eig": "λ_max({P})",
+}
+"""Labels of the built-in objectives, with ``{P}`` the covariance and ``{M}`` its size."""
+
+
+def metric_label(name: str) -> str:
+    """How figures name a metric or objective.
+
+    Parameters
+    ----------
+    name
+        A registered objective's name, or ``OWN_METRIC`` (each run's own objective).
+
+    Returns
+    -------
+    str
+        ``trace`` → "trace(P)", ``trace_per_state`` → "trace(P)/M", ``logdet`` → "log
+        det(P)", ``max_eig`` → "λ_max(P)"; their ``landmark_`` variants name the landmark
+        block ``P_L`` of size ``M_L`` ("trace(P_L)/M_L"); ``OWN_METRIC`` → "each run's own
+        objective"; any other name as it is.
+    """
+    if name == OWN_METRIC:
+        return "each run's own objective"
+    base = name.removeprefix("landmark_")
+    block = "" if base == name else "_L"
+    template = _MATRIX_LABELS.get(base)
+    return name if template is None else template.format(P=f"P{block}", M=f"M{block}")
+
+
+def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:
     ax.add_patch(
         EllipsePatch(
-            tuple(ellipse.center), ellipse.width, ellipse.height, angle=ellipse.angle_deg, fill=False, **style
+            tuple(ellipse.center),
+            ellipse.width,
+            ellipse.height,
+            angle=ellipse.angle_deg,
+            fill=False,
+            color=color,
         )
     )
 
 
-def draw_run(ax: Axes, run: Run, *, title: str | None = None, confidence: float = 0.95) -> None:
-    """Draw the true and estimated paths, the landmarks and their ellipses on ``ax``."""
+def _legend_marker(ax: Axes, label: str, **style: Any) -> None:
+    """An entry of the legend that draws nothing on ``ax`` (for patches too small to show)."""
+    ax.plot([], [], linestyle="none", label=label, **style)
+
+
+def _draw_footprint(ax: Axes, sensor: SensorModel, pose: Array, reach: float) -> None:
+    """The region ``sensor`` sees from ``pose``: its ``max_range`` and ``field_of_view``
+    (read with ``getattr``, as any sensor may have them), out to ``reach`` when the range is
+    unlimited; nothing when it has neither."""
+    max_range = getattr(sensor, "max_range", None)
+    field_of_view = getattr(sensor, "field_of_view", None)
+    if max_range is None and field_of_view is None:
+        return
+    half_angle = 180.0 if field_of_view is None else min(math.degrees(float(field_of_view)) / 2, 180.0)
+    heading = math.degrees(float(pose[2]))
+    parts = [
+        "unlimited range" if max_range is None else f"range {float(max_range):g} m",
+        *([] if field_of_view is None else [f"field of view {2 * half_angle:.0f}°"]),
+    ]
+    ax.add_patch(
+        Wedge(
+            (float(pose[0]), float(pose[1])),
+            reach if max_range is None else float(max_range),
+            heading - half_angle,
+            heading + half_angle,
+            facecolor=to_rgba(SENSOR_COLOR, 0.1),
+            edgecolor=SENSOR_COLOR,
+            lw=0.8,
+            label=f"sensor at the end: {', '.join(parts)}",
+        )
+    )
+
+
+def draw_run(
+    ax: Axes,
+    run: Run,
+    *,
+    sensor: SensorModel | None = None,
+    title: str | None = None,
+    confidence: float = 0.95,
+) -> None:
+    """Draw one run on ``ax``: the true path (solid black) and the estimated path (dashed
+    blue) with their start and end, the true and estimated landmarks, the final ellipses of
+    the robot and the landmarks, and the sensor's footprint at the final true pose.
+
+    Parameters
+    ----------
+    ax
+        The axes to draw on; every artist has a legend label, the ellipses through an
+        entry of their own (``ax`` gets no legend: callers place it).
+    run
+        The run.
+    sensor
+        The run's sensor; its range and field of view (attributes ``max_range`` and
+        ``field_of_view``, ``None`` for unlimited) are drawn when it has either.
+    title
+        The axes' title; by default planner, scenario, seed, steps and final trace(P)/M.
+    confidence
+        The probability mass inside each ellipse.
+    """
     belief = run.final_belief
-    ax.plot(run.true_poses[:, 0], run.true_poses[:, 1], "-", color="0.3", lw=1.2, label="true path")
-    ax.plot(run.est_poses[:, 0], run.est_poses[:, 1], "--", color="tab:blue", lw=1.0, label="estimated path")
-    ax.plot(*run.true_poses[0, :2], "ko", ms=4, label="start")
-    ax.plot(run.landmarks[:, 0], run.landmarks[:, 1], "k*", ms=9, label="true landmarks")
+    percent = f"{100 * confidence:g} %"
+    ax.plot(*run.true_poses[:, :2].T, "-", color=TRUTH_COLOR, lw=1.3, label="true path")
+    ax.plot(*run.est_poses[:, :2].T, "--", color=ROBOT_COLOR, lw=1.3, dashes=(4, 2), label="estimated path")
+    ax.plot(*run.true_poses[0, :2], "o", color=TRUTH_COLOR, ms=6, label="start")
+    ax.plot(*run.true_poses[-1, :2], "s", color=TRUTH_COLOR, ms=6, label="true end")
+    ax.plot(*run.est_poses[-1, :2], "s", mfc="none", mec=ROBOT_COLOR, mew=1.5, ms=8, label="estimated end")
+    _draw_ellipse(ax, belief.robot_ellipse(confidence), ROBOT_COLOR)
+    _legend_marker(ax, f"{percent} ellipse of the robot", marker="o", mfc="none", mec=ROBOT_COLOR, ms=11)
+    ax.plot(
+        *run.landmarks.T,
+        "*",
+        mfc="none",
+        mec=TRUTH_COLOR,
+        mew=0.9,
+        ms=12,
+        label="true landmarks",
+    )
     if belief.num_landmarks:
         ax.plot(
-            belief.landmark_means[:, 0], belief.landmark_means[:, 1], "r+", ms=8, label="estimated landmarks"
+            *belief.landmark_means.T, "+", color=LANDMARK_COLOR, mew=1.5, ms=8, label="estimated landmarks"
         )
-    for ellipse in belief.landmark_ellipses(confidence):
-        _draw_ellipse(ax, ellipse, color="tab:red", lw=1.0)
-    _draw_ellipse(ax, belief.robot_ellipse(confidence), color="tab:blue", lw=1.0)
+        for ellipse in belief.landmark_ellipses(confidence):
+            _draw_ellipse(ax, ellipse, LANDMARK_COLOR)
+        _legend_marker(
+            ax, f"{percent} ellipses of the landmarks", marker="o", mfc="none", mec=LANDMARK_COLOR, ms=11
+        )
+    if sensor is not None:
+        final = run.true_poses[-1]
+        points = np.vstack([run.true_poses[:, :2], run.est_poses[:, :2], run.landmarks])
+        _draw_footprint(ax, sensor, final, float(np.max(np.hypot(*(points - final[:2]).T))))
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title or f"{run.planner} on {run.scenario}: trace(P)/M = {run.final_trace_per_state:.4g}")
+    ax.set_title(
+        title
+        or f"{run.planner} on {run.scenario}, seed {run.seed}, {len(run.controls)} steps\n"
+        f"trace(P)/M = {run.final_trace_per_state:.4g} at the end",
+        fontsize="medium",
+    )
     ax.grid(True, lw=0.3)
 
 
-def run_figure(run: Run, *, confidence: float = 0.95) -> Figure:
-    """A figure of one run, paths and ellipses (``confidence`` of the mass, 95 % default)."""
-    figure = Figure(figsize=(6.4, 5.6), layout="constrained")
+def _legend_entries(axes: Iterable[Axes]) -> tuple[list[Artist], list[str]]:
+    """The labelled artists of ``axes``, each label once, in drawing order."""
+    entries: dict[str, Artist] = {}
+    for ax in axes:
+        handles, labels = ax.get_legend_handles_labels()
+        for handle, label in zip(handles, labels, strict=True):
+            entries.setdefault(label, handle)
+    return list(entries.values()), list(entries)
+
+
+def run_figure(run: Run, *, sensor: SensorModel | None = None, confidence: float = 0.95) -> Figure:
+    """The figure of one run (``activeslam simulate --plot``): :func:`draw_run` with its
+    legend beside the map.
+
+    Parameters
+    ----------
+    run
+        The run.
+    sensor
+        The run's sensor, for its footprint (see :func:`draw_run`); ``None`` draws none.
+    confidence
+        The probability mass inside each ellipse.
+
+    Returns
+    -------
+    Figure
+        One axes, titled with scenario, planner, seed and steps.
+    """
+    figure = Figure(figsize=(8.6, 5.6), layout="constrained")
     ax = figure.add_subplot()
-    draw_run(ax, run, confidence=confidence)
-    ax.legend(loc="best", fontsize="small")
+    draw_run(ax, run, sensor=sensor, confidence=confidence)
+    figure.legend(*_legend_entries([ax]), loc="outside right upper", fontsize="small")
     return figure
 
 
-def table1_paths_figure(runs: dict[tuple[str, int], Run], sim_names: dict[int, str]) -> Figure:
-    """Fig. 1: paths and 95 % landmark ellipses, one row per scenario, one column per Sim."""
+def _distinct(values: Iterable[int]) -> list[str]:
+    return [str(value) for value in sorted(set(values))]
+
+
+def table1_paths_figure(runs: Mapping[tuple[str, int], Run], sim_names: Mapping[int, str]) -> Figure:
+    """Fig. 1 of the paper: the runs' paths and 95 % ellipses, one row per scenario, one
+    column per Sim, one legend below.
+
+    Parameters
+    ----------
+    runs
+        The runs by ``(scenario, Sim number)``.
+    sim_names
+        The name of each Sim number, for the panel titles.
+
+    Returns
+    -------
+    Figure
+        Titled with the runs' seed and steps.
+    """
     scenarios = list(dict.fromkeys(scenario for scenario, _ in runs))
     sims = sorted({sim for _, sim in runs})
-    figure = Figure(figsize=(4.6 * len(sims), 4.4 * len(scenarios)), layout="constrained")
+    figure = Figure(figsize=(4.6 * len(sims), 4.3 * len(scenarios) + 1.0), layout="constrained")
     axes = figure.subplots(len(scenarios), len(sims), squeeze=False)
     for row, scenario in enumerate(scenarios):
         for column, sim in enumerate(sims):
@@ -66,75 +243,141 @@ def table1_paths_figure(runs: dict[tuple[str, int], Run], sim_names: dict[int, s
                 run,
                 title=f"{scenario}, {sim_names[sim]}\ntrace(P)/M = {run.final_trace_per_state:.4g}",
             )
-    axes[0][0].legend(loc="best", fontsize="x-small")
+    handles, labels = _legend_entries(axes.flat)
+    figure.legend(handles, labels, loc="outside lower center", ncols=-(-len(labels) // 2), fontsize="small")
+    seeds = _distinct(run.seed for run in runs.values())
+    steps = _distinct(len(run.controls) for run in runs.values())
+    figure.suptitle(
+        "Fig. 1: true and estimated paths, 95 % ellipses at the end; "
+        f"seed{'s' * (len(seeds) > 1)} {', '.join(seeds)}, {'/'.join(steps)} steps"
+    )
     return figure
 
 
-def _panels(count: int, width: float, height: float) -> tuple[Figure, list[Axes]]:
-    columns = min(count, 3)
-    rows = -(-count // columns)
+PanelData = Mapping[str, Mapping[str, Any]]
+"""Panel title → label (planner) → that label's data in the panel."""
+
+
+def _panels(data: PanelData, width: float, height: float) -> tuple[Figure, list[Axes], dict[str, str]]:
+    """A figure of one ``width`` × ``height`` axes per panel of ``data``, up to three a row,
+    and one colour per label, the same in every panel."""
+    columns = min(len(data), 3)
+    rows = -(-len(data) // columns)
     figure = Figure(figsize=(width * columns, height * rows), layout="constrained")
     axes = list(figure.subplots(rows, columns, squeeze=False).flat)
-    for ax in axes[count:]:
-        ax.set_visible(False)
-    return figure, axes[:count]
+    for ax in axes[len(data) :]:
+        ax.remove()
+    labels = dict.fromkeys(label for panel in data.values() for label in panel)
+    return figure, axes[: len(data)], {label: f"C{index % 10}" for index, label in enumerate(labels)}
 
 
-def trace_band_figure(histories: dict[tuple[str, str], Array]) -> Figure:
-    """trace(P)/M against time, one panel per first key and one curve per second key:
-    mean and 95 % t-interval of the mean over the rows (seeds) of each ``(seeds, steps + 1)``
-    array (no band for one seed)."""
+def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str], first: int) -> None:
+    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``."""
     from scipy import stats
 
-    panels = list(dict.fromkeys(panel for panel, _ in histories))
-    figure, axes = _panels(len(panels), 6.0, 4.2)
-    for ax, panel in zip(axes, panels, strict=True):
-        for (name, label), values in histories.items():
-            if name != panel:
-                continue
-            steps = np.arange(values.shape[1])
-            mean = values.mean(axis=0)
-            ax.plot(steps, mean, label=label)
-            if values.shape[0] > 1:
-                half = (
-                    stats.t.ppf(0.975, values.shape[0] - 1)
-                    * values.std(axis=0, ddof=1)
-                    / np.sqrt(values.shape[0])
-                )
-                ax.fill_between(steps, mean - half, mean + half, alpha=0.25)
-        seeds = sorted({v.shape[0] for (name, _), v in histories.items() if name == panel})
+    for label, values in curves.items():
+        steps = np.arange(first, values.shape[1])
+        mean = values[:, first:].mean(axis=0)
+        ax.plot(steps, mean, color=colors[label], lw=1.3, label=label)
+        if values.shape[0] > 1:
+            half = (
+                stats.t.ppf(0.975, values.shape[0] - 1)
+                * values[:, first:].std(axis=0, ddof=1)
+                / np.sqrt(values.shape[0])
+            )
+            ax.fill_between(steps, mean - half, mean + half, color=colors[label], alpha=0.3, lw=0)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.grid(True, which="both", lw=0.3)
+
+
+def trace_band_figure(histories: Mapping[str, Mapping[str, Array]]) -> Figure:
+    """trace(P)/M against time: the mean and its 95 % t-interval over seeds, one panel per
+    key of ``histories``, one curve per inner key, on a log scale with the second half of
+    the run enlarged on a linear scale in an inset (runs of 4 steps or more), where the
+    bands are wide enough to see; one legend below the panels.
+
+    Parameters
+    ----------
+    histories
+        Panel title → curve label → ``(seeds, steps + 1)`` trace(P)/M, one row per seed (no
+        band for one seed). Panels and curves are drawn in the mappings' order; a label has
+        one colour in every panel.
+
+    Returns
+    -------
+    Figure
+        One axes per panel.
+    """
+    figure, axes, colors = _panels(histories, 6.0, 4.4)
+    for ax, (panel, curves) in zip(axes, histories.items(), strict=True):
+        _draw_bands(ax, curves, colors, 0)
         ax.set_yscale("log")
         ax.set_xlabel("step k")
         ax.set_ylabel("trace(P)/M")
-        band = f"mean and 95 % CI over {'/'.join(map(str, seeds))} seeds"
+        seeds = _distinct(v.shape[0] for v in curves.values())
+        band = "one seed, no interval" if seeds == ["1"] else f"mean and 95 % CI over {'/'.join(seeds)} seeds"
         ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend(fontsize="small")
+        steps = max(v.shape[1] for v in curves.values()) - 1
+        if steps >= 4:  # the inset sits top right, where a decaying curve leaves room
+            inset = ax.inset_axes((0.42, 0.45, 0.55, 0.42))
+            _draw_bands(inset, curves, colors, steps // 2)
+            inset.set_title(f"k ≥ {steps // 2}, linear scale", fontsize="x-small")
+            inset.tick_params(labelsize="x-small")
+    handles, labels = _legend_entries(axes)
+    figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
     return figure
 
 
-def distribution_figure(values: dict[tuple[str, str], list[float]], metric: str) -> Figure:
-    """The final ``metric`` per planner: a box and every run as a dot, one panel per first
-    key, one box per second key."""
-    panels = list(dict.fromkeys(panel for panel, _ in values))
-    figure, axes = _panels(len(panels), 5.0, 4.0)
+def distribution_figure(values: Mapping[str, Mapping[str, Sequence[float]]], ylabel: str) -> Figure:
+    """The spread of a final metric per planner: a box (quartiles, whiskers to 1.5 IQR) and
+    every run as a dot, one panel per key of ``values``, one box per inner key.
+
+    Parameters
+    ----------
+    values
+        Panel title → planner label → the metric of each run (values that are not finite
+        are left out). Panels and boxes are drawn in the mappings' order; a label has one
+        colour in every panel.
+    ylabel
+        The label of the y axes.
+
+    Returns
+    -------
+    Figure
+        One axes per panel.
+    """
+    figure, axes, colors = _panels(values, 5.0, 4.0)
     jitter = np.random.default_rng(0)
-    for ax, panel in zip(axes, panels, strict=True):
-        labels = [label for name, label in values if name == panel]
-        data = [np.asarray(values[(panel, label)], dtype=float) for label in labels]
+    for ax, (panel, boxes) in zip(axes, values.items(), strict=True):
+        data = [np.asarray(v, dtype=float) for v in boxes.values()]
         data = [d[np.isfinite(d)] for d in data]
-        ax.boxplot(data, showfliers=False)
-        for position, d in enumerate(data, start=1):
-            ax.plot(position + jitter.uniform(-0.12, 0.12, d.size), d, ".", color="tab:blue", alpha=0.5, ms=4)
-        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20, ha="right", fontsize="small")
-        ax.set_ylabel(metric)
+        ax.boxplot(data, showfliers=False, medianprops={"color": "black"})
+        for position, (label, d) in enumerate(zip(boxes, data, strict=True), start=1):
+            ax.plot(
+                position + jitter.uniform(-0.12, 0.12, d.size), d, ".", color=colors[label], alpha=0.6, ms=5
+            )
+        ax.set_xticks(range(1, len(boxes) + 1), list(boxes), rotation=20, ha="right", fontsize="small")
+        ax.set_ylabel(ylabel)
         ax.set_title(panel, fontsize="medium")
         ax.grid(True, axis="y", lw=0.3)
     return figure
 
 
 def save_figure(figure: Figure, path: str | Path) -> Path:
-    """Write ``figure`` to ``path`` (format from the suffix), creating folders."""
+    """Write ``figure`` to ``path``, creating its folders.
+
+    Parameters
+    ----------
+    figure
+        The figure.
+    path
+        The file; its suffix (``.png``, ``.pdf``, ``.svg`` …) sets the format.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(target, dpi=150)

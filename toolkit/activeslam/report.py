@@ -312,18 +312,45 @@ def _columns(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def report_figures(report: Report) -> dict[str, Any]:
-    """``distribution.png`` (the final metric per planner) and ``trace.png`` (trace(P)/M
-    over time per planner), one panel per scenario, steps and objective."""
-    from .plot import distribution_figure, trace_band_figure
+    """The report's figures, one panel per scenario, steps and objective in that order, the
+    planners in one order in every panel (the baseline first, the others by label).
 
-    def panel(group: Group) -> str:
-        return f"{group.scenario}, {group.steps} steps, objective {group.objective}"
+    Parameters
+    ----------
+    report
+        The report; groups without a successful run are left out.
+
+    Returns
+    -------
+    dict
+        ``distribution.png``: the final metric per planner, a box and every run;
+        ``trace.png``: trace(P)/M over time per planner, mean and 95 % interval. Each a
+        matplotlib ``Figure``.
+    """
+    from .plot import distribution_figure, metric_label, trace_band_figure
 
     ran = [g for g in report.groups if g.summaries]
-    metric = "final objective" if report.metric == OWN_METRIC else f"final {report.metric}"
+    baselines = {g.planner for g in ran if report.baseline in (g.planner, g.name)}
+    panels: dict[GroupKey, dict[str, Group]] = {}
+    for group in sorted(ran, key=lambda g: (g.key, g.planner not in baselines, g.planner)):
+        panels.setdefault(group.key, {})[group.planner] = group
+
+    def title(key: GroupKey) -> str:
+        scenario, steps, objective = key
+        return f"{scenario}, {steps} steps, objective {metric_label(objective)}"
+
     return {
         "distribution.png": distribution_figure(
-            {(panel(g), g.planner): list(g.values(report.metric).values()) for g in ran}, metric
+            {
+                title(key): {label: list(g.values(report.metric).values()) for label, g in groups.items()}
+                for key, groups in panels.items()
+            },
+            f"{metric_label(report.metric)} at the last step",
         ),
-        "trace.png": trace_band_figure({(panel(g), g.planner): g.histories() for g in ran}),
+        "trace.png": trace_band_figure(
+            {
+                title(key): {label: g.histories() for label, g in groups.items()}
+                for key, groups in panels.items()
+            }
+        ),
     }
