@@ -23,8 +23,8 @@ from .runs import OWN_METRIC
 from .simulate import Run
 
 TRUTH_COLOR = "black"
-ROBOT_COLOR = "tab:blue"
-LANDMARK_COLOR = "tab:red"
+ROBOT_COLOR = "tab:orange"
+LANDMARK_COLOR = "tab:purple"
 SENSOR_COLOR = "tab:green"
 
 _MATRIX_LABELS = {
@@ -115,7 +115,7 @@ def draw_run(
     confidence: float = 0.95,
 ) -> None:
     """Draw one run on ``ax``: the true path (solid black) and the estimated path (dashed
-    blue) with their start and end, the true and estimated landmarks, the final ellipses of
+    orange) with their start and end, the true and estimated landmarks, the final ellipses of
     the robot and the landmarks, and the sensor's footprint at the final true pose.
 
     Parameters
@@ -286,7 +286,7 @@ def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str]
                 / np.sqrt(values.shape[0])
             )
             ax.fill_between(steps, mean - half, mean + half, color=colors[label], alpha=0.3, lw=0)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.grid(True, which="both", lw=0.3)
 
 
