@@ -12,7 +12,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.patches import Ellipse as EllipsePatch
 from matplotlib.patches import Wedge
 
-from activeslam import get_sensor_model, load_scenario, plot, simulate
+from activeslam import get_planner, get_sensor_model, load_scenario, plot, simulate
 from activeslam.cli import main
 from activeslam.plot import (
     distribution_figure,
@@ -29,7 +29,7 @@ ELLIPSE_ENTRIES = {"95 % ellipse of the robot", "95 % ellipses of the landmarks"
 
 @pytest.fixture(scope="module")
 def run():
-    return simulate(load_scenario("paper-3"), "greedy", steps=6, seed=3)
+    return simulate(load_scenario("paper-3"), get_planner("greedy"), steps=6, seed=3)
 
 
 def legend_labels(figure):

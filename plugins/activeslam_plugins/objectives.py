@@ -70,12 +70,20 @@ class MatrixObjective:
         return f"<objective {self.name}>"
 
 
-_OBJECTIVES: list[tuple[str, Callable[[Array], Array], str, Callable[[int], float] | None]] = [
-    ("trace", _trace, "trace(P): the paper's objective, A-optimality", lambda count: 1.0),
-    ("trace_per_state", _trace_per_state, "trace(P)/M: Table I's figure", lambda count: 1.0 / count),
-    ("logdet", _logdet, "log det(P): D-optimality", None),
-    ("max_eig", _max_eig, "largest eigenvalue of P: E-optimality", None),
+_OBJECTIVES: list[tuple[str, Callable[[Array], Array], str, Callable[[int], float] | None, str]] = [
+    ("trace", _trace, "trace(P): the paper's objective, A-optimality", lambda count: 1.0, "trace({P})"),
+    (
+        "trace_per_state",
+        _trace_per_state,
+        "trace(P)/M: Table I's figure",
+        lambda count: 1.0 / count,
+        "trace({P})/{M}",
+    ),
+    ("logdet", _logdet, "log det(P): D-optimality", None, "log det({P})"),
+    ("max_eig", _max_eig, "largest eigenvalue of P: E-optimality", None, "λ_max({P})"),
 ]
+"""Name, function, description, diagonal weights (trace family) and label (``{P}`` the
+matrix, ``{M}`` its size) of each objective on the whole state."""
 
 
 TRACE = MatrixObjective("trace", _trace, False, _OBJECTIVES[0][3])
@@ -86,15 +94,21 @@ TRACE = MatrixObjective("trace", _trace, False, _OBJECTIVES[0][3])
 def activeslam_register_objectives() -> list[ObjectiveSpec]:
     """The four objectives, on the whole state and on the landmark block."""
     specs = []
-    for name, function, description, weight in _OBJECTIVES:
+    for name, function, description, weight, label in _OBJECTIVES:
         specs.append(
-            ObjectiveSpec(name, partial(MatrixObjective, name, function, False, weight), description)
+            ObjectiveSpec(
+                name,
+                partial(MatrixObjective, name, function, False, weight),
+                description,
+                label.format(P="P", M="M"),
+            )
         )
         specs.append(
             ObjectiveSpec(
                 f"landmark_{name}",
                 partial(MatrixObjective, f"landmark_{name}", function, True, weight),
                 f"{description.split(':')[0]} of the landmark block alone",
+                label.format(P="P_L", M="M_L"),
             )
         )
     return specs

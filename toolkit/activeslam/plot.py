@@ -19,6 +19,7 @@ from matplotlib.ticker import MaxNLocator
 
 from .belief import Ellipse
 from .models import Array, SensorModel
+from .registry import Registry, default_registry
 from .runs import OWN_METRIC
 from .simulate import Run
 
@@ -27,37 +28,30 @@ ROBOT_COLOR = "tab:orange"
 LANDMARK_COLOR = "tab:purple"
 SENSOR_COLOR = "tab:green"
 
-_MATRIX_LABELS = {
-    "trace": "trace({P})",
-    "trace_per_state": "trace({P})/{M}",
-    "logdet": "log det({P})",
-    "max_eig": "λ_max({P})",
-}
-"""Labels of the built-in objectives, with ``{P}`` the covariance and ``{M}`` its size."""
 
-
-def metric_label(name: str) -> str:
+def metric_label(name: str, registry: Registry | None = None) -> str:
     """How figures name a metric or objective.
 
     Parameters
     ----------
     name
         A registered objective's name, or ``OWN_METRIC`` (each run's own objective).
+    registry
+        Where the objective is registered (default: the default registry).
 
     Returns
     -------
     str
-        ``trace`` → "trace(P)", ``trace_per_state`` → "trace(P)/M", ``logdet`` → "log
-        det(P)", ``max_eig`` → "λ_max(P)"; their ``landmark_`` variants name the landmark
-        block ``P_L`` of size ``M_L`` ("trace(P_L)/M_L"); ``OWN_METRIC`` → "each run's own
-        objective"; any other name as it is.
+        The objective's registered ``label`` (``trace_per_state`` → "trace(P)/M"; the
+        ``landmark_`` variants name the landmark block ``P_L`` of size ``M_L``);
+        ``OWN_METRIC`` → "each run's own objective"; an objective without a label, or
+        not registered, by its name.
     """
     if name == OWN_METRIC:
         return "each run's own objective"
-    base = name.removeprefix("landmark_")
-    block = "" if base == name else "_L"
-    template = _MATRIX_LABELS.get(base)
-    return name if template is None else template.format(P=f"P{block}", M=f"M{block}")
+    spec = (registry or default_registry()).components("objective").get(name)
+    label = getattr(spec.spec, "label", "") if spec is not None else ""
+    return label or name
 
 
 def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:

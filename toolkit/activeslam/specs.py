@@ -155,6 +155,9 @@ class ObjectiveSpec(ComponentSpec):
 
     kind: ClassVar[str] = "objective"
 
+    label: str = ""
+    """How tables and figures name it, e.g. ``trace(P)/M`` (default: its name)."""
+
 
 SPEC_TYPES: tuple[type[ComponentSpec], ...] = (
     PlannerSpec,
