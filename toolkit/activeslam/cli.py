@@ -271,7 +271,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         raise ConfigurationError(
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
-    experiments.table1_sweep(args.seeds, steps)  # bad --seeds or --steps fail before a store is made
+    experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
     store = _open_store(args.db) if args.db else None
     try:
         with _executor(args) as (executor, workers):
@@ -282,6 +282,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
                 workers=workers,
                 progress=_progress_wanted(args),
                 store=store,
+                registry=registry,
             )
     finally:
         if store is not None:

@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import ConfigurationError
 from .executors import run_all, run_sweep, summaries_or_error
+from .registry import Registry
 from .report import group_outcomes, mean_ci, paired
 from .runs import RunSpec, RunSummary, full_run, planner_label, run_spec
 from .store import ResultStore
@@ -52,7 +53,9 @@ PAPER_TABLE1: dict[tuple[int, int, int], float] = {
 """The paper's Table I, keyed by (Sim, Loop, Mrk), for comparison only."""
 
 
-def table1_sweep(seeds: int = 20, steps: Sequence[int] = (50, 500)) -> Sweep:
+def table1_sweep(
+    seeds: int = 20, steps: Sequence[int] = (50, 500), *, registry: Registry | None = None
+) -> Sweep:
     """The built-in ``table1`` sweep with seeds ``0 … seeds − 1`` and run lengths ``steps``."""
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
         raise ConfigurationError(f"seeds must be an integer of at least 2 (for a CI), got {seeds!r}")
@@ -61,7 +64,7 @@ def table1_sweep(seeds: int = 20, steps: Sequence[int] = (50, 500)) -> Sweep:
     tables = builtin_sweep_tables("table1")
     tables["seeds"] = seeds
     tables["steps"] = list(steps)
-    return sweep_from_tables(tables, source="built-in sweep table1", name="table1")
+    return sweep_from_tables(tables, source="built-in sweep table1", name="table1", registry=registry)
 
 
 @dataclass(frozen=True)
@@ -169,10 +172,13 @@ def table1(
     workers: int | None = None,
     progress: bool = False,
     store: ResultStore | None = None,
+    registry: Registry | None = None,
 ) -> Table1:
     """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
-    ``store`` (default: one in memory), skipping the runs it holds, then the table."""
-    sweep = table1_sweep(seeds, steps)
+    ``store`` (default: one in memory), skipping the runs it holds, then the table.
+    ``registry`` checks the sweep and reads its scenarios (the runs themselves build the
+    default registry in their worker processes)."""
+    sweep = table1_sweep(seeds, steps, registry=registry)
     started = time.perf_counter()
     own = store is None
     target = ResultStore(":memory:") if store is None else store
@@ -186,7 +192,7 @@ def table1(
     table = Table1([], summaries, 0.0, sim_numbers(sweep), sim_labels(sweep))
     cells = []
     for group in group_outcomes(summaries):
-        scenario = group.summaries[0].spec.load_scenario()
+        scenario = group.summaries[0].spec.load_scenario(registry)
         sim = table.sim_of(group.summaries[0])
         controls = None if sim == 0 else int(scenario.controls.shape[0])
         ordered = sorted(group.summaries, key=lambda s: s.spec.seed)
