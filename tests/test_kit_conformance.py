@@ -1,15 +1,17 @@
 """The conformance kit catches what it claims to: one deliberately broken component per check.
 
 Each broken component below is a plausible plugin bug. For every check of the kit there is
-one here that the check must fail, with a message that names the component, the check and
-the smallest counter-example hypothesis found. The rest tests the runners: capabilities,
-known failures as data, and the pytest parametrisation.
+one here that the check must fail, under any seed, with a message that names the component,
+the check and a counter-example. The rest tests the runners: capabilities, known failures
+as data, the registry names are looked up in, the example database, and the pytest
+parametrisation.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis.database import InMemoryExampleDatabase
 
 from activeslam import (
     ConfigurationError,
@@ -17,8 +19,11 @@ from activeslam import (
     PlannerCapabilities,
     PlannerSpec,
     PlanResult,
+    Registry,
     get_objective,
     get_planner,
+    get_plugin_manager,
+    hookimpl,
 )
 from activeslam.lookahead import LookaheadEngine
 from activeslam.models import wrap_angle
@@ -296,6 +301,19 @@ def information(covs):
     return np.trace(np.linalg.inv(covs), axis1=-2, axis2=-1)
 
 
+class UnscaledPerState:
+    """trace(P)/M whose diagonal weights forget the 1/M: the engine's fast path would
+    minimise trace(P) instead."""
+
+    name = "unscaled_per_state"
+
+    def __call__(self, covs):
+        return np.trace(covs, axis1=-2, axis2=-1) / covs.shape[-1]
+
+    def diagonal_weights(self, num_states):
+        return np.ones(num_states)
+
+
 LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True)
 
 BROKEN = {
@@ -325,6 +343,9 @@ BROKEN = {
         "normalised", lambda: normalised, "relative to the batch"
     ),
     "check_objective_loewner_monotone": ObjectiveSpec("information", lambda: information, "trace(P⁻¹)"),
+    "check_objective_diagonal_weights": ObjectiveSpec(
+        "unscaled_per_state", UnscaledPerState, "weights without 1/M"
+    ),
 }
 """Each check of the kit, and a broken component it must catch."""
 
@@ -345,13 +366,30 @@ def test_each_check_catches_its_broken_component(check_name, broken):
     assert error.component == label
     text = str(error)
     assert text.startswith(f"{label} fails {check_name}: ")
-    assert "smallest counter-example found:" in text
+    assert "\ncounter-example:\n" in text
     assert error.counterexample
 
 
-def failure(check, component):
+SEEDS = range(5)
+"""Seeds under which every broken component must be caught with :data:`AT_LEAST` examples."""
+
+AT_LEAST = 10
+"""The fewest examples per check with which the kit must catch every broken component."""
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize(("check_name", "broken"), BROKEN.items(), ids=list(BROKEN))
+def test_each_broken_component_is_caught_under_every_seed(check_name, broken, seed):
+    """Not by luck: with any seed and as few as ten examples (the edge cases run first)."""
+    check = next(c for c in registered_checks() if c.name == check_name)
     with pytest.raises(ConformanceError) as caught:
-        check(component, max_examples=FEW)
+        check.function(broken, max_examples=AT_LEAST, seed=seed)
+    assert caught.value.checks == (check_name,)
+
+
+def failure(check, component, **options):
+    with pytest.raises(ConformanceError) as caught:
+        check(component, max_examples=FEW, **options)
     return caught.value
 
 
@@ -456,7 +494,7 @@ def test_wrong_kinds_and_non_components_are_refused():
         check_sensor_model(42)
     with pytest.raises(TypeError, match="needs a motion model, got objective 'trace'"):
         check_motion_model(get_objective("trace"))
-    with pytest.raises(ConfigurationError, match="max_examples must be a positive integer"):
+    with pytest.raises(ConfigurationError, match="max_examples must be at least 1"):
         check_objective(get_objective("trace"), max_examples=0)
     with pytest.raises(ConfigurationError, match="unknown component kind 'robot'"):
         registered_checks("robot")
@@ -562,6 +600,157 @@ def test_parametrize_takes_known_failures_per_component():
 def test_parametrize_runs_in_pytest(component, check):
     """The kit's own decorator at work: the known failure is a strict xfail, the rest pass."""
     check(component)
+
+
+# --------------------------------------------------------------------------------------
+# What the rollout check compares with, and where names are looked up
+
+
+class Unstated:
+    """Minimises log det(P) but does not say so: it has no objective attribute."""
+
+    name = "unstated"
+    capabilities = LOOKS_AHEAD
+
+    def plan(self, belief, steps_left, problem):
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        found = LookaheadEngine(problem, get_objective("logdet")).search(belief, steps_left)
+        return result(problem, found.indices, objective=found.objective)
+
+
+def test_the_rollout_check_says_which_objective_it_assumed():
+    assumed = failure(kit.check_objective_matches_rollout, Unstated())
+    assert "the engine's rollout with objective 'trace', assumed because the planner has no objective" in (
+        assumed.message
+    )
+    stale = failure(kit.check_objective_matches_rollout, StaleObjective())
+    assert "the engine's rollout with objective 'trace', the planner's objective gives" in stale.message
+
+
+class DoubledTrace:
+    """2 trace(P): an objective only the custom registry below knows."""
+
+    name = "doubled_trace"
+
+    def __call__(self, covs):
+        return 2.0 * np.trace(covs, axis1=-2, axis2=-1)
+
+
+class Thorough:
+    """Searches the whole horizon for an objective it names: one of the custom registry's."""
+
+    name = "thorough"
+    objective = "doubled_trace"
+
+    def plan(self, belief, steps_left, problem):
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        found = LookaheadEngine(problem, DoubledTrace()).search(belief, steps_left)
+        return result(problem, found.indices, objective=found.objective)
+
+
+class CustomPlugin:
+    @hookimpl
+    def activeslam_register_planners(self):
+        return [PlannerSpec("thorough", Thorough, "exhaustive, for doubled_trace", LOOKS_AHEAD)]
+
+    @hookimpl
+    def activeslam_register_objectives(self):
+        return [ObjectiveSpec("doubled_trace", DoubledTrace, "2 trace(P)")]
+
+
+@pytest.fixture
+def custom_registry():
+    manager = get_plugin_manager(autoload=False)
+    manager.register(CustomPlugin(), name="custom")
+    return Registry(manager)
+
+
+def test_the_kit_looks_names_up_in_the_registry_it_is_given(custom_registry):
+    rollout = "check_objective_matches_rollout"
+    assert rollout not in {c.name for c in checks_for(Thorough())}
+    assert rollout in {c.name for c in checks_for(Thorough(), registry=custom_registry)}
+    outcomes = check_planner(Thorough(), registry=custom_registry, max_examples=5)
+    assert {o.check: o.status for o in outcomes}[rollout] == "passed"
+    unknown = failure(kit.check_objective_matches_rollout, Thorough())
+    assert "unknown objective 'doubled_trace'" in unknown.message
+
+
+def test_parametrize_passes_the_registry_to_the_planner_checks(custom_registry):
+    params = params_of(parametrize_with_checks([Thorough(), DoubledTrace()], registry=custom_registry))
+    planner_checks = {p.id: p.values[1] for p in params if p.id.startswith("planner-")}
+    assert "planner-thorough-check_objective_matches_rollout" in planner_checks
+    assert all(check.keywords == {"registry": custom_registry} for check in planner_checks.values())
+    assert all(not hasattr(p.values[1], "keywords") for p in params if p.id.startswith("objective-"))
+
+
+# --------------------------------------------------------------------------------------
+# The optional diagonal_weights
+
+
+class ShortWeights(UnscaledPerState):
+    """Weights for the landmark block alone: one per landmark state, none for the robot."""
+
+    name = "short_weights"
+
+    def diagonal_weights(self, num_states):
+        return np.full(num_states - 3, 1.0 / num_states)
+
+
+def test_diagonal_weights_of_the_wrong_length_are_caught():
+    short = failure(kit.check_objective_diagonal_weights, ShortWeights())
+    assert "diagonal_weights(3) has shape (0,), expected (3,)" in short.message
+
+
+def test_the_diagonal_weights_check_applies_to_objectives_that_have_them():
+    def names(objective):
+        return {c.name for c in checks_for(objective)}
+
+    assert "check_objective_diagonal_weights" in names(get_objective("landmark_trace"))
+    assert "check_objective_diagonal_weights" in names(get_objective("logdet"))  # has it, gives None
+    assert "check_objective_diagonal_weights" not in names(BROKEN["check_objective_loewner_monotone"])
+    assert "check_objective_diagonal_weights" not in names(DoubledTrace())
+
+
+# --------------------------------------------------------------------------------------
+# The example database
+
+
+class OffEdge(Unicycle):
+    """Fails at every x but 1, where the kit's edge cases are: only drawn cases find it, and
+    only those go into a database."""
+
+    name = "off_edge"
+
+    def step(self, pose, control, noise=None):
+        if np.any(np.asarray(pose)[..., 0] != 1.0):
+            raise RuntimeError("too far out")
+        return super().step(pose, control, noise)
+
+
+def test_the_kit_keeps_failing_cases_only_in_a_database_it_is_given():
+    database = InMemoryExampleDatabase()
+    failure(kit.check_motion_step_conventions, OffEdge(), database=database)
+    assert database.data, "the shrunk failing case is saved"
+    with pytest.raises(ConfigurationError, match="database must be a hypothesis ExampleDatabase"):
+        check_objective(get_objective("trace"), database=".hypothesis")
+    with pytest.raises(ConfigurationError, match="seed must be at least 0"):
+        check_objective(get_objective("trace"), seed=-1)
+
+
+def test_a_plain_script_running_the_kit_writes_nothing_into_the_working_directory(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from activeslam import get_motion_model, get_planner\n"
+        "from activeslam.testing import check_motion_model, check_planner\n"
+        "check_motion_model(get_motion_model('unicycle'), max_examples=5)\n"
+        "check_planner(get_planner('greedy'), max_examples=2)\n"
+    )
+    environment = {k: v for k, v in os.environ.items() if k != "CI"}
+    subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=environment, check=True)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_heading_convention_used_by_the_motion_checks():

@@ -2,18 +2,23 @@
 
 Modelled on scikit-learn's ``check_estimator``. Each property is a public ``check_*``
 function taking a component (its spec, or a built instance) that returns ``None`` or raises
-:class:`ConformanceError` naming the component, the property and the smallest
-counter-example hypothesis found. The checks that apply to a component are chosen from its
-kind and declared capabilities:
+:class:`ConformanceError` naming the component, the property and a counter-example: the
+first edge case that breaks it, else the smallest drawn case hypothesis found. The checks
+that apply to a component are chosen from its kind and declared capabilities:
 
 - :func:`check_planner`, :func:`check_motion_model`, :func:`check_sensor_model` and
   :func:`check_objective` run every check that applies and report them together;
 - :func:`parametrize_with_checks` makes one pytest test per (component, check);
 - known failures are data: ``expected_failed_checks={check_name: reason}``.
 
-Properties are drawn with hypothesis under the active settings profile (the derandomised
-``ci`` profile when ``CI`` is set), with ``deadline=None``; ``max_examples`` overrides the
-profile's example count.
+Every check first runs fixed edge cases (headings at ±π with turns that cross it, zero and
+negative speeds, the robot alone, one step left and the longest horizon, batches of unequal
+shapes), then cases drawn with hypothesis under the active settings profile (the
+derandomised ``ci`` profile when ``CI`` is set), with ``deadline=None``. ``max_examples``
+overrides the profile's example count and ``seed`` fixes the draw. The kit keeps no example
+database (it writes nothing into the working directory) unless given one as ``database``.
+Names (the default problems' models, a planner's objective and capabilities) are looked
+up in ``registry``, the default registry unless given.
 """
 
 from __future__ import annotations
@@ -21,13 +26,18 @@ from __future__ import annotations
 import copy
 import functools
 import math
-from collections.abc import Callable, Iterable, Mapping
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import seed as fixed_seed
 from hypothesis import strategies as st
+from hypothesis.configuration import set_hypothesis_home_dir, storage_directory
+from hypothesis.database import ExampleDatabase
 from hypothesis.errors import Flaky, HypothesisException
 from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
@@ -36,12 +46,14 @@ from ..belief import Belief
 from ..errors import ConfigurationError
 from ..lookahead import LookaheadEngine
 from ..models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel
-from ..planning import Objective, PlanningProblem, PlanResult
-from ..registry import default_registry
+from ..options import integer
+from ..planning import DiagonalObjective, Objective, PlanningProblem, PlanResult
+from ..registry import Registry, default_registry
 from ..specs import ComponentSpec, PlannerCapabilities, PlannerSpec
 from . import strategies
 from .numerics import (
     BATCH_TOLERANCE,
+    DIAGONAL_WEIGHTS_TOLERANCE,
     JACOBIAN_TOLERANCE,
     MONOTONE_TOLERANCE,
     ROLLOUT_TOLERANCE,
@@ -69,6 +81,7 @@ __all__ = [
     "check_motion_step_conventions",
     "check_objective",
     "check_objective_batch_matches_single",
+    "check_objective_diagonal_weights",
     "check_objective_loewner_monotone",
     "check_objective_matches_rollout",
     "check_objective_shapes",
@@ -121,10 +134,11 @@ class ConformanceError(AssertionError):
         self.message = message
         """What property was broken, and how."""
         self.counterexample = counterexample
-        """The smallest input hypothesis found that breaks it, as text (or ``None``)."""
+        """The input that breaks it, as text (or ``None``): the first edge case that does, else
+        the smallest drawn case hypothesis found."""
         text = f"{component} fails {', '.join(checks)}: {message}"
         if counterexample:
-            text += "\nsmallest counter-example found:\n" + _indent(counterexample)
+            text += "\ncounter-example:\n" + _indent(counterexample)
         super().__init__(text)
 
 
@@ -183,8 +197,8 @@ def _kind_of_instance(component: Any) -> str | None:
     return None
 
 
-def _registered_capabilities(instance: Any) -> PlannerCapabilities:
-    """The capabilities of ``instance``: its own, else its registered spec's, else the defaults.
+def _registered_capabilities(instance: Any, registry: Registry) -> PlannerCapabilities:
+    """The capabilities of ``instance``: its own, else its spec's in ``registry``, else the defaults.
 
     A registered spec counts only if its factory is the instance's own class.
     """
@@ -192,14 +206,18 @@ def _registered_capabilities(instance: Any) -> PlannerCapabilities:
     if isinstance(own, PlannerCapabilities):
         return own
     name = getattr(instance, "name", None)
-    found = default_registry().components("planner").get(name) if isinstance(name, str) else None
+    found = registry.components("planner").get(name) if isinstance(name, str) else None
     if found is not None and found.spec.factory is type(instance) and isinstance(found.spec, PlannerSpec):
         return found.spec.capabilities
     return PlannerCapabilities()
 
 
-def _subject(component: Any, kind: str | None = None) -> _Subject:
-    """Normalise a spec or an instance; ``kind`` is the one the caller needs, if any."""
+def _subject(component: Any, kind: str | None = None, registry: Registry | None = None) -> _Subject:
+    """Normalise a spec or an instance; ``kind`` is the one the caller needs, if any.
+
+    An instance's planner capabilities are looked up in ``registry`` (default: the default
+    registry).
+    """
     if isinstance(component, _Subject):
         subject = component
     elif isinstance(component, ComponentSpec):
@@ -216,7 +234,11 @@ def _subject(component: Any, kind: str | None = None) -> _Subject:
                 f"got {component!r}"
             )
         name = getattr(component, "name", None)
-        capabilities = _registered_capabilities(component) if found == "planner" else PlannerCapabilities()
+        capabilities = (
+            _registered_capabilities(component, registry or default_registry())
+            if found == "planner"
+            else PlannerCapabilities()
+        )
         subject = _Subject(
             found,
             name if isinstance(name, str) else type(component).__name__,
@@ -244,21 +266,60 @@ def _build(subject: _Subject) -> Any:
 # Running a property under hypothesis
 
 
-def _settings(max_examples: int | None) -> settings:
-    current = settings()
-    options: dict[str, Any] = {
-        # The explain phase re-runs the minimal case many times to annotate it; the kit
-        # prints the case itself, so it is skipped (it dominated the time of a failure).
-        "phases": tuple(phase for phase in current.phases if phase != Phase.explain),
-        "deadline": None,
-        "report_multiple_bugs": False,
-        "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large],
-    }
-    if max_examples is not None:
-        if isinstance(max_examples, bool) or not isinstance(max_examples, int) or max_examples < 1:
-            raise ConfigurationError(f"max_examples must be a positive integer, got {max_examples!r}")
-        options["max_examples"] = max_examples
-    return settings(current, **options)
+@dataclass(frozen=True)
+class _Draw:
+    """How a check draws its cases: the keywords ``max_examples``, ``seed`` and ``database``."""
+
+    max_examples: int | None = None
+    seed: int | None = None
+    database: ExampleDatabase | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_examples is not None:
+            integer("max_examples", self.max_examples, minimum=1)
+        if self.seed is not None:
+            integer("seed", self.seed, minimum=0)
+        if self.database is not None and not isinstance(self.database, ExampleDatabase):
+            raise ConfigurationError(
+                f"database must be a hypothesis ExampleDatabase or None, got {self.database!r}"
+            )
+
+    def settings(self) -> settings:
+        """The active profile's settings with the kit's: no deadline, no explain phase, ``database``."""
+        current = settings()
+        options: dict[str, Any] = {
+            # The explain phase re-runs the minimal case many times to annotate it; the kit
+            # prints the case itself, so it is skipped (it dominated the time of a failure).
+            "phases": tuple(phase for phase in current.phases if phase != Phase.explain),
+            "deadline": None,
+            "report_multiple_bugs": False,
+            "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large],
+            "database": self.database,
+        }
+        if self.max_examples is not None:
+            options["max_examples"] = self.max_examples
+        return settings(current, **options)
+
+
+@contextmanager
+def _storage(database: ExampleDatabase | None) -> Iterator[None]:
+    """Where hypothesis keeps its own files during a run: with no ``database``, a temporary
+    directory removed afterwards.
+
+    Besides examples, hypothesis caches what it reads of the caller's source under its home
+    directory, ``.hypothesis`` in the working directory by default; a user who asks for a
+    database accepts that, one who does not gets nothing written.
+    """
+    if database is not None:
+        yield
+        return
+    home = storage_directory(intent_to_write=False).home_directory
+    with tempfile.TemporaryDirectory(prefix="activeslam-kit-") as temporary:
+        set_hypothesis_home_dir(temporary)
+        try:
+            yield
+        finally:
+            set_hypothesis_home_dir(home)
 
 
 def _run(
@@ -266,9 +327,11 @@ def _run(
     check: str,
     cases: st.SearchStrategy[Any],
     prop: Callable[[Any], object],
-    max_examples: int | None,
+    draw: _Draw,
+    edge_cases: Iterable[Any] = (),
 ) -> None:
-    """Run ``prop`` on drawn cases; a failure becomes a :class:`ConformanceError`."""
+    """Run ``prop`` on ``edge_cases``, in order, then on drawn cases; a failure becomes a
+    :class:`ConformanceError`."""
 
     def test(case: Any) -> None:
         try:
@@ -280,11 +343,21 @@ def _run(
         except Exception as exc:
             raise _Falsified(f"raised {type(exc).__name__}: {exc}", _describe(case)) from exc
 
-    # A distinct name per (check, component) keeps hypothesis's example database apart.
-    test.__name__ = test.__qualname__ = f"{check}__{subject.kind}__{subject.name}"
-    runner = settings(_settings(max_examples))(given(cases)(test))
+    name = f"{check}__{subject.kind}__{subject.name}"
+    test.__name__ = test.__qualname__ = name
+    # hypothesis keys its database and derandomised draw by the test's source, the same for
+    # every check; this extra digest is how its pytest plugin keeps parametrised cases apart.
+    test._hypothesis_internal_add_digest = name.encode()  # type: ignore[attr-defined]
+    runner = given(cases)(test)
+    # hypothesis runs explicit examples last-added first.
+    for case in reversed(list(edge_cases)):
+        runner = example(case)(runner)
+    runner = settings(draw.settings())(runner)
+    if draw.seed is not None:
+        runner = fixed_seed(draw.seed)(runner)
     try:
-        runner()
+        with _storage(draw.database):
+            runner()
     except _Falsified as failure:
         raise ConformanceError(subject.label, (check,), failure.message, failure.case) from failure.__cause__
     except Flaky as exc:
@@ -365,10 +438,11 @@ class Check:
     """The kind of component it checks."""
     function: Callable[..., None]
     """The public ``check_*`` function; call it with the component."""
-    applies: Callable[[PlannerCapabilities], bool]
-    """Whether it applies to a component with these capabilities."""
+    applies: Callable[[_Subject], bool]
+    """Whether it applies to a component (as the kit normalises it: kind, name, capabilities)."""
     when: str
-    """When it applies, in words: ``always``, ``looks_ahead`` or ``not stochastic``."""
+    """When it applies, in words: ``always``, ``looks_ahead``, ``not stochastic`` or
+    ``has diagonal_weights``."""
 
     @property
     def summary(self) -> str:
@@ -380,12 +454,12 @@ class Check:
 _CHECKS: dict[str, Check] = {}
 
 
-def _always(capabilities: PlannerCapabilities) -> bool:
+def _always(subject: _Subject) -> bool:
     return True
 
 
 def _register(
-    kind: str, applies: Callable[[PlannerCapabilities], bool] = _always, when: str = "always"
+    kind: str, applies: Callable[[_Subject], bool] = _always, when: str = "always"
 ) -> Callable[[Callable[..., None]], Callable[..., None]]:
     def decorate(function: Callable[..., None]) -> Callable[..., None]:
         _CHECKS[function.__name__] = Check(function.__name__, kind, function, applies, when)
@@ -401,32 +475,94 @@ def registered_checks(kind: str | None = None) -> list[Check]:
     return [check for check in _CHECKS.values() if kind is None or check.kind == kind]
 
 
-def checks_for(component: Any) -> list[Check]:
-    """The checks that apply to ``component`` (a spec or an instance), by kind and capabilities."""
-    subject = _subject(component)
-    return [check for check in registered_checks(subject.kind) if check.applies(subject.capabilities)]
+def checks_for(component: Any, *, registry: Registry | None = None) -> list[Check]:
+    """The checks that apply to ``component`` (a spec or an instance), by kind and capabilities.
+
+    An instance's capabilities not its own are looked up in ``registry`` (default: the
+    default registry).
+    """
+    subject = _subject(component, registry=registry)
+    return [check for check in registered_checks(subject.kind) if check.applies(subject)]
 
 
 # --------------------------------------------------------------------------------------
 # Planner checks
 
 
-def _planner_cases(
-    problems: st.SearchStrategy[PlanningProblem] | None,
-    *,
-    max_landmarks: int = 3,
-    with_steps_left: bool = True,
-) -> st.SearchStrategy[_Case]:
-    """Beliefs of 0 to ``max_landmarks`` landmarks (ids not equal to slots), ``steps_left``
-    from 1 to :data:`MAX_STEPS_LEFT`, and problems (default: of 1 to 3 controls)."""
-    chosen = problems if problems is not None else strategies.planning_problems(max_controls=3)
-    drawn: dict[str, st.SearchStrategy[Any]] = {
-        "belief": strategies.beliefs(max_landmarks=max_landmarks, max_landmark_id=20)
-    }
-    if with_steps_left:
-        drawn["steps_left"] = st.integers(1, MAX_STEPS_LEFT)
-    drawn["problem"] = chosen
-    return st.builds(_Case, **drawn)
+def _edge_covariance(size: int, scale: float) -> Array:
+    """A fixed positive-definite ``size``-square matrix with no zero entry: ``scale (D + 0.1·11ᵀ)``
+    with ``D`` diagonal from 0.5 to 2."""
+    return scale * (np.diag(np.linspace(0.5, 2.0, size)) + 0.1 * np.ones((size, size)))
+
+
+EDGE_CONTROLS = ((1.0, -0.5), (1.0, 0.0), (1.0, 0.5))
+"""``U`` of the planner checks' edge cases: three controls, so that a wrong row shows."""
+
+
+def _edge_beliefs(max_landmarks: int) -> list[Belief]:
+    """The robot alone heading just below π, and three landmarks with ids that are not their
+    slots, 2 m, 5 m and 9 m from a robot heading just above −π (as many as ``max_landmarks``
+    allows)."""
+    alone = Belief(np.array([1.0, -2.0, math.pi - strategies.NEAR_WRAP]), _edge_covariance(ROBOT_DIM, 0.01))
+    landmarks = [-2.0, 0.5, 1.0, 5.0, 6.0, -7.0]
+    three = Belief(
+        np.array([0.0, 0.0, -math.pi + strategies.NEAR_WRAP, *landmarks]),
+        _edge_covariance(ROBOT_DIM + len(landmarks), 0.01),
+        (7, 2, 11),
+    )
+    return [belief for belief in (alone, three) if len(belief.landmark_ids) <= max_landmarks]
+
+
+def _planner_edge_cases(registry: Registry, max_landmarks: int, with_steps_left: bool) -> list[_Case]:
+    """Each edge belief with one step left and an unlimited sensor, and with
+    :data:`MAX_STEPS_LEFT` and a 6 m range (which hides the 9 m landmark); the built-in
+    unicycle and range-bearing sensor, :data:`EDGE_CONTROLS`."""
+    motion = registry.create("motion_model", "unicycle", dt=0.5, noise_std=[0.1, 0.05])
+    cases = []
+    for belief in _edge_beliefs(max_landmarks):
+        for steps_left, max_range in ((1, None), (MAX_STEPS_LEFT, 6.0)):
+            sensor = registry.create("sensor_model", "range_bearing", max_range=max_range)
+            fields: dict[str, Any] = {"belief": belief}
+            if with_steps_left:
+                fields["steps_left"] = steps_left
+            fields["problem"] = PlanningProblem(motion, sensor, np.array(EDGE_CONTROLS))
+            cases.append(_Case(**fields))
+    return cases
+
+
+@dataclass(frozen=True)
+class _PlannerCases:
+    """Where a planner check's cases come from: the ``problems`` and ``registry`` keywords."""
+
+    problems: st.SearchStrategy[PlanningProblem] | None
+    registry: Registry | None
+
+    def run(
+        self,
+        subject: _Subject,
+        check: str,
+        prop: Callable[[_Case], object],
+        draw: _Draw,
+        *,
+        max_landmarks: int = 3,
+        with_steps_left: bool = True,
+    ) -> None:
+        """Run ``prop`` on the edge cases (with the default problems only) and on beliefs of 0
+        to ``max_landmarks`` landmarks (ids not equal to slots), ``steps_left`` from 1 to
+        :data:`MAX_STEPS_LEFT`, and problems (default: of 1 to 3 controls)."""
+        registry = self.registry or default_registry()
+        problems = self.problems
+        edge_cases: list[_Case] = []
+        if problems is None:
+            problems = strategies.planning_problems(max_controls=3, registry=registry)
+            edge_cases = _planner_edge_cases(registry, max_landmarks, with_steps_left)
+        drawn: dict[str, st.SearchStrategy[Any]] = {
+            "belief": strategies.beliefs(max_landmarks=max_landmarks, max_landmark_id=20)
+        }
+        if with_steps_left:
+            drawn["steps_left"] = st.integers(1, MAX_STEPS_LEFT)
+        drawn["problem"] = problems
+        _run(subject, check, st.builds(_Case, **drawn), prop, draw, edge_cases)
 
 
 def _plan(subject: _Subject, belief: Belief, steps_left: Any, problem: PlanningProblem) -> PlanResult:
@@ -493,7 +629,10 @@ def check_plan_result_shapes(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """``plan`` returns a PlanResult of the right shapes, its sequence made of rows of ``U``.
 
@@ -503,13 +642,12 @@ def check_plan_result_shapes(
     ``seconds`` a non-negative number, ``objective`` a finite number (required when the
     planner looks ahead) or ``None``.
     """
-    subject = _subject(planner, "planner")
-    _run(
+    subject = _subject(planner, "planner", registry)
+    _PlannerCases(problems, registry).run(
         subject,
         "check_plan_result_shapes",
-        _planner_cases(problems),
         lambda case: _valid_result(subject, case),
-        max_examples,
+        _Draw(max_examples, seed, database),
     )
 
 
@@ -518,10 +656,13 @@ def check_control_in_u(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """The control to apply is exactly a row of ``U``."""
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         result = _plan(subject, case.belief, case.steps_left, case.problem)
@@ -529,7 +670,9 @@ def check_control_in_u(
         if not any(np.array_equal(control, row) for row in case.problem.controls):
             _fail(f"the control {control.tolist()} is not a row of U")
 
-    _run(subject, "check_control_in_u", _planner_cases(problems), prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_control_in_u", prop, _Draw(max_examples, seed, database)
+    )
 
 
 def _snapshot(value: Any, depth: int = 3) -> Any:
@@ -569,10 +712,13 @@ def check_inputs_not_mutated(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """``plan`` leaves the belief, the problem's ``U`` and its models as they were."""
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         belief, problem = case.belief, case.problem
@@ -594,11 +740,13 @@ def check_inputs_not_mutated(
             if where:
                 _fail(f"plan() changed {where}")
 
-    _run(subject, "check_inputs_not_mutated", _planner_cases(problems), prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_inputs_not_mutated", prop, _Draw(max_examples, seed, database)
+    )
 
 
-def _not_stochastic(capabilities: PlannerCapabilities) -> bool:
-    return not capabilities.stochastic
+def _not_stochastic(subject: _Subject) -> bool:
+    return not subject.capabilities.stochastic
 
 
 @_register("planner", applies=_not_stochastic, when="not stochastic")
@@ -606,10 +754,13 @@ def check_same_input_same_plan(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """Two fresh copies of a non-stochastic planner give the same plan for the same input."""
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         first = _plan(subject, case.belief, case.steps_left, case.problem)
@@ -622,26 +773,36 @@ def check_same_input_same_plan(
         ):
             _fail(f"predicted objective {a!r}, then {b!r}")
 
-    _run(subject, "check_same_input_same_plan", _planner_cases(problems), prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_same_input_same_plan", prop, _Draw(max_examples, seed, database)
+    )
 
 
-def _objective_of(planner: Any) -> Objective:
-    """The objective a look-ahead planner minimises: its ``objective`` attribute, else trace."""
+def _objective_of(planner: Any, registry: Registry) -> tuple[Objective, str]:
+    """The objective a look-ahead planner minimises, and where it came from, in words.
+
+    Its ``objective`` attribute: an objective (or any function of covariances), or a name
+    registered in ``registry``; :data:`DEFAULT_OBJECTIVE` when it has none.
+    """
     objective = getattr(planner, "objective", None)
     if objective is None:
-        return default_registry().create("objective", DEFAULT_OBJECTIVE)
+        return (
+            registry.create("objective", DEFAULT_OBJECTIVE),
+            f"{DEFAULT_OBJECTIVE!r}, assumed because the planner has no objective attribute",
+        )
     if isinstance(objective, str):
-        return default_registry().create("objective", objective)
+        return registry.create("objective", objective), f"{objective!r}, the planner's objective"
     if callable(objective):
-        return objective
+        name = getattr(objective, "name", getattr(objective, "__name__", type(objective).__name__))
+        return objective, f"{name!r}, the planner's objective"
     raise ConfigurationError(
         f"planner {getattr(planner, 'name', planner)!r}: objective must be an objective or its "
         f"registered name, got {objective!r}"
     )
 
 
-def _looks_ahead(capabilities: PlannerCapabilities) -> bool:
-    return capabilities.looks_ahead
+def _looks_ahead(subject: _Subject) -> bool:
+    return subject.capabilities.looks_ahead
 
 
 @_register("planner", applies=_looks_ahead, when="looks_ahead")
@@ -649,30 +810,35 @@ def check_objective_matches_rollout(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """The predicted objective equals the engine's rollout of the returned sequence.
 
-    The objective is the planner's ``objective`` attribute (an objective, or a registered
-    name), ``trace`` when it has none; the rollout is
+    The objective is the planner's ``objective`` attribute (an objective, or a name
+    registered in ``registry``), ``trace`` when it has none; the rollout is
     :meth:`~activeslam.lookahead.LookaheadEngine.evaluate`.
     """
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         instance = _build(subject)
         result = instance.plan(case.belief, case.steps_left, case.problem)
         if not isinstance(result, PlanResult) or result.objective is None:
             _fail(f"plan() returned no predicted objective: {result!r}")
-        engine = LookaheadEngine(case.problem, _objective_of(instance))
-        rolled = engine.evaluate(case.belief, list(result.sequence_indices))
+        objective, source = _objective_of(instance, registry or default_registry())
+        rolled = LookaheadEngine(case.problem, objective).evaluate(case.belief, list(result.sequence_indices))
         if not math.isclose(result.objective, rolled, rel_tol=ROLLOUT_TOLERANCE, abs_tol=ROLLOUT_TOLERANCE):
             _fail(
                 f"predicted objective {result.objective!r} for {result.sequence_indices}, "
-                f"but the engine's rollout gives {rolled!r}"
+                f"but the engine's rollout with objective {source} gives {rolled!r}"
             )
 
-    _run(subject, "check_objective_matches_rollout", _planner_cases(problems), prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_objective_matches_rollout", prop, _Draw(max_examples, seed, database)
+    )
 
 
 @_register("planner")
@@ -680,16 +846,19 @@ def check_zero_landmarks(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """A belief with no landmark in the state (the robot alone) gets a valid plan."""
-    subject = _subject(planner, "planner")
-    _run(
+    subject = _subject(planner, "planner", registry)
+    _PlannerCases(problems, registry).run(
         subject,
         "check_zero_landmarks",
-        _planner_cases(problems, max_landmarks=0),
         lambda case: _valid_result(subject, case),
-        max_examples,
+        _Draw(max_examples, seed, database),
+        max_landmarks=0,
     )
 
 
@@ -698,10 +867,13 @@ def check_single_control(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """With one control in ``U`` the plan is that control, at every step of the sequence."""
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         problem = case.problem
@@ -713,7 +885,9 @@ def check_single_control(
         if set(result.sequence_indices) != {0}:
             _fail(f"U has one control, but sequence_indices are {result.sequence_indices}")
 
-    _run(subject, "check_single_control", _planner_cases(problems), prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_single_control", prop, _Draw(max_examples, seed, database)
+    )
 
 
 @_register("planner")
@@ -721,10 +895,13 @@ def check_every_horizon(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """Every ``steps_left`` from 1 to 4 (:data:`MAX_STEPS_LEFT`), on one belief, gets a valid plan."""
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         for steps_left in range(1, MAX_STEPS_LEFT + 1):
@@ -735,8 +912,9 @@ def check_every_horizon(
             except Exception as exc:
                 _fail(f"with steps_left={steps_left}: raised {type(exc).__name__}: {exc}")
 
-    cases = _planner_cases(problems, with_steps_left=False)
-    _run(subject, "check_every_horizon", cases, prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject, "check_every_horizon", prop, _Draw(max_examples, seed, database), with_steps_left=False
+    )
 
 
 @_register("planner")
@@ -744,13 +922,16 @@ def check_invalid_input_raises(
     planner: Any,
     *,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> None:
     """A ``steps_left`` that is not a positive integer raises ValueError or TypeError naming it.
 
     Tried: :data:`INVALID_STEPS_LEFT` (0, −1, 1.5 and ``"2"``).
     """
-    subject = _subject(planner, "planner")
+    subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         for bad in INVALID_STEPS_LEFT:
@@ -772,8 +953,13 @@ def check_invalid_input_raises(
                 planned = getattr(result, "sequence_indices", result)
                 _fail(f"steps_left={bad!r} was accepted (planned {planned!r}) instead of raising an error")
 
-    cases = _planner_cases(problems, with_steps_left=False)
-    _run(subject, "check_invalid_input_raises", cases, prop, max_examples)
+    _PlannerCases(problems, registry).run(
+        subject,
+        "check_invalid_input_raises",
+        prop,
+        _Draw(max_examples, seed, database),
+        with_steps_left=False,
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -818,19 +1004,67 @@ def _static_check(subject: _Subject, check: str, model: Any, attribute: str, dim
         raise ConformanceError(subject.label, (check,), problem, f"{attribute} = {_text(np.asarray(value))}")
 
 
+CONTROL_BOUND = 2.0
+"""Each component of the controls the motion checks draw lies within ±this (unless given
+``controls``)."""
+
+NOISE_BOUND = 0.3
+"""Each component of the noise the motion checks draw lies within ±this."""
+
+
 def _controls_for(model: Any, controls: st.SearchStrategy[Array] | None) -> st.SearchStrategy[Array]:
+    """``controls``, else half corner controls (:func:`_corner_controls`), half uniform in
+    ±:data:`CONTROL_BOUND`."""
     if controls is not None:
         return controls
-    return hnp.arrays(float, (int(model.control_dim),), elements=st.floats(-2.0, 2.0))
+    uniform = hnp.arrays(float, (int(model.control_dim),), elements=st.floats(-CONTROL_BOUND, CONTROL_BOUND))
+    return st.one_of(uniform, st.sampled_from(_corner_controls(int(model.control_dim))))
+
+
+def _corner_controls(dim: int) -> list[Array]:
+    """Zero; every component at +bound, and every one at −bound; each component alone at
+    ±bound (for the unicycle: standing still, turning on the spot either way, and full
+    speed backwards and forwards, straight and turning)."""
+    corners = [np.zeros(dim), np.full(dim, CONTROL_BOUND), np.full(dim, -CONTROL_BOUND)]
+    for index in range(dim):
+        for sign in (1.0, -1.0):
+            corner = np.zeros(dim)
+            corner[index] = sign * CONTROL_BOUND
+            corners.append(corner)
+    return corners
 
 
 def _noise_for(model: Any) -> st.SearchStrategy[Array]:
-    return hnp.arrays(float, (int(model.noise_dim),), elements=st.floats(-0.3, 0.3))
+    return hnp.arrays(float, (int(model.noise_dim),), elements=st.floats(-NOISE_BOUND, NOISE_BOUND))
+
+
+def _edge_poses() -> list[Array]:
+    """A pose at each of :data:`~activeslam.testing.strategies.EDGE_HEADINGS`."""
+    return [np.array([1.0, -2.0, heading]) for heading in strategies.EDGE_HEADINGS]
+
+
+def _motion_edge_cases(model: Any, controls: st.SearchStrategy[Array] | None) -> list[_Case]:
+    """Every edge pose with every corner control (none when ``controls`` is given), and the
+    noise at ±:data:`NOISE_BOUND` pushing the heading the way it already points, so that a
+    turn crosses ±π."""
+    if controls is not None:
+        return []
+    noise_dim = int(model.noise_dim)
+    return [
+        _Case(pose=pose, control=control, noise=np.full(noise_dim, math.copysign(NOISE_BOUND, pose[2])))
+        for pose in _edge_poses()
+        for control in _corner_controls(int(model.control_dim))
+    ]
 
 
 @_register("motion_model")
 def check_motion_noise_cov_symmetric_psd(
-    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
+    motion_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    controls: st.SearchStrategy[Array] | None = None,
 ) -> None:
     """``noise_cov`` Σ is a finite, symmetric, positive semi-definite ``noise_dim`` square matrix."""
     subject = _subject(motion_model, "motion_model")
@@ -840,9 +1074,18 @@ def check_motion_noise_cov_symmetric_psd(
 
 @_register("motion_model")
 def check_motion_step_conventions(
-    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
+    motion_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    controls: st.SearchStrategy[Array] | None = None,
 ) -> None:
-    """``step`` returns a finite ``[x, y, φ]`` with φ in (−π, π]; ``noise=None`` means zero noise."""
+    """``step`` returns a finite ``[x, y, φ]`` with φ in (−π, π]; ``noise=None`` means zero noise.
+
+    Every pose at the wrap is stepped with every corner control (zero, negative and full
+    speeds and turns) before drawn cases, half of which are at the wrap too.
+    """
     subject = _subject(motion_model, "motion_model")
     model = _build(subject)
 
@@ -866,12 +1109,20 @@ def check_motion_step_conventions(
     cases = st.builds(
         _Case, pose=strategies.poses(), control=_controls_for(model, controls), noise=_noise_for(model)
     )
-    _run(subject, "check_motion_step_conventions", cases, prop, max_examples)
+    edge_cases = _motion_edge_cases(model, controls)
+    _run(
+        subject, "check_motion_step_conventions", cases, prop, _Draw(max_examples, seed, database), edge_cases
+    )
 
 
 @_register("motion_model")
 def check_motion_jacobians_match_finite_differences(
-    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
+    motion_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    controls: st.SearchStrategy[Array] | None = None,
 ) -> None:
     """``jacobians`` F1 = ∂f/∂pose and F2 = ∂f/∂noise (at zero noise) equal central differences."""
     subject = _subject(motion_model, "motion_model")
@@ -895,18 +1146,38 @@ def check_motion_jacobians_match_finite_differences(
             _fail(f"F2 = {_text(np.asarray(f2))}, central differences give {_text(numeric_f2)}")
 
     cases = st.builds(_Case, pose=strategies.poses(), control=_controls_for(model, controls))
-    _run(subject, "check_motion_jacobians_match_finite_differences", cases, prop, max_examples)
+    edge_cases = [_Case(pose=case.pose, control=case.control) for case in _motion_edge_cases(model, controls)]
+    _run(
+        subject,
+        "check_motion_jacobians_match_finite_differences",
+        cases,
+        prop,
+        _Draw(max_examples, seed, database),
+        edge_cases,
+    )
 
 
-def _batch_shape() -> st.SearchStrategy[tuple[int, int]]:
-    return st.tuples(st.integers(1, 2), st.integers(1, 3))
+BATCH_SHAPES = ((2, 3), (1, 2), (3, 1), (1, 1))
+"""The batch shapes ``(b1, b2)`` of the batch checks: unequal axes either way round, and one."""
+
+BATCH_SPREAD = 8.0
+"""How far behind the first pose of a sensor batch the others may lie, in metres."""
 
 
 @_register("motion_model")
 def check_motion_batch_matches_single(
-    motion_model: Any, *, max_examples: int | None = None, controls: st.SearchStrategy[Array] | None = None
+    motion_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    controls: st.SearchStrategy[Array] | None = None,
 ) -> None:
-    """``step`` and ``jacobians`` on a ``(b1, b2)`` batch equal the calls one pose at a time."""
+    """``step`` and ``jacobians`` on a ``(b1, b2)`` batch equal the calls one pose at a time.
+
+    Every shape of :data:`BATCH_SHAPES` is drawn; the edge pose and corner control cases
+    run first as one ``(b, 1)`` batch (when ``controls`` is not given).
+    """
     subject = _subject(motion_model, "motion_model")
     model = _build(subject)
     noise_dim, control_dim = int(model.noise_dim), int(model.control_dim)
@@ -914,17 +1185,22 @@ def check_motion_batch_matches_single(
     pose_strategy, control_strategy = strategies.poses(), _controls_for(model, controls)
     noise_strategy = _noise_for(model)
 
+    def batch(shape: tuple[int, ...], poses: list[Array], controls: list[Array], noise: list[Array]) -> _Case:
+        return _Case(
+            poses=np.array(poses).reshape(*shape, ROBOT_DIM),
+            controls=np.array(controls).reshape(*shape, control_dim),
+            noise=np.array(noise).reshape(*shape, noise_dim),
+        )
+
     @st.composite
     def cases(draw: st.DrawFn) -> _Case:
-        shape = draw(_batch_shape())
+        shape = draw(st.sampled_from(BATCH_SHAPES))
         count = shape[0] * shape[1]
-        pose_list = [draw(pose_strategy) for _ in range(count)]
-        control_list = [draw(control_strategy) for _ in range(count)]
-        noise_list = [draw(noise_strategy) for _ in range(count)]
-        return _Case(
-            poses=np.array(pose_list).reshape(*shape, ROBOT_DIM),
-            controls=np.array(control_list).reshape(*shape, control_dim),
-            noise=np.array(noise_list).reshape(*shape, noise_dim),
+        return batch(
+            shape,
+            [draw(pose_strategy) for _ in range(count)],
+            [draw(control_strategy) for _ in range(count)],
+            [draw(noise_strategy) for _ in range(count)],
         )
 
     def prop(case: _Case) -> None:
@@ -949,7 +1225,39 @@ def check_motion_batch_matches_single(
             if not _close(np.asarray(f2)[index], one_f2, BATCH_TOLERANCE):
                 _fail(f"F2 of batch element {index} differs from the single call")
 
-    _run(subject, "check_motion_batch_matches_single", cases(), prop, max_examples)
+    singles = _motion_edge_cases(model, controls)
+    edge_cases = (
+        [
+            batch(
+                (len(singles), 1),
+                [case.pose for case in singles],
+                [case.control for case in singles],
+                [case.noise for case in singles],
+            )
+        ]
+        if singles
+        else []
+    )
+    _run(
+        subject,
+        "check_motion_batch_matches_single",
+        cases(),
+        prop,
+        _Draw(max_examples, seed, database),
+        edge_cases,
+    )
+
+
+EDGE_LANDMARKS = (
+    (2.0, 0.0),
+    (4.0, math.pi - strategies.NEAR_WRAP),
+    (7.0, 0.5 * math.pi),
+    (11.0, -0.5 * math.pi + 0.3),
+    (15.0, 0.2),
+)
+"""Landmarks of the sensor checks' edge cases as (distance, bearing): ahead, just short of
+dead astern (where a bearing crosses ±π), abeam; 2 m to 15 m out, so that a range limit
+from 2 m to 15 m has landmarks on both sides."""
 
 
 def _sensor_cases() -> st.SearchStrategy[_Case]:
@@ -964,8 +1272,34 @@ def _sensor_cases() -> st.SearchStrategy[_Case]:
     return cases()
 
 
+def _around(pose: Array, distances: Iterable[float], angles: Iterable[float]) -> Array:
+    """Landmarks at ``distances`` from ``pose`` in the directions ``pose[2] + angles``."""
+    return np.array(
+        [
+            pose[:2] + distance * np.array([math.cos(pose[2] + angle), math.sin(pose[2] + angle)])
+            for distance, angle in zip(distances, angles, strict=True)
+        ]
+    )
+
+
+def _sensor_edge_cases() -> list[_Case]:
+    """:data:`EDGE_LANDMARKS` seen from each edge pose."""
+    distances, bearings = zip(*EDGE_LANDMARKS, strict=True)
+    return [_Case(pose=pose, landmarks=_around(pose, distances, bearings)) for pose in _edge_poses()]
+
+
+def _sensor_run(subject: _Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
+    _run(subject, check, _sensor_cases(), prop, draw, _sensor_edge_cases())
+
+
 @_register("sensor_model")
-def check_sensor_noise_cov_symmetric_psd(sensor_model: Any, *, max_examples: int | None = None) -> None:
+def check_sensor_noise_cov_symmetric_psd(
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """``noise_cov`` R is a finite, symmetric, positive semi-definite ``obs_dim`` square matrix."""
     subject = _subject(sensor_model, "sensor_model")
     model = _build(subject)
@@ -982,7 +1316,11 @@ def _per_landmark_jacobian(
 
 @_register("sensor_model")
 def check_sensor_jacobians_match_finite_differences(
-    sensor_model: Any, *, max_examples: int | None = None
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
 ) -> None:
     """``jacobians`` H_robot and H_landmark equal central differences of ``observe`` (via ``residual``)."""
     subject = _subject(sensor_model, "sensor_model")
@@ -1009,12 +1347,18 @@ def check_sensor_jacobians_match_finite_differences(
                 f"central differences give {_text(numeric_landmark)}"
             )
 
-    _run(subject, "check_sensor_jacobians_match_finite_differences", _sensor_cases(), prop, max_examples)
+    _sensor_run(
+        subject, "check_sensor_jacobians_match_finite_differences", prop, _Draw(max_examples, seed, database)
+    )
 
 
 @_register("sensor_model")
 def check_inverse_jacobians_match_finite_differences(
-    sensor_model: Any, *, max_examples: int | None = None
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
 ) -> None:
     """``inverse_jacobians`` G_robot and G_z equal central differences of ``inverse``."""
     subject = _subject(sensor_model, "sensor_model")
@@ -1035,32 +1379,75 @@ def check_inverse_jacobians_match_finite_differences(
         if not _close(g_z, numeric_z, JACOBIAN_TOLERANCE):
             _fail(f"G_z = {_text(np.asarray(g_z))}, central differences give {_text(numeric_z)}")
 
-    _run(subject, "check_inverse_jacobians_match_finite_differences", _sensor_cases(), prop, max_examples)
+    _sensor_run(
+        subject, "check_inverse_jacobians_match_finite_differences", prop, _Draw(max_examples, seed, database)
+    )
 
 
 @_register("sensor_model")
-def check_sensor_batch_matches_single(sensor_model: Any, *, max_examples: int | None = None) -> None:
+def check_sensor_batch_matches_single(
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """``observe``, ``jacobians``, ``visible``, ``inverse`` and ``inverse_jacobians`` on a batch
-    of poses equal the calls one pose at a time."""
+    of poses equal the calls one pose at a time.
+
+    The landmarks lie ahead of the first pose along a direction ``e`` (within ±90° of it),
+    1 m to 15 m out, and the other poses up to :data:`BATCH_SPREAD` behind it along ``e``
+    with any heading, so every landmark is at least as far from each pose as from the first,
+    and a range limit between the near and the far distances sees a landmark from some
+    poses of the batch and not from others. Every shape of :data:`BATCH_SHAPES` is drawn.
+    """
     subject = _subject(sensor_model, "sensor_model")
     model = _build(subject)
     k = int(model.obs_dim)
 
-    pose_strategy, offsets = strategies.poses(), strategies.poses(extent=0.28)
-    layouts = strategies.landmark_layouts(min_landmarks=1, min_distance=1.0)
+    def batch(
+        first: Array, direction: float, ahead: Array, behind: list[float], headings: list[float]
+    ) -> _Case:
+        """``ahead`` rows are (distance, angle from ``direction``) of the landmarks."""
+        e = np.array([math.cos(direction), math.sin(direction)])
+        landmarks = _around(np.array([*first[:2], direction]), ahead[:, 0], ahead[:, 1])
+        others = [
+            np.array([*(first[:2] - t * e), heading]) for t, heading in zip(behind, headings, strict=True)
+        ]
+        return _Case(poses=np.array([first, *others]), landmarks=landmarks)
+
+    def shaped(case: _Case, shape: tuple[int, int]) -> _Case:
+        return _Case(poses=case.poses.reshape(*shape, ROBOT_DIM), landmarks=case.landmarks)
 
     @st.composite
     def cases(draw: st.DrawFn) -> _Case:
-        first = draw(pose_strategy)
-        landmarks = first[:2] + draw(layouts)
-        shape = draw(_batch_shape())
-        # The other poses of the batch lie within 0.4 m of the first (any heading), so at
-        # least 0.6 m from every landmark.
-        poses = [first]
-        for _ in range(shape[0] * shape[1] - 1):
-            offset = draw(offsets)
-            poses.append(np.array([first[0] + offset[0], first[1] + offset[1], offset[2]]))
-        return _Case(poses=np.array(poses).reshape(*shape, ROBOT_DIM), landmarks=landmarks)
+        shape = draw(st.sampled_from(BATCH_SHAPES))
+        others = shape[0] * shape[1] - 1
+        ahead = np.array(
+            [
+                [draw(st.floats(1.0, 15.0)), draw(st.floats(-0.5 * math.pi, 0.5 * math.pi))]
+                for _ in range(draw(st.integers(1, 5)))
+            ]
+        )
+        return shaped(
+            batch(
+                draw(strategies.poses()),
+                draw(strategies.headings()),
+                ahead,
+                [draw(st.floats(0.0, BATCH_SPREAD)) for _ in range(others)],
+                [draw(strategies.headings()) for _ in range(others)],
+            ),
+            shape,
+        )
+
+    distances = [distance for distance, _ in EDGE_LANDMARKS]
+    edge = batch(
+        _edge_poses()[1],
+        0.0,
+        np.array([distances, [0.0, 0.4, -0.8, 1.2, -1.5]]).T,
+        [0.5, 1.0, 3.0, 6.0, BATCH_SPREAD],
+        [0.0, *strategies.EDGE_HEADINGS, 0.5 * math.pi],
+    )
 
     def prop(case: _Case) -> None:
         poses, landmarks = case.poses, case.landmarks
@@ -1096,7 +1483,14 @@ def check_sensor_batch_matches_single(sensor_model: Any, *, max_examples: int | 
             if not np.array_equal(seen[index], alone):
                 _fail(f"visible of batch element {index} is {seen[index].tolist()}, alone {alone.tolist()}")
 
-    _run(subject, "check_sensor_batch_matches_single", cases(), prop, max_examples)
+    _run(
+        subject,
+        "check_sensor_batch_matches_single",
+        cases(),
+        prop,
+        _Draw(max_examples, seed, database),
+        [shaped(edge, BATCH_SHAPES[0])],
+    )
 
 
 def _round_trip_error(model: Any, pose: Array, landmarks: Array) -> tuple[Array, Array, NDArray[np.bool_]]:
@@ -1110,7 +1504,13 @@ def _round_trip_error(model: Any, pose: Array, landmarks: Array) -> tuple[Array,
 
 
 @_register("sensor_model")
-def check_inverse_observation_round_trip(sensor_model: Any, *, max_examples: int | None = None) -> None:
+def check_inverse_observation_round_trip(
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """``inverse(pose, observe(pose, L))`` gives back every visible landmark L."""
     subject = _subject(sensor_model, "sensor_model")
     model = _build(subject)
@@ -1123,11 +1523,17 @@ def check_inverse_observation_round_trip(sensor_model: Any, *, max_examples: int
                 f"{recovered[i].tolist()}"
             )
 
-    _run(subject, "check_inverse_observation_round_trip", _sensor_cases(), prop, max_examples)
+    _sensor_run(subject, "check_inverse_observation_round_trip", prop, _Draw(max_examples, seed, database))
 
 
 @_register("sensor_model")
-def check_visibility_consistent_with_inverse(sensor_model: Any, *, max_examples: int | None = None) -> None:
+def check_visibility_consistent_with_inverse(
+    sensor_model: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """``visible`` agrees on a landmark and on the inverse of its observation.
 
     A landmark the sensor does not see must not come back from its observation as one it
@@ -1148,7 +1554,9 @@ def check_visibility_consistent_with_inverse(sensor_model: Any, *, max_examples:
                 f"{recovered[i].tolist()}, is {'not ' if again[i] == 0 else ''}visible"
             )
 
-    _run(subject, "check_visibility_consistent_with_inverse", _sensor_cases(), prop, max_examples)
+    _sensor_run(
+        subject, "check_visibility_consistent_with_inverse", prop, _Draw(max_examples, seed, database)
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -1161,13 +1569,31 @@ _STATE_SIZES = tuple(ROBOT_DIM + LANDMARK_DIM * m for m in range(4))
 _COVARIANCES = {n: strategies.spd_matrices(n) for n in _STATE_SIZES}
 _GAPS = {n: strategies.spd_matrices(n, min_eigenvalue=1e-4, max_eigenvalue=1.0) for n in _STATE_SIZES}
 
+_EDGE_SCALES = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0)
+"""Scales of the fixed covariances in the objective checks' edge cases: one per batch element."""
+
 
 @st.composite
-def _cov_batches(draw: st.DrawFn, leading: int) -> Array:
+def _cov_batches(draw: st.DrawFn, shapes: st.SearchStrategy[tuple[int, ...]]) -> Array:
     n = draw(st.sampled_from(_STATE_SIZES))
-    shape = draw(st.tuples(*[st.integers(1, 3) for _ in range(leading)]))
+    shape = draw(shapes)
     covs = [draw(_COVARIANCES[n]) for _ in range(int(np.prod(shape)))]
     return np.array(covs).reshape(*shape, n, n)
+
+
+def _edge_batches(shape: tuple[int, ...]) -> list[_Case]:
+    """For each state size, a ``shape`` batch of fixed covariances of different scales."""
+    count = int(np.prod(shape))
+    return [
+        _Case(covs=np.array([_edge_covariance(n, s) for s in _EDGE_SCALES[:count]]).reshape(*shape, n, n))
+        for n in _STATE_SIZES
+    ]
+
+
+_SINGLE_BATCHES = st.integers(1, 3).map(lambda b: (b,))
+"""Shapes ``(b,)`` of the batches the objective checks draw for one leading axis."""
+
+_EDGE_SINGLE_SHAPE = (3,)
 
 
 def _costs(objective: Any, covs: Array) -> Array:
@@ -1175,7 +1601,13 @@ def _costs(objective: Any, covs: Array) -> Array:
 
 
 @_register("objective")
-def check_objective_shapes(objective: Any, *, max_examples: int | None = None) -> None:
+def check_objective_shapes(
+    objective: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """Costs of a ``(b, n, n)`` batch of covariances have shape ``(b,)`` and are finite."""
     subject = _subject(objective, "objective")
     function = _build(subject)
@@ -1185,11 +1617,24 @@ def check_objective_shapes(objective: Any, *, max_examples: int | None = None) -
         if not np.all(np.isfinite(costs)):
             _fail(f"costs {costs.tolist()} of positive-definite covariances are not all finite")
 
-    _run(subject, "check_objective_shapes", st.builds(_Case, covs=_cov_batches(1)), prop, max_examples)
+    _run(
+        subject,
+        "check_objective_shapes",
+        st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES)),
+        prop,
+        _Draw(max_examples, seed, database),
+        _edge_batches(_EDGE_SINGLE_SHAPE),
+    )
 
 
 @_register("objective")
-def check_objective_batch_matches_single(objective: Any, *, max_examples: int | None = None) -> None:
+def check_objective_batch_matches_single(
+    objective: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """Costs of a ``(b1, b2, n, n)`` batch equal the costs of each covariance alone."""
     subject = _subject(objective, "objective")
     function = _build(subject)
@@ -1205,9 +1650,10 @@ def check_objective_batch_matches_single(objective: Any, *, max_examples: int | 
     _run(
         subject,
         "check_objective_batch_matches_single",
-        st.builds(_Case, covs=_cov_batches(2)),
+        st.builds(_Case, covs=_cov_batches(st.sampled_from(BATCH_SHAPES))),
         prop,
-        max_examples,
+        _Draw(max_examples, seed, database),
+        _edge_batches(BATCH_SHAPES[0]),
     )
 
 
@@ -1224,8 +1670,25 @@ def _loewner_pairs(draw: st.DrawFn) -> _Case:
     return _Case(smaller=smaller, larger=0.5 * (larger + larger.T))
 
 
+def _loewner_edge_cases() -> list[_Case]:
+    """For each state size, a fixed ``A`` and ``A`` plus ``I/2``, plus a gap in the heading's
+    variance alone, and in the last state's alone."""
+    cases = []
+    for n in _STATE_SIZES:
+        smaller = _edge_covariance(n, 1.0)
+        for gap in (0.5 * np.eye(n), np.diag(np.eye(n)[2]), np.diag(np.eye(n)[-1])):
+            cases.append(_Case(smaller=smaller, larger=smaller + gap))
+    return cases
+
+
 @_register("objective")
-def check_objective_loewner_monotone(objective: Any, *, max_examples: int | None = None) -> None:
+def check_objective_loewner_monotone(
+    objective: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
     """Monotone under the Loewner order: if ``A ⪯ B`` then ``f(A) ≤ f(B)``."""
     subject = _subject(objective, "objective")
     function = _build(subject)
@@ -1237,7 +1700,68 @@ def check_objective_loewner_monotone(objective: Any, *, max_examples: int | None
         if not low <= high + slack:
             _fail(f"f(A) = {low!r} > f(B) = {high!r} although A ⪯ B (B − A is positive semi-definite)")
 
-    _run(subject, "check_objective_loewner_monotone", _loewner_pairs(), prop, max_examples)
+    _run(
+        subject,
+        "check_objective_loewner_monotone",
+        _loewner_pairs(),
+        prop,
+        _Draw(max_examples, seed, database),
+        _loewner_edge_cases(),
+    )
+
+
+def _has_diagonal_weights(subject: _Subject) -> bool:
+    """Whether the objective has ``diagonal_weights`` (one that cannot be built counts: the
+    construction failure is then reported)."""
+    try:
+        return isinstance(_build(subject), DiagonalObjective)
+    except ConformanceError:
+        return True
+
+
+@_register("objective", applies=_has_diagonal_weights, when="has diagonal_weights")
+def check_objective_diagonal_weights(
+    objective: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+) -> None:
+    """Weights ``w = diagonal_weights(n)`` have shape ``(n,)`` and give ``f(P) = w · diag(P)``.
+
+    For objectives with the optional ``diagonal_weights`` of
+    :class:`~activeslam.planning.DiagonalObjective`, which the look-ahead engine uses in
+    place of the objective: checked on ``(b, n, n)`` batches of every state size ``n``
+    (the robot alone included); a size where it returns ``None`` is not checked.
+    """
+    subject = _subject(objective, "objective")
+    function = _build(subject)
+
+    def prop(case: _Case) -> None:
+        covs = case.covs
+        n = covs.shape[-1]
+        weights = function.diagonal_weights(n)
+        if weights is None:
+            return
+        weights = _require_shape(f"diagonal_weights({n})", weights, (n,)).astype(float)
+        if not np.all(np.isfinite(weights)):
+            _fail(f"diagonal_weights({n}) = {weights.tolist()} is not finite")
+        costs = _require_shape("the costs", _costs(function, covs), covs.shape[:1])
+        weighted = np.diagonal(covs, axis1=-2, axis2=-1) @ weights
+        if not _close(weighted, costs, DIAGONAL_WEIGHTS_TOLERANCE):
+            _fail(
+                f"w · diag(P) = {weighted.tolist()} with w = diagonal_weights({n}) = {weights.tolist()}, "
+                f"but f(P) = {costs.tolist()}"
+            )
+
+    _run(
+        subject,
+        "check_objective_diagonal_weights",
+        st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES)),
+        prop,
+        _Draw(max_examples, seed, database),
+        _edge_batches(_EDGE_SINGLE_SHAPE),
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -1272,7 +1796,7 @@ def _run_all(
     expected_failed_checks: Mapping[str, str] | None,
     options: dict[str, Any],
 ) -> list[CheckOutcome]:
-    subject = _subject(component, kind)
+    subject = _subject(component, kind, options.get("registry"))
     applicable = checks_for(subject)
     expected = _expected(subject, expected_failed_checks, applicable)
     _build(subject)  # a component that cannot be built fails once, not once per check
@@ -1303,12 +1827,23 @@ def _run_all(
     return outcomes
 
 
+def _draw_options(
+    max_examples: int | None, seed: int | None, database: ExampleDatabase | None
+) -> dict[str, Any]:
+    """The keywords that say how every check draws, checked at once."""
+    _Draw(max_examples, seed, database)
+    return {"max_examples": max_examples, "seed": seed, "database": database}
+
+
 def check_planner(
     planner: Any,
     *,
     expected_failed_checks: Mapping[str, str] | None = None,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
 ) -> list[CheckOutcome]:
     """Run every planner check that applies to ``planner`` (a :class:`PlannerSpec` or instance).
 
@@ -1320,15 +1855,21 @@ def check_planner(
     :param expected_failed_checks: ``{check name: reason}`` of known failures; they are
         reported, not raised, and one that passes is an error.
     :param max_examples: hypothesis examples per check (default: the active profile's).
+    :param seed: the seed of hypothesis's draw (default: random, or the profile's
+        derandomised draw).
+    :param database: a hypothesis example database to keep failing cases in (default:
+        none, so nothing is written).
     :param problems: a strategy of planning problems (default
-        :func:`~activeslam.testing.strategies.planning_problems`), for planners of other
-        models.
+        :func:`~activeslam.testing.strategies.planning_problems`, and fixed edge cases), for
+        planners of other models.
+    :param registry: where names are looked up: the capabilities of an instance, a
+        planner's objective given by name, the default problems' models (default: the
+        default registry).
     :returns: the outcome of every check that ran.
     :raises ConformanceError: listing every unexpected failure.
     """
-    return _run_all(
-        planner, "planner", expected_failed_checks, {"max_examples": max_examples, "problems": problems}
-    )
+    options = {**_draw_options(max_examples, seed, database), "problems": problems, "registry": registry}
+    return _run_all(planner, "planner", expected_failed_checks, options)
 
 
 def check_motion_model(
@@ -1336,20 +1877,19 @@ def check_motion_model(
     *,
     expected_failed_checks: Mapping[str, str] | None = None,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
     controls: st.SearchStrategy[Array] | None = None,
 ) -> list[CheckOutcome]:
     """Run every motion-model check on ``motion_model`` (a :class:`MotionModelSpec` or instance).
 
     :param controls: a strategy of single controls ``(control_dim,)`` (default: each
-        component uniform in ±2).
+        component uniform in ±2, half of them corners such as zero or negative speed, and
+        fixed edge cases).
     :returns: the outcome of every check; :class:`ConformanceError` lists the failures.
     """
-    return _run_all(
-        motion_model,
-        "motion_model",
-        expected_failed_checks,
-        {"max_examples": max_examples, "controls": controls},
-    )
+    options = {**_draw_options(max_examples, seed, database), "controls": controls}
+    return _run_all(motion_model, "motion_model", expected_failed_checks, options)
 
 
 def check_sensor_model(
@@ -1357,12 +1897,15 @@ def check_sensor_model(
     *,
     expected_failed_checks: Mapping[str, str] | None = None,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
 ) -> list[CheckOutcome]:
     """Run every sensor-model check on ``sensor_model`` (a :class:`SensorModelSpec` or instance).
 
     :returns: the outcome of every check; :class:`ConformanceError` lists the failures.
     """
-    return _run_all(sensor_model, "sensor_model", expected_failed_checks, {"max_examples": max_examples})
+    options = _draw_options(max_examples, seed, database)
+    return _run_all(sensor_model, "sensor_model", expected_failed_checks, options)
 
 
 def check_objective(
@@ -1370,12 +1913,16 @@ def check_objective(
     *,
     expected_failed_checks: Mapping[str, str] | None = None,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
 ) -> list[CheckOutcome]:
-    """Run every objective check on ``objective`` (an :class:`ObjectiveSpec` or instance).
+    """Run every objective check that applies to ``objective`` (an :class:`ObjectiveSpec`, an
+    objective or a plain function of covariances).
 
     :returns: the outcome of every check; :class:`ConformanceError` lists the failures.
     """
-    return _run_all(objective, "objective", expected_failed_checks, {"max_examples": max_examples})
+    options = _draw_options(max_examples, seed, database)
+    return _run_all(objective, "objective", expected_failed_checks, options)
 
 
 def _component_id(subject: _Subject) -> str:
@@ -1387,6 +1934,9 @@ def parametrize_with_checks(
     *,
     expected_failed_checks: Mapping[str, str] | Callable[[Any], Mapping[str, str] | None] | None = None,
     max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    registry: Registry | None = None,
 ) -> Any:
     """A ``pytest.mark.parametrize`` over (component, check) with ids ``kind-name-check``.
 
@@ -1399,14 +1949,18 @@ def parametrize_with_checks(
     :param expected_failed_checks: ``{check name: reason}`` for every component, or a
         function of the component returning that mapping (or ``None``).
     :param max_examples: hypothesis examples per check (default: the active profile's).
+    :param seed: the seed of hypothesis's draw, as for :func:`check_planner`.
+    :param database: a hypothesis example database (default: none).
+    :param registry: where planners' names are looked up, as for :func:`check_planner`.
     :returns: the pytest mark.
     """
     import pytest
 
+    given = {k: v for k, v in _draw_options(max_examples, seed, database).items() if v is not None}
     params = []
     seen: dict[str, int] = {}
     for component in components:
-        subject = _subject(component)
+        subject = _subject(component, registry=registry)
         base = _component_id(subject)
         seen[base] = seen.get(base, 0) + 1
         label = base if seen[base] == 1 else f"{base}#{seen[base]}"
@@ -1415,12 +1969,9 @@ def parametrize_with_checks(
             expected_failed_checks(component) if callable(expected_failed_checks) else expected_failed_checks
         )
         expected = _expected(subject, wanted, applicable)
+        options = {**given, "registry": registry} if subject.kind == "planner" and registry else given
         for check in applicable:
-            function = (
-                check.function
-                if max_examples is None
-                else functools.partial(check.function, max_examples=max_examples)
-            )
+            function = functools.partial(check.function, **options) if options else check.function
             marks = (
                 [pytest.mark.xfail(reason=expected[check.name], raises=ConformanceError, strict=True)]
                 if check.name in expected

@@ -36,6 +36,10 @@ observation."""
 ROLLOUT_TOLERANCE = 1e-9
 """Relative agreement of a planner's predicted objective with the engine's rollout."""
 
+DIAGONAL_WEIGHTS_TOLERANCE = 1e-12
+"""Agreement, absolute and relative, of ``w · diag(P)`` with an objective ``f(P)`` whose
+``diagonal_weights`` are ``w``: round-off only."""
+
 MONOTONE_TOLERANCE = 1e-9
 """Slack, relative to ``max(1, |f(A)|, |f(B)|)``, allowed in ``f(A) ≤ f(B)`` for ``A ⪯ B``."""
 

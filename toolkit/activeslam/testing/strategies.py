@@ -27,6 +27,7 @@ from ..scenario import Scenario, scenario_from_tables
 __all__ = [
     "beliefs",
     "control_sets",
+    "headings",
     "landmark_layouts",
     "planning_problems",
     "poses",
@@ -36,6 +37,13 @@ __all__ = [
 
 TURN_RATE_STEP = 0.01
 """Grid of the turn rates :func:`control_sets` draws, so two controls differ by at least this."""
+
+NEAR_WRAP = 0.01
+"""How close to ±π the edge headings of :data:`EDGE_HEADINGS` lie."""
+
+EDGE_HEADINGS = (math.pi, math.pi - NEAR_WRAP, -math.pi + NEAR_WRAP)
+"""Headings at the wrap: π itself and :data:`NEAR_WRAP` either side of it, so that any turn
+of more than ``NEAR_WRAP`` in the right direction crosses ±π."""
 
 
 def _check(condition: bool, message: str) -> None:
@@ -66,16 +74,21 @@ def _floats(low: float, high: float) -> st.SearchStrategy[float]:
     return st.floats(low, high, allow_nan=False, allow_infinity=False)
 
 
-def _headings() -> st.SearchStrategy[float]:
-    """Headings in (−π, π] as :func:`~activeslam.models.wrap_angle` leaves them."""
-    return st.floats(-math.pi, math.pi).map(lambda angle: float(wrap_angle(angle)))
+def headings() -> st.SearchStrategy[float]:
+    """Headings in (−π, π] as :func:`~activeslam.models.wrap_angle` leaves them.
+
+    Half of them are uniform, the other half one of :data:`EDGE_HEADINGS`, at the wrap,
+    where a missing ``wrap_angle`` shows (shrinking moves towards the uniform half).
+    """
+    uniform = st.floats(-math.pi, math.pi).map(lambda angle: float(wrap_angle(angle)))
+    return st.one_of(uniform, st.sampled_from(EDGE_HEADINGS))
 
 
 def poses(*, extent: float = 10.0) -> st.SearchStrategy[Array]:
-    """Poses ``[x, y, φ]`` with ``|x|, |y| ≤ extent`` (default 10) and ``φ ∈ (−π, π]``."""
+    """Poses ``[x, y, φ]`` with ``|x|, |y| ≤ extent`` (default 10) and ``φ`` from :func:`headings`."""
     extent = _check_number("extent", extent)
     _check(extent >= 0.0, f"extent must be non-negative, got {extent}")
-    return st.tuples(_floats(-extent, extent), _floats(-extent, extent), _headings()).map(
+    return st.tuples(_floats(-extent, extent), _floats(-extent, extent), headings()).map(
         lambda p: np.array(p, dtype=float)
     )
 
@@ -350,7 +363,7 @@ def scenarios(
             "motion": _motion_table(draw),
             "sensor": sensor,
             "robot": {
-                "pose": [0.0, 0.0, draw(_headings())],
+                "pose": [0.0, 0.0, draw(headings())],
                 "pose_std": [draw(_floats(1e-3, 0.1)) for _ in range(3)],
             },
             "landmarks": {"positions": landmarks.tolist()},
