@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from activeslam.testing.numerics import is_psd, numerical_jacobian
+from activeslam.testing.numerics import is_psd
 
-__all__ = ["is_psd", "numerical_jacobian"]
+__all__ = ["is_psd"]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import Phase, settings
 from hypothesis.database import InMemoryExampleDatabase
 
 from activeslam import (
@@ -387,13 +388,33 @@ def test_each_broken_component_is_caught_under_every_seed(check_name, broken, se
     assert caught.value.checks == (check_name,)
 
 
+@pytest.fixture
+def edge_cases_only():
+    """The active hypothesis profile with only the explicit phase: the kit's edge cases run,
+    nothing is drawn."""
+    previous = settings.get_current_profile_name()
+    settings.register_profile("edge-cases-only", settings.get_profile(previous), phases=[Phase.explicit])
+    settings.load_profile("edge-cases-only")
+    yield
+    settings.load_profile(previous)
+
+
+@pytest.mark.parametrize(("check_name", "broken"), BROKEN.items(), ids=list(BROKEN))
+def test_the_edge_cases_alone_catch_each_broken_component(check_name, broken, edge_cases_only):
+    """What makes the catch independent of the seed: no drawn case is needed."""
+    check = next(c for c in registered_checks() if c.name == check_name)
+    with pytest.raises(ConformanceError) as caught:
+        check.function(broken)
+    assert caught.value.checks == (check_name,)
+
+
 def failure(check, component, **options):
     with pytest.raises(ConformanceError) as caught:
         check(component, max_examples=FEW, **options)
     return caught.value
 
 
-def test_counter_examples_are_shrunk_to_the_cause():
+def test_counter_examples_show_the_cause():
     """The smallest case shows what breaks: no landmark, one control, the last step."""
     assert "belief.landmark_ids = ()" in failure(kit.check_zero_landmarks, NearestLandmark()).counterexample
     single = failure(kit.check_single_control, RunnerUp())
@@ -537,6 +558,7 @@ def test_a_nondeterministic_failure_is_reported_as_such():
         kit.check_control_in_u(Sometimes(), max_examples=FEW)
 
 
+@pytest.mark.slow
 def test_the_kit_does_not_import_pytest_until_asked():
     import subprocess
     import sys
@@ -737,6 +759,7 @@ def test_the_kit_keeps_failing_cases_only_in_a_database_it_is_given():
         check_objective(get_objective("trace"), seed=-1)
 
 
+@pytest.mark.slow
 def test_a_plain_script_running_the_kit_writes_nothing_into_the_working_directory(tmp_path):
     import os
     import subprocess

@@ -83,6 +83,16 @@ def generated(name: str) -> str:
     return found.group(1).strip()
 
 
+def test_every_hook_is_documented():
+    """Each hook's docstring has a summary, a ``:param:`` per argument and a ``:returns:``."""
+    for hook in hooks():
+        doc = inspect.getdoc(hook) or ""
+        assert doc.splitlines()[0].strip(), hook.__name__
+        assert ":returns:" in doc, hook.__name__
+        for parameter in inspect.signature(hook).parameters:
+            assert f":param {parameter}:" in doc, (hook.__name__, parameter)
+
+
 def test_the_hook_reference_is_generated_from_hookspecs():
     assert len(hooks()) == 4
     expected = render_hook_reference()

@@ -18,8 +18,6 @@ from activeslam.simulate import initial_belief
 from activeslam.testing.strategies import beliefs, scenarios
 from tolerances import EXACT_TOLERANCE
 
-LOOKAHEAD = ["greedy", "nstep", "mpc", "hybrid", "receding"]
-WITH_HORIZON = {"hybrid", "receding"}
 OBJECTIVES = [
     "trace",
     "trace_per_state",
@@ -30,10 +28,6 @@ OBJECTIVES = [
     "landmark_logdet",
     "landmark_max_eig",
 ]
-
-
-def lookahead_planner(name):
-    return get_planner(name, horizon=2) if name in WITH_HORIZON else get_planner(name)
 
 
 def controls_of(scenario, planner, seed=0):
@@ -89,31 +83,6 @@ def test_lemma_1_for_two_steps(scenario, seed):
     nstep = simulate(two, get_planner("nstep"), seed=seed)
     assert mpc.control_indices[0] == nstep.control_indices[0]
     assert mpc.final_trace <= nstep.final_trace * (1 + EXACT_TOLERANCE)
-
-
-@settings(max_examples=20)
-@given(belief=beliefs(max_landmarks=3), steps_left=st.integers(1, 3), name=st.sampled_from(LOOKAHEAD))
-def test_plans_are_in_u_deterministic_and_leave_inputs_alone(belief, steps_left, name):
-    problem = load_scenario("paper-3").problem
-    mean, cov = belief.mean.copy(), belief.cov.copy()
-    controls = problem.controls.copy()
-    first = (
-        get_planner(name, horizon=2).plan(belief, steps_left, problem)
-        if name in {"hybrid", "receding"}
-        else get_planner(name).plan(belief, steps_left, problem)
-    )
-    again = (
-        get_planner(name, horizon=2).plan(belief, steps_left, problem)
-        if name in {"hybrid", "receding"}
-        else get_planner(name).plan(belief, steps_left, problem)
-    )
-    assert any(np.array_equal(first.control, row) for row in problem.controls)
-    assert first.sequence_indices == again.sequence_indices
-    assert first.objective == again.objective
-    np.testing.assert_array_equal(first.sequence, problem.controls[list(first.sequence_indices)])
-    np.testing.assert_array_equal(belief.mean, mean)
-    np.testing.assert_array_equal(belief.cov, cov)
-    np.testing.assert_array_equal(problem.controls, controls)
 
 
 def test_the_same_planner_instance_gives_the_same_run_twice():
@@ -200,10 +169,8 @@ def test_bad_planner_options_are_clear(name, options, message):
         get_planner(name, **options)
 
 
-def test_objectives_are_monotone_on_an_example():
-    small = np.diag([1.0, 1.0, 1.0, 0.5, 0.5])
-    large = small + np.diag([0.0, 0.0, 0.0, 0.1, 0.0])
+def test_landmark_objectives_of_the_robot_alone_cost_nothing():
+    """An empty landmark block costs 0 (monotonicity is the conformance kit's check)."""
     for name in OBJECTIVES:
-        objective = get_objective(name)
-        assert objective(small[None])[0] <= objective(large[None])[0], name
-    assert get_objective("landmark_trace")(np.eye(3)[None])[0] == 0.0
+        if name.startswith("landmark_"):
+            assert get_objective(name)(np.eye(3)[None])[0] == 0.0, name

@@ -133,30 +133,3 @@ def test_specs_validate_themselves(name, description, message):
 
     with pytest.raises(ValueError, match=message):
         PlannerSpec(name, Circular, description)
-
-
-def test_every_hook_is_documented():
-    """Each hook's docstring has a summary and a :returns: (hooks take no arguments)."""
-    import inspect
-
-    from activeslam import hookspecs
-
-    hooks = [f for name, f in vars(hookspecs).items() if name.startswith("activeslam_")]
-    assert len(hooks) == 4
-    for hook in hooks:
-        doc = inspect.getdoc(hook) or ""
-        assert doc.splitlines()[0].strip(), hook.__name__
-        assert ":returns:" in doc, hook.__name__
-        for parameter in inspect.signature(hook).parameters:
-            assert f":param {parameter}:" in doc, (hook.__name__, parameter)
-
-
-def test_the_hook_reference_names_every_hook():
-    from pathlib import Path
-
-    from activeslam import hookspecs
-
-    page = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text(encoding="utf-8")
-    for name in vars(hookspecs):
-        if name.startswith("activeslam_"):
-            assert f"`{name}()`" in page, name

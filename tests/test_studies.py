@@ -26,6 +26,8 @@ from activeslam.simulate import initial_belief
 from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 
+pytestmark = pytest.mark.slow  # process pools, Dask clusters and killed subprocesses
+
 TESTS = Path(__file__).resolve().parent
 
 SMALL = {

@@ -24,7 +24,8 @@ LANDMARK_DIM = 2
 def wrap_angle(angle: NDArray[np.floating] | float) -> Array:
     """Wrap angles to the interval (−π, π]."""
     wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
-    return np.asarray(wrapped, dtype=float)
+    # Just above π, the remainder rounds up to 2π itself, which would give −π.
+    return np.asarray(np.where(wrapped == -np.pi, np.pi, wrapped), dtype=float)
 
 
 @runtime_checkable

@@ -495,8 +495,9 @@ def _edge_covariance(size: int, scale: float) -> Array:
     return scale * (np.diag(np.linspace(0.5, 2.0, size)) + 0.1 * np.ones((size, size)))
 
 
-EDGE_CONTROLS = ((1.0, -0.5), (1.0, 0.0), (1.0, 0.5))
-"""``U`` of the planner checks' edge cases: three controls, so that a wrong row shows."""
+EDGE_CONTROLS = ((1.0, -0.4), (1.0, 0.0), (1.0, 0.7))
+"""``U`` of the planner checks' edge cases: three controls, asymmetric so that no blend of
+them (their mean, say) is one of them."""
 
 
 def _edge_beliefs(max_landmarks: int) -> list[Belief]:
