@@ -1290,6 +1290,7 @@ def _sensor_edge_cases() -> list[_Case]:
 
 
 def _sensor_run(subject: _Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
+    """Run ``prop`` on the sensor edge cases, then on drawn poses and landmarks."""
     _run(subject, check, _sensor_cases(), prop, draw, _sensor_edge_cases())
 
 
@@ -1597,6 +1598,12 @@ _SINGLE_BATCHES = st.integers(1, 3).map(lambda b: (b,))
 _EDGE_SINGLE_SHAPE = (3,)
 
 
+def _run_on_batches(subject: _Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
+    """Run ``prop`` on ``(b, n, n)`` batches: fixed ones of every state size, then drawn ones."""
+    cases = st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES))
+    _run(subject, check, cases, prop, draw, _edge_batches(_EDGE_SINGLE_SHAPE))
+
+
 def _costs(objective: Any, covs: Array) -> Array:
     return np.asarray(objective(covs.copy()), dtype=float)
 
@@ -1618,14 +1625,7 @@ def check_objective_shapes(
         if not np.all(np.isfinite(costs)):
             _fail(f"costs {costs.tolist()} of positive-definite covariances are not all finite")
 
-    _run(
-        subject,
-        "check_objective_shapes",
-        st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES)),
-        prop,
-        _Draw(max_examples, seed, database),
-        _edge_batches(_EDGE_SINGLE_SHAPE),
-    )
+    _run_on_batches(subject, "check_objective_shapes", prop, _Draw(max_examples, seed, database))
 
 
 @_register("objective")
@@ -1755,14 +1755,7 @@ def check_objective_diagonal_weights(
                 f"but f(P) = {costs.tolist()}"
             )
 
-    _run(
-        subject,
-        "check_objective_diagonal_weights",
-        st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES)),
-        prop,
-        _Draw(max_examples, seed, database),
-        _edge_batches(_EDGE_SINGLE_SHAPE),
-    )
+    _run_on_batches(subject, "check_objective_diagonal_weights", prop, _Draw(max_examples, seed, database))
 
 
 # --------------------------------------------------------------------------------------
