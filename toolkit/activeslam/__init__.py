@@ -16,7 +16,14 @@ from .errors import (
 )
 from .hookspecs import hookimpl
 from .models import MotionModel, SensorModel
-from .planning import Planner, PlanningProblem, PlanResult
+from .planning import (
+    DiagonalObjective,
+    Objective,
+    Planner,
+    PlanningProblem,
+    PlanResult,
+    StochasticPlanner,
+)
 from .registry import (
     Registry,
     get_motion_model,
@@ -43,9 +50,11 @@ __all__ = [
     "Belief",
     "ConfigurationError",
     "ControlError",
+    "DiagonalObjective",
     "Ellipse",
     "MotionModel",
     "MotionModelSpec",
+    "Objective",
     "ObjectiveSpec",
     "ObservationError",
     "PlanResult",
@@ -60,6 +69,7 @@ __all__ = [
     "SensorModel",
     "SensorModelSpec",
     "SlamEKF",
+    "StochasticPlanner",
     "UnknownComponentError",
     "__version__",
     "get_motion_model",

@@ -149,7 +149,12 @@ class Registry:
     def create(self, kind: str, name: str, **options: Any) -> Any: ...
 
     def create(self, kind: str, name: str, **options: Any) -> Any:
-        """Build component ``name`` with keyword ``options``, checked against its factory.
+        """Build component ``name`` of ``kind`` with keyword ``options`` (see :meth:`build`)."""
+        return self.build(self.spec(kind, name), **options)
+
+    def build(self, spec: ComponentSpec, **options: Any) -> Any:
+        """Build the component of ``spec`` (registered here or not) with keyword ``options``,
+        checked against its factory.
 
         For a planner whose capabilities say ``uses_objective``, an ``objective`` option given
         by name is resolved in this registry, and a missing one is
@@ -157,8 +162,8 @@ class Registry:
         :class:`~activeslam.planning.Objective`. The built component must be of the kind's
         protocol (a planner factory returns a :class:`~activeslam.planning.Planner`).
         """
-        spec = self.spec(kind, name)
-        label = f"{kind.replace('_', ' ')} {name!r}"
+        kind = spec.kind
+        label = f"{kind.replace('_', ' ')} {spec.name!r}"
         if isinstance(spec, PlannerSpec) and spec.capabilities.uses_objective:
             options = {**options, "objective": self._objective(label, options.get("objective"))}
         try:

@@ -12,19 +12,29 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..models import Array, wrap_angle
+from ..numerics import PSD_TOLERANCE, SYMMETRY_TOLERANCE, is_psd, is_symmetric
+
+__all__ = [
+    "BATCH_TOLERANCE",
+    "DIAGONAL_WEIGHTS_TOLERANCE",
+    "FINITE_DIFFERENCE_STEP",
+    "JACOBIAN_TOLERANCE",
+    "MONOTONE_TOLERANCE",
+    "PSD_TOLERANCE",
+    "ROLLOUT_TOLERANCE",
+    "ROUND_TRIP_TOLERANCE",
+    "SYMMETRY_TOLERANCE",
+    "is_psd",
+    "is_symmetric",
+    "numerical_jacobian",
+    "wrapped_heading_difference",
+]
 
 FINITE_DIFFERENCE_STEP = 1e-6
 """Central-difference step for checking Jacobians."""
 
 JACOBIAN_TOLERANCE = 1e-5
 """Agreement of an analytic Jacobian with central differences, absolute and relative."""
-
-PSD_TOLERANCE = 1e-10
-"""Smallest eigenvalue (relative to the largest, or to 1 if that is smaller) still counted
-as non-negative."""
-
-SYMMETRY_TOLERANCE = 1e-12
-"""Largest ``|A − Aᵀ|`` relative to ``max(1, max|A|)`` counted as symmetric."""
 
 BATCH_TOLERANCE = 1e-12
 """Agreement, absolute and relative, of one element of a batched call with the single call."""
@@ -35,6 +45,10 @@ observation."""
 
 ROLLOUT_TOLERANCE = 1e-9
 """Relative agreement of a planner's predicted objective with the engine's rollout."""
+
+DIAGONAL_WEIGHTS_TOLERANCE = 1e-12
+"""Agreement, absolute and relative, of ``w · diag(P)`` with an objective ``f(P)`` whose
+``diagonal_weights`` are ``w``: round-off only."""
 
 MONOTONE_TOLERANCE = 1e-9
 """Slack, relative to ``max(1, |f(A)|, |f(B)|)``, allowed in ``f(A) ≤ f(B)`` for ``A ⪯ B``."""
@@ -72,20 +86,3 @@ def numerical_jacobian(
         minus = np.asarray(function(point - offset), dtype=float)
         result[(..., *index)] = np.asarray(subtract(plus, minus), dtype=float) / (2.0 * step)
     return result
-
-
-def is_symmetric(matrix: ArrayLike, *, tolerance: float = SYMMETRY_TOLERANCE) -> bool:
-    """Whether a square matrix equals its transpose up to ``tolerance`` (relative)."""
-    a = np.asarray(matrix, dtype=float)
-    if a.ndim != 2 or a.shape[0] != a.shape[1]:
-        return False
-    scale = max(float(np.max(np.abs(a), initial=0.0)), 1.0)
-    return bool(np.max(np.abs(a - a.T), initial=0.0) <= tolerance * scale)
-
-
-def is_psd(matrix: ArrayLike, *, tolerance: float = PSD_TOLERANCE) -> bool:
-    """Whether the symmetric part of a matrix is positive semi-definite up to round-off."""
-    a = np.asarray(matrix, dtype=float)
-    eigenvalues = np.linalg.eigvalsh(0.5 * (a + a.T))
-    scale = max(float(np.max(np.abs(eigenvalues), initial=0.0)), 1.0)
-    return bool(eigenvalues.size == 0 or eigenvalues[0] >= -tolerance * scale)
