@@ -103,17 +103,19 @@ class RoundRobin:
 
 
 class OwnDice:
-    """Declares itself stochastic and takes a stream, but rolls dice of its own."""
+    """Declares itself stochastic and takes a stream, but draws from a sequence of its own
+    (a counter shared by every instance: with two or more controls, no two calls agree)."""
 
     name = "own_dice"
+    calls = 0
 
     def use_rng(self, rng):
         self.rng = rng
 
     def plan(self, belief, steps_left, problem):
         integer("steps_left", steps_left, minimum=1)
-        own = np.random.default_rng()
-        return result(problem, [int(own.integers(2**16)) % problem.controls.shape[0]])
+        OwnDice.calls += 1
+        return result(problem, [OwnDice.calls % problem.controls.shape[0]])
 
 
 class StaleObjective:
