@@ -1,6 +1,6 @@
 """Per-decision time of the look-ahead engine against the naive filterpy enumeration.
 
-    python benchmarks/lookahead.py --json bench.json [--quick] [--closed-loop]
+    python benchmarks/lookahead.py --json bench.json [--quick] [--closed-loop] [--cold-runs K]
 
 For each case (landmarks m, controls |U|, horizon N) the naive search (naive.py: deep-copy
 a filterpy EKF per sequence and step it N times) and the engine make the same decision
@@ -14,9 +14,22 @@ m = 3 and m = 7 are the paper-shaped scenarios (every landmark visible, as in th
 §VI). m = 20 and m = 50 are larger maps (a jittered grid, 6 m apart) seen through a 9 m
 sensor range, so about as many landmarks are observed per step as in paper-7 while the
 state grows; one more row has m = 50 all visible (the dense, cubic case).
+
+Those are warm times: one process, after a first decision. The cold table times the
+first decision of a fresh process: each of K fresh interpreters (default 5; medians)
+imports numpy, filterpy and activeslam and builds the problem, untimed, then times one
+decision, of one side only: the naive search, the engine as installed (its kernels
+compiled ahead of time when the build could), the engine with numba compiling the kernels
+just in time (from numba's on-disk cache), or the engine's numpy backend. The sides take
+turns, after one discarded round that fills numba's cache and the OS's file cache. The
+cold ratio is naive cold / engine cold; the warm ratio of the same case stands beside it.
 """
 
 from __future__ import annotations
+
+import time
+
+STARTED = time.perf_counter()  # a cold child reports how long its imports took
 
 import os
 
@@ -31,7 +44,6 @@ import math
 import statistics
 import subprocess
 import sys
-import time
 import tracemalloc
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,8 +54,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from naive import naive_search
 
-from activeslam import Belief, get_objective, get_sensor_model, load_scenario
-from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine, default_backend
+from activeslam import Belief, get_objective, get_sensor_model, load_scenario, lookahead
+from activeslam.lookahead import DEFAULT_MEMORY_MB, LookaheadEngine, compiled_kernels
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
 
@@ -95,11 +107,13 @@ def map_problem(m: int, controls: int, max_range: float | None) -> Problem:
 
 
 TRACE = get_objective("trace")
+Decision = tuple[tuple[int, ...], float, int]
+"""The optimal sequence, its objective and the tree nodes evaluated."""
 
 
-def engine_decision(case: Problem, horizon: int) -> tuple[tuple[int, ...], float, int]:
+def engine_decision(case: Problem, horizon: int, backend: str = "numba") -> Decision:
     """One decision as a planner makes it: a new engine over the problem, one search."""
-    engine = LookaheadEngine(case.problem, TRACE)
+    engine = LookaheadEngine(case.problem, TRACE, backend=backend)
     found = engine.search(case.belief, horizon)
     return found.indices, found.objective, found.nodes
 
@@ -182,9 +196,117 @@ def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
     return rows
 
 
+COLD_SIDES = ("naive", "engine", "engine-jit", "engine-numpy")
+"""What a cold child times: the naive search, the engine as installed, the engine with its
+kernels compiled by numba just in time, the engine's numpy backend."""
+
+
+@dataclass(frozen=True)
+class ColdCase:
+    """A problem (``paper`` or ``map`` with its range) and a decision to time cold."""
+
+    kind: str
+    m: int
+    controls: int
+    horizon: int
+    max_range: float | None = None
+
+    def problem(self) -> Problem:
+        if self.kind == "paper":
+            return paper_problem(self.m, self.controls)
+        return map_problem(self.m, self.controls, self.max_range)
+
+
+def cold_child(side: str, case: ColdCase) -> dict:
+    """In a fresh process: one timed first decision of ``side``; also how long imports took."""
+    imports_s = time.perf_counter() - STARTED
+    problem = case.problem()
+    if side == "engine-jit":
+        lookahead._AHEAD_OF_TIME_KERNELS = None  # as if no ahead-of-time build were installed
+    if side == "naive":
+        seconds, (indices, objective) = timed(naive_search, problem.belief, problem.problem, case.horizon)
+        kernels = None
+    else:
+        backend = "numpy" if side == "engine-numpy" else "numba"
+        seconds, (indices, objective, _) = timed(engine_decision, problem, case.horizon, backend)
+        kernels = compiled_kernels().__name__ if backend == "numba" else None
+    return {
+        "seconds": seconds,
+        "indices": list(indices),
+        "objective": objective,
+        "imports_s": imports_s,
+        "kernels": kernels,
+        "numba_imported": "numba" in sys.modules,
+    }
+
+
+def run_cold_child(side: str, case: ColdCase) -> dict:
+    command = [sys.executable, __file__, "--cold-child", side, json.dumps(case.__dict__)]
+    done = subprocess.run(command, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout)
+
+
+def cold_sweep(cases: list[ColdCase], runs: int, warm_rows: list[dict]) -> list[dict]:
+    """Every side of every case timed cold in ``runs`` fresh processes each, in turns."""
+    rows = []
+    for case in cases:
+        for side in COLD_SIDES:
+            run_cold_child(side, case)  # fills numba's on-disk cache and the OS file cache
+        results: dict[str, list[dict]] = {side: [] for side in COLD_SIDES}
+        for _ in range(runs):
+            for side in COLD_SIDES:
+                results[side].append(run_cold_child(side, case))
+        problem = case.problem()
+        cold = {side: statistics.median(r["seconds"] for r in results[side]) for side in COLD_SIDES}
+        naive, engine = results["naive"][-1], results["engine"][-1]
+        warm = find(warm_rows, problem.label, case.controls, case.horizon) if warm_rows else None
+        row = {
+            "problem": problem.label,
+            "m": case.m,
+            "states": problem.belief.num_states,
+            "controls": case.controls,
+            "horizon": case.horizon,
+            "runs": runs,
+            **{f"{side.replace('-', '_')}_cold_s": cold[side] for side in COLD_SIDES},
+            **{
+                f"{side.replace('-', '_')}_cold_ratio": cold["naive"] / cold[side]
+                for side in COLD_SIDES
+                if side != "naive"
+            },
+            "naive_warm_s": None if warm is None else warm["baseline_s"],
+            "engine_warm_s": None if warm is None else warm["engine_s"],
+            "warm_ratio": None if warm is None else warm["ratio"],
+            "kernels": engine["kernels"],
+            "engine_imported_numba": any(r["numba_imported"] for r in results["engine"]),
+            "imports_s": statistics.median(r["imports_s"] for side in COLD_SIDES for r in results[side]),
+            "same_optimum": bool(
+                naive["indices"] == engine["indices"]
+                and abs(naive["objective"] - engine["objective"]) <= SAME_OPTIMUM * abs(naive["objective"])
+            ),
+        }
+        rows.append(row)
+        print(format_cold_row(row), flush=True)
+    return rows
+
+
+def optional(value: float | None, spec: str, unit: str = "") -> str:
+    """``value`` formatted, or a dash when it was not measured."""
+    return "—" if value is None else f"{value:{spec}}{unit}"
+
+
+def format_cold_row(row: dict) -> str:
+    warm = optional(row["warm_ratio"], ".1f", "×")
+    return (
+        f"{row['problem']:<20} {row['controls']:>2} {row['horizon']:>2} {row['naive_cold_s']:10.5f} "
+        f"{row['engine_cold_s']:10.5f} {row['engine_cold_ratio']:9.1f}× {warm:>9} "
+        f"{row['engine_jit_cold_ratio']:9.1f}× {row['engine_numpy_cold_ratio']:9.1f}× "
+        f"{'yes' if row['same_optimum'] else 'NO':>5}"
+    )
+
+
 def format_row(row: dict) -> str:
     baseline = "skipped" if row["baseline_s"] is None else f"{row['baseline_s']:9.4f}"
-    ratio = "—" if row["ratio"] is None else f"{row['ratio']:8.1f}×"
+    ratio = optional(row["ratio"], "8.1f", "×")
     same = {True: "yes", False: "NO", None: "—"}[row["same_optimum"]]
     return (
         f"{row['problem']:<20} {row['states']:>4} {row['controls']:>2} {row['horizon']:>2} "
@@ -199,21 +321,34 @@ def find(rows: list[dict], problem: str, controls: int, horizon: int) -> dict:
     )
 
 
-def goals(rows: list[dict]) -> list[dict]:
-    def ratio_goal(name: str, row: dict, target: float) -> dict:
-        return {
-            "goal": name,
-            "target": target,
-            "measured": row["ratio"],
-            "met": row["ratio"] is not None and row["ratio"] >= target,
-        }
+RATIO_GOALS = {
+    ("paper-7", 7, 5): (200, 100),
+    ("paper-3", 7, 5): (300, 150),
+    ("paper-7", 7, 1): (20, 5),
+    ("map-50 (9 m range)", 3, 4): (100, 50),
+}
+"""(problem, |U|, N): the warm and the cold goal for the ratio naive / engine."""
 
-    results = [
-        ratio_goal("m=7, |U|=7, N=5: >= 200x", find(rows, "paper-7", 7, 5), 200),
-        ratio_goal("m=3, |U|=7, N=5: >= 300x", find(rows, "paper-3", 7, 5), 300),
-        ratio_goal("N=1, m=7, |U|=7: >= 20x", find(rows, "paper-7", 7, 1), 20),
-        ratio_goal("m=50, |U|=3, N=4: >= 100x", find(rows, "map-50 (9 m range)", 3, 4), 100),
-    ]
+
+def ratio_goals(rows: list[dict], column: str, cold: bool) -> list[dict]:
+    """The goals of :data:`RATIO_GOALS`, warm or cold, met or not by ``column`` of ``rows``."""
+    results = []
+    for (problem, controls, horizon), targets in RATIO_GOALS.items():
+        target = targets[cold]
+        measured = find(rows, problem, controls, horizon)[column]
+        results.append(
+            {
+                "goal": f"{'cold' if cold else 'warm'}: {problem}, |U|={controls}, N={horizon}: >= {target}x",
+                "target": target,
+                "measured": measured,
+                "met": measured is not None and measured >= target,
+            }
+        )
+    return results
+
+
+def goals(rows: list[dict]) -> list[dict]:
+    results = ratio_goals(rows, "ratio", cold=False)
     small = find(rows, "paper-7", 3, 4)
     for label in ("map-50 (9 m range)", "map-50"):
         large = find(rows, label, 3, 4)
@@ -263,19 +398,37 @@ def closed_loop() -> dict:
 def markdown(path: str) -> str:
     """The rows and goals of a JSON result as the Markdown tables of docs/performance.md."""
     result = json.loads(Path(path).read_text(encoding="utf-8"))
-    lines = [
-        "| problem | visible | n | U | N | nodes | naive s | engine s | ratio | peak MB | same optimum |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
+    lines = []
+    if result["rows"]:
+        lines += [
+            "| problem | visible | n | U | N | nodes | naive s | engine s | ratio | peak MB | same optimum |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
     for r in result["rows"]:
         naive = r.get("skipped", "—") if r["baseline_s"] is None else f"{r['baseline_s']:.4g}"
-        ratio = "—" if r["ratio"] is None else f"{r['ratio']:.1f}×"
+        ratio = optional(r["ratio"], ".1f", "×")
         same = {True: "yes", False: "no", None: "—"}[r["same_optimum"]]
         lines.append(
             f"| {r['problem']} | {r['visible']} | {r['states']} | {r['controls']} | {r['horizon']} | "
             f"{r['nodes']} | {naive} | {r['engine_s']:.3g} | {ratio} | {r['peak_mb']:.1f} | {same} |"
         )
-    if "goals" in result:
+    if result.get("cold"):
+        lines += [
+            "",
+            "| problem | U | N | naive s, cold / warm | engine s, cold / warm | cold ratio | warm ratio "
+            "| cold, numba JIT | cold, numpy backend | same optimum |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for r in result["cold"]:
+            lines.append(
+                f"| {r['problem']} | {r['controls']} | {r['horizon']} | "
+                f"{r['naive_cold_s']:.3g} / {optional(r['naive_warm_s'], '.3g')} | "
+                f"{r['engine_cold_s']:.3g} / {optional(r['engine_warm_s'], '.3g')} | "
+                f"{r['engine_cold_ratio']:.1f}× | {optional(r['warm_ratio'], '.1f', '×')} | "
+                f"{r['engine_jit_cold_ratio']:.1f}× | {r['engine_numpy_cold_ratio']:.1f}× | "
+                f"{'yes' if r['same_optimum'] else 'no'} |"
+            )
+    if result.get("goals"):
         lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
         lines += [
             f"| {g['goal']} | {g['measured']:.3g} | {'yes' if g['met'] else 'no'} |" for g in result["goals"]
@@ -283,34 +436,65 @@ def markdown(path: str) -> str:
     return "\n".join(lines)
 
 
+def cold_cases(quick: bool) -> list[ColdCase]:
+    """The decisions timed cold: every cold goal's (:data:`RATIO_GOALS`), and N = 1 … 5 at m = 7, |U| = 7."""
+    if quick:
+        return [ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3)]
+    return [
+        *(ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3, 4, 5)),
+        ColdCase("paper", 3, 7, 5),
+        ColdCase("map", 50, 3, 4, 9.0),
+    ]
+
+
+def warm_cases(quick: bool) -> list[tuple[Problem, list[int]]]:
+    horizons = [1, 2, 3] if quick else [1, 2, 3, 4, 5, 6]
+    cases: list[tuple[Problem, list[int]]] = []
+    for controls in (3, 7):
+        cases.append((paper_problem(3, controls), horizons))
+        cases.append((paper_problem(7, controls), horizons + ([] if quick else [7])))
+        cases.append((map_problem(20, controls, 9.0), horizons))
+        cases.append((map_problem(50, controls, 9.0), horizons))
+    cases.append((map_problem(50, 3, None), [4] if not quick else [2]))
+    return cases
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
     parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
+    parser.add_argument("--cold-runs", type=int, default=5, help="fresh processes per cold side (default 5)")
+    parser.add_argument("--cold-only", action="store_true", help="only the cold table (no warm ratios)")
     parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
     parser.add_argument("--markdown", metavar="FILE", help="print a JSON result as Markdown tables, and stop")
+    parser.add_argument("--cold-child", nargs=2, metavar=("SIDE", "CASE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.cold_child:
+        side, case = args.cold_child
+        print(json.dumps(cold_child(side, ColdCase(**json.loads(case)))))
+        return
     if args.markdown:
         print(markdown(args.markdown))
         return
-    horizons = [1, 2, 3] if args.quick else [1, 2, 3, 4, 5, 6]
-    cases: list[tuple[Problem, list[int]]] = []
-    for controls in (3, 7):
-        cases.append((paper_problem(3, controls), horizons))
-        cases.append((paper_problem(7, controls), horizons + ([] if args.quick else [7])))
-        cases.append((map_problem(20, controls, 9.0), horizons))
-        cases.append((map_problem(50, controls, 9.0), horizons))
-    cases.append((map_problem(50, 3, None), [4] if not args.quick else [2]))
-    print(f"engine backend: {default_backend()}; medians of interleaved repetitions")
+    result: dict = {"backend": "numba", "kernels": compiled_kernels().__name__, "rows": []}
+    print(f"engine backend: numba, kernels {result['kernels']}; medians of interleaved repetitions")
+    if not args.cold_only:
+        print(
+            f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
+            f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
+        )
+        result["rows"] = sweep(warm_cases(args.quick), args.repeats)
+    print(f"\nfirst decision of a fresh process (medians of {args.cold_runs} processes per side)")
     print(
-        f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
-        f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
+        f"{'problem':<20} {'U':>2} {'N':>2} {'naive s':>10} {'engine s':>10} {'cold':>10} {'warm':>9} "
+        f"{'numba JIT':>10} {'numpy':>10} {'same':>5}"
     )
-    rows = sweep(cases, args.repeats)
-    result: dict = {"backend": default_backend(), "rows": rows}
+    result["cold"] = cold_sweep(cold_cases(args.quick), args.cold_runs, result["rows"])
     if not args.quick:
-        result["goals"] = goals(rows)
+        result["goals"] = ratio_goals(result["cold"], "engine_cold_ratio", cold=True)
+        if result["rows"]:
+            result["goals"] = goals(result["rows"]) + result["goals"]
         print()
         for goal in result["goals"]:
             print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")

@@ -2,15 +2,25 @@
 
 from __future__ import annotations
 
+import importlib
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from activeslam import Belief, ConfigurationError, SlamEKF, get_objective
-from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
+from activeslam import Belief, ConfigurationError, SlamEKF, _compiled, get_objective, get_sensor_model
+from activeslam.lookahead import (
+    TIE_TOLERANCE,
+    LookaheadEngine,
+    NumbaAlgebra,
+    NumpyAlgebra,
+    children_of,
+    compiled_kernels,
+)
 from activeslam.planning import PlanningProblem
 from activeslam.scenario import load_scenario, scenario_from_tables
 from activeslam.simulate import initial_belief
@@ -140,8 +150,6 @@ def test_zero_landmarks_and_bad_sequences():
 )
 def test_numba_backend_equals_the_numpy_reference(belief, controls, max_range, objective):
     """Both backends give the same covariances, leaf objectives and optimum."""
-    from activeslam import get_sensor_model
-
     sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.03], max_range=max_range)
     problem = PlanningProblem(load_scenario("paper-3").motion, sensor, controls)
     engines = [LookaheadEngine(problem, get_objective(objective), backend=b) for b in ("numpy", "numba")]
@@ -178,3 +186,86 @@ def test_leaf_shortcut_equals_the_objective_of_the_updated_matrix(belief, contro
 def test_an_unknown_backend_is_a_clear_error():
     with pytest.raises(ConfigurationError, match="backend must be one of numpy, numba"):
         LookaheadEngine(load_scenario("paper-3").problem, TRACE, backend="cuda")
+
+
+def test_numba_is_the_default_backend_and_an_explicit_backend_wins():
+    problem = load_scenario("paper-3").problem
+    assert isinstance(LookaheadEngine(problem, TRACE).algebra, NumbaAlgebra)
+    assert isinstance(LookaheadEngine(problem, TRACE, backend="numpy").algebra, NumpyAlgebra)
+
+
+KERNEL_BUILDS = {
+    "just in time": importlib.import_module("activeslam._kernels"),
+    **({"ahead of time": _compiled.ahead_of_time_kernels()} if _compiled.ahead_of_time_kernels() else {}),
+}
+"""Every build of the kernels this installation has: numba's, and the one compiled at install."""
+
+
+@pytest.mark.parametrize("build", KERNEL_BUILDS)
+@settings(max_examples=20)
+@given(belief=beliefs(max_landmarks=4), controls=control_sets(max_size=3), data=st.data())
+def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, data):
+    """Children's covariances, leaf and grandchild leaf objectives; the models' arrays are
+    handed over in Fortran order, which the kernels' callers must make C-contiguous."""
+    sensor_range = data.draw(st.sampled_from([None, 6.0]))
+    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.03], max_range=sensor_range)
+    problem = PlanningProblem(load_scenario("paper-3").motion, sensor, controls)
+    reference = NumpyAlgebra(problem.motion.noise_cov, sensor.noise_cov)
+    compiled = NumbaAlgebra(problem.motion.noise_cov, sensor.noise_cov, kernels=KERNEL_BUILDS[build])
+    count, landmarks = controls.shape[0], belief.landmark_means
+    parents = np.repeat(np.arange(2), count)
+    poses = np.stack([belief.robot_mean, belief.robot_mean + np.array([0.3, -0.2, 0.1])])
+    covs = np.asfortranarray(np.stack([belief.cov, 1.5 * belief.cov]))
+    mid = children_of(problem, poses, landmarks, parents, np.tile(controls, (2, 1)))
+    mid = type(mid)(*(np.asfortranarray(value) for value in vars(mid).values()))
+    leaf = children_of(
+        problem,
+        mid.poses,
+        landmarks,
+        np.repeat(np.arange(2 * count), count),
+        np.tile(controls, (2 * count, 1)),
+    )
+    weights = np.linspace(1.0, 2.0, belief.num_states)
+    assert (
+        relative_error(compiled.child_covariances(covs, mid), reference.child_covariances(covs, mid))
+        <= EXACT_TOLERANCE
+    )
+    np.testing.assert_allclose(
+        compiled.leaf_values(covs, mid, weights),
+        reference.leaf_values(covs, mid, weights),
+        rtol=EXACT_TOLERANCE,
+    )
+    np.testing.assert_allclose(
+        compiled.grandchild_leaf_values(covs, mid, leaf, weights),
+        reference.grandchild_leaf_values(covs, mid, leaf, weights),
+        rtol=EXACT_TOLERANCE,
+    )
+
+
+def test_a_build_of_other_kernel_source_is_never_loaded(tmp_path, monkeypatch):
+    """The build is found by the digest of the source it was made from."""
+    source = tmp_path / "_kernels.py"
+    source.write_text("# kernels, version 1\n", encoding="utf-8")
+    built = tmp_path / f"{_compiled.compiled_module_name(source.read_bytes())}.py"
+    built.write_text("BUILT_FROM = 1\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
+    found = _compiled.ahead_of_time_kernels()
+    assert found is not None
+    assert found.BUILT_FROM == 1
+    source.write_text("# kernels, version 2\n", encoding="utf-8")
+    assert _compiled.ahead_of_time_kernels() is None
+
+
+def test_a_fresh_process_starts_numba_only_without_an_ahead_of_time_build():
+    """With the install's build, a first decision needs no numba (nor its start-up)."""
+    decision = (
+        "import sys; from activeslam import get_objective, load_scenario; "
+        "from activeslam.lookahead import LookaheadEngine; from activeslam.simulate import initial_belief; "
+        "scenario = load_scenario('paper-7'); "
+        "LookaheadEngine(scenario.problem, get_objective('trace')).search(initial_belief(scenario), 2); "
+        "print('numba' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", decision], capture_output=True, text=True, check=True)
+    assert done.stdout.split() == [str(_compiled.ahead_of_time_kernels() is None)]
+    assert (compiled_kernels() is _compiled.ahead_of_time_kernels()) == ("ahead of time" in KERNEL_BUILDS)

@@ -4,21 +4,36 @@ The same steps as :class:`activeslam.lookahead.NumpyAlgebra`, which stays the re
 (a test holds the two equal): predicted robot rows, ``H P⁻`` from the robot and landmark
 columns each observation touches, ``S`` and its Cholesky factor, ``V = L⁻¹ H P⁻``, then
 either the leaf objective ``w · diag P⁻ − Σ w V²`` or ``P⁺ = P⁻ − VᵀV``. Outputs are
-allocated by numpy (so that memory accounting sees them) and filled in place. Importing
-this module raises ``ImportError`` when numba is not installed.
+allocated by numpy (so that memory accounting sees them) and filled in place.
+
+The build compiles the three entry points ahead of time, with the types in
+:data:`SIGNATURES`, into an extension module that needs no numba at run time (see
+:mod:`activeslam._compiled`); without that module numba compiles them on first call (or
+loads its on-disk cache). Either way callers pass C-contiguous arrays of exactly these types.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
-if TYPE_CHECKING:
-    from .lookahead import Children
-    from .models import Array
+_F8_1D = types.float64[::1]
+_F8_2D = types.float64[:, ::1]
+_F8_3D = types.float64[:, :, ::1]
+_F8_4D = types.float64[:, :, :, ::1]
+_CHILDREN = types.Tuple((types.int64[::1], _F8_3D, _F8_3D, types.boolean[:, ::1], _F8_4D, _F8_4D))
+"""``(parent_of, f1, f2, seen, h_robot, h_landmark)`` of a batch of children."""
+_NOISES = types.UniTuple(_F8_2D, 2)
+"""``(Σ, R)``: motion and sensor noise covariances."""
+
+SIGNATURES = {
+    "leaf_values": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_1D, _F8_1D),
+    "grandchild_leaf_values": types.void(_F8_3D, _CHILDREN, _CHILDREN, _NOISES, _F8_1D, types.int64, _F8_1D),
+    "child_covariances": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_3D),
+}
+"""The entry points and the types they are compiled for ahead of time."""
 
 
 @njit(cache=True, fastmath=True)
@@ -145,7 +160,7 @@ def _leaf_value(p, row_of, diagonal, kids, node, noises, weights, work):  # type
 
 
 @njit(cache=True, fastmath=True)
-def _leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-def]
+def leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-def]
     n = covs.shape[1]
     work = _workspace(n, kids)
     identity = np.arange(n)
@@ -159,7 +174,7 @@ def _leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-d
 
 
 @njit(cache=True, fastmath=True)
-def _grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # type: ignore[no-untyped-def]
+def grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # type: ignore[no-untyped-def]
     """Leaf objectives two levels down. Of each middle node only the rows its ``count``
     children read (robot, and the landmarks any of them sees) and the diagonal are formed:
     ``P⁺[i, :] = P⁻[i, :] − V[:, i]ᵀ V``."""
@@ -206,7 +221,7 @@ def _grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # 
 
 
 @njit(cache=True, fastmath=True)
-def _child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
+def child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
     n = covs.shape[1]
     work = _workspace(n, kids)
     robot, hp = work[0], work[1]
@@ -231,38 +246,3 @@ def _child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
         for i in range(n):
             for j in range(i):
                 child[j, i] = child[i, j]
-
-
-def _kids(c: Children) -> tuple[np.ndarray[Any, Any], ...]:
-    return (c.parent_of, c.f1, c.f2, c.seen, c.h_robot, c.h_landmark)
-
-
-class NumbaAlgebra:
-    """The engine's covariance algebra as compiled loops over nodes."""
-
-    name = "numba"
-
-    def __init__(self, motion_noise: Array, sensor_noise: Array) -> None:
-        self.noises = (
-            np.ascontiguousarray(motion_noise, dtype=float),
-            np.ascontiguousarray(sensor_noise, dtype=float),
-        )
-
-    def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
-        """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
-        out = np.empty(c.parent_of.shape[0])
-        _leaf_values(covs, _kids(c), self.noises, weights, out)
-        return out
-
-    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
-        """``w · diag(P⁺)`` of ``leaf``, the children of ``mid``, themselves children of ``covs``."""
-        out = np.empty(leaf.parent_of.shape[0])
-        count = leaf.parent_of.shape[0] // max(mid.parent_of.shape[0], 1)
-        _grandchild_leaf_values(covs, _kids(mid), _kids(leaf), self.noises, weights, count, out)
-        return out
-
-    def child_covariances(self, covs: Array, c: Children) -> Array:
-        """``P⁺`` of every child, ``(B, n, n)``."""
-        out = np.empty((c.parent_of.shape[0], covs.shape[1], covs.shape[2]))
-        _child_covariances(covs, _kids(c), self.noises, out)
-        return out

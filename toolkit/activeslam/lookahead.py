@@ -21,20 +21,24 @@ problem:
   (``f(P) = w · diag P``) it is ``w · diag P⁻ − Σ w V²`` and the updated matrix is never
   formed.
 
-Two backends do that algebra: ``numpy`` (the reference) and, when numba is installed,
-``numba`` (compiled loops over nodes; see :mod:`activeslam._kernels`).
+Two backends do that algebra: ``numpy`` (the reference) and ``numba`` (compiled loops
+over nodes, :mod:`activeslam._kernels`; built ahead of time at install, so that a fresh
+process pays no compiler start-up, else compiled by numba on first use).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import importlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
+from types import ModuleType
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._compiled import ahead_of_time_kernels
 from .belief import Belief
 from .errors import ConfigurationError, SearchTooLargeError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
@@ -56,16 +60,6 @@ BACKENDS = ("numpy", "numba")
 
 Indices = NDArray[np.integer[Any]]
 Mask = NDArray[np.bool_]
-
-
-@cache
-def default_backend() -> str:
-    """``numba`` when it can be imported, else ``numpy``."""
-    try:
-        from . import _kernels  # noqa: F401
-    except ImportError:
-        return "numpy"
-    return "numba"
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,22 +213,79 @@ class Algebra(Protocol):
         ...
 
 
-def algebra(problem: PlanningProblem, backend: str) -> Algebra:
-    """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
-    if backend not in BACKENDS:
-        raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    return _algebra_class(backend)(problem.motion.noise_cov, problem.sensor.noise_cov)
+_AHEAD_OF_TIME_KERNELS = ahead_of_time_kernels()
+"""Loaded with this module: an extension module loads in well under a millisecond, while
+numba, needed only without it, takes a third of a second to start."""
 
 
 @cache
-def _algebra_class(backend: str) -> Callable[[Array, Array], Algebra]:
+def compiled_kernels() -> ModuleType:
+    """The kernels of the ``numba`` backend: the build made ahead of time from the current
+    source if it is installed, else :mod:`activeslam._kernels` compiled by numba."""
+    return _AHEAD_OF_TIME_KERNELS or importlib.import_module("._kernels", __package__)
+
+
+def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:
+    return np.ascontiguousarray(array, dtype=dtype)
+
+
+def _kernel_children(c: Children) -> tuple[NDArray[Any], ...]:
+    """A batch of children as the kernels' typed tuple (:data:`activeslam._kernels.SIGNATURES`)."""
+    return (
+        _c_array(c.parent_of, np.int64),
+        _c_array(c.f1),
+        _c_array(c.f2),
+        _c_array(c.seen, np.bool_),
+        _c_array(c.h_robot),
+        _c_array(c.h_landmark),
+    )
+
+
+class NumbaAlgebra:
+    """The covariance algebra as compiled loops over nodes (``kernels``: by default
+    :func:`compiled_kernels`)."""
+
+    name = "numba"
+
+    def __init__(self, motion_noise: Array, sensor_noise: Array, kernels: ModuleType | None = None) -> None:
+        self.noises = (_c_array(motion_noise), _c_array(sensor_noise))
+        self.kernels = compiled_kernels() if kernels is None else kernels
+
+    def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
+        out = np.empty(c.parent_of.shape[0])
+        self.kernels.leaf_values(_c_array(covs), _kernel_children(c), self.noises, _c_array(weights), out)
+        return out
+
+    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
+        """``w · diag(P⁺)`` of ``leaf``, the children of ``mid``, themselves children of ``covs``."""
+        out = np.empty(leaf.parent_of.shape[0])
+        count = leaf.parent_of.shape[0] // max(mid.parent_of.shape[0], 1)
+        self.kernels.grandchild_leaf_values(
+            _c_array(covs),
+            _kernel_children(mid),
+            _kernel_children(leaf),
+            self.noises,
+            _c_array(weights),
+            count,
+            out,
+        )
+        return out
+
+    def child_covariances(self, covs: Array, c: Children) -> Array:
+        """``P⁺`` of every child, ``(B, n, n)``."""
+        out = np.empty((c.parent_of.shape[0], covs.shape[1], covs.shape[2]))
+        self.kernels.child_covariances(_c_array(covs), _kernel_children(c), self.noises, out)
+        return out
+
+
+def algebra(problem: PlanningProblem, backend: str) -> Algebra:
+    """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
     if backend == "numpy":
-        return NumpyAlgebra
-    try:
-        from ._kernels import NumbaAlgebra
-    except ImportError as exc:
-        raise ConfigurationError(f"backend 'numba' needs numba installed: {exc}") from None
-    return NumbaAlgebra
+        return NumpyAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
+    if backend == "numba":
+        return NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
+    raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
 
 
 @dataclass(frozen=True)
@@ -268,8 +319,8 @@ class LookaheadEngine:
 
     ``max_memory_mb`` bounds the arrays of one search (default 512); ``max_nodes`` the
     tree nodes one search may evaluate (:data:`DEFAULT_MAX_NODES`; a larger search raises
-    :class:`~activeslam.errors.SearchTooLargeError` at once); ``backend`` is ``numpy``,
-    ``numba`` or ``None`` for the fastest available.
+    :class:`~activeslam.errors.SearchTooLargeError` at once); ``backend`` is ``numba``
+    (default) or ``numpy`` (the reference).
     """
 
     def __init__(
@@ -279,14 +330,14 @@ class LookaheadEngine:
         *,
         max_memory_mb: float = DEFAULT_MEMORY_MB,
         max_nodes: int = DEFAULT_MAX_NODES,
-        backend: str | None = None,
+        backend: str = "numba",
     ) -> None:
         self.problem = problem
         self.objective = objective
         self.max_bytes = real_number("max_memory_mb", max_memory_mb, strictly_positive=True) * 2**20
         self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
-        self.backend = default_backend() if backend is None else backend
-        self.algebra = algebra(problem, self.backend)
+        self.backend = backend
+        self.algebra = algebra(problem, backend)
 
     def _weights(self, num_states: int) -> Array | None:
         if not isinstance(self.objective, DiagonalObjective):
