@@ -1,6 +1,6 @@
 """Per-decision time of the look-ahead engine against the naive filterpy enumeration.
 
-    python benchmarks/lookahead.py --json bench.json [--quick] [--closed-loop] [--cold-runs K]
+    python benchmarks/lookahead.py --json bench.json [--quick] [--cold-only] [--cold-runs K] [--closed-loop]
 
 For each case (landmarks m, controls |U|, horizon N) the naive search (naive.py: deep-copy
 a filterpy EKF per sequence and step it N times) and the engine make the same decision
@@ -395,6 +395,11 @@ def closed_loop() -> dict:
     return {"command": "activeslam table1 --seeds 20", "seconds": time.perf_counter() - started}
 
 
+def markdown_cell(text: str) -> str:
+    """``text`` with its pipes escaped, so that it stays one cell of a Markdown table."""
+    return text.replace("|", "\\|")
+
+
 def markdown(path: str) -> str:
     """The rows and goals of a JSON result as the Markdown tables of docs/performance.md."""
     result = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -431,7 +436,8 @@ def markdown(path: str) -> str:
     if result.get("goals"):
         lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
         lines += [
-            f"| {g['goal']} | {g['measured']:.3g} | {'yes' if g['met'] else 'no'} |" for g in result["goals"]
+            f"| {markdown_cell(g['goal'])} | {g['measured']:.3g} | {'yes' if g['met'] else 'no'} |"
+            for g in result["goals"]
         ]
     return "\n".join(lines)
 
@@ -477,7 +483,13 @@ def main() -> None:
     if args.markdown:
         print(markdown(args.markdown))
         return
-    result: dict = {"backend": "numba", "kernels": compiled_kernels().__name__, "rows": []}
+    result: dict = {
+        "backend": "numba",
+        "kernels": compiled_kernels().__name__,
+        "cores": os.cpu_count(),
+        "load_average_at_start": os.getloadavg(),
+        "rows": [],
+    }
     print(f"engine backend: numba, kernels {result['kernels']}; medians of interleaved repetitions")
     if not args.cold_only:
         print(
@@ -501,6 +513,10 @@ def main() -> None:
     if args.closed_loop:
         result["closed_loop"] = closed_loop()
         print(f"\n{result['closed_loop']['command']}: {result['closed_loop']['seconds']:.1f} s")
+    result["load_average_at_end"] = os.getloadavg()  # the machine is shared: how busy it was
+    print(
+        f"\nload average (1, 5, 15 min) at start {result['load_average_at_start']}, at end {os.getloadavg()}"
+    )
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2), encoding="utf-8")
 
