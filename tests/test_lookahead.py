@@ -194,9 +194,10 @@ def test_numba_is_the_default_backend_and_an_explicit_backend_wins():
     assert isinstance(LookaheadEngine(problem, TRACE, backend="numpy").algebra, NumpyAlgebra)
 
 
+INSTALLED_BUILD = _compiled.ahead_of_time_kernels()
 KERNEL_BUILDS = {
     "just in time": importlib.import_module("activeslam._kernels"),
-    **({"ahead of time": _compiled.ahead_of_time_kernels()} if _compiled.ahead_of_time_kernels() else {}),
+    **({"ahead of time": INSTALLED_BUILD} if INSTALLED_BUILD else {}),
 }
 """Every build of the kernels this installation has: numba's, and the one compiled at install."""
 
@@ -267,5 +268,5 @@ def test_a_fresh_process_starts_numba_only_without_an_ahead_of_time_build():
         "print('numba' in sys.modules)"
     )
     done = subprocess.run([sys.executable, "-c", decision], capture_output=True, text=True, check=True)
-    assert done.stdout.split() == [str(_compiled.ahead_of_time_kernels() is None)]
-    assert (compiled_kernels() is _compiled.ahead_of_time_kernels()) == ("ahead of time" in KERNEL_BUILDS)
+    assert done.stdout.split() == [str(INSTALLED_BUILD is None)]
+    assert (compiled_kernels() is INSTALLED_BUILD) == (INSTALLED_BUILD is not None)

@@ -226,6 +226,7 @@ def compiled_kernels() -> ModuleType:
 
 
 def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:
+    """``array`` as the kernels take it (C-contiguous, of ``dtype``); a copy only if needed."""
     return np.ascontiguousarray(array, dtype=dtype)
 
 
