@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.stats import chi2
 
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
 from .numerics import is_symmetric
@@ -28,7 +28,7 @@ def confidence_ellipse(mean: ArrayLike, cov: ArrayLike, confidence: float = 0.95
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
     cov2 = np.asarray(cov, dtype=float)
     eigenvalues, eigenvectors = np.linalg.eigh(cov2)
-    scale = float(chi2.ppf(confidence, df=2))
+    scale = -2.0 * math.log1p(-confidence)  # the χ² quantile with 2 degrees of freedom
     major, minor = np.sqrt(np.clip(eigenvalues[::-1], 0.0, None) * scale)
     angle = float(np.degrees(np.arctan2(eigenvectors[1, 1], eigenvectors[0, 1])))
     return Ellipse(np.asarray(mean, dtype=float).copy(), 2.0 * major, 2.0 * minor, angle)
