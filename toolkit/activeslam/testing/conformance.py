@@ -573,8 +573,20 @@ class _PlannerCases:
         _run(subject, check, st.builds(_Case, **drawn), prop, draw, edge_cases)
 
 
-def _plan(subject: _Subject, belief: Belief, steps_left: Any, problem: PlanningProblem) -> PlanResult:
-    result = _build(subject).plan(belief, steps_left, problem)
+def _plan(
+    subject: _Subject,
+    belief: Belief,
+    steps_left: Any,
+    problem: PlanningProblem,
+    rng: np.random.Generator | None = None,
+) -> PlanResult:
+    """A fresh instance's plan; with ``rng``, handed to the planner's ``use_rng`` first."""
+    instance = _build(subject)
+    if rng is not None:
+        if not isinstance(instance, StochasticPlanner):
+            _fail("it declares stochastic=True but has no use_rng(rng) to take its random stream")
+        instance.use_rng(rng)
+    result = instance.plan(belief, steps_left, problem)
     if not isinstance(result, PlanResult):
         _fail(f"plan() returned {type(result).__name__} {result!r}, not a PlanResult")
     return result
@@ -808,18 +820,11 @@ def check_same_stream_same_plan(
     generators of the same seed give the same plan."""
     subject = _subject(planner, "planner", registry)
 
-    def seeded_plan(case: _Case) -> PlanResult:
-        instance = _build(subject)
-        if not isinstance(instance, StochasticPlanner):
-            _fail("it declares stochastic=True but has no use_rng(rng) to take its random stream")
-        instance.use_rng(np.random.default_rng(STREAM_SEED))
-        result = instance.plan(case.belief, case.steps_left, case.problem)
-        if not isinstance(result, PlanResult):
-            _fail(f"plan() returned {type(result).__name__} {result!r}, not a PlanResult")
-        return result
-
     def prop(case: _Case) -> None:
-        first, second = seeded_plan(case), seeded_plan(case)
+        first, second = (
+            _plan(subject, case.belief, case.steps_left, case.problem, np.random.default_rng(STREAM_SEED))
+            for _ in range(2)
+        )
         if first.sequence_indices != second.sequence_indices:
             _fail(
                 f"planned {first.sequence_indices}, then {second.sequence_indices} with the same "
