@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from activeslam.cli import main
-from activeslam.executors import dask_executor, run_sweep
+from activeslam.executors import CHUNK_SECONDS, _RunQueue, dask_executor, run_sweep
 from activeslam.registry import DISABLE_AUTOLOAD_ENV, default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
@@ -168,6 +168,59 @@ def test_the_local_pool_resubmits_the_runs_of_a_dead_worker(plugin_environment, 
         for e in failures.values()
     )
     assert len(list(tmp_path.iterdir())) == 1  # the exit-once run died once, then completed
+
+
+def test_the_pool_queue_chunks_runs_of_a_timed_kind_only():
+    sweep = sweep_from_tables({**SMALL, "planners": ["greedy", "circular"], "seeds": 10})
+    greedy = [s for s in sweep.runs if s.planner == "greedy" and s.scenario == "paper-3"]
+    queue = _RunQueue(sweep.runs)
+    assert queue.next() == greedy[:1]  # a kind with no finished run goes alone
+    queue.timed(taking(greedy[0], CHUNK_SECONDS / 4.5))
+    assert queue.next() == greedy[1:5]  # four runs of it fill a chunk
+    assert queue.next() == greedy[5:9]
+    assert queue.next() == greedy[9:]  # a chunk ends where the kind does
+    assert queue.next()[0].planner == "circular"
+    unchunked = _RunQueue(greedy, chunked=False)
+    unchunked.timed(taking(greedy[0], CHUNK_SECONDS / 10))
+    assert unchunked.next() == greedy[:1]
+
+
+def taking(spec, seconds):
+    """An outcome of ``spec`` that took ``seconds``."""
+    return RunFailure(spec=spec, error="timed only", seconds=seconds)
+
+
+def test_a_death_in_a_chunk_is_charged_to_each_of_its_runs(plugin_environment, monkeypatch):
+    """The run that kills its worker rides in a chunk with others: each of them is charged
+    and run alone, the killer fails after three deaths, the others complete."""
+    xs = {s: float(initial_belief(load_scenario("paper-3"), s).landmark_means[0, 0]) for s in range(12)}
+    killer = max(xs, key=xs.get)
+    threshold = (xs[killer] + max(x for s, x in xs.items() if s != killer)) / 2
+    sweep = sweep_from_tables(
+        {
+            "scenarios": ["paper-3"],
+            "planners": [{"name": "fragile", "options": {"threshold": threshold, "mode": "exit"}}],
+            "steps": 6,
+            "seeds": [s for s in xs if s != killer] + [killer],  # the killer last: in a chunk
+        },
+        registry=default_registry(),
+    )
+    chunks = []
+    take = _RunQueue.next
+
+    def recorded(queue):
+        chunk = take(queue)
+        chunks.append([spec.seed for spec in chunk])
+        return chunk
+
+    monkeypatch.setattr(_RunQueue, "next", recorded)
+    store = ResultStore(":memory:")
+    run_sweep(sweep, store, workers=2)
+    assert any(killer in chunk and len(chunk) > 1 for chunk in chunks)
+    failures = [o for o in store.outcomes() if isinstance(o, RunFailure)]
+    assert [f.spec.seed for f in failures] == [killer]
+    assert failures[0].error.startswith("WorkerDied: the worker process died while running this run (3 times")
+    assert len(store) == 12
 
 
 def test_dask_retries_a_run_whose_worker_died(plugin_environment, dask_local, tmp_path):

@@ -1,17 +1,19 @@
 """Running sweeps: runs over an executor, each outcome stored as soon as it is there.
 
 :func:`run_sweep` skips the keys already in the store and runs the rest over any
-``concurrent.futures.Executor``: a local process pool by default (a worker that dies is
-resubmitted), or a ``dask.distributed`` client (:func:`dask_executor`), which retries a
-task whose worker died on another worker. Each finished run is stored at once, by this
-process only.
+``concurrent.futures.Executor``: a local process pool by default (short runs travel
+several to a task; the runs of a worker that dies are resubmitted), or a
+``dask.distributed`` client (:func:`dask_executor`), which retries a task whose worker
+died on another worker. Each finished run is stored at once, by this process only.
 """
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import multiprocessing.connection
 import os
+import sys
 import threading
 import time
 from collections import deque
@@ -26,15 +28,26 @@ from concurrent.futures import (
     wait,
 )
 from concurrent.futures.process import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from typing import Any
 
 from tqdm.auto import tqdm
 
 from .errors import ActiveSlamError, ConfigurationError, ExecutorError
+from .lookahead import default_backend
 from .options import integer
-from .runs import Outcome, RunFailure, RunSpec, RunSummary, attempt, outcome_of
+from .registry import default_registry
+from .runs import (
+    Outcome,
+    RunFailure,
+    RunSpec,
+    RunSummary,
+    attempt,
+    canonical_json,
+    outcome_of,
+    pin_blas_threads,
+)
 from .store import ResultStore
 from .sweepfile import Sweep
 
@@ -66,10 +79,31 @@ class _Progress:
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` fresh processes (spawned: no state inherited from this one)
-    that end with the process that made them, even when it is killed."""
+    that end with the process that made them, even when it is killed, and start warm."""
     return ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_exit_with_parent
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker
     )
+
+
+def _start_worker() -> None:
+    """In a new pool worker: watch the parent, leave quickly at the end, pin BLAS to one
+    thread, and load the plugins and the engine's compiled backend so that the first run
+    does not pay for them (an error there is left to the runs, which record it as theirs)."""
+    _exit_with_parent()
+    atexit.register(_leave)
+    pin_blas_threads()
+    with suppress(Exception):
+        default_registry()
+        default_backend()
+
+
+def _leave() -> None:
+    """A pool worker's exit, once the pool has shut it down: flush and go, without tearing
+    numpy, scipy and numba down first (a fifth of a second a worker, which the sweep waits)."""
+    for stream in (sys.stdout, sys.stderr):
+        with suppress(Exception):
+            stream.flush()
+    os._exit(0)
 
 
 def _exit_with_parent() -> None:
@@ -138,19 +172,32 @@ def execute(
         shown.close()
 
 
-def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
-    """The outcome of a finished future; infrastructure errors other than a dead worker
-    (Dask's ``KilledWorker``, say) are recorded as the run's failure."""
+def _error(future: Future[Any], spec: RunSpec) -> str | None:
+    """A finished future's error as the failure of its run(s) (``None`` when it succeeded);
+    infrastructure errors other than a dead worker (Dask's ``KilledWorker``, say) count as
+    the run's, a cancelled future or a broken executor raises."""
     if future.cancelled():
         raise ExecutorError(f"the executor cancelled run {spec.key[:12]} ({spec.planner} on {spec.scenario})")
     error = future.exception()
     if error is None:
-        return future.result()
+        return None
     if isinstance(error, CancelledError):
         raise ExecutorError(f"the executor cancelled run {spec.key[:12]}: {error}")
     if isinstance(error, BrokenExecutor | OSError):
         raise ExecutorError(f"the executor failed: {type(error).__name__}: {error}")
-    return RunFailure(spec=spec, error=f"{type(error).__name__}: {error}")
+    return f"{type(error).__name__}: {error}"
+
+
+def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
+    """The outcome of a finished future of one run."""
+    error = _error(future, spec)
+    return future.result() if error is None else RunFailure(spec=spec, error=error)
+
+
+def _results(future: Future[list[Outcome]], chunk: Sequence[RunSpec]) -> list[Outcome]:
+    """The outcomes of a finished future of a chunk: the chunk's error is each run's."""
+    error = _error(future, chunk[0])
+    return future.result() if error is None else [RunFailure(spec=spec, error=error) for spec in chunk]
 
 
 def _run_on(executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None]) -> None:
@@ -163,29 +210,97 @@ def _run_on(executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outc
             future.cancel()
 
 
+CHUNK_SECONDS = 0.25
+"""Work one task of the local pool carries, at most: short runs go several to a task, so
+that each pays a share of one round trip (a kill loses the chunks in flight)."""
+
+
+def _kind(spec: RunSpec) -> str:
+    """What runs alike in all but the seed share (their times are alike too)."""
+    alike = [spec.scenario, spec.tables, spec.planner, spec.options, spec.objective, spec.steps]
+    return canonical_json(alike)
+
+
+class _RunQueue:
+    """Runs waiting for the pool, taken a chunk at a time: a run and the runs of its kind
+    right after it, as many as fit :data:`CHUNK_SECONDS` by the mean time of the kind's
+    finished runs; alone while its kind has none, or when the queue is not ``chunked``."""
+
+    def __init__(self, specs: Sequence[RunSpec] = (), *, chunked: bool = True) -> None:
+        self.waiting = deque(specs)
+        self.chunked = chunked
+        self.timings: dict[str, tuple[float, int]] = {}
+        """Per kind: the summed seconds and the number of its finished runs."""
+
+    def __bool__(self) -> bool:
+        return bool(self.waiting)
+
+    def append(self, spec: RunSpec) -> None:
+        self.waiting.append(spec)
+
+    def timed(self, outcome: Outcome) -> None:
+        """Count a finished run's time towards its kind's mean."""
+        kind = _kind(outcome.spec)
+        total, count = self.timings.get(kind, (0.0, 0))
+        self.timings[kind] = (total + outcome.seconds, count + 1)
+
+    def size(self, spec: RunSpec) -> int:
+        """How many runs of ``spec``'s kind go in one chunk."""
+        total, count = self.timings.get(_kind(spec), (0.0, 0))
+        if not self.chunked or total <= 0:
+            return 1
+        return max(1, int(CHUNK_SECONDS * count / total))
+
+    def next(self) -> list[RunSpec]:
+        """The next chunk (the queue must not be empty)."""
+        chunk = [self.waiting.popleft()]
+        kind, size = _kind(chunk[0]), self.size(chunk[0])
+        while self.waiting and len(chunk) < size and _kind(self.waiting[0]) == kind:
+            chunk.append(self.waiting.popleft())
+        return chunk
+
+    def put_back(self, chunk: Sequence[RunSpec]) -> None:
+        """Return a chunk that could not be submitted to the front of the queue."""
+        self.waiting.extendleft(reversed(chunk))
+
+
+def _attempt_chunk(chunk: Sequence[RunSpec]) -> list[Outcome]:
+    """In a pool worker: :func:`~activeslam.runs.attempt` on each run of a chunk."""
+    return [attempt(spec) for spec in chunk]
+
+
 def _run_on_pool(
     workers: int, specs: Sequence[RunSpec], finish: Callable[[Outcome], None], retries: int
 ) -> None:
-    """Up to ``2 × workers`` runs in flight. When a process dies the pool breaks and every run
-    in flight is a suspect: suspects then run alone in a new pool, so a run that kills its
-    worker is charged with it and the others complete."""
-    pending = deque(specs)
-    suspects: deque[RunSpec] = deque()
+    """Up to ``2 × workers`` chunks of runs (see :class:`_RunQueue`) in flight, each outcome
+    handed on as its chunk returns. When a process dies the pool breaks and every run of every chunk
+    in flight is a suspect, charged with the death on its own: suspects then run alone in a
+    new pool, so a run that kills its worker is charged with it and the others complete."""
+    pending = _RunQueue(specs)
+    suspects = _RunQueue(chunked=False)
     deaths: dict[str, int] = {}
-    in_flight: dict[Future[Outcome], RunSpec] = {}
+    in_flight: dict[Future[list[Outcome]], list[RunSpec]] = {}
     fruitless = 0
+
+    def hand_on(outcomes: Sequence[Outcome]) -> None:
+        for outcome in outcomes:
+            pending.timed(outcome)
+            finish(outcome)
+
     pool = local_pool(workers)
     try:
         while pending or suspects or in_flight:
-            isolating = bool(suspects) or any(spec.key in deaths for spec in in_flight.values())
+            isolating = bool(suspects) or any(
+                spec.key in deaths for chunk in in_flight.values() for spec in chunk
+            )
             queue, limit = (suspects, 1) if isolating else (pending, 2 * workers)
             broken = False
             while queue and len(in_flight) < limit:
-                spec = queue.popleft()
+                chunk = queue.next()
                 try:
-                    in_flight[pool.submit(attempt, spec)] = spec
+                    in_flight[pool.submit(_attempt_chunk, chunk)] = chunk
                 except BrokenExecutor:
-                    queue.appendleft(spec)
+                    queue.put_back(chunk)
                     broken = True
                     break
             if not broken:
@@ -194,16 +309,16 @@ def _run_on_pool(
                     if isinstance(future.exception(), BrokenExecutor):
                         broken = True
                     else:
-                        finish(_result(future, in_flight.pop(future)))
+                        hand_on(_results(future, in_flight.pop(future)))
                         fruitless = 0
             if not broken:
                 continue
             lost = []
-            for future, spec in in_flight.items():
+            for future, chunk in in_flight.items():
                 if _succeeded(future):
-                    finish(future.result())
+                    hand_on(future.result())
                 else:
-                    lost.append(spec)
+                    lost.extend(chunk)
             in_flight.clear()
             for spec in lost:
                 deaths[spec.key] = deaths.get(spec.key, 0) + 1
@@ -222,7 +337,7 @@ def _run_on_pool(
     pool.shutdown(wait=True)
 
 
-def _succeeded(future: Future[Outcome]) -> bool:
+def _succeeded(future: Future[Any]) -> bool:
     return future.done() and not future.cancelled() and future.exception() is None
 
 
