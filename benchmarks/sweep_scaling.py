@@ -1,20 +1,19 @@
-"""Scaling of a CPU-bound sweep from 1 to 2 workers, the local pool and Dask side by side.
+"""One worker against the local pool of two (and Dask), as a user of ``activeslam`` waits.
 
-    python benchmarks/sweep_scaling.py --json scaling.json [--seeds 48] [--steps 150] [--repeats 3]
+    python benchmarks/sweep_scaling.py --json scaling.json [--repeats 3] [--sweeps short,table1] [--dask]
 
-The sweep is the MPC of Table I (``hybrid``, N0 = 3) on ``paper-7``, one run per seed:
-every run is pure computation in the worker, so the ideal speed-up from 1 to 2 workers is
-2. Each configuration runs the same sweep into a fresh in-memory store, timed as a user
-of ``activeslam sweep`` waits: for the pool (a ``ProcessPoolExecutor`` of 1 or 2 spawned
-processes), from creating it (process start-up and imports included) to the last stored
-run; for Dask, from starting the ``LocalCluster`` (single-threaded worker processes on
-127.0.0.1) to the last stored run.
-The configurations are interleaved (pool 1, Dask 1, pool 2, Dask 2, repeated) so that the
-load of a shared machine falls on all of them alike. The speed-up ``t(1 worker) /
-t(2 workers)`` is computed from the best time of each configuration (other work on the
-machine only ever adds time) and, for comparison, from the medians; both are printed and
-written to JSON with every time. Report the ratios, not the times: the times depend on
-the machine.
+Two sweeps, both the built-in Table I sweep (circular, greedy and the hybrid MPC with
+N0 = 3 on ``paper-3`` and ``paper-7``): ``short``, 24 seeds of 60-step runs (144 runs of
+0.01 to 0.3 s), and ``table1``, the README's 20 seeds of 50 and 500 steps (240 runs).
+Each configuration is one fresh ``activeslam table1 --seeds K --steps S --workers N``
+process (``--dask local --workers N`` with ``--dask``), timed from its start to its exit:
+interpreter start, imports, starting the workers, the runs, the table. ``--workers 1``
+runs in that process; ``--workers 2`` is the local pool of two spawned workers. The
+configurations are interleaved (1, 2, 1, 2, …) so that the load of a shared machine falls
+on all alike. The speed-up ``t(1 worker) / t(2 workers)`` comes from the best time of
+each (other work only ever adds time) and, for comparison, from the medians. Beside the
+wall-clock time each run reports the CPU seconds of the process and its workers, which
+other work on the machine hardly changes, and the load average before it started.
 """
 
 from __future__ import annotations
@@ -23,99 +22,111 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
+import subprocess
+import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from activeslam.executors import SweepResult, dask_executor, local_pool, run_sweep
-from activeslam.store import ResultStore
-from activeslam.sweepfile import Sweep, sweep_from_tables
-
-
-def study(seeds: int, steps: int) -> Sweep:
-    """The benchmark's sweep: ``seeds`` runs of the hybrid MPC on paper-7."""
-    return sweep_from_tables(
-        {
-            "name": "scaling",
-            "scenarios": ["paper-7"],
-            "planners": [{"name": "hybrid", "options": {"horizon": 3}}],
-            "steps": steps,
-            "seeds": seeds,
-        }
-    )
+SWEEPS = {"short": (24, "60"), "table1": (20, "50,500")}
+"""Name: (seeds, steps) of the ``activeslam table1`` sweep."""
 
 
-def _check(sweep: Sweep, result: SweepResult) -> None:
-    if result.ran != len(sweep.runs) or result.failed:
-        raise SystemExit(f"the sweep did not complete: {result}")
+def command(sweep: str, workers: int, dask: bool) -> list[str]:
+    """The ``activeslam table1`` command of one configuration."""
+    seeds, steps = SWEEPS[sweep]
+    executor = ["--dask", "local"] if dask else []
+    return [
+        sys.executable,
+        "-m",
+        "activeslam",
+        "table1",
+        "--seeds",
+        str(seeds),
+        "--steps",
+        steps,
+        *executor,
+        "--workers",
+        str(workers),
+        "--json",
+    ]
 
 
-def on_pool(sweep: Sweep, workers: int) -> float:
-    """Seconds of the sweep over a local process pool of ``workers`` processes (a pool of
-    one process for 1, not this process: the same start-up and hand-over as for 2)."""
+def measure(sweep: str, workers: int, dask: bool) -> dict[str, float]:
+    """Wall-clock and CPU seconds of one configuration in a fresh process."""
+    load = os.getloadavg()[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    with local_pool(workers) as pool, ResultStore(":memory:") as store:
-        result = run_sweep(sweep, store, executor=pool)
-        _check(sweep, result)
-    return time.perf_counter() - started
+    done = subprocess.run(command(sweep, workers, dask), capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(command(sweep, workers, dask))} failed:\n{done.stderr}")
+    json.loads(done.stdout)  # the table: every run succeeded
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"seconds": seconds, "cpu_seconds": cpu, "load_before": load}
 
 
-def on_dask(sweep: Sweep, workers: int) -> float:
-    """Seconds of the sweep on a LocalCluster of ``workers`` processes, its start included."""
-    started = time.perf_counter()
-    with dask_executor("local", workers=workers) as executor, ResultStore(":memory:") as store:
-        result = run_sweep(sweep, store, executor=executor)
-        _check(sweep, result)
-    return time.perf_counter() - started
+def summary(times: dict[int, list[dict[str, float]]]) -> dict[str, Any]:
+    """Every time of one executor on one sweep, and its speed-ups from 1 to 2 workers."""
+    best = {n: min(t["seconds"] for t in times[n]) for n in times}
+    median = {n: statistics.median(t["seconds"] for t in times[n]) for n in times}
+    return {
+        "runs": {str(n): times[n] for n in times},
+        "best_seconds": {str(n): best[n] for n in times},
+        "median_seconds": {str(n): median[n] for n in times},
+        "median_cpu_seconds": {str(n): statistics.median(t["cpu_seconds"] for t in times[n]) for n in times},
+        "speedup": best[1] / best[2],
+        "speedup_of_medians": median[1] / median[2],
+    }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=48, help="runs in the sweep (default 48)")
-    parser.add_argument("--steps", type=int, default=150, help="steps per run (default 150)")
     parser.add_argument("--repeats", type=int, default=3, help="times each configuration runs (default 3)")
+    parser.add_argument("--sweeps", default="short,table1", help="comma-separated: short, table1")
+    parser.add_argument("--dask", action="store_true", help="also Dask LocalClusters of 1 and 2 workers")
     parser.add_argument("--json", metavar="FILE", help="write the results as JSON")
     args = parser.parse_args()
-    sweep = study(args.seeds, args.steps)
-    ways: dict[str, Callable[[Sweep, int], float]] = {"pool": on_pool, "dask": on_dask}
-    # warm-up: compiled kernels cached on disk and imports in the page cache for everyone
-    on_pool(study(2, 5), 1)
-    times: dict[str, dict[int, list[float]]] = {way: {1: [], 2: []} for way in ways}
+    sweeps = args.sweeps.split(",")
+    if unknown := set(sweeps) - set(SWEEPS):
+        parser.error(f"unknown sweeps: {', '.join(sorted(unknown))}")
+    executors = {"local": False, **({"dask": True} if args.dask else {})}
+    measure("short", 1, False)  # warm-up: compiled kernels cached on disk, imports in the page cache
+    times = {(s, e): {1: [], 2: []} for s in sweeps for e in executors}
     for repeat in range(args.repeats):
-        for workers in (1, 2):
-            for way, run in ways.items():
-                seconds = run(sweep, workers)
-                times[way][workers].append(seconds)
-                print(f"repeat {repeat + 1}: {way:<4} {workers} worker(s): {seconds:6.1f} s", flush=True)
-    result = {
-        "sweep": {
-            "scenario": "paper-7",
-            "planner": "hybrid(horizon=3)",
-            "runs": args.seeds,
-            "steps": args.steps,
-        },
+        for sweep in sweeps:
+            for workers in (1, 2):
+                for executor, dask in executors.items():
+                    result = measure(sweep, workers, dask)
+                    times[sweep, executor][workers].append(result)
+                    print(
+                        f"repeat {repeat + 1}: {sweep:<6} {executor:<5} {workers} worker(s): "
+                        f"{result['seconds']:6.1f} s, {result['cpu_seconds']:6.1f} s CPU "
+                        f"(load {result['load_before']:.1f})",
+                        flush=True,
+                    )
+    report: dict[str, Any] = {
+        "sweeps": {name: {"seeds": seeds, "steps": steps} for name, (seeds, steps) in SWEEPS.items()},
         "cpus": os.cpu_count(),
         "machine": platform.machine(),
+        "processor": platform.processor(),
         "python": platform.python_version(),
         "repeats": args.repeats,
-        "executors": {},
+        "results": {},
     }
-    for way in ways:
-        best = {n: min(times[way][n]) for n in (1, 2)}
-        median = {n: statistics.median(times[way][n]) for n in (1, 2)}
-        result["executors"][way] = {
-            "seconds": {str(n): times[way][n] for n in (1, 2)},
-            "speedup": best[1] / best[2],
-            "efficiency": best[1] / best[2] / 2,
-            "speedup_of_medians": median[1] / median[2],
-        }
+    for (sweep, executor), runs in times.items():
+        result = summary(runs)
+        report["results"][f"{sweep}/{executor}"] = result
         print(
-            f"{way:<4}: 1 → 2 workers speed-up {best[1] / best[2]:.2f} (best times; ideal 2, "
-            f"efficiency {best[1] / best[2] / 2:.0%}), {median[1] / median[2]:.2f} (medians)"
+            f"{sweep:<6} {executor:<5}: 1 worker {result['best_seconds']['1']:.1f} s, "
+            f"2 workers {result['best_seconds']['2']:.1f} s (best of {args.repeats}): "
+            f"speed-up {result['speedup']:.2f} ({result['speedup_of_medians']:.2f} of the medians)"
         )
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+        Path(args.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
         print(f"written to {args.json}")
 
 
