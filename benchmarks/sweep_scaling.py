@@ -69,6 +69,16 @@ def measure(sweep: str, workers: int, dask: bool) -> dict[str, float]:
     return {"seconds": seconds, "cpu_seconds": cpu, "load_before": load}
 
 
+def processor() -> str:
+    """The CPU's model name (from ``/proc/cpuinfo`` where there is one)."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text(encoding="utf-8").splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor()
+
+
 def summary(times: dict[int, list[dict[str, float]]]) -> dict[str, Any]:
     """Every time of one executor on one sweep, and its speed-ups from 1 to 2 workers."""
     best = {n: min(t["seconds"] for t in times[n]) for n in times}
@@ -112,7 +122,7 @@ def main() -> None:
         "sweeps": {name: {"seeds": seeds, "steps": steps} for name, (seeds, steps) in SWEEPS.items()},
         "cpus": os.cpu_count(),
         "machine": platform.machine(),
-        "processor": platform.processor(),
+        "processor": processor(),
         "python": platform.python_version(),
         "repeats": args.repeats,
         "results": {},
