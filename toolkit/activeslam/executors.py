@@ -35,7 +35,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from .errors import ActiveSlamError, ConfigurationError, ExecutorError
-from .lookahead import default_backend
+from .lookahead import compiled_kernels
 from .options import integer
 from .registry import default_registry
 from .runs import (
@@ -94,7 +94,7 @@ def _start_worker() -> None:
     pin_blas_threads()
     with suppress(Exception):
         default_registry()
-        default_backend()
+        compiled_kernels()
 
 
 def _leave() -> None:
