@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from collections.abc import Iterator, Sequence
@@ -11,6 +12,8 @@ from concurrent.futures import Executor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
@@ -60,6 +63,24 @@ def _plain(value: Any) -> Any:
     return repr(value)
 
 
+def _finite(value: Any) -> Any:
+    """``value`` with numpy values as Python ones and non-finite floats as ``None``."""
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(v) for key, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _json(value: Any, indent: int | None = None) -> str:
+    """Strict JSON of a command's output: NaN and ±Infinity written as ``null``."""
+    return json.dumps(_finite(value), indent=indent, allow_nan=False)
+
+
 def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
     """List every component with kind, name, origin, description and options."""
     entries: list[dict[str, Any]] = [
@@ -73,7 +94,7 @@ def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
         for e in registry.listing()
     ]
     if args.json:
-        print(json.dumps(entries, indent=2))
+        print(_json(entries, indent=2))
         return 0
     rows = []
     for e in entries:
@@ -107,7 +128,7 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
 
         save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
     if args.json:
-        print(json.dumps(run.to_dict()))
+        print(_json(run.to_dict()))
         return 0
     print(
         f"scenario {scenario.name} ({scenario.source}), planner {run.planner}, "
@@ -156,7 +177,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         "seconds": result.seconds,
     }
     if args.json:
-        print(json.dumps(record))
+        print(_json(record))
         return 0
     whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
     print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
@@ -180,7 +201,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     low, high = summary.interval
     if args.json:
         print(
-            json.dumps(
+            _json(
                 {
                     "scenario": scenario.name,
                     "planner": args.planner,
@@ -213,8 +234,6 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
 
 def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
     """The §III.A worked example: bounds on the smallest eigenvalue of the information."""
-    import numpy as np
-
     from .analysis import PAPER_EXAMPLE, PAPER_REPORTED, worked_example
 
     sensor = load_scenario(INFO_EXAMPLE_SCENARIO, registry=registry).sensor
@@ -222,7 +241,7 @@ def command_info_example(args: argparse.Namespace, registry: Registry) -> int:
         raise ConfigurationError(f"scenario {INFO_EXAMPLE_SCENARIO!r}: its sensor's R is not the example's")
     result = worked_example(sensor)
     if args.json:
-        print(json.dumps({**result, "paper": PAPER_REPORTED, "example": PAPER_EXAMPLE}))
+        print(_json({**result, "paper": PAPER_REPORTED, "example": PAPER_EXAMPLE}))
         return 0
     print("§III.A: one beacon at (0, 0), I0 = diag[100, 100, 100, 1, 1], R = diag[0.2, 0.1]")
     print(
@@ -291,7 +310,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
     if args.out:
         _write_table1_outputs(table, text, Path(args.out), steps)
     if args.json:
-        print(json.dumps(table.to_dict()))
+        print(_json(table.to_dict()))
     else:
         print(text)
         if args.out:
@@ -305,7 +324,7 @@ def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) ->
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "table1.txt").write_text(text + "\n", encoding="utf-8")
-    (out / "table1.json").write_text(json.dumps(table.to_dict(), indent=2), encoding="utf-8")
+    (out / "table1.json").write_text(_json(table.to_dict(), indent=2), encoding="utf-8")
     shortest, longest = min(steps), max(steps)
     runs = {
         key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
@@ -341,7 +360,7 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
             )
             return 130
     if args.json:
-        print(json.dumps({**result.to_dict(), "source": sweep.source, "db": args.db}))
+        print(_json({**result.to_dict(), "source": sweep.source, "db": args.db}))
         return 0
     merged = f" ({sweep.duplicates} listed twice, run once)" if sweep.duplicates else ""
     print(f"sweep {sweep.name} ({sweep.source}): {result.runs} runs{merged}")
@@ -375,11 +394,11 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "report.txt").write_text(text + "\n", encoding="utf-8")
-        (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2), encoding="utf-8")
+        (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
         for name, figure in report_figures(report).items():
             save_figure(figure, out / name)
     if args.json:
-        print(json.dumps(report.to_dict()))
+        print(_json(report.to_dict()))
         return 0
     print(text)
     if args.out:
@@ -429,10 +448,19 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+JSON_HELP = (
+    "--json prints strict JSON on stdout: a non-finite number (NaN, or the -Infinity "
+    "log-det of a singular covariance) is null."
+)
+"""What every command's ``--json`` promises, in ``activeslam --help``."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``activeslam`` command."""
     parser = argparse.ArgumentParser(
-        prog="activeslam", description="Active EKF-SLAM: simulate and plan robot trajectories."
+        prog="activeslam",
+        description="Active EKF-SLAM: simulate and plan robot trajectories.",
+        epilog=JSON_HELP,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

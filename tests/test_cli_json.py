@@ -1,0 +1,71 @@
+"""``--json`` is strict JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from activeslam.cli import main
+
+SINGULAR = """
+[motion]
+model = "unicycle"
+noise_std = [0.0, 0.0]
+
+[sensor]
+model = "range_bearing"
+noise_std = [1.5, 0.02]
+
+[robot]
+pose = [0.0, 0.0, 0.0]
+pose_std = [0.0, 0.0, 0.0]
+
+[landmarks]
+positions = [[8.0, 4.0], [-2.0, 9.0], [3.0, -7.0]]
+
+[controls]
+speed = 1.0
+turn_rates = [-0.4, 0.0, 0.4]
+
+[run]
+steps = 5
+"""
+"""A scenario whose covariance is singular: a certain start pose and no process noise."""
+
+
+def _refuse(constant: str) -> None:
+    raise AssertionError(f"not strict JSON: {constant}")
+
+
+def strict_loads(text: str) -> object:
+    """``json.loads`` that fails on NaN, Infinity and -Infinity."""
+    return json.loads(text, parse_constant=_refuse)
+
+
+def test_plan_logdet_of_a_singular_covariance_is_null(capsys, tmp_path):
+    scenario = tmp_path / "singular.toml"
+    scenario.write_text(SINGULAR, encoding="utf-8")
+    argv = ["plan", str(scenario), "--planner", "greedy", "--objective", "logdet", "--json"]
+    assert main(argv) == 0
+    record = strict_loads(capsys.readouterr().out)
+    assert isinstance(record, dict)
+    assert record["objective"] is None
+    assert record["sequence_indices"] == [0]
+
+
+def test_json_writes_every_non_finite_number_as_null():
+    from activeslam.cli import _json
+
+    value = {
+        "list": [float("nan"), (np.inf, 1.5)],
+        "array": np.array([[1.0, -np.inf]]),
+        "scalars": [np.float32("nan"), np.float64(2.0), np.int64(3), np.bool_(True)],
+        "plain": [None, "text", 4, False],
+    }
+    assert strict_loads(_json(value)) == {
+        "list": [None, [None, 1.5]],
+        "array": [[1.0, None]],
+        "scalars": [None, 2.0, 3, True],
+        "plain": [None, "text", 4, False],
+    }
