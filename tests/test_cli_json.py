@@ -1,10 +1,11 @@
-"""``--json`` is strict JSON."""
+"""``--json`` is strict JSON, and under ``--json`` an error is one JSON object on stderr."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
 
 from activeslam.cli import main
 
@@ -69,3 +70,37 @@ def test_json_writes_every_non_finite_number_as_null():
         "scalars": [None, 2.0, 3, True],
         "plain": [None, "text", 4, False],
     }
+
+
+ERRORS = [
+    pytest.param(["plan", "nosuch", "--planner", "greedy"], "no built-in scenario", id="bad-scenario"),
+    pytest.param(["plan", "paper-3", "--planner", "greedy", "-o", "nosuch=1"], "'nosuch'", id="bad-option"),
+    pytest.param(["simulate", "paper-3", "--planner", "mpc"], "max_nodes", id="refused-search"),
+    pytest.param(["report", "nosuch.sqlite"], "no such results store", id="no-store"),
+]
+
+
+@pytest.mark.parametrize(("argv", "says"), ERRORS)
+def test_an_error_under_json_is_one_json_object_on_stderr(capsys, tmp_path, monkeypatch, argv, says):
+    monkeypatch.chdir(tmp_path)
+    assert main([*argv, "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert len(captured.err.splitlines()) == 1
+    error = strict_loads(captured.err)
+    assert isinstance(error, dict)
+    assert error.keys() == {"error", "command", "exit_code"}
+    assert error["command"] == argv[0]
+    assert error["exit_code"] == 2
+    assert says in error["error"]
+
+
+@pytest.mark.parametrize(("argv", "says"), ERRORS)
+def test_an_error_without_json_stays_one_line_of_text(capsys, tmp_path, monkeypatch, argv, says):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert len(captured.err.splitlines()) == 1
+    assert captured.err.startswith(f"activeslam {argv[0]}: error: ")
+    assert says in captured.err

@@ -450,7 +450,8 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 JSON_HELP = (
     "--json prints strict JSON on stdout: a non-finite number (NaN, or the -Infinity "
-    "log-det of a singular covariance) is null."
+    "log-det of a singular covariance) is null. Under --json an error is one line of JSON "
+    'on stderr, {"error": ..., "command": ..., "exit_code": 2}.'
 )
 """What every command's ``--json`` promises, in ``activeslam --help``."""
 
@@ -541,7 +542,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args, default_registry()))
     except ActiveSlamError as exc:
-        print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
+        if getattr(args, "json", False):
+            print(_json({"error": str(exc), "command": args.command, "exit_code": 2}), file=sys.stderr)
+        else:
+            print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
