@@ -15,10 +15,12 @@ from hypothesis import strategies as st
 from activeslam import (
     Belief,
     ControlError,
+    FilterError,
     ObservationError,
     SlamEKF,
     get_motion_model,
     get_sensor_model,
+    load_scenario,
 )
 from activeslam.belief import landmark_slice
 from activeslam.testing.strategies import beliefs, control_sets, landmark_layouts
@@ -239,3 +241,46 @@ def test_no_private_attribute_of_filterpy_is_written(monkeypatch):
     assert ekf.belief.landmark_ids == (0, 4, 7)
     assert {"x", "P", "F", "Q"} <= written, f"the probe saw only {sorted(written)}"
     assert not [name for name in written if name.startswith("_")], f"written: {sorted(written)}"
+
+
+def paper3_filter() -> SlamEKF:
+    """The paper-3 scenario's filter at its initial pose, no landmarks yet."""
+    scenario = load_scenario("paper-3")
+    pose_cov = np.diag(np.square(scenario.pose_std))
+    return SlamEKF(Belief.for_robot(scenario.pose, pose_cov), scenario.motion, scenario.sensor)
+
+
+@pytest.mark.parametrize(
+    ("seen", "step", "message"),
+    [
+        (
+            {3: [4.0, 0.5]},
+            lambda ekf: ekf.update({5: [1e300, 0.1]}),
+            r"update with landmarks \[5\] .*not finite",
+        ),
+        (
+            {3: [4.0, 0.5]},
+            lambda ekf: ekf.predict([1e300, 0.0]),
+            r"predict with control \[1e\+300, 0.0\] .*not finite",
+        ),
+        # landmark 5 joins at range 0, i.e. at the robot's estimated position; seeing it again fails
+        (
+            {3: [4.0, 0.5], 5: [0.0, 0.1]},
+            lambda ekf: ekf.update({5: [1.0, 0.1]}),
+            r"jacobian of landmarks \[5\] is not finite",
+        ),
+    ],
+)
+def test_a_step_that_would_break_the_estimate_is_refused_and_changes_nothing(seen, step, message):
+    ekf = paper3_filter()
+    ekf.update(seen)
+    before = snapshot(ekf)
+    with pytest.raises(FilterError, match=message):
+        step(ekf)
+    after = snapshot(ekf)
+    np.testing.assert_array_equal(after[0], before[0])
+    np.testing.assert_array_equal(after[1], before[1])
+    assert after[2] == before[2]
+    ekf.predict([1.0, 0.1])  # and the filter keeps working
+    ekf.update({3: [3.5, 0.6]})
+    assert is_psd(ekf.belief.cov)

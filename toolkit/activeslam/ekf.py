@@ -15,8 +15,9 @@ from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike
 
 from .belief import Belief, landmark_slice
-from .errors import ConfigurationError, ControlError, ObservationError
+from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
+from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import real_array
 
 ROBOT = slice(0, ROBOT_DIM)
@@ -25,6 +26,20 @@ ROBOT = slice(0, ROBOT_DIM)
 def symmetrised(matrix: Array) -> Array:
     """``(A + Aᵀ) / 2``: removes the round-off asymmetry of a covariance update."""
     return 0.5 * (matrix + matrix.T)
+
+
+def checked_estimate(step: str, mean: Array, cov: Array) -> tuple[Array, Array]:
+    """``(mean, cov)`` if it is a valid estimate, else :class:`FilterError` naming ``step``."""
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+        raise FilterError(f"{step} would make the estimate not finite; the filter is unchanged")
+    if not is_symmetric(cov):
+        raise FilterError(f"{step} would make the covariance not symmetric; the filter is unchanged")
+    if not is_psd(cov):
+        raise FilterError(
+            f"{step} would make the covariance not positive semi-definite (smallest eigenvalue "
+            f"{smallest_eigenvalue(cov):.3g}); the filter is unchanged"
+        )
+    return mean, cov
 
 
 def observation_matrix(
@@ -111,22 +126,25 @@ class SlamEKF:
         except ConfigurationError as exc:
             raise ControlError(str(exc)) from None
         n = self._mean.shape[0]
-        f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
-        transition = np.eye(n)
-        transition[ROBOT, ROBOT] = f1
-        process_noise = np.zeros((n, n))
-        process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
-        kf = _MotionModelEKF(self.motion, self._mean, self._cov)
-        kf.F = transition
-        kf.Q = process_noise
-        kf.predict(u=u)
-        self._mean, self._cov = kf.x[:, 0], symmetrised(kf.P)
+        with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
+            f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
+            transition = np.eye(n)
+            transition[ROBOT, ROBOT] = f1
+            process_noise = np.zeros((n, n))
+            process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
+            kf = _MotionModelEKF(self.motion, self._mean, self._cov)
+            kf.F = transition
+            kf.Q = process_noise
+            kf.predict(u=u)
+            mean, cov = kf.x[:, 0], symmetrised(kf.P)
+        self._mean, self._cov = checked_estimate(f"predict with control {u.tolist()}", mean, cov)
 
     def update(self, observations: Mapping[Any, ArrayLike]) -> None:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
 
         Raises :class:`ObservationError` and leaves the filter unchanged if any entry is
-        malformed (an id that is not an integer, a ``z`` of the wrong shape or not finite).
+        malformed (an id that is not an integer, a ``z`` of the wrong shape or not finite),
+        :class:`FilterError` if the new estimate would be invalid.
         """
         checked = self._checked(observations)
         known = sorted(
@@ -134,10 +152,12 @@ class SlamEKF:
         )
         new = sorted((i, z) for i, z in checked.items() if i not in self._landmark_ids)
         mean, cov = self._mean, self._cov
-        if known:
-            mean, cov = self._corrected([slot for slot, _ in known], np.stack([z for _, z in known]))
-        for _, z in new:
-            mean, cov = augmented(mean, cov, self.sensor, z)
+        with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
+            if known:
+                mean, cov = self._corrected([slot for slot, _ in known], np.stack([z for _, z in known]))
+            for _, z in new:
+                mean, cov = augmented(mean, cov, self.sensor, z)
+        mean, cov = checked_estimate(f"update with landmarks {sorted(checked)}", mean, cov)
         self._mean, self._cov, self._landmark_ids = mean, cov, self._landmark_ids + [i for i, _ in new]
 
     def _checked(self, observations: Mapping[Any, ArrayLike]) -> dict[int, Array]:
@@ -180,7 +200,18 @@ class SlamEKF:
             return np.stack([x[landmark_slice(s), 0] for s in slots])
 
         def jacobian(x: Array) -> Array:
-            return observation_matrix(sensor, x[ROBOT, 0], landmarks(x), slots, x.shape[0])
+            h = observation_matrix(sensor, x[ROBOT, 0], landmarks(x), slots, x.shape[0])
+            broken = [
+                self._landmark_ids[s]
+                for r, s in enumerate(slots)
+                if not np.all(np.isfinite(h[k * r : k * (r + 1)]))
+            ]
+            if broken:
+                raise FilterError(
+                    f"update: the observation jacobian of landmarks {broken} is not finite (an estimate "
+                    "at the robot's position?); the filter is unchanged"
+                )
+            return h
 
         def predicted(x: Array) -> Array:
             return sensor.observe(x[ROBOT, 0], landmarks(x)).reshape(-1, 1)
@@ -190,7 +221,12 @@ class SlamEKF:
 
         kf = _MotionModelEKF(self.motion, self._mean, self._cov, dim_z=k * len(slots))
         noise = np.kron(np.eye(len(slots)), sensor.noise_cov)
-        kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
+        try:
+            kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
+        except np.linalg.LinAlgError as exc:
+            raise FilterError(
+                f"update: the innovation covariance cannot be inverted ({exc}); the filter is unchanged"
+            ) from None
         mean = kf.x[:, 0]
         mean[2] = wrap_angle(mean[2])
         return mean, symmetrised(kf.P)

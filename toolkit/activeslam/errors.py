@@ -23,6 +23,11 @@ class ControlError(ActiveSlamError, ValueError):
     """A control handed to a model or filter is malformed; nothing was changed."""
 
 
+class FilterError(ActiveSlamError, ArithmeticError):
+    """A filter step would leave an invalid estimate (not finite, not symmetric or not
+    positive semi-definite); the filter is unchanged."""
+
+
 class UnknownComponentError(ConfigurationError, LookupError):
     """No plugin registered a component of that kind under that name."""
 
