@@ -144,6 +144,8 @@ BAD_OBSERVATIONS = [
     ({"a": [1.0, 0.2]}, "landmark id must be an integer"),
     ({True: [1.0, 0.2]}, "landmark id must be an integer"),
     ({1.5: [1.0, 0.2]}, "landmark id must be an integer"),
+    ({-5: [1.0, 0.2]}, "landmark id must be non-negative, got -5"),
+    ({np.int64(-1): [1.0, 0.2]}, "landmark id must be non-negative, got -1"),
     ([(0, [1.0, 0.2])], "observations must map"),
 ]
 

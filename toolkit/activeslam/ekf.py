@@ -143,7 +143,7 @@ class SlamEKF:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
 
         Raises :class:`ObservationError` and leaves the filter unchanged if any entry is
-        malformed (an id that is not an integer, a ``z`` of the wrong shape or not finite),
+        malformed (an id that is not a non-negative integer, a ``z`` of the wrong shape or not finite),
         :class:`FilterError` if the new estimate would be invalid.
         """
         checked = self._checked(observations)
@@ -173,6 +173,8 @@ class SlamEKF:
                 raise ObservationError(
                     f"landmark id must be an integer, got {landmark_id!r} ({type(landmark_id).__name__})"
                 )
+            if landmark_id < 0:
+                raise ObservationError(f"landmark id must be non-negative, got {landmark_id}")
             try:
                 z = np.array(value, dtype=float)
             except (TypeError, ValueError):
