@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +20,7 @@ from tqdm.auto import tqdm
 
 from .belief import Belief
 from .ekf import SlamEKF
-from .errors import ConfigurationError
+from .errors import ConfigurationError, FilterError
 from .models import Array
 from .planning import Planner, PlanResult, StochasticPlanner
 from .scenario import Scenario
@@ -151,6 +152,15 @@ def run_stream(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
 
 
+@contextmanager
+def at_step(k: int) -> Iterator[None]:
+    """Prefix a :class:`FilterError` raised inside with ``step k:``."""
+    try:
+        yield
+    except FilterError as exc:
+        raise FilterError(f"step {k}: {exc}") from None
+
+
 def simulate(
     scenario: Scenario,
     planner: Planner,
@@ -165,7 +175,9 @@ def simulate(
     The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
     as a private copy, so state it keeps between decisions stays within this run; a
     :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
-    ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``.
+    ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``. A filter step
+    that would leave an invalid estimate stops the run with a :class:`FilterError` that
+    names the step ``k`` it would have produced.
     """
     if not isinstance(planner, Planner):
         raise ConfigurationError(
@@ -183,7 +195,8 @@ def simulate(
     process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 
     truth = scenario.pose.copy()
-    ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
+    with at_step(0):
+        ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
     true_poses, est_poses, robot_covs, traces, states = [], [], [], [], []
     controls, indices, seconds = [], [], []
 
@@ -208,8 +221,9 @@ def simulate(
         index = control_index(result, problem.controls, name)
         u = problem.controls[index]
         truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
-        ekf.predict(u)
-        ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
+        with at_step(k + 1):
+            ekf.predict(u)
+            ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
         controls.append(u)
         indices.append(index)
         record(k + 1)
