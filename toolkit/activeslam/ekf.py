@@ -28,10 +28,16 @@ def symmetrised(matrix: Array) -> Array:
     return 0.5 * (matrix + matrix.T)
 
 
-def checked_estimate(step: str, mean: Array, cov: Array) -> tuple[Array, Array]:
-    """``(mean, cov)`` if it is a valid estimate, else :class:`FilterError` naming ``step``."""
+def checked_estimate(step: str, mean: Array, cov: Array, *, eigenvalues: bool = True) -> tuple[Array, Array]:
+    """``(mean, cov)`` if it is a valid estimate, else :class:`FilterError` naming ``step``.
+
+    ``eigenvalues=False`` checks finiteness alone: enough after a prediction, whose
+    ``F P Fᵀ + Q`` of a valid ``P`` is symmetric and positive semi-definite unless it overflows.
+    """
     if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
         raise FilterError(f"{step} would make the estimate not finite; the filter is unchanged")
+    if not eigenvalues:
+        return mean, cov
     if not is_symmetric(cov):
         raise FilterError(f"{step} would make the covariance not symmetric; the filter is unchanged")
     if not is_psd(cov):
@@ -137,7 +143,9 @@ class SlamEKF:
             kf.Q = process_noise
             kf.predict(u=u)
             mean, cov = kf.x[:, 0], symmetrised(kf.P)
-        self._mean, self._cov = checked_estimate(f"predict with control {u.tolist()}", mean, cov)
+        self._mean, self._cov = checked_estimate(
+            f"predict with control {u.tolist()}", mean, cov, eigenvalues=False
+        )
 
     def update(self, observations: Mapping[Any, ArrayLike]) -> None:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
