@@ -42,6 +42,7 @@ def test_beliefs_are_immutable_copies():
         (np.full(3, np.nan), np.eye(3), (), "finite"),
         (np.zeros(7), np.eye(7), (1, 1), "unique"),
         (np.zeros(5), np.eye(5), ("a",), "integers"),
+        (np.zeros(3), -np.eye(3), (), "positive semi-definite; smallest eigenvalue -1"),
     ],
 )
 def test_invalid_beliefs_are_rejected(mean, cov, ids, message):

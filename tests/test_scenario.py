@@ -108,6 +108,13 @@ BAD = [
     (edit("sensor.model", "lidar"), r"sensor.model: unknown sensor model 'lidar'; known: range_bearing"),
     (edit("motion.wheelbase", 2.0), r"\[motion\].*wheelbase.*it takes: dt, noise_std"),
     (edit("robot.pose", [0.0, 0.0]), r"robot.pose must have shape \(3\)"),
+    (edit("robot.pose", [True, False, 0.0]), r"robot.pose must be an array of numbers"),
+    (edit("landmarks.positions", [[5.0, 5.0], [5.0, 5.0]]), r"landmarks.positions has repeated positions"),
+    (
+        edit("landmarks.positions", [[5.0, 5.0], [0.0, 0.0]]),
+        r"landmarks.positions\[1\] is at the robot's start robot.pose",
+    ),
+    (edit("sensor.field_of_view", 7.0), r"\[sensor\].*field_of_view must be at most 6.28319"),
     (edit("robot.pose_std", [0.1, -0.1, 0.1]), r"robot.pose_std must be non-negative"),
     (edit("robot.heading", 1.0), r"unknown field robot.heading; expected: pose, pose_std"),
     (edit("landmarks.positions", [[1.0, 2.0, 3.0]]), r"landmarks.positions must have shape"),

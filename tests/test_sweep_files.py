@@ -150,6 +150,10 @@ BAD = [
         "index must be an integer",
     ),
     (
+        ONE + 'planners = ["greedy", { name = "circular", options = { index = 3 } }]\n',
+        "planners[1]: with scenario 'paper-3': circular: index 3 is outside the 3 controls of U",
+    ),
+    (
         ONE + 'planners = [{ name = "greedy", options = { objective = "logdet" } }]\n',
         "planners[0].options.objective: set the objectives field instead",
     ),
@@ -222,7 +226,7 @@ def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
     page = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
     blocks = re.findall(r"```toml\n(.*?)```", page, re.S)
     assert len(blocks) == 3
-    scenario = resources.files("activeslam") / "scenarios" / "paper-3.toml"
+    scenario = resources.files("activeslam") / "scenarios" / "paper-7.toml"  # circular's index 4 is in U
     (tmp_path / "my-world.toml").write_text(scenario.read_text("utf-8"))
     counts = []
     for i, block in enumerate(blocks):

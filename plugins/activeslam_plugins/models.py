@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -92,7 +93,8 @@ class RangeBearing:
     max_range : float, optional
         Landmarks farther than this [m] are not seen (default: no limit).
     field_of_view : float, optional
-        Full angle [rad] of the sensor's view, centred on the heading (default: all around).
+        Full angle [rad] of the sensor's view, centred on the heading, at most 2π
+        (default: all around).
     """
 
     name = "range_bearing"
@@ -111,7 +113,7 @@ class RangeBearing:
         self.field_of_view = (
             None
             if field_of_view is None
-            else real_number("field_of_view", field_of_view, strictly_positive=True)
+            else real_number("field_of_view", field_of_view, maximum=2.0 * math.pi, strictly_positive=True)
         )
         self._noise_cov = np.diag(self.noise_std**2)
         self._noise_cov.flags.writeable = False

@@ -44,15 +44,24 @@ class Circular:
     def __init__(self, index: Any = 0) -> None:
         self.index = integer("index", index)
 
+    def check_problem(self, problem: PlanningProblem) -> None:
+        """:class:`ConfigurationError` unless ``index`` is a row of the problem's ``U``
+        (the sweep reader calls this for each scenario before anything runs)."""
+        count = problem.controls.shape[0]
+        if not -count <= self.index < count:
+            raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """Always row ``index`` of ``U`` (negative indices count from the end)."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
-        count = problem.controls.shape[0]
-        if not -count <= self.index < count:
-            raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
+        self.check_problem(problem)
         return PlanResult.from_indices(
-            problem, (self.index % count,), objective=None, nodes=0, seconds=time.perf_counter() - started
+            problem,
+            (self.index % problem.controls.shape[0],),
+            objective=None,
+            nodes=0,
+            seconds=time.perf_counter() - started,
         )
 
 

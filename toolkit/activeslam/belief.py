@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
-from .numerics import is_symmetric
+from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 
 
 class Ellipse(NamedTuple):
@@ -69,6 +69,11 @@ class Belief:
             raise ValueError(f"belief landmark ids must be unique, got {ids}")
         if not is_symmetric(cov):
             raise ValueError("belief cov must be symmetric")
+        if not is_psd(cov):
+            raise ValueError(
+                "belief cov must be positive semi-definite; smallest eigenvalue "
+                f"{smallest_eigenvalue(cov):.3g}"
+            )
         mean.flags.writeable = False
         cov.flags.writeable = False
         object.__setattr__(self, "mean", mean)

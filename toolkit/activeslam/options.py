@@ -13,7 +13,12 @@ from .errors import ConfigurationError
 
 
 def real_number(
-    name: str, value: Any, *, minimum: float | None = None, strictly_positive: bool = False
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    strictly_positive: bool = False,
 ) -> float:
     """``value`` as a finite float, or :class:`ConfigurationError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
@@ -25,6 +30,8 @@ def real_number(
         raise ConfigurationError(f"{name} must be positive, got {value!r}")
     if minimum is not None and number < minimum:
         raise ConfigurationError(f"{name} must be at least {minimum}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise ConfigurationError(f"{name} must be at most {maximum:.6g}, got {value!r}")
     return number
 
 
@@ -42,6 +49,8 @@ def real_array(
 ) -> NDArray[np.float64]:
     """``value`` as a finite float array of ``shape`` (``None`` matches any length)."""
     try:
+        if _has_bool(value):
+            raise ValueError("booleans are not numbers")
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigurationError(f"{name} must be an array of numbers, got {value!r}") from None
@@ -59,6 +68,15 @@ def real_array(
     if positive and np.any(array <= 0.0):
         raise ConfigurationError(f"{name} must be positive, got {value!r}")
     return array
+
+
+def _has_bool(value: Any) -> bool:
+    """Whether ``value`` is or holds a boolean (which NumPy would take as 0 or 1)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype == np.bool_ or (value.dtype == object and any(map(_has_bool, value.flat)))
+    if isinstance(value, list | tuple):
+        return any(map(_has_bool, value))
+    return isinstance(value, bool | np.bool_)
 
 
 def parse_option(text: str) -> tuple[str, Any]:

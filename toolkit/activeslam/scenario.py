@@ -124,6 +124,7 @@ def scenario_from_tables(
     landmarks = field("landmarks", "positions", lambda k, v: real_array(k, v, (None, 2)))
     if landmarks.size == 0:
         landmarks = landmarks.reshape(0, 2)
+    _check_landmarks(landmarks, pose, source)
     controls = _read_controls(document["controls"], motion.control_dim, source)
     run = document.get("run", {})
     steps = field("run", "steps", lambda k, v: integer(k, v, minimum=1)) if "steps" in run else 50
@@ -182,6 +183,18 @@ def _build_model(table: str, kind: str, document: Mapping[str, Any], source: str
         raise ScenarioError(f"{source}: {table}.model: {exc}") from None
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: [{table}] {exc}") from None
+
+
+def _check_landmarks(landmarks: Array, pose: Array, source: str) -> None:
+    """Landmarks are distinct and none is at the robot's start (range 0, no bearing)."""
+    if np.unique(landmarks, axis=0).shape[0] != landmarks.shape[0]:
+        raise ScenarioError(f"{source}: landmarks.positions has repeated positions")
+    at_start = np.flatnonzero(np.all(landmarks == pose[:2], axis=1))
+    if at_start.size:
+        raise ScenarioError(
+            f"{source}: landmarks.positions[{at_start[0]}] is at the robot's start robot.pose; "
+            "its bearing is undefined"
+        )
 
 
 def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> Array:

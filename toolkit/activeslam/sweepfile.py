@@ -16,6 +16,7 @@ from typing import Any
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
 from .options import integer
+from .planning import Planner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
 from .scenario import Scenario, load_scenario
@@ -173,7 +174,8 @@ class _Reader:
                 for i, o in enumerate(self.strings(where_objectives, objectives_value))
             ]
         )
-        planners = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        built = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        planners = [(name, options) for name, options, _ in built]
         where_steps, steps_value = self.value(prefix, grid, "steps")
         where_seeds, seeds_value = self.value(prefix, grid, "seeds")
         if where_seeds == "":
@@ -183,6 +185,7 @@ class _Reader:
             )
         seeds = self.seeds(where_seeds, seeds_value)
         for scenario in scenarios:
+            self.check_planners(where, built, scenario)
             lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
             tables = canonical_json(dict(scenario.document))
             for length in lengths:
@@ -190,6 +193,20 @@ class _Reader:
                     for planner, options in planners:
                         for seed in seeds:
                             yield RunSpec(scenario.name, planner, options, length, seed, objective, tables)
+
+    def check_planners(
+        self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario
+    ) -> None:
+        """Planners with a ``check_problem(problem)`` method check their options against
+        each scenario's models and ``U`` (e.g. ``circular``'s ``index``)."""
+        for i, (_, _, planner) in enumerate(planners):
+            check = getattr(planner, "check_problem", None)
+            if check is None:
+                continue
+            try:
+                check(scenario.problem)
+            except ConfigurationError as exc:
+                raise self.fail(f"{where}[{i}]", f"with scenario {scenario.name!r}: {exc}") from None
 
     def strings(self, where: str, value: Any) -> list[str]:
         values = [value] if isinstance(value, str) else value
@@ -215,7 +232,7 @@ class _Reader:
 
     def planner(
         self, where: str, value: Any, objectives: Sequence[str]
-    ) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    ) -> tuple[str, tuple[tuple[str, Any], ...], Planner]:
         if isinstance(value, str):
             value = {"name": value}
         if not isinstance(value, Mapping):
@@ -232,14 +249,14 @@ class _Reader:
             raise self.fail(f"{where}.options.objective", "set the objectives field instead")
         try:
             spec = RunSpec("", name, tuple(options.items()), objective=objectives[0])
-            self.registry.create("planner", name, **spec.planner_options(self.registry))
+            planner = self.registry.create("planner", name, **spec.planner_options(self.registry))
         except ConfigurationError as exc:
             raise self.fail(where, str(exc)) from None
         own = planner_label(name, spec.options)
         if label is not None and self.labels.setdefault(own, label) != label:
             raise self.fail(f"{where}.label", f"{own} is labelled {self.labels[own]!r} already")
         self.grid_labels.append(own)
-        return name, spec.options
+        return name, spec.options, planner
 
     def steps(self, where: str, value: Any) -> list[int]:
         values = value if isinstance(value, list) else [value]
