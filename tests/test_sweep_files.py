@@ -167,6 +167,12 @@ BAD = [
     ),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = -1\n', "seeds must be at least 1"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = [1, 1]\n', "distinct seeds"),
+    (ONE.replace("2", "1000000000000") + 'planners = ["greedy"]\n', "seeds must be at most 1_000_000"),
+    (
+        'scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = { count = 1000000000000 }\n',
+        "seeds.count must be at most 1_000_000",
+    ),
+    (ONE + 'planners = ["greedy"]\nsteps = [5, 100000000000000]\n', "steps[1] must be at most 1_000_000"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = [0, -2]\n', "seeds[1] must be at least 0"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = { begin = 2 }\n', "seeds.begin: unknown field"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = true\n', "seeds must be an integer"),

@@ -9,9 +9,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from activeslam import hookimpl
+from activeslam.errors import ConfigurationError
 from activeslam.models import Array, wrap_angle
 from activeslam.options import real_array, real_number
 from activeslam.specs import MotionModelSpec, SensorModelSpec
+
+MAX_DT = 1e3
+"""Longest sampling time [s]; far longer ones overflow the motion model."""
+MIN_NOISE_STD = 1e-6
+"""Smallest sensor standard deviation (range [m], bearing [rad]); smaller ones (1e-10) made
+the compiled EKF update divide by zero."""
 
 
 class Unicycle:
@@ -23,7 +30,7 @@ class Unicycle:
     Parameters
     ----------
     dt : float
-        Sampling time ``T`` [s].
+        Sampling time ``T`` [s], at most ``MAX_DT`` (1000 s).
     noise_std : pair of float
         Standard deviations ``[σ_v, σ_γ]`` of the speed [m/s] and turn-rate [rad/s] noise.
     """
@@ -33,7 +40,7 @@ class Unicycle:
     noise_dim = 2
 
     def __init__(self, dt: Any = 1.0, noise_std: Any = (0.1, 0.05)) -> None:
-        self.dt = real_number("dt", dt, strictly_positive=True)
+        self.dt = real_number("dt", dt, maximum=MAX_DT, strictly_positive=True)
         self.noise_std = real_array("noise_std", noise_std, (2,), nonnegative=True)
         self._noise_cov = np.diag(self.noise_std**2)
         self._noise_cov.flags.writeable = False
@@ -89,7 +96,8 @@ class RangeBearing:
     Parameters
     ----------
     noise_std : pair of float
-        Standard deviations ``[σ_r, σ_θ]`` of range [m] and bearing [rad].
+        Standard deviations ``[σ_r, σ_θ]`` of range [m] and bearing [rad], each at least
+        ``MIN_NOISE_STD`` (1e-6).
     max_range : float, optional
         Landmarks farther than this [m] are not seen (default: no limit).
     field_of_view : float, optional
@@ -107,6 +115,8 @@ class RangeBearing:
         field_of_view: Any = None,
     ) -> None:
         self.noise_std = real_array("noise_std", noise_std, (2,), positive=True)
+        if np.any(self.noise_std < MIN_NOISE_STD):
+            raise ConfigurationError(f"noise_std must be at least {MIN_NOISE_STD:g}, got {noise_std!r}")
         self.max_range = (
             None if max_range is None else real_number("max_range", max_range, strictly_positive=True)
         )

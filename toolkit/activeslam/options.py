@@ -35,19 +35,28 @@ def real_number(
     return number
 
 
-def integer(name: str, value: Any, *, minimum: int | None = None) -> int:
+def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None) -> int:
     """``value`` as an int (not a bool), or :class:`ConfigurationError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise ConfigurationError(f"{name} must be an integer, got {value!r}")
     if minimum is not None and value < minimum:
         raise ConfigurationError(f"{name} must be at least {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ConfigurationError(f"{name} must be at most {maximum:_}, got {value!r}")
     return int(value)
 
 
 def real_array(
-    name: str, value: Any, shape: tuple[int | None, ...], *, nonnegative: bool = False, positive: bool = False
+    name: str,
+    value: Any,
+    shape: tuple[int | None, ...],
+    *,
+    nonnegative: bool = False,
+    positive: bool = False,
+    magnitude: float | None = None,
 ) -> NDArray[np.float64]:
-    """``value`` as a finite float array of ``shape`` (``None`` matches any length)."""
+    """``value`` as a finite float array of ``shape`` (``None`` matches any length), each
+    entry within ±``magnitude`` if given."""
     try:
         if _has_bool(value):
             raise ValueError("booleans are not numbers")
@@ -67,6 +76,8 @@ def real_array(
         raise ConfigurationError(f"{name} must be non-negative, got {value!r}")
     if positive and np.any(array <= 0.0):
         raise ConfigurationError(f"{name} must be positive, got {value!r}")
+    if magnitude is not None and np.any(np.abs(array) > magnitude):
+        raise ConfigurationError(f"{name} must lie within ±{magnitude:g}, got {value!r}")
     return array
 
 

@@ -38,6 +38,15 @@ OPTIONAL_TABLES = {"run", "belief"}
 
 T = TypeVar("T")
 
+MAX_COORDINATE = 1e6
+"""Largest magnitude of a pose, landmark or belief mean entry [m, rad], and of a pose std."""
+MAX_CONTROL = 1e3
+"""Largest magnitude of a control entry (for the unicycle: m/s and rad/s)."""
+MAX_COVARIANCE = 1e12
+"""Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
+MAX_STEPS = 1_000_000
+"""Longest run; a run keeps its whole trajectory in memory."""
+
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
@@ -115,19 +124,29 @@ def scenario_from_tables(
     motion = _build_model("motion", "motion_model", document, source, registry)
     sensor = _build_model("sensor", "sensor_model", document, source, registry)
     robot = document["robot"]
-    pose = field("robot", "pose", lambda k, v: real_array(k, v, (ROBOT_DIM,)))
+    pose = field("robot", "pose", lambda k, v: real_array(k, v, (ROBOT_DIM,), magnitude=MAX_COORDINATE))
     pose_std = (
-        field("robot", "pose_std", lambda k, v: real_array(k, v, (ROBOT_DIM,), nonnegative=True))
+        field(
+            "robot",
+            "pose_std",
+            lambda k, v: real_array(k, v, (ROBOT_DIM,), nonnegative=True, magnitude=MAX_COORDINATE),
+        )
         if "pose_std" in robot
         else np.zeros(ROBOT_DIM)
     )
-    landmarks = field("landmarks", "positions", lambda k, v: real_array(k, v, (None, 2)))
+    landmarks = field(
+        "landmarks", "positions", lambda k, v: real_array(k, v, (None, 2), magnitude=MAX_COORDINATE)
+    )
     if landmarks.size == 0:
         landmarks = landmarks.reshape(0, 2)
     _check_landmarks(landmarks, pose, source)
     controls = _read_controls(document["controls"], motion.control_dim, source)
     run = document.get("run", {})
-    steps = field("run", "steps", lambda k, v: integer(k, v, minimum=1)) if "steps" in run else 50
+    steps = (
+        field("run", "steps", lambda k, v: integer(k, v, minimum=1, maximum=MAX_STEPS))
+        if "steps" in run
+        else 50
+    )
     truth_noise = run.get("truth_noise", True)
     if not isinstance(truth_noise, bool):
         raise ScenarioError(f"{source}: run.truth_noise must be true or false, got {truth_noise!r}")
@@ -202,10 +221,10 @@ def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> A
         if "set" in table:
             if {"speed", "turn_rates"} & set(table):
                 raise ConfigurationError("controls: give either set or speed with turn_rates, not both")
-            controls = real_array("controls.set", table["set"], (None, control_dim))
+            controls = real_array("controls.set", table["set"], (None, control_dim), magnitude=MAX_CONTROL)
         elif {"speed", "turn_rates"} <= set(table):
-            speed = real_array("controls.speed", table["speed"], ())
-            turns = real_array("controls.turn_rates", table["turn_rates"], (None,))
+            speed = real_array("controls.speed", table["speed"], (), magnitude=MAX_CONTROL)
+            turns = real_array("controls.turn_rates", table["turn_rates"], (None,), magnitude=MAX_CONTROL)
             controls = np.stack([np.full_like(turns, speed), turns], axis=-1)
         else:
             raise ConfigurationError("controls: give set = [[...], ...] or speed = v with turn_rates = [...]")
@@ -220,7 +239,7 @@ def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> A
 
 def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> Belief:
     try:
-        mean = real_array("belief.mean", table["mean"], (None,))
+        mean = real_array("belief.mean", table["mean"], (None,), magnitude=MAX_COORDINATE)
         default_ids = list(range((mean.shape[0] - ROBOT_DIM) // 2))
         ids = table.get("landmark_ids", default_ids)
         if not isinstance(ids, list) or not all(
@@ -230,12 +249,14 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
                 f"belief.landmark_ids must be indices into landmarks.positions "
                 f"(0 to {num_landmarks - 1}), got {ids!r}"
             )
+        if len(set(ids)) != len(ids):
+            raise ConfigurationError(f"belief.landmark_ids must not repeat a landmark, got {ids!r}")
         n = ROBOT_DIM + 2 * len(ids)
         if mean.shape != (n,):
             raise ConfigurationError(
                 f"belief.mean must have {n} entries (pose and {len(ids)} landmarks), got {mean.shape[0]}"
             )
-        cov = real_array("belief.cov", table["cov"], (n, n))
+        cov = real_array("belief.cov", table["cov"], (n, n), magnitude=MAX_COVARIANCE)
         if not is_symmetric(cov):
             raise ConfigurationError("belief.cov must be symmetric")
         if not is_psd(cov):

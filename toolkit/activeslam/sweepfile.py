@@ -19,13 +19,15 @@ from .options import integer
 from .planning import Planner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
-from .scenario import Scenario, load_scenario
+from .scenario import MAX_STEPS, Scenario, load_scenario
 from .specs import DEFAULT_OBJECTIVE
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths"}
 REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
+MAX_SEEDS = 1_000_000
+"""Most seeds of one grid."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,7 +266,9 @@ class _Reader:
             if not values:
                 raise ConfigurationError(f"{where} must not be empty")
             return [
-                integer(f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1)
+                integer(
+                    f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1, maximum=MAX_STEPS
+                )
                 for i, v in enumerate(values)
             ]
         except ConfigurationError as exc:
@@ -275,14 +279,14 @@ class _Reader:
             if isinstance(value, Mapping):
                 self.check_keys(value, {"start", "count"}, where)
                 start = integer(f"{where}.start", value.get("start", 0), minimum=0)
-                count = integer(f"{where}.count", value.get("count"), minimum=1)
+                count = integer(f"{where}.count", value.get("count"), minimum=1, maximum=MAX_SEEDS)
                 return list(range(start, start + count))
             if isinstance(value, list):
                 seeds = [integer(f"{where}[{i}]", v, minimum=0) for i, v in enumerate(value)]
                 if not seeds or len(set(seeds)) != len(seeds):
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
-            return list(range(integer(where, value, minimum=1)))
+            return list(range(integer(where, value, minimum=1, maximum=MAX_SEEDS)))
         except SweepError:
             raise
         except ConfigurationError as exc:
