@@ -150,6 +150,10 @@ BAD = [
         "index must be an integer",
     ),
     (
+        ONE + 'planners = ["greedy", { name = "circular", options = { index = 3 } }]\n',
+        "planners[1]: with scenario 'paper-3': circular: index 3 is outside the 3 controls of U",
+    ),
+    (
         ONE + 'planners = [{ name = "greedy", options = { objective = "logdet" } }]\n',
         "planners[0].options.objective: set the objectives field instead",
     ),
@@ -163,6 +167,12 @@ BAD = [
     ),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = -1\n', "seeds must be at least 1"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = [1, 1]\n', "distinct seeds"),
+    (ONE.replace("2", "1000000000000") + 'planners = ["greedy"]\n', "seeds must be at most 1_000_000"),
+    (
+        'scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = { count = 1000000000000 }\n',
+        "seeds.count must be at most 1_000_000",
+    ),
+    (ONE + 'planners = ["greedy"]\nsteps = [5, 100000000000000]\n', "steps[1] must be at most 1_000_000"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = [0, -2]\n', "seeds[1] must be at least 0"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = { begin = 2 }\n', "seeds.begin: unknown field"),
     ('scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = true\n', "seeds must be an integer"),
@@ -222,7 +232,7 @@ def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
     page = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text(encoding="utf-8")
     blocks = re.findall(r"```toml\n(.*?)```", page, re.S)
     assert len(blocks) == 3
-    scenario = resources.files("activeslam") / "scenarios" / "paper-3.toml"
+    scenario = resources.files("activeslam") / "scenarios" / "paper-7.toml"  # circular's index 4 is in U
     (tmp_path / "my-world.toml").write_text(scenario.read_text("utf-8"))
     counts = []
     for i, block in enumerate(blocks):

@@ -16,15 +16,18 @@ from typing import Any
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
 from .options import integer
+from .planning import Planner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
-from .scenario import Scenario, load_scenario
+from .scenario import MAX_STEPS, Scenario, load_scenario
 from .specs import DEFAULT_OBJECTIVE
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths"}
 REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
+MAX_SEEDS = 1_000_000
+"""Most seeds of one grid."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,7 +176,8 @@ class _Reader:
                 for i, o in enumerate(self.strings(where_objectives, objectives_value))
             ]
         )
-        planners = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        built = [self.planner(f"{where}[{i}]", p, objectives) for i, p in enumerate(planners_value)]
+        planners = [(name, options) for name, options, _ in built]
         where_steps, steps_value = self.value(prefix, grid, "steps")
         where_seeds, seeds_value = self.value(prefix, grid, "seeds")
         if where_seeds == "":
@@ -183,6 +187,7 @@ class _Reader:
             )
         seeds = self.seeds(where_seeds, seeds_value)
         for scenario in scenarios:
+            self.check_planners(where, built, scenario)
             lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
             tables = canonical_json(dict(scenario.document))
             for length in lengths:
@@ -190,6 +195,20 @@ class _Reader:
                     for planner, options in planners:
                         for seed in seeds:
                             yield RunSpec(scenario.name, planner, options, length, seed, objective, tables)
+
+    def check_planners(
+        self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario
+    ) -> None:
+        """Planners with a ``check_problem(problem)`` method check their options against
+        each scenario's models and ``U`` (e.g. ``circular``'s ``index``)."""
+        for i, (_, _, planner) in enumerate(planners):
+            check = getattr(planner, "check_problem", None)
+            if check is None:
+                continue
+            try:
+                check(scenario.problem)
+            except ConfigurationError as exc:
+                raise self.fail(f"{where}[{i}]", f"with scenario {scenario.name!r}: {exc}") from None
 
     def strings(self, where: str, value: Any) -> list[str]:
         values = [value] if isinstance(value, str) else value
@@ -215,7 +234,7 @@ class _Reader:
 
     def planner(
         self, where: str, value: Any, objectives: Sequence[str]
-    ) -> tuple[str, tuple[tuple[str, Any], ...]]:
+    ) -> tuple[str, tuple[tuple[str, Any], ...], Planner]:
         if isinstance(value, str):
             value = {"name": value}
         if not isinstance(value, Mapping):
@@ -232,14 +251,14 @@ class _Reader:
             raise self.fail(f"{where}.options.objective", "set the objectives field instead")
         try:
             spec = RunSpec("", name, tuple(options.items()), objective=objectives[0])
-            self.registry.create("planner", name, **spec.planner_options(self.registry))
+            planner = self.registry.create("planner", name, **spec.planner_options(self.registry))
         except ConfigurationError as exc:
             raise self.fail(where, str(exc)) from None
         own = planner_label(name, spec.options)
         if label is not None and self.labels.setdefault(own, label) != label:
             raise self.fail(f"{where}.label", f"{own} is labelled {self.labels[own]!r} already")
         self.grid_labels.append(own)
-        return name, spec.options
+        return name, spec.options, planner
 
     def steps(self, where: str, value: Any) -> list[int]:
         values = value if isinstance(value, list) else [value]
@@ -247,7 +266,9 @@ class _Reader:
             if not values:
                 raise ConfigurationError(f"{where} must not be empty")
             return [
-                integer(f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1)
+                integer(
+                    f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1, maximum=MAX_STEPS
+                )
                 for i, v in enumerate(values)
             ]
         except ConfigurationError as exc:
@@ -258,14 +279,14 @@ class _Reader:
             if isinstance(value, Mapping):
                 self.check_keys(value, {"start", "count"}, where)
                 start = integer(f"{where}.start", value.get("start", 0), minimum=0)
-                count = integer(f"{where}.count", value.get("count"), minimum=1)
+                count = integer(f"{where}.count", value.get("count"), minimum=1, maximum=MAX_SEEDS)
                 return list(range(start, start + count))
             if isinstance(value, list):
                 seeds = [integer(f"{where}[{i}]", v, minimum=0) for i, v in enumerate(value)]
                 if not seeds or len(set(seeds)) != len(seeds):
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
-            return list(range(integer(where, value, minimum=1)))
+            return list(range(integer(where, value, minimum=1, maximum=MAX_SEEDS)))
         except SweepError:
             raise
         except ConfigurationError as exc:
