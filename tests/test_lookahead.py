@@ -12,7 +12,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from activeslam import Belief, ConfigurationError, SlamEKF, _compiled, get_objective, get_sensor_model
+from activeslam import (
+    Belief,
+    ConfigurationError,
+    SlamEKF,
+    _compiled,
+    get_motion_model,
+    get_objective,
+    get_sensor_model,
+)
 from activeslam.lookahead import (
     TIE_TOLERANCE,
     LookaheadEngine,
@@ -270,3 +278,16 @@ def test_a_fresh_process_starts_numba_only_without_an_ahead_of_time_build():
     done = subprocess.run([sys.executable, "-c", decision], capture_output=True, text=True, check=True)
     assert done.stdout.split() == [str(INSTALLED_BUILD is None)]
     assert (compiled_kernels() is INSTALLED_BUILD) == (INSTALLED_BUILD is not None)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_predicted_pose_on_an_unseen_landmark_is_no_error(backend):
+    """Heading π, one metre back to a landmark straight behind: the first step lands on it,
+    where the range-bearing Jacobian is undefined. The sensor does not see a landmark at
+    distance 0, so the search goes on as if it were out of view."""
+    scenario = load_scenario("paper-3")
+    landmark = np.array([-1.0, 0.0]) + np.array([0.0, np.sin(np.pi)])
+    belief = Belief(np.array([0.0, 0.0, np.pi, *landmark]), np.eye(5), (0,))
+    problem = PlanningProblem(get_motion_model("unicycle", dt=1.0), scenario.sensor, [[1.0, 0.0], [1.0, 0.5]])
+    found = LookaheadEngine(problem, TRACE, backend=backend).search(belief, 2)
+    assert np.isfinite(found.objective)

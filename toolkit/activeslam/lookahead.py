@@ -102,8 +102,20 @@ def children_of(
             np.zeros((batch, 0, k, LANDMARK_DIM)),
         )
     seen = sensor.visible(predicted, landmarks)
-    h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
-    return Children(parent_of, predicted, f1, f2, seen, h_robot, h_landmark)
+    # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
+    # the predicted pose, say): only the seen ones' Jacobians are used, so the others are 0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
+    unseen = ~seen[..., None, None]
+    return Children(
+        parent_of,
+        predicted,
+        f1,
+        f2,
+        seen,
+        np.where(unseen, 0.0, h_robot),
+        np.where(unseen, 0.0, h_landmark),
+    )
 
 
 class NumpyAlgebra:
