@@ -112,3 +112,19 @@ class StochasticPlanner(Planner, Protocol):
     def use_rng(self, rng: np.random.Generator) -> None:
         """Draw from ``rng`` from now on."""
         ...
+
+
+@runtime_checkable
+class ProblemCheckingPlanner(Planner, Protocol):
+    """A planner whose options depend on the problem (``circular``'s row of ``U``, say).
+
+    Optional part of the protocol: a sweep file is checked whole before anything runs, and
+    :meth:`check_problem` lets it refuse, with one line naming the planner and scenario,
+    options that every run on that scenario would fail with.
+    """
+
+    def check_problem(self, problem: PlanningProblem) -> None:
+        """Raise :class:`~activeslam.errors.ConfigurationError` if the planner cannot plan
+        ``problem``."""
+        ...
+

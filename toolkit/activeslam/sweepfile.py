@@ -16,7 +16,7 @@ from typing import Any
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
 from .options import integer
-from .planning import Planner
+from .planning import Planner, ProblemCheckingPlanner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
 from .scenario import MAX_STEPS, Scenario, load_scenario
@@ -199,14 +199,14 @@ class _Reader:
     def check_planners(
         self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario
     ) -> None:
-        """Planners with a ``check_problem(problem)`` method check their options against
-        each scenario's models and ``U`` (e.g. ``circular``'s ``index``)."""
+        """Planners that check their options against a problem
+        (:class:`~activeslam.planning.ProblemCheckingPlanner`, e.g. ``circular``'s ``index``)
+        do so against each scenario's models and ``U``."""
         for i, (_, _, planner) in enumerate(planners):
-            check = getattr(planner, "check_problem", None)
-            if check is None:
+            if not isinstance(planner, ProblemCheckingPlanner):
                 continue
             try:
-                check(scenario.problem)
+                planner.check_problem(scenario.problem)
             except ConfigurationError as exc:
                 raise self.fail(f"{where}[{i}]", f"with scenario {scenario.name!r}: {exc}") from None
 
