@@ -127,4 +127,3 @@ class ProblemCheckingPlanner(Planner, Protocol):
         """Raise :class:`~activeslam.errors.ConfigurationError` if the planner cannot plan
         ``problem``."""
         ...
-
