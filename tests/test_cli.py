@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from activeslam.cli import main
+from helpers import variant_scenario
 
 KINDS = {"planner", "motion_model", "sensor_model", "objective"}
 
@@ -130,37 +131,9 @@ def test_bad_input_is_one_clear_line_and_exit_2(capsys, argv, message):
     assert len(err.strip().splitlines()) == 1
 
 
-LOUD_SENSOR_SCENARIO = """
-[motion]
-model = "unicycle"
-dt = 1.0
-noise_std = [0.05, 0.005]
-
-[sensor]
-model = "range_bearing"
-noise_std = [1e6, 1e6]
-
-[robot]
-pose = [0.0, 0.0, 0.0]
-pose_std = [0.001, 0.001, 0.001]
-
-[landmarks]
-positions = [[8.0, 4.0], [-2.0, 9.0], [3.0, -7.0]]
-
-[controls]
-speed = 1.0
-turn_rates = [-0.4, 0.0, 0.4]
-
-[run]
-steps = 50
-truth_noise = true
-"""
-
-
 def test_a_step_that_breaks_the_covariance_stops_the_run_with_one_line_naming_it(capsys, tmp_path):
     """Sensor noise of 1e6 makes the update's covariance indefinite: refused, not printed."""
-    scenario = tmp_path / "loud.toml"
-    scenario.write_text(LOUD_SENSOR_SCENARIO)
+    scenario = variant_scenario(tmp_path / "loud.toml", "paper-3", sensor={"noise_std": [1e6, 1e6]})
     code, out, err = run_cli(capsys, "simulate", str(scenario), "--planner", "circular")
     assert code == 2
     assert out == ""

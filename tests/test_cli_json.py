@@ -8,31 +8,7 @@ import numpy as np
 import pytest
 
 from activeslam.cli import main
-
-SINGULAR = """
-[motion]
-model = "unicycle"
-noise_std = [0.0, 0.0]
-
-[sensor]
-model = "range_bearing"
-noise_std = [1.5, 0.02]
-
-[robot]
-pose = [0.0, 0.0, 0.0]
-pose_std = [0.0, 0.0, 0.0]
-
-[landmarks]
-positions = [[8.0, 4.0], [-2.0, 9.0], [3.0, -7.0]]
-
-[controls]
-speed = 1.0
-turn_rates = [-0.4, 0.0, 0.4]
-
-[run]
-steps = 5
-"""
-"""A scenario whose covariance is singular: a certain start pose and no process noise."""
+from helpers import variant_scenario
 
 
 def _refuse(constant: str) -> None:
@@ -45,8 +21,10 @@ def strict_loads(text: str) -> object:
 
 
 def test_plan_logdet_of_a_singular_covariance_is_null(capsys, tmp_path):
-    scenario = tmp_path / "singular.toml"
-    scenario.write_text(SINGULAR, encoding="utf-8")
+    # A certain start pose and no process noise: the covariance is singular.
+    scenario = variant_scenario(
+        tmp_path / "singular.toml", "paper-3", motion={"noise_std": [0.0, 0.0]}, robot={"pose_std": [0.0] * 3}
+    )
     argv = ["plan", str(scenario), "--planner", "greedy", "--objective", "logdet", "--json"]
     assert main(argv) == 0
     record = strict_loads(capsys.readouterr().out)
