@@ -49,36 +49,30 @@ def _option_record(option: OptionDoc) -> dict[str, Any]:
     """An option as JSON: a default only where it has one (``required`` says which)."""
     record: dict[str, Any] = {"name": option.name, "required": option.default is REQUIRED}
     if option.default is not REQUIRED:
-        record["default"] = _plain(option.default)
+        record["default"] = _jsonable(option.default)
     record["description"] = option.description
     return record
 
 
-def _plain(value: Any) -> Any:
-    """A default as JSON can hold it (tuples as lists, anything else as its text)."""
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    if isinstance(value, tuple | list):
-        return [_plain(v) for v in value]
-    return repr(value)
-
-
-def _finite(value: Any) -> Any:
-    """``value`` with numpy values as Python ones and non-finite floats as ``None``."""
+def _jsonable(value: Any) -> Any:
+    """``value`` as strict JSON holds it: numpy values as Python ones, tuples as lists,
+    non-finite floats as ``None``, anything else JSON has no type for as its text."""
     if isinstance(value, np.ndarray | np.generic):
         value = value.tolist()
     if isinstance(value, float):
         return value if math.isfinite(value) else None
+    if value is None or isinstance(value, bool | int | str):
+        return value
     if isinstance(value, dict):
-        return {key: _finite(v) for key, v in value.items()}
+        return {key: _jsonable(v) for key, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
+        return [_jsonable(v) for v in value]
+    return repr(value)
 
 
 def _json(value: Any, indent: int | None = None) -> str:
     """Strict JSON of a command's output: NaN and ±Infinity written as ``null``."""
-    return json.dumps(_finite(value), indent=indent, allow_nan=False)
+    return json.dumps(_jsonable(value), indent=indent, allow_nan=False)
 
 
 def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
