@@ -289,5 +289,11 @@ def test_a_predicted_pose_on_an_unseen_landmark_is_no_error(backend):
     landmark = np.array([-1.0, 0.0]) + np.array([0.0, np.sin(np.pi)])
     belief = Belief(np.array([0.0, 0.0, np.pi, *landmark]), np.eye(5), (0,))
     problem = PlanningProblem(get_motion_model("unicycle", dt=1.0), scenario.sensor, [[1.0, 0.0], [1.0, 0.5]])
-    found = LookaheadEngine(problem, TRACE, backend=backend).search(belief, 2)
-    assert np.isfinite(found.objective)
+    engine = LookaheadEngine(problem, TRACE, backend=backend)
+    assert np.isfinite(engine.search(belief, 2).objective)
+    on_it = [engine.evaluate(belief, sequence) for sequence in ([0], [0, 0], [0, 1])]
+    reference = LookaheadEngine(problem, TRACE, backend="numpy")
+    assert np.all(np.isfinite(on_it))  # the sequences through the landmark, scored, not dropped
+    assert on_it == pytest.approx(
+        [reference.evaluate(belief, s) for s in ([0], [0, 0], [0, 1])], rel=EXACT_TOLERANCE
+    )

@@ -103,19 +103,10 @@ def children_of(
         )
     seen = sensor.visible(predicted, landmarks)
     # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
-    # the predicted pose, say): only the seen ones' Jacobians are used, so the others are 0.
+    # the predicted pose, say); both backends read the Jacobians of the seen ones only.
     with np.errstate(divide="ignore", invalid="ignore"):
         h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
-    unseen = ~seen[..., None, None]
-    return Children(
-        parent_of,
-        predicted,
-        f1,
-        f2,
-        seen,
-        np.where(unseen, 0.0, h_robot),
-        np.where(unseen, 0.0, h_landmark),
-    )
+    return Children(parent_of, predicted, f1, f2, seen, h_robot, h_landmark)
 
 
 class NumpyAlgebra:
