@@ -169,7 +169,7 @@ class Registry:
         try:
             inspect.signature(spec.factory).bind(**options)
         except TypeError as exc:
-            accepted = [p for p in inspect.signature(spec.factory).parameters if p != "self"]
+            accepted = [option.name for option in spec.options()]
             raise ConfigurationError(
                 f"{label}: {exc}; it takes: {', '.join(accepted) or 'no options'}"
             ) from None
