@@ -1,0 +1,355 @@
+"""Fuzz of the command line: valid scenario files, sweep files and results stores, mutated
+(values of other types, NaN, ±inf, huge and negative numbers, missing, extra and renamed
+keys, truncated text, flipped bytes, dropped tables, garbled rows), run through
+``activeslam`` in process. Every outcome is a success, or a one-line error (one JSON
+object under ``--json``) naming the file, with exit code 2; a refused store is unchanged.
+
+Cases per test: ``QUICK_EXAMPLES`` by default, more under hypothesis's ``ci`` profile and
+several thousand in all under the ``thorough`` one (``ACTIVESLAM_HYPOTHESIS_PROFILE=thorough``,
+see the README's test section).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import datetime as dt
+import io
+import json
+import math
+import shutil
+import sqlite3
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from activeslam.cli import main
+from activeslam.scenario import builtin_scenarios, load_scenario
+from activeslam.sweepfile import builtin_sweep_tables
+
+QUICK_EXAMPLES = 15
+"""Cases per fuzz test under the default (``dev``) profile: seconds in all."""
+FUZZ_EXAMPLES = {"ci": 40, "thorough": 1200}
+"""Cases per fuzz test by hypothesis profile (six tests: about 7000 under ``thorough``)."""
+EXAMPLES = FUZZ_EXAMPLES.get(settings.get_current_profile_name(), QUICK_EXAMPLES)
+
+fuzz = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+
+SHRUNK_SWEEP = {"seeds": 1, "steps": [2]}
+"""The built-in ``table1`` sweep's fields replaced so that its 6 runs take milliseconds."""
+
+Path_ = tuple[str | int, ...]
+"""Where a value sits in a document: its keys and list indices from the top."""
+
+
+# --- values and documents -----------------------------------------------------------------
+
+HOSTILE_VALUES = st.one_of(
+    st.sampled_from([0, -1, -(2**63), 2**63, 2**64, 10**30, 1e300, -1e300, 1e-300, 0.0, -0.0]),
+    st.sampled_from([math.nan, math.inf, -math.inf]),
+    st.integers(min_value=-3, max_value=3),
+    st.floats(min_value=-10, max_value=10),
+    st.booleans(),
+    st.text(max_size=8),
+    st.sampled_from([[], [[]], {}, {"x": 1}, [{"x": 1}], [1, "a"], [math.nan, math.nan]]),
+    st.just(dt.datetime(2020, 1, 1, 12, 0)),
+    st.just(dt.date(2020, 1, 1)),
+)
+"""What a field is replaced with: every TOML type, and numbers at and past every limit.
+Whole numbers stay small or far out of range, so no mutation asks for a long run."""
+
+
+def paths_of(value: Any, prefix: Path_ = ()) -> Iterator[Path_]:
+    """Every place inside ``value`` (a table or list), depth first."""
+    items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
+    for key, inner in items:
+        yield (*prefix, key)
+        yield from paths_of(inner, (*prefix, key))
+
+
+def parent_of(document: Any, path: Path_) -> Any:
+    for key in path[:-1]:
+        document = document[key]
+    return document
+
+
+@st.composite
+def mutated(draw: st.DrawFn, document: dict[str, Any], max_mutations: int = 3) -> dict[str, Any]:
+    """``document`` with one to ``max_mutations`` places replaced, deleted, renamed, or with
+    an unknown key added."""
+    document = copy.deepcopy(document)
+    for _ in range(draw(st.integers(1, max_mutations))):
+        places = list(paths_of(document))
+        if not places:
+            document[draw(st.text(min_size=1, max_size=8))] = draw(HOSTILE_VALUES)
+            continue
+        path = draw(st.sampled_from(places))
+        parent, key = parent_of(document, path), path[-1]
+        kind = draw(st.sampled_from(["replace", "replace", "delete", "add", "rename"]))
+        if kind == "replace":
+            parent[key] = draw(HOSTILE_VALUES)
+        elif kind == "delete":
+            del parent[key]
+        elif isinstance(parent, dict):
+            name = draw(st.one_of(st.text(min_size=1, max_size=8), st.just(f"{key}_")))
+            if kind == "rename":
+                parent[name] = parent.pop(key)
+            else:
+                parent.setdefault(name, draw(HOSTILE_VALUES))
+        else:  # in a list: add is an append, rename a swap with the first entry
+            if kind == "add":
+                parent.append(draw(HOSTILE_VALUES))
+            else:
+                parent[0], parent[key] = parent[key], parent[0]
+    return document
+
+
+@st.composite
+def file_bytes(draw: st.DrawFn, document: dict[str, Any]) -> bytes:
+    """A TOML file of ``document`` mutated, or of it unchanged then cut short or with a
+    byte replaced (invalid UTF-8 included)."""
+    if draw(st.booleans()):
+        return tomli_w.dumps(draw(mutated(document))).encode()
+    data = tomli_w.dumps(document).encode()
+    position = draw(st.integers(0, len(data) - 1))
+    if draw(st.booleans()):
+        return data[:position]
+    return data[:position] + bytes([draw(st.integers(0, 255))]) + data[position + 1 :]
+
+
+# --- running the command ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Outcome:
+    argv: tuple[str, ...]
+    code: int
+    out: str
+    err: str
+
+
+def run_cli(*argv: str | Path) -> Outcome:
+    """``activeslam ARGV`` in this process, with its exit code and what it printed."""
+    args = tuple(str(a) for a in argv)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+    return Outcome(args, code, out.getvalue(), err.getvalue())
+
+
+def strict_json(text: str) -> Any:
+    def refuse(constant: str) -> Any:
+        raise AssertionError(f"not strict JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def check(outcome: Outcome, *, names: str) -> None:
+    """A success (strict JSON under ``--json``, nothing on stderr), or exit code 2 with one
+    line on stderr that names ``names`` (one JSON object under ``--json``); no traceback."""
+    command, as_json = outcome.argv[0], "--json" in outcome.argv
+    assert "Traceback" not in outcome.out + outcome.err, outcome
+    if outcome.code == 0:
+        assert outcome.err == "", outcome
+        if as_json:
+            strict_json(outcome.out)
+        return
+    assert outcome.code == 2, outcome
+    lines = outcome.err.splitlines()
+    assert len(lines) == 1, outcome
+    if as_json:
+        error = strict_json(lines[0])
+        assert error == {"error": error["error"], "command": command, "exit_code": 2}, outcome
+        message = error["error"]
+    else:
+        assert lines[0].startswith(f"activeslam {command}: error: "), outcome
+        message = lines[0]
+    assert names in message, outcome
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file of ``folder`` with its bytes."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+# --- scenario files -----------------------------------------------------------------------
+
+SCENARIOS = {name: dict(load_scenario(name).document) for name in builtin_scenarios()}
+SCENARIO_COMMANDS = [
+    ("simulate", "--planner", "greedy", "--steps", "3"),
+    ("plan", "--planner", "greedy", "--steps-left", "2"),
+]
+
+
+@st.composite
+def scenario_case(draw: st.DrawFn) -> tuple[bytes, tuple[str, ...], bool]:
+    document = SCENARIOS[draw(st.sampled_from(sorted(SCENARIOS)))]
+    return draw(file_bytes(document)), draw(st.sampled_from(SCENARIO_COMMANDS)), draw(st.booleans())
+
+
+@fuzz
+@given(scenario_case())
+def test_mutated_scenario_files_give_a_result_or_one_line(case):
+    data, (command, *options), as_json = case
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "world.toml"
+        path.write_bytes(data)
+        check(run_cli(command, path, *options, *(["--json"] if as_json else [])), names=str(path))
+
+
+# --- sweep files --------------------------------------------------------------------------
+
+
+def shrunk_sweep() -> dict[str, Any]:
+    return {**builtin_sweep_tables("table1"), **SHRUNK_SWEEP}
+
+
+@pytest.fixture(scope="module")
+def full_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store holding every run of the shrunk sweep (so a sweep file that still lists the
+    same runs runs nothing), its journal checkpointed: one file."""
+    folder = tmp_path_factory.mktemp("store")
+    sweep = folder / "small.toml"
+    sweep.write_text(tomli_w.dumps(shrunk_sweep()), encoding="utf-8")
+    store = folder / "runs.sqlite"
+    outcome = run_cli("sweep", sweep, "--db", store, "--workers", "1")
+    assert outcome.code == 0, outcome
+    assert sorted(p.name for p in folder.iterdir()) == ["runs.sqlite", "small.toml"]
+    return store
+
+
+@fuzz
+@given(st.data())
+def test_mutated_sweep_files_give_a_result_or_one_line(full_store, data):
+    file = data.draw(file_bytes(shrunk_sweep()))
+    as_json = data.draw(st.booleans())
+    with tempfile.TemporaryDirectory() as folder:
+        path, store = Path(folder) / "study.toml", Path(folder) / "runs.sqlite"
+        path.write_bytes(file)
+        shutil.copyfile(full_store, store)
+        before = snapshot(Path(folder))
+        outcome = run_cli("sweep", path, "--db", store, "--workers", "1", *(["--json"] if as_json else []))
+        check(outcome, names=str(path))
+        if outcome.code != 0:
+            assert snapshot(Path(folder)) == before, outcome
+
+
+# --- results stores -----------------------------------------------------------------------
+
+
+def columns(db: sqlite3.Connection, table: str) -> list[tuple[str, bool]]:
+    """Each column of ``table`` and whether it may be NULL."""
+    return [(row[1], not row[3]) for row in db.execute(f"PRAGMA table_info({table})")]
+
+
+def cell_value(draw: st.DrawFn, current: Any, nullable: bool) -> Any:
+    """What a garbled cell holds: its JSON mutated, cut short, another type, or NULL."""
+    choices: list[st.SearchStrategy[Any]] = [
+        st.text(max_size=12),
+        st.binary(max_size=12),
+        st.sampled_from([0, -1, 2**63 - 1, 1e300, math.inf, -math.inf, math.nan]),
+    ]
+    if nullable:
+        choices.append(st.none())
+    if isinstance(current, str):
+        choices.append(st.integers(0, len(current)).map(lambda n: current[:n]))
+        try:
+            parsed = json.loads(current)
+        except json.JSONDecodeError:
+            parsed = None
+        if isinstance(parsed, dict | list) and parsed:  # mutated inside a table, then taken out
+            choices.append(mutated({"_": parsed}).map(lambda d: json.dumps(d.get("_"), default=str)))
+    return draw(st.one_of(choices))
+
+
+@st.composite
+def garble_rows(draw: st.DrawFn, path: Path) -> None:
+    """Change stored cells, delete or alter tables and rows through SQLite (constraints
+    kept: a column NOT NULL never gets NULL)."""
+    db = sqlite3.connect(path, isolation_level=None)
+    try:
+        db.execute("PRAGMA ignore_check_constraints = ON")
+        tables = [row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        tables = [t for t in tables if t != "sqlite_sequence"]
+        for _ in range(draw(st.integers(1, 3))):
+            table = draw(st.sampled_from(tables))
+            kind = draw(st.sampled_from(["cell", "cell", "cell", "drop", "delete", "rename", "column"]))
+            if kind == "drop":
+                db.execute(f"DROP TABLE {table}")
+                tables.remove(table)
+            elif kind == "delete":
+                db.execute(f"DELETE FROM {table} WHERE rowid IN (SELECT rowid FROM {table} LIMIT 1)")
+            elif kind == "rename":
+                db.execute(f"ALTER TABLE {table} RENAME TO {table}_old")
+                tables.remove(table)
+            elif kind == "column":
+                name = draw(st.sampled_from([c for c, _ in columns(db, table)]))
+                db.execute(f"ALTER TABLE {table} RENAME COLUMN {name} TO {name}_old")
+            else:
+                rowids = [row[0] for row in db.execute(f"SELECT rowid FROM {table}")]
+                if not rowids:
+                    continue
+                rowid = draw(st.sampled_from(rowids))
+                name, nullable = draw(st.sampled_from(columns(db, table)))
+                (current,) = db.execute(f"SELECT {name} FROM {table} WHERE rowid = ?", (rowid,)).fetchone()
+                value = cell_value(draw, current, nullable)
+                with contextlib.suppress(sqlite3.IntegrityError):  # a key made equal to another's
+                    db.execute(f"UPDATE {table} SET {name} = ? WHERE rowid = ?", (value, rowid))
+            if not tables:
+                break
+        if draw(st.booleans()):
+            db.execute("PRAGMA journal_mode = DELETE")
+    finally:
+        db.close()
+
+
+@st.composite
+def garble_bytes(draw: st.DrawFn, path: Path) -> None:
+    """Flip bytes of the file, cut it short, or add bytes at its end."""
+    data = bytearray(path.read_bytes())
+    kind = draw(st.sampled_from(["flip", "flip", "truncate", "append"]))
+    if kind == "truncate":
+        del data[draw(st.integers(0, len(data) - 1)) :]
+    elif kind == "append":
+        data += draw(st.binary(min_size=1, max_size=64))
+    else:
+        for _ in range(draw(st.integers(1, 4))):
+            position = draw(st.one_of(st.integers(0, 99), st.integers(0, len(data) - 1)))  # header often
+            data[position] ^= draw(st.integers(1, 255))
+    path.write_bytes(bytes(data))
+
+
+STORE_COMMANDS = ["report", "sweep"]
+
+
+@fuzz
+@given(st.data())
+def test_mutated_stores_give_a_result_or_one_line_and_stay_unchanged_when_refused(full_store, data):
+    command = data.draw(st.sampled_from(STORE_COMMANDS))
+    as_json = data.draw(st.booleans())
+    with tempfile.TemporaryDirectory() as folder:
+        store = Path(folder) / "runs.sqlite"
+        shutil.copyfile(full_store, store)
+        data.draw(st.one_of(garble_rows(store), garble_bytes(store)))
+        sweep = Path(folder) / "small.toml"
+        sweep.write_text(tomli_w.dumps(shrunk_sweep()), encoding="utf-8")
+        before = snapshot(Path(folder))
+        argv = ("report", store) if command == "report" else ("sweep", sweep, "--db", store, "--workers", "1")
+        outcome = run_cli(*argv, *(["--json"] if as_json else []))
+        check(outcome, names=str(store))
+        if outcome.code != 0:
+            assert snapshot(Path(folder)) == before, outcome
