@@ -529,6 +529,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+LINE_BREAKS = "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"
+"""What :meth:`str.splitlines` splits at."""
+
+
+def _one_line(message: str) -> str:
+    """``message`` on one line: each line break in it (a key or name read from a file may
+    hold one) written as its escape, ``\\n`` for a newline."""
+    return "".join(repr(c)[1:-1] if c in LINE_BREAKS else c for c in message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, with a one-line message)."""
     parser = build_parser()
@@ -539,7 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "json", False):
             print(_json({"error": str(exc), "command": args.command, "exit_code": 2}), file=sys.stderr)
         else:
-            print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
+            print(f"activeslam {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
