@@ -27,7 +27,7 @@ from typing import Any
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from activeslam.cli import main
@@ -60,14 +60,22 @@ HOSTILE_VALUES = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf]),
     st.integers(min_value=-3, max_value=3),
     st.floats(min_value=-10, max_value=10),
+    st.floats(),  # any double: subnormal, huge, NaN, ±inf
+    st.sampled_from([1e-9, 1e-12, 1e3, 1e6, 1e12, 2 * math.pi, 7.0]),  # the documented limits
     st.booleans(),
     st.text(max_size=8),
     st.sampled_from([[], [[]], {}, {"x": 1}, [{"x": 1}], [1, "a"], [math.nan, math.nan]]),
     st.just(dt.datetime(2020, 1, 1, 12, 0)),
     st.just(dt.date(2020, 1, 1)),
-)
+).map(copy.deepcopy)
 """What a field is replaced with: every TOML type, and numbers at and past every limit.
-Whole numbers stay small or far out of range, so no mutation asks for a long run."""
+Whole numbers stay small or far out of range, so no mutation asks for a long run. Each
+value is a copy (later mutations change it in place)."""
+
+
+SCALES = [-1.0, 0.0, 1e-6, 0.5, 2.0, 10.0, 1e3, 1e6]
+"""What a real number is multiplied by (integers are left alone: a count of seeds or steps
+scaled up would ask for a long study)."""
 
 
 def paths_of(value: Any, prefix: Path_ = ()) -> Iterator[Path_]:
@@ -86,18 +94,23 @@ def parent_of(document: Any, path: Path_) -> Any:
 
 @st.composite
 def mutated(draw: st.DrawFn, document: dict[str, Any], max_mutations: int = 3) -> dict[str, Any]:
-    """``document`` with one to ``max_mutations`` places replaced, deleted, renamed, or with
-    an unknown key added."""
+    """``document`` with one to ``max_mutations`` places replaced, deleted, renamed, scaled
+    (a real number), or with an unknown key added."""
     document = copy.deepcopy(document)
-    for _ in range(draw(st.integers(1, max_mutations))):
+    for _ in range(draw(st.sampled_from([1, 1, *range(2, max_mutations + 1)]))):
         places = list(paths_of(document))
         if not places:
             document[draw(st.text(min_size=1, max_size=8))] = draw(HOSTILE_VALUES)
             continue
         path = draw(st.sampled_from(places))
         parent, key = parent_of(document, path), path[-1]
-        kind = draw(st.sampled_from(["replace", "replace", "delete", "add", "rename"]))
-        if kind == "replace":
+        kinds = ["replace", "replace", "delete", "add", "rename"]
+        if isinstance(parent[key], float):
+            kinds.append("scale")
+        kind = draw(st.sampled_from(kinds))
+        if kind == "scale":  # a real number moved, often to one that is still valid
+            parent[key] *= draw(st.sampled_from(SCALES))
+        elif kind == "replace":
             parent[key] = draw(HOSTILE_VALUES)
         elif kind == "delete":
             del parent[key]
@@ -117,13 +130,14 @@ def mutated(draw: st.DrawFn, document: dict[str, Any], max_mutations: int = 3) -
 
 @st.composite
 def file_bytes(draw: st.DrawFn, document: dict[str, Any]) -> bytes:
-    """A TOML file of ``document`` mutated, or of it unchanged then cut short or with a
-    byte replaced (invalid UTF-8 included)."""
-    if draw(st.booleans()):
+    """A TOML file of ``document`` mutated (three times in four), or of it unchanged then
+    cut short or with a byte replaced (invalid UTF-8 included)."""
+    kind = draw(st.sampled_from(["tables", "tables", "tables", "truncate", "byte"]))
+    if kind == "tables":
         return tomli_w.dumps(draw(mutated(document))).encode()
     data = tomli_w.dumps(document).encode()
     position = draw(st.integers(0, len(data) - 1))
-    if draw(st.booleans()):
+    if kind == "truncate":
         return data[:position]
     return data[:position] + bytes([draw(st.integers(0, 255))]) + data[position + 1 :]
 
@@ -162,6 +176,7 @@ def check(outcome: Outcome, *, names: str) -> None:
     """A success (strict JSON under ``--json``, nothing on stderr), or exit code 2 with one
     line on stderr that names ``names`` (one JSON object under ``--json``); no traceback."""
     command, as_json = outcome.argv[0], "--json" in outcome.argv
+    event(f"{command} exit {outcome.code}")
     assert "Traceback" not in outcome.out + outcome.err, outcome
     if outcome.code == 0:
         assert outcome.err == "", outcome
@@ -232,14 +247,32 @@ def full_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return store
 
 
+SCENARIO_FILE = "world.toml"
+"""The scenario file next to a sweep file that lists it (in place of ``paper-3``)."""
+
+
+def sweep_of_a_file() -> dict[str, Any]:
+    """The shrunk sweep with its first grid on :data:`SCENARIO_FILE` instead of ``paper-3``."""
+    tables = shrunk_sweep()
+    tables["grid"][0]["scenarios"] = [SCENARIO_FILE]
+    return tables
+
+
 @fuzz
 @given(st.data())
 def test_mutated_sweep_files_give_a_result_or_one_line(full_store, data):
-    file = data.draw(file_bytes(shrunk_sweep()))
+    """The sweep file mutated, or the scenario file it lists."""
+    if data.draw(st.booleans()):
+        file, scenario = data.draw(file_bytes(shrunk_sweep())), None
+    else:
+        file = tomli_w.dumps(sweep_of_a_file()).encode()
+        scenario = data.draw(file_bytes(SCENARIOS["paper-3"]))
     as_json = data.draw(st.booleans())
     with tempfile.TemporaryDirectory() as folder:
         path, store = Path(folder) / "study.toml", Path(folder) / "runs.sqlite"
         path.write_bytes(file)
+        if scenario is not None:
+            (Path(folder) / SCENARIO_FILE).write_bytes(scenario)
         shutil.copyfile(full_store, store)
         before = snapshot(Path(folder))
         outcome = run_cli("sweep", path, "--db", store, "--workers", "1", *(["--json"] if as_json else []))

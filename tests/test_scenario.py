@@ -109,6 +109,9 @@ BAD = [
     (edit("motion.wheelbase", 2.0), r"\[motion\].*wheelbase.*it takes: dt, noise_std"),
     (edit("robot.pose", [0.0, 0.0]), r"robot.pose must have shape \(3\)"),
     (edit("robot.pose", [True, False, 0.0]), r"robot.pose must be an array of numbers"),
+    (edit("robot.pose", ["0.5", "0", "0"]), r"robot.pose must be an array of numbers"),
+    (edit("motion.noise_std", ["0.05", 0.005]), r"\[motion\].*noise_std must be an array of numbers"),
+    (edit("landmarks.positions", [[8.0, 4.0], ["inf", 9.0]]), r"landmarks.positions must be an array"),
     (edit("landmarks.positions", [[5.0, 5.0], [5.0, 5.0]]), r"landmarks.positions has repeated positions"),
     (
         edit("landmarks.positions", [[5.0, 5.0], [0.0, 0.0]]),

@@ -58,8 +58,8 @@ def real_array(
     """``value`` as a finite float array of ``shape`` (``None`` matches any length), each
     entry within ±``magnitude`` if given."""
     try:
-        if _has_bool(value):
-            raise ValueError("booleans are not numbers")
+        if not _all_numbers(value):
+            raise ValueError("text and booleans are not numbers")
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigurationError(f"{name} must be an array of numbers, got {value!r}") from None
@@ -81,13 +81,14 @@ def real_array(
     return array
 
 
-def _has_bool(value: Any) -> bool:
-    """Whether ``value`` is or holds a boolean (which NumPy would take as 0 or 1)."""
+def _all_numbers(value: Any) -> bool:
+    """Whether ``value`` is a real number or nests only real numbers (NumPy would read the
+    text ``"1.5"`` as 1.5 and a boolean as 0 or 1: neither is taken as a number)."""
     if isinstance(value, np.ndarray):
-        return value.dtype == np.bool_ or (value.dtype == object and any(map(_has_bool, value.flat)))
+        return value.dtype.kind in "iuf" or (value.dtype == object and all(map(_all_numbers, value.flat)))
     if isinstance(value, list | tuple):
-        return any(map(_has_bool, value))
-    return isinstance(value, bool | np.bool_)
+        return all(map(_all_numbers, value))
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
 
 
 def parse_option(text: str) -> tuple[str, Any]:
