@@ -36,8 +36,8 @@ from activeslam.sweepfile import builtin_sweep_tables
 
 QUICK_EXAMPLES = 15
 """Cases per fuzz test under the default (``dev``) profile: seconds in all."""
-FUZZ_EXAMPLES = {"ci": 40, "thorough": 1200}
-"""Cases per fuzz test by hypothesis profile (six tests: about 7000 under ``thorough``)."""
+FUZZ_EXAMPLES = {"ci": 40, "thorough": 2000}
+"""Cases per fuzz test by hypothesis profile (three tests: 6000 under ``thorough``)."""
 EXAMPLES = FUZZ_EXAMPLES.get(settings.get_current_profile_name(), QUICK_EXAMPLES)
 
 fuzz = settings(
