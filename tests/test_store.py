@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
+import re
 import sqlite3
 
 import pytest
@@ -125,3 +128,152 @@ def test_a_version_1_store_is_upgraded_in_place(tmp_path, outcome):
         assert store.meta()["schema_version"] == "2"
         assert store.outcomes() == [outcome]
         assert store.paths(outcome.spec.key) is None
+
+
+def _snapshot(path):
+    """The bytes of ``path`` and the names in its folder: what a refusal must leave as it was."""
+    return hashlib.sha256(path.read_bytes()).hexdigest(), sorted(p.name for p in path.parent.iterdir())
+
+
+def _foreign(path):
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("CREATE TABLE things (x)")
+        db.commit()
+
+
+def _foreign_wal(path):
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA journal_mode = WAL")
+        db.execute("CREATE TABLE things (x)")
+        db.commit()
+
+
+def _empty(path):
+    path.write_bytes(b"")
+
+
+def _header_only(path):
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA user_version = 7")  # a valid SQLite file with no table
+
+
+def _text(path):
+    path.write_text("these are not the runs you are looking for\n" * 100)
+
+
+def _edited_store(statement):
+    def make(path):
+        ResultStore(path).close()
+        with contextlib.closing(sqlite3.connect(path)) as db:
+            db.execute(statement)
+            db.commit()
+            db.execute("PRAGMA journal_mode = DELETE")  # as another program may leave it
+
+    return make
+
+
+def _garbled(path):
+    with ResultStore(path) as store:
+        for seed in range(40):
+            store.put(RunFailure(RunSpec("s", "greedy", (), 3, seed, "trace", "{}"), "E: " + "x" * 400))
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA journal_mode = DELETE")
+        page = db.execute("PRAGMA page_size").fetchone()[0]
+    data = bytearray(path.read_bytes())
+    data[3 * page : 3 * page + 200] = bytes(range(200))  # a B-tree page's header and cells
+    path.write_bytes(bytes(data))
+
+
+REFUSED = {
+    "foreign": (_foreign, "not an activeslam results store"),
+    "foreign in WAL mode": (_foreign_wal, "not an activeslam results store"),
+    "empty file": (_empty, "an empty database"),
+    "SQLite file without tables": (_header_only, "an empty database"),
+    "not SQLite": (_text, "not a results store"),
+    "schema version 99": (_edited_store("UPDATE meta SET value = '99' WHERE name = 'schema_version'"), "99"),
+    "no schema_version": (_edited_store("DELETE FROM meta WHERE name = 'schema_version'"), "version missing"),
+    "no meta table": (_edited_store("DROP TABLE meta"), "not an activeslam results store"),
+    "no runs table": (_edited_store("DROP TABLE runs"), "without its runs table"),
+    "garbled pages": (_garbled, "damaged|malformed"),
+}
+
+
+@pytest.mark.parametrize(("make", "message"), REFUSED.values(), ids=REFUSED.keys())
+def test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message):
+    (tmp_path / "store").mkdir()
+    path = tmp_path / "store" / "given.sqlite"
+    make(path)
+    before = _snapshot(path)
+    assert main(["report", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err)
+    assert err.count("\n") == 1
+    assert "Traceback" not in err
+    assert _snapshot(path) == before
+    if make not in (_empty, _header_only):  # a sweep makes an empty database its store
+        sweep = tmp_path / "tiny.toml"
+        sweep.write_text('scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 2\nseeds = 1\n')
+        assert main(["sweep", str(sweep), "--db", str(path), "--workers", "1"]) == 2
+        assert re.search(message, capsys.readouterr().err)
+        assert _snapshot(path) == before
+        with pytest.raises(StoreError, match=message):
+            ResultStore(path)
+        assert _snapshot(path) == before
+
+
+def test_report_reads_a_store_without_writing_anything_beside_it(tmp_path, capsys, outcome):
+    path = tmp_path / "r.sqlite"
+    with ResultStore(path) as store:
+        store.put(outcome)
+    before = _snapshot(path)
+    assert before[1] == ["r.sqlite"]  # closed cleanly: no -wal or -shm left
+    assert main(["report", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["runs"] == 1
+    assert _snapshot(path) == before
+
+
+def test_report_reads_what_a_live_or_killed_writer_committed_to_its_journal(tmp_path, capsys, outcome):
+    """A writer still open (or killed) leaves its commits in the -wal file: the read-only
+    report reads them there, through the -wal and -shm files that are already there."""
+    path = tmp_path / "r.sqlite"
+    writer = ResultStore(path)
+    writer.put(outcome)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert "r.sqlite-wal" in before
+    try:
+        assert main(["report", str(path), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["runs"] == 1
+        assert sorted(p.name for p in tmp_path.iterdir()) == before
+    finally:
+        writer.close()
+
+
+def test_a_version_1_store_is_reported_without_upgrading_it(tmp_path, capsys, outcome):
+    path = tmp_path / "old.sqlite"
+    with ResultStore(path) as store:
+        store.put(outcome)
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("DROP TABLE paths")
+        db.execute("UPDATE meta SET value = '1' WHERE name = 'schema_version'")
+        db.commit()
+    before = _snapshot(path)
+    with ResultStore(path, read_only=True) as store:
+        assert store.outcomes() == [outcome]
+        assert store.paths(outcome.spec.key) is None
+    assert main(["report", str(path)]) == 0
+    assert _snapshot(path) == before
+
+
+def test_a_store_read_for_a_report_is_opened_read_only(tmp_path, outcome):
+    """What read-only media need: SQLite holds the file open read-only (a write through the
+    connection is refused) and makes no -shm or -wal file. Tests running as root cannot
+    make a read-only medium (chmod does not stop root, a read-only mount needs privileges),
+    so this checks the two conditions; a read-only bind mount was checked by hand."""
+    path = tmp_path / "r.sqlite"
+    with ResultStore(path) as store:
+        store.put(outcome)
+    with ResultStore(path, read_only=True) as store:
+        with pytest.raises(sqlite3.OperationalError, match="readonly"):
+            store._db.execute("CREATE TABLE scribble (x)")
+        assert store.outcomes() == [outcome]
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["r.sqlite"]

@@ -375,7 +375,7 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
     from .runs import OWN_METRIC
     from .store import ResultStore
 
-    with ResultStore(args.db, create=False) as store:
+    with ResultStore(args.db, read_only=True) as store:
         defaults = store.report_defaults()
         outcomes = store.outcomes()
     metric = args.metric or defaults.get("metric") or OWN_METRIC

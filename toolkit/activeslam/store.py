@@ -35,6 +35,12 @@ MIGRATIONS: dict[int, str] = {1: PATHS_TABLE}
 """The statement that upgrades a store of each older version to the next one: version 2
 adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``)."""
 
+TABLES: dict[int, frozenset[str]] = {
+    1: frozenset({"meta", "runs", "sweeps"}),
+    2: frozenset({"meta", "runs", "sweeps", "paths"}),
+}
+"""The tables a store of each known version has (a store lacking one is refused)."""
+
 SCHEMA = (
     """
 CREATE TABLE meta (
@@ -114,66 +120,148 @@ def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
 
 
+def _read_only_uri(file: Path) -> str:
+    """The URI of a read-only connection to ``file`` that writes nothing beside it either:
+    ``immutable`` when no ``-wal`` or ``-journal`` file is there (everything committed is in
+    the file itself, and SQLite then needs no ``-shm`` file, so read-only media work), else
+    ``mode=ro``, which reads what the journal holds through the files already there."""
+    settled = not any(Path(f"{file}{suffix}").exists() for suffix in ("-wal", "-journal"))
+    return file.resolve().as_uri() + "?mode=ro" + ("&immutable=1" if settled else "")
+
+
+def _schema_version(db: sqlite3.Connection) -> str | None:
+    found = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+    return None if found is None else str(found[0])
+
+
+def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset[str]]:
+    """The schema version of the store open (read-only) in ``db`` and its tables, or
+    :class:`StoreError` saying why it is no store this activeslam can use; ``None`` for an
+    empty database."""
+    try:
+        listed = db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+        tables = frozenset(row[0] for row in listed)
+        if not tables:
+            return None, tables
+        if "meta" not in tables:
+            raise StoreError(f"{path}: an SQLite database but not an activeslam results store")
+        text = _schema_version(db)
+        if text not in {str(v) for v in TABLES}:
+            raise StoreError(
+                f"{path}: results store schema version {text or 'missing'}; "
+                f"this activeslam reads version {SCHEMA_VERSION}"
+            )
+        version = int(text)
+        missing = sorted(TABLES[version] - tables)
+        if missing:
+            raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
+        columns = {row[1] for row in db.execute("PRAGMA table_info(runs)")}
+        lacking = [c for c in COLUMNS if c not in columns]
+        if lacking:
+            raise StoreError(f"{path}: a results store whose runs table lacks {', '.join(lacking)}")
+        problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
+        if problem != "ok":
+            first = " ".join(str(problem).replace("*** in database main ***", "").split())
+            raise StoreError(f"{path}: a damaged results store ({first})")
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path}: not a results store ({exc})") from None
+    return version, tables
+
+
 class ResultStore:
     """An SQLite results store, created on first use (``create=False``: it must exist).
+
+    An existing file is validated through a read-only connection before anything is
+    written to it, so a file that is refused (not SQLite, another program's database,
+    another schema version, damaged) is left byte for byte as it was. ``read_only=True``
+    never writes at all (``activeslam report``; a store on read-only media): it reads
+    every schema version this activeslam knows, without upgrading it.
 
     ``":memory:"`` gives a store that lives as long as the object. Use it as a context
     manager, or call :meth:`close`.
     """
 
-    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True, read_only: bool = False) -> None:
         self.path = str(path)
-        memory = self.path == ":memory:"
-        if not memory and not create and not Path(self.path).is_file():
-            raise StoreError(f"{self.path}: no such results store")
+        self.read_only = read_only
+        if self.path == ":memory:":
+            if read_only:
+                raise StoreError(":memory: is no results store to read; give a file")
+            self._db = self._connect(self.path)
+            self._tables = self._create()
+            return
+        file = Path(self.path)
+        if file.exists() and not file.is_file():
+            raise StoreError(f"{self.path}: not a file, so not a results store")
+        if not file.exists():
+            if read_only or not create:
+                raise StoreError(f"{self.path}: no such results store")
+            self._db = self._connect(self.path)
+            self._tables = self._create()
+            return
+        reader = self._connect(_read_only_uri(file), uri=True)
         try:
-            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=60.0)
-        except sqlite3.Error as exc:
-            raise StoreError(f"{self.path}: cannot be opened: {exc}") from None
+            version, self._tables = _validated(reader, self.path)
+            if read_only and version is None:
+                raise StoreError(f"{self.path}: an empty database, not a results store")
+        except BaseException:
+            reader.close()
+            raise
+        if read_only:
+            self._db = reader
+            return
+        reader.close()
+        if version is None and not create:
+            raise StoreError(f"{self.path}: an empty database, not a results store")
+        self._db = self._connect(self.path)
         try:
-            self._prepare(create=create, memory=memory)
+            self._db.execute("PRAGMA journal_mode = WAL")
+            self._db.execute("PRAGMA synchronous = FULL")
+            self._tables = self._create() if version is None else self._upgrade()
         except sqlite3.DatabaseError as exc:
             self._db.close()
-            raise StoreError(f"{self.path}: not a results store ({exc})") from None
-        except StoreError:
+            raise StoreError(f"{self.path}: cannot be prepared for writing ({exc})") from None
+        except BaseException:
             self._db.close()
             raise
 
-    def _prepare(self, *, create: bool, memory: bool) -> None:
-        tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if not memory:
+    def _connect(self, target: str, *, uri: bool = False) -> sqlite3.Connection:
+        try:
+            return sqlite3.connect(target, uri=uri, isolation_level=None, timeout=60.0)
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: cannot be opened: {exc}") from None
+
+    def _create(self) -> frozenset[str]:
+        """Lay out the tables of :data:`SCHEMA_VERSION` in an empty database."""
+        if self.path != ":memory:":
             self._db.execute("PRAGMA journal_mode = WAL")
         self._db.execute("PRAGMA synchronous = FULL")
-        if not tables:
-            if not create:
-                raise StoreError(f"{self.path}: an empty database, not a results store")
-            with self._transaction():
-                for statement in SCHEMA.split(";"):
-                    if statement.strip():
-                        self._db.execute(statement)
-                self._db.executemany(
-                    "INSERT INTO meta (name, value) VALUES (?, ?)",
-                    [
-                        ("schema_version", str(SCHEMA_VERSION)),
-                        ("created_by", f"activeslam {__version__}"),
-                        ("created_at", _now()),
-                    ],
-                )
-            return
-        if "meta" not in tables:
-            raise StoreError(f"{self.path}: an SQLite database but not an activeslam results store")
-        found = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
-        version = found[0] if found else None
-        while version in {str(v) for v in MIGRATIONS}:
-            with self._transaction():
-                self._db.execute(MIGRATIONS[int(version)])
-                version = str(int(version) + 1)
-                self._db.execute("UPDATE meta SET value = ? WHERE name = 'schema_version'", (version,))
-        if version != str(SCHEMA_VERSION):
-            raise StoreError(
-                f"{self.path}: results store schema version {found[0] if found else 'missing'}; "
-                f"this activeslam reads version {SCHEMA_VERSION}"
+        with self._transaction():
+            for statement in SCHEMA.split(";"):
+                if statement.strip():
+                    self._db.execute(statement)
+            self._db.executemany(
+                "INSERT INTO meta (name, value) VALUES (?, ?)",
+                [
+                    ("schema_version", str(SCHEMA_VERSION)),
+                    ("created_by", f"activeslam {__version__}"),
+                    ("created_at", _now()),
+                ],
             )
+        return TABLES[SCHEMA_VERSION]
+
+    def _upgrade(self) -> frozenset[str]:
+        """Apply :data:`MIGRATIONS` up to :data:`SCHEMA_VERSION`, one transaction a version
+        (the version is read again in each, in case another process upgraded it meanwhile)."""
+        while True:
+            with self._transaction():
+                version = int(_schema_version(self._db) or 0)
+                if version >= SCHEMA_VERSION:
+                    return TABLES[SCHEMA_VERSION]
+                self._db.execute(MIGRATIONS[version])
+                self._db.execute(
+                    "UPDATE meta SET value = ? WHERE name = 'schema_version'", (str(version + 1),)
+                )
 
     @contextmanager
     def _transaction(self) -> Iterator[None]:
@@ -255,6 +343,8 @@ class ResultStore:
     def paths(self, key: str) -> tuple[list[list[float]], list[list[float]]] | None:
         """The true and estimated poses ``(N+1, 3)`` of a run stored with ``keep_paths``,
         or ``None`` if its poses were not kept."""
+        if "paths" not in self._tables:  # a version-1 store, read without upgrading it
+            return None
         row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
         return None if row is None else (json.loads(row[0]), json.loads(row[1]))
 
