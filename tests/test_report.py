@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import stats
 
 from activeslam import ConfigurationError
 from activeslam.cli import main
-from activeslam.report import Report, format_report, paired
+from activeslam.report import Report, format_report, paired, tables_digest
 from activeslam.runs import RunFailure, RunSpec, RunSummary
 from activeslam.store import ResultStore
+from helpers import variant_scenario
 
 TABLES = '{"run":{"steps":3}}'
 
@@ -92,3 +96,45 @@ def test_the_text_report(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1
     assert main(["report", str(db)]) == 0
     assert "No baseline" in capsys.readouterr().out
+
+
+def test_scenarios_that_share_a_name_but_not_their_content_are_reported_apart():
+    quiet, noisy = '{"run":{"steps":3},"sensor":{"noise":1}}', '{"run":{"steps":3},"sensor":{"noise":9}}'
+
+    def run(tables, seed, value, name="world"):
+        spec = RunSpec(name, "greedy", (), 3, seed, "trace", tables)
+        return replace(summary("greedy", seed, value), spec=spec)
+
+    runs = [run(quiet, s, 1.0 + s) for s in range(3)] + [run(noisy, s, 100.0 + s) for s in range(3)]
+    runs.append(run(quiet, 0, 7.0, name="other"))  # one content under its name: the plain name
+    rows = Report.of(runs).rows()
+    labels = {r["scenario"]: r for r in rows}
+    quiet_label = "world#" + tables_digest(quiet)[:6]
+    noisy_label = "world#" + tables_digest(noisy)[:6]
+    assert set(labels) == {quiet_label, noisy_label, "other"}
+    assert labels[quiet_label]["mean"] == pytest.approx(2.0)
+    assert labels[noisy_label]["mean"] == pytest.approx(101.0)
+    assert labels[noisy_label]["scenario_sha256"] == tables_digest(noisy)
+    assert labels["other"]["scenario_sha256"] == tables_digest(quiet)
+    text = format_report(Report.of(runs))
+    assert quiet_label in text
+    assert noisy_label in text
+
+
+def test_two_scenario_files_of_one_name_in_a_sweep_are_two_groups(tmp_path, capsys):
+    for folder, noise in (("a", [0.1, 0.01]), ("b", [0.5, 0.05])):
+        (tmp_path / folder).mkdir()
+        variant_scenario(tmp_path / folder / "world.toml", "paper-3", sensor={"noise_std": noise})
+    sweep = tmp_path / "study.toml"
+    sweep.write_text(
+        'scenarios = ["a/world.toml", "b/world.toml"]\nplanners = ["greedy"]\nsteps = 3\nseeds = 2\n'
+    )
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(sweep), "--db", str(db), "--workers", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ran"] == 4
+    assert main(["report", str(db), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert len(rows) == 2
+    assert all(r["scenario"].startswith("world#") and r["runs"] == 2 for r in rows)
+    assert rows[0]["scenario"] != rows[1]["scenario"]
+    assert rows[0]["mean"] != rows[1]["mean"]

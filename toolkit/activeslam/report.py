@@ -4,6 +4,7 @@ the median time of one decision."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -13,7 +14,7 @@ import numpy as np
 from scipy import stats
 
 from .errors import ConfigurationError
-from .runs import OWN_METRIC, Outcome, RunFailure, RunSummary, planner_label
+from .runs import OWN_METRIC, Outcome, RunFailure, RunSpec, RunSummary, planner_label
 
 
 def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
@@ -41,7 +42,30 @@ def paired(name: str, better: Sequence[float], baseline: Sequence[float]) -> dic
 
 
 GroupKey = tuple[str, int, str]
-"""``(scenario, steps, objective)``: the runs a report compares planners on."""
+"""``(scenario, steps, objective)``: the runs a report compares planners on (the scenario
+by its :func:`scenario_labels` label)."""
+
+
+def tables_digest(tables: str) -> str:
+    """SHA-256 (hex) of a scenario's tables as canonical JSON: what the scenario *is*."""
+    return hashlib.sha256(tables.encode()).hexdigest()
+
+
+def scenario_labels(specs: Iterable[RunSpec]) -> dict[tuple[str, str], str]:
+    """How a report names each scenario, by name and :func:`tables_digest`: its name when
+    no other content of the stored runs has that name, else ``name#`` and the shortest
+    prefix of the digest, six digits at least, that tells that name's contents apart."""
+    contents: dict[str, set[str]] = {}
+    for spec in specs:
+        contents.setdefault(spec.scenario, set()).add(tables_digest(spec.tables))
+    labels = {}
+    for name, digests in contents.items():
+        if len(digests) == 1:
+            labels[name, next(iter(digests))] = name
+            continue
+        width = next(n for n in range(6, 65) if len({d[:n] for d in digests}) == len(digests))
+        labels.update({(name, d): f"{name}#{d[:width]}" for d in digests})
+    return labels
 
 
 @dataclass
@@ -50,6 +74,10 @@ class Group:
     objective."""
 
     scenario: str
+    """The scenario's label (:func:`scenario_labels`): its name, unless other contents
+    share it."""
+    digest: str
+    """:func:`tables_digest` of the scenario's tables."""
     steps: int
     objective: str
     planner: str
@@ -90,13 +118,20 @@ class Group:
 
 
 def group_outcomes(outcomes: Iterable[Outcome]) -> list[Group]:
-    """Outcomes grouped by scenario, steps, objective and planner label, sorted in that order."""
+    """Outcomes grouped by scenario (its content, not its name: see :func:`scenario_labels`),
+    steps, objective and planner label, sorted in that order."""
+    listed = list(outcomes)
+    labels = scenario_labels(o.spec for o in listed)
     groups: dict[tuple[str, int, str, str], Group] = {}
-    for outcome in outcomes:
+    for outcome in listed:
         spec = outcome.spec
         label = planner_label(spec.planner, spec.options)
-        key = (spec.scenario, spec.steps, spec.objective, label)
-        group = groups.setdefault(key, Group(spec.scenario, spec.steps, spec.objective, label, spec.planner))
+        digest = tables_digest(spec.tables)
+        scenario = labels[spec.scenario, digest]
+        key = (scenario, spec.steps, spec.objective, label)
+        group = groups.setdefault(
+            key, Group(scenario, digest, spec.steps, spec.objective, label, spec.planner)
+        )
         if isinstance(outcome, RunSummary):
             group.summaries.append(outcome)
         else:
@@ -141,6 +176,7 @@ class Report:
             rows.append(
                 {
                     "scenario": group.scenario,
+                    "scenario_sha256": group.digest,
                     "steps": group.steps,
                     "objective": group.objective,
                     "planner": group.planner,
@@ -201,7 +237,7 @@ class Report:
         return [
             {
                 "key": f.spec.key,
-                "scenario": f.spec.scenario,
+                "scenario": g.scenario,
                 "steps": f.spec.steps,
                 "objective": f.spec.objective,
                 "planner": g.planner,
