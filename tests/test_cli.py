@@ -146,9 +146,9 @@ def test_a_step_that_breaks_the_covariance_stops_the_run_with_one_line_naming_it
 def test_a_line_break_in_a_name_from_the_file_stays_on_the_error_line(capsys, tmp_path, name):
     """A quoted TOML key may hold a line break; the error names it escaped, on one line."""
     path = tmp_path / "world.toml"
-    path.write_text(f'{json.dumps(name)} = 1\n', encoding="utf-8")
+    path.write_text(f"{json.dumps(name)} = 1\n", encoding="utf-8")
     code, out, err = run_cli(capsys, "simulate", str(path), "--planner", "greedy")
-    assert code == 2
+    assert (code, out) == (2, "")
     assert err.splitlines() == [
         f"activeslam simulate: error: {path}: unknown table [{repr(name)[1:-1]}]; "
         "expected: motion, sensor, robot, landmarks, controls, run, belief"

@@ -49,7 +49,7 @@ fuzz = settings(
 SHRUNK_SWEEP = {"seeds": 1, "steps": [2]}
 """The built-in ``table1`` sweep's fields replaced so that its 6 runs take milliseconds."""
 
-Path_ = tuple[str | int, ...]
+Place = tuple[str | int, ...]
 """Where a value sits in a document: its keys and list indices from the top."""
 
 
@@ -78,7 +78,7 @@ SCALES = [-1.0, 0.0, 1e-6, 0.5, 2.0, 10.0, 1e3, 1e6]
 scaled up would ask for a long study)."""
 
 
-def paths_of(value: Any, prefix: Path_ = ()) -> Iterator[Path_]:
+def paths_of(value: Any, prefix: Place = ()) -> Iterator[Place]:
     """Every place inside ``value`` (a table or list), depth first."""
     items = value.items() if isinstance(value, dict) else enumerate(value) if isinstance(value, list) else ()
     for key, inner in items:
@@ -86,7 +86,7 @@ def paths_of(value: Any, prefix: Path_ = ()) -> Iterator[Path_]:
         yield from paths_of(inner, (*prefix, key))
 
 
-def parent_of(document: Any, path: Path_) -> Any:
+def parent_of(document: Any, path: Place) -> Any:
     for key in path[:-1]:
         document = document[key]
     return document
@@ -146,14 +146,14 @@ def file_bytes(draw: st.DrawFn, document: dict[str, Any]) -> bytes:
 
 
 @dataclass(frozen=True)
-class Outcome:
+class CliResult:
     argv: tuple[str, ...]
     code: int
     out: str
     err: str
 
 
-def run_cli(*argv: str | Path) -> Outcome:
+def run_cli(*argv: str | Path) -> CliResult:
     """``activeslam ARGV`` in this process, with its exit code and what it printed."""
     args = tuple(str(a) for a in argv)
     out, err = io.StringIO(), io.StringIO()
@@ -162,7 +162,7 @@ def run_cli(*argv: str | Path) -> Outcome:
             code = main(list(args))
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 1
-    return Outcome(args, code, out.getvalue(), err.getvalue())
+    return CliResult(args, code, out.getvalue(), err.getvalue())
 
 
 def strict_json(text: str) -> Any:
@@ -172,7 +172,7 @@ def strict_json(text: str) -> Any:
     return json.loads(text, parse_constant=refuse)
 
 
-def check(outcome: Outcome, *, names: str) -> None:
+def check(outcome: CliResult, *, names: str) -> None:
     """A success (strict JSON under ``--json``, nothing on stderr), or exit code 2 with one
     line on stderr that names ``names`` (one JSON object under ``--json``); no traceback."""
     command, as_json = outcome.argv[0], "--json" in outcome.argv
