@@ -17,12 +17,13 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
-from .options import parse_option
+from .options import integer, parse_option
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
 from .specs import REQUIRED, OptionDoc
+from .sweepfile import MAX_SEED
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -39,6 +40,43 @@ def _print_table(rows: list[list[str]], header: list[str]) -> None:
     widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows, strict=True)]
     for row in [header, ["-" * w for w in widths], *rows]:
         print("  ".join(str(cell).ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+
+
+def _check_seeds(args: argparse.Namespace, count: int = 1) -> None:
+    """``--seed`` (and the ``count - 1`` seeds after it) within ``0 … 2⁶³ − 1``, the seeds a
+    results store can keep, checked before any work."""
+    integer("--seed", args.seed, minimum=0, maximum=MAX_SEED - max(count - 1, 0))
+
+
+def _check_writable(option: str, target: Path, *, files: Sequence[str] = ()) -> None:
+    """Fail before the work, not after it: ``option``'s ``target`` can be written, a file or,
+    given the ``files`` it gets, a folder (created with its parents where missing)."""
+    if files:
+        if target.exists() and not target.is_dir():
+            raise ConfigurationError(f"{option} {target}: not a folder")
+        for name in files:
+            file = target / name
+            if file.is_dir() or (file.exists() and not os.access(file, os.W_OK)):
+                raise ConfigurationError(f"{option} {target}: {file} cannot be written")
+        folder = target
+    else:
+        if target.is_dir() or (target.exists() and not os.access(target, os.W_OK)):
+            raise ConfigurationError(f"{option} {target}: cannot be written (a folder, or read-only)")
+        folder = target.parent
+    existing = next(p for p in [folder, *folder.parents] if p.exists())
+    if not existing.is_dir():
+        raise ConfigurationError(f"{option} {target}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigurationError(f"{option} {target}: cannot write in {existing}")
+
+
+@contextmanager
+def _writing(option: str, target: Path) -> Iterator[None]:
+    """Writing the outputs of ``option``: an OS error (the disk full, say) as one line."""
+    try:
+        yield
+    except OSError as exc:
+        raise ActiveSlamError(f"{option} {target}: cannot be written: {exc}") from None
 
 
 def _progress_wanted(args: argparse.Namespace) -> bool:
@@ -114,13 +152,17 @@ def _planner(args: argparse.Namespace, registry: Registry) -> Any:
 
 def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
+    _check_seeds(args)
+    if args.plot:
+        _check_writable("--plot", Path(args.plot))
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     run = simulate(scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args))
     if args.plot:
         from .plot import run_figure, save_figure
 
-        save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
+        with _writing("--plot", Path(args.plot)):
+            save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
     if args.json:
         print(_json(run.to_dict()))
         return 0
@@ -152,6 +194,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         )
         if args.steps_left is not None:
             raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
+    _check_seeds(args)
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     given = args.steps_left if args.steps_left is not None else args.horizon
@@ -187,6 +230,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     """Monte Carlo NEES of the robot pose: is the filter consistent on this scenario?"""
     from .consistency import nees_study
 
+    _check_seeds(args, args.runs)
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     summary = nees_study(
@@ -285,6 +329,8 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
     experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
+    if args.out:
+        _check_writable("--out", Path(args.out), files=TABLE1_FILES)
     store = _open_store(args.db) if args.db else None
     try:
         with _executor(args) as (executor, workers):
@@ -301,15 +347,19 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         if store is not None:
             store.close()
     text = experiments.format_table1(table)
+    print(_json(table.to_dict()) if args.json else text, flush=True)  # shown even if --out fails
     if args.out:
-        _write_table1_outputs(table, text, Path(args.out), steps)
-    if args.json:
-        print(_json(table.to_dict()))
-    else:
-        print(text)
-        if args.out:
+        with _writing("--out", Path(args.out)):
+            _write_table1_outputs(table, text, Path(args.out), steps)
+        if not args.json:
             print(f"table, figures and JSON written to {args.out}")
     return 0
+
+
+TABLE1_FILES = ("table1.txt", "table1.json", "fig1.png", "trace.png")
+"""What ``table1 --out DIR`` writes in DIR."""
+REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png")
+"""What ``report --out DIR`` writes in DIR."""
 
 
 def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
@@ -335,6 +385,8 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     from .executors import run_sweep
     from .sweepfile import load_sweep
 
+    if args.db == ":memory:":
+        raise ConfigurationError("--db :memory: would keep no result; give a file (created if new)")
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
     with _executor(args) as (executor, workers), _open_store(args.db) as store:
         try:
@@ -375,6 +427,8 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
     from .runs import OWN_METRIC
     from .store import ResultStore
 
+    if args.out:
+        _check_writable("--out", Path(args.out), files=REPORT_FILES)
     with ResultStore(args.db, read_only=True) as store:
         defaults = store.report_defaults()
         outcomes = store.outcomes()
@@ -386,11 +440,12 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
         from .plot import save_figure
 
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "report.txt").write_text(text + "\n", encoding="utf-8")
-        (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
-        for name, figure in report_figures(report).items():
-            save_figure(figure, out / name)
+        with _writing("--out", out):
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "report.txt").write_text(text + "\n", encoding="utf-8")
+            (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
+            for name, figure in report_figures(report).items():
+                save_figure(figure, out / name)
     if args.json:
         print(_json(report.to_dict()))
         return 0

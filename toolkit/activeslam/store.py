@@ -12,7 +12,7 @@ import datetime as dt
 import json
 import sqlite3
 from collections.abc import Iterable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -264,14 +264,36 @@ class ResultStore:
                 )
 
     @contextmanager
-    def _transaction(self) -> Iterator[None]:
-        self._db.execute("BEGIN IMMEDIATE")
+    def _transaction(self, what: str = "the store's tables") -> Iterator[None]:
+        """One write transaction; an SQLite error (a full disk, a read-only file) rolls it
+        back whole and is raised as a :class:`StoreError` saying what was not stored."""
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        except sqlite3.DatabaseError as exc:
+            with suppress(StoreError):
+                what += f"; {len(self)} runs are stored"
+            if getattr(exc, "sqlite_errorname", "") == "SQLITE_FULL":
+                raise StoreError(
+                    f"{self.path}: the disk or the store is full ({exc}): {what}; make room "
+                    "and run the same command again to resume"
+                ) from None
+            raise StoreError(f"{self.path}: cannot write ({exc}): {what}") from None
+
+    @contextmanager
+    def _reading(self) -> Iterator[None]:
+        """Reads: an SQLite error (a page damaged since the store was opened) as a
+        :class:`StoreError`."""
         try:
             yield
-        except BaseException:
-            self._db.execute("ROLLBACK")
-            raise
-        self._db.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: cannot be read ({exc})") from None
 
     def close(self) -> None:
         """Close the database (everything put is already committed)."""
@@ -290,14 +312,17 @@ class ResultStore:
 
     def meta(self) -> dict[str, str]:
         """The ``meta`` table: ``schema_version``, ``created_by``, ``created_at``."""
-        return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+        with self._reading():
+            return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
 
     def stored(self) -> dict[str, str]:
         """Status (``ok`` or ``failed``) of every stored key."""
-        return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+        with self._reading():
+            return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
 
     def __len__(self) -> int:
-        return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        with self._reading():
+            return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
     def put(self, outcome: Outcome, *, keep_paths: bool = False) -> bool:
         """Store one outcome in its own transaction; ``False`` if the key was already stored
@@ -331,7 +356,8 @@ class ResultStore:
             )
         else:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
-        with self._transaction():
+        what = f"run {spec.key[:12]} ({spec.planner} on {spec.scenario}, seed {spec.seed}) was not stored"
+        with self._transaction(what):
             cursor = self._db.execute(_INSERT, [row[c] for c in COLUMNS])
             if cursor.rowcount > 0 and keep_paths and isinstance(outcome, RunSummary):
                 self._db.execute(
@@ -345,21 +371,29 @@ class ResultStore:
         or ``None`` if its poses were not kept."""
         if "paths" not in self._tables:  # a version-1 store, read without upgrading it
             return None
-        row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
+        with self._reading():
+            row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
         return None if row is None else (json.loads(row[0]), json.loads(row[1]))
 
     def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
         """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
         in the order they were stored."""
-        if keys is None:
-            rows = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs ORDER BY rowid").fetchall()
-            return [_outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
-        found: list[Outcome] = []
-        for key in keys:
-            r = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs WHERE key = ?", (key,)).fetchone()
-            if r is not None:
-                found.append(_outcome(dict(zip(COLUMNS, r, strict=True))))
-        return found
+        select = f"SELECT {', '.join(COLUMNS)} FROM runs"
+        with self._reading():
+            if keys is None:
+                rows = self._db.execute(f"{select} ORDER BY rowid").fetchall()
+            else:
+                found = (self._db.execute(f"{select} WHERE key = ?", (key,)).fetchone() for key in keys)
+                rows = [r for r in found if r is not None]
+        return [self._outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
+
+    def _outcome(self, row: Mapping[str, Any]) -> Outcome:
+        try:
+            return _outcome(row)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise StoreError(
+                f"{self.path}: run {str(row['key'])[:12]}: a malformed row ({type(exc).__name__}: {exc})"
+            ) from None
 
     def results(self) -> dict[str, dict[str, Any]]:
         """The deterministic part of every stored outcome by key (for comparing stores)."""
@@ -367,7 +401,7 @@ class ResultStore:
 
     def record_sweep(self, name: str, source: str, document: Mapping[str, Any], runs: int) -> None:
         """Note that a sweep started on this store (its ``[report]`` table gives report defaults)."""
-        with self._transaction():
+        with self._transaction(f"sweep {name} was not recorded"):
             self._db.execute(
                 "INSERT INTO sweeps (name, source, document, runs, started_at) VALUES (?, ?, ?, ?, ?)",
                 (name, source, canonical_json(dict(document)), runs, _now()),
@@ -375,10 +409,15 @@ class ResultStore:
 
     def report_defaults(self) -> dict[str, Any]:
         """The ``[report]`` table of the latest sweep started on this store (may be empty)."""
-        row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
+        with self._reading():
+            row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
         if row is None:
             return {}
-        report = json.loads(row[0]).get("report", {})
+        try:
+            document = json.loads(row[0])
+        except ValueError as exc:
+            raise StoreError(f"{self.path}: the latest sweep's document is malformed ({exc})") from None
+        report = document.get("report", {}) if isinstance(document, dict) else {}
         return dict(report) if isinstance(report, dict) else {}
 
 

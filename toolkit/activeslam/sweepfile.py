@@ -28,6 +28,8 @@ REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
 MAX_SEEDS = 1_000_000
 """Most seeds of one grid."""
+MAX_SEED = 2**63 - 1
+"""The largest seed: a results store keeps seeds as SQLite integers (64-bit, signed)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -278,11 +280,18 @@ class _Reader:
         try:
             if isinstance(value, Mapping):
                 self.check_keys(value, {"start", "count"}, where)
-                start = integer(f"{where}.start", value.get("start", 0), minimum=0)
+                start = integer(f"{where}.start", value.get("start", 0), minimum=0, maximum=MAX_SEED)
                 count = integer(f"{where}.count", value.get("count"), minimum=1, maximum=MAX_SEEDS)
+                if start + count - 1 > MAX_SEED:
+                    raise ConfigurationError(
+                        f"{where}: the last seed, start + count - 1 = {start + count - 1}, "
+                        f"must be at most {MAX_SEED:_}"
+                    )
                 return list(range(start, start + count))
             if isinstance(value, list):
-                seeds = [integer(f"{where}[{i}]", v, minimum=0) for i, v in enumerate(value)]
+                seeds = [
+                    integer(f"{where}[{i}]", v, minimum=0, maximum=MAX_SEED) for i, v in enumerate(value)
+                ]
                 if not seeds or len(set(seeds)) != len(seeds):
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
