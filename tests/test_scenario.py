@@ -129,6 +129,8 @@ BAD = [
     (edit("run.steps", 0), r"run.steps must be at least 1"),
     (edit("run.steps", 10**14), r"run.steps must be at most 1_000_000"),
     (edit("sensor.noise_std", [1e-10, 0.02]), r"\[sensor\].*noise_std must be at least 1e-06"),
+    (edit("sensor.noise_std", [1e8, 0.02]), r"\[sensor\].*noise_std must lie within ±1e\+06"),
+    (edit("motion.noise_std", [2.0**63, 0.0]), r"\[motion\].*noise_std must lie within ±1000"),
     (edit("motion.dt", 1e300), r"\[motion\].*dt must be at most 1000"),
     (edit("controls.set", [[1e300, 0.0]]), r"controls.set must lie within ±1000"),
     (edit("controls", {"speed": 1e300, "turn_rates": [0.0]}), r"controls.speed must lie within ±1000"),

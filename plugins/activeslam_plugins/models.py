@@ -19,6 +19,12 @@ MAX_DT = 1e3
 MIN_NOISE_STD = 1e-6
 """Smallest sensor standard deviation (range [m], bearing [rad]); smaller ones (1e-10) made
 the compiled EKF update divide by zero."""
+MAX_SENSOR_NOISE_STD = 1e6
+"""Largest sensor standard deviation (range [m], bearing [rad]); 1e8 made the compiled
+look-ahead divide by zero."""
+MAX_MOTION_NOISE_STD = 1e3
+"""Largest motion standard deviation (speed [m/s], turn rate [rad/s]); 1e6 made the filter's
+solve ill-conditioned and 1e9 the compiled look-ahead divide by zero."""
 
 
 class Unicycle:
@@ -32,7 +38,8 @@ class Unicycle:
     dt : float
         Sampling time ``T`` [s], at most ``MAX_DT`` (1000 s).
     noise_std : pair of float
-        Standard deviations ``[σ_v, σ_γ]`` of the speed [m/s] and turn-rate [rad/s] noise.
+        Standard deviations ``[σ_v, σ_γ]`` of the speed [m/s] and turn-rate [rad/s] noise,
+        each at most ``MAX_MOTION_NOISE_STD`` (1000).
     """
 
     name = "unicycle"
@@ -41,7 +48,9 @@ class Unicycle:
 
     def __init__(self, dt: Any = 1.0, noise_std: Any = (0.1, 0.05)) -> None:
         self.dt = real_number("dt", dt, maximum=MAX_DT, strictly_positive=True)
-        self.noise_std = real_array("noise_std", noise_std, (2,), nonnegative=True)
+        self.noise_std = real_array(
+            "noise_std", noise_std, (2,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD
+        )
         self._noise_cov = np.diag(self.noise_std**2)
         self._noise_cov.flags.writeable = False
 
@@ -97,7 +106,7 @@ class RangeBearing:
     ----------
     noise_std : pair of float
         Standard deviations ``[σ_r, σ_θ]`` of range [m] and bearing [rad], each at least
-        ``MIN_NOISE_STD`` (1e-6).
+        ``MIN_NOISE_STD`` (1e-6) and at most ``MAX_SENSOR_NOISE_STD`` (1e6).
     max_range : float, optional
         Landmarks farther than this [m] are not seen (default: no limit).
     field_of_view : float, optional
@@ -114,7 +123,9 @@ class RangeBearing:
         max_range: Any = None,
         field_of_view: Any = None,
     ) -> None:
-        self.noise_std = real_array("noise_std", noise_std, (2,), positive=True)
+        self.noise_std = real_array(
+            "noise_std", noise_std, (2,), positive=True, magnitude=MAX_SENSOR_NOISE_STD
+        )
         if np.any(self.noise_std < MIN_NOISE_STD):
             raise ConfigurationError(f"noise_std must be at least {MIN_NOISE_STD:g}, got {noise_std!r}")
         self.max_range = (
