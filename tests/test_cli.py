@@ -119,6 +119,10 @@ def test_the_same_command_twice_prints_the_same_result():
         (["simulate", "paper-3", "--planner", "zigzag"], "unknown planner 'zigzag'"),
         (["simulate", "paper-3", "--planner", "circular", "-o", "index"], "key=value"),
         (["simulate", "paper-3", "--planner", "circular", "-o", "size=2"], "'size'"),
+        *[  # the names of Registry.create's own arguments are options like any other
+            (["simulate", "paper-3", "--planner", "circular", "-o", f"{name}=1"], f"argument {name!r}; it")
+            for name in ("name", "kind", "spec")
+        ],
         (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "steps must be"),
     ],
 )

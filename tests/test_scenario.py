@@ -107,6 +107,8 @@ BAD = [
     (edit("motion.model", "bicycle"), r"motion.model: unknown motion model 'bicycle'; known: unicycle"),
     (edit("sensor.model", "lidar"), r"sensor.model: unknown sensor model 'lidar'; known: range_bearing"),
     (edit("motion.wheelbase", 2.0), r"\[motion\].*wheelbase.*it takes: dt, noise_std"),
+    (edit("motion.name", 1.0), r"\[motion\].*argument 'name'; it takes: dt, noise_std"),
+    (edit("sensor.kind", 1), r"\[sensor\].*argument 'kind'; it takes: noise_std"),
     (edit("robot.pose", [0.0, 0.0]), r"robot.pose must have shape \(3\)"),
     (edit("robot.pose", [True, False, 0.0]), r"robot.pose must be an array of numbers"),
     (edit("robot.pose", ["0.5", "0", "0"]), r"robot.pose must be an array of numbers"),

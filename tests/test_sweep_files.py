@@ -154,6 +154,10 @@ BAD = [
         "planners[1]: with scenario 'paper-3': circular: index 3 is outside the 3 controls of U",
     ),
     (
+        ONE + 'planners = [{ name = "circular", options = { name = "x" } }]\n',
+        "planners[0]: planner 'circular': got an unexpected keyword argument 'name'; it takes: index",
+    ),
+    (
         ONE + 'planners = [{ name = "greedy", options = { objective = "logdet" } }]\n',
         "planners[0].options.objective: set the objectives field instead",
     ),
