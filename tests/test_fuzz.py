@@ -279,6 +279,8 @@ def test_mutated_sweep_files_give_a_result_or_one_line(full_store, data):
         check(outcome, names=str(path))
         if outcome.code != 0:
             assert snapshot(Path(folder)) == before, outcome
+        elif as_json:  # how often a fuzzed sweep runs anything (the rest are stored already)
+            event("sweep ran runs" if strict_json(outcome.out)["ran"] else "sweep ran none")
 
 
 # --- results stores -----------------------------------------------------------------------
