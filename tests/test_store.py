@@ -25,7 +25,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "2"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "3"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -82,7 +82,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 2"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 3"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -98,7 +98,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "2"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "3"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -117,17 +117,32 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
-def test_a_version_1_store_is_upgraded_in_place(tmp_path, outcome):
-    path = tmp_path / "old.sqlite"
+OLDER = {
+    1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants"],  # activeslam 0.1.0
+    2: ["DROP TABLE claims", "DROP TABLE claimants"],
+}
+
+
+def _older(path, version, outcome):
+    """A store as an older activeslam left it, holding ``outcome``."""
     with ResultStore(path) as store:
         store.put(outcome)
-    with sqlite3.connect(path) as db:  # as activeslam 0.1.0 left it: no paths table
-        db.execute("DROP TABLE paths")
-        db.execute("UPDATE meta SET value = '1' WHERE name = 'schema_version'")
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        for statement in OLDER[version]:
+            db.execute(statement)
+        db.execute("UPDATE meta SET value = ? WHERE name = 'schema_version'", (str(version),))
+        db.commit()
+
+
+@pytest.mark.parametrize("version", sorted(OLDER))
+def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
+    path = tmp_path / "old.sqlite"
+    _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "2"
+        assert store.meta()["schema_version"] == "3"
         assert store.outcomes() == [outcome]
         assert store.paths(outcome.spec.key) is None
+        assert store.claim([outcome.spec.key, "new"]).mine == ("new",)
 
 
 def _snapshot(path):
@@ -250,12 +265,7 @@ def test_report_reads_what_a_live_or_killed_writer_committed_to_its_journal(tmp_
 
 def test_a_version_1_store_is_reported_without_upgrading_it(tmp_path, capsys, outcome):
     path = tmp_path / "old.sqlite"
-    with ResultStore(path) as store:
-        store.put(outcome)
-    with contextlib.closing(sqlite3.connect(path)) as db:
-        db.execute("DROP TABLE paths")
-        db.execute("UPDATE meta SET value = '1' WHERE name = 'schema_version'")
-        db.commit()
+    _older(path, 1, outcome)
     before = _snapshot(path)
     with ResultStore(path, read_only=True) as store:
         assert store.outcomes() == [outcome]

@@ -414,7 +414,16 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
         f"{result.already_stored} already stored, {result.ran} ran ({result.failed} failed) "
         f"in {result.seconds:.1f} s"
     )
+    for owner, count in result.taken_over.items():
+        print(f"{count} of them claimed by {owner}, a sweep that died: taken over")
     note = f", {result.failed_in_store} of them failed" if result.failed_in_store else ""
+    if result.left_to_others:
+        others = ", ".join(f"{count} by {owner}" for owner, count in result.left_to_others.items())
+        print(
+            f"store {args.db}: {result.runs - sum(result.left_to_others.values())} of the {result.runs} "
+            f"runs stored{note}; the others are being run by another sweep on this store ({others})"
+        )
+        return 0
     print(
         f"store {args.db}: all {result.runs} runs of the sweep stored{note}; see: activeslam report {args.db}"
     )

@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import (
     FIRST_COMPLETED,
     BrokenExecutor,
@@ -29,12 +29,12 @@ from concurrent.futures import (
 )
 from concurrent.futures.process import ProcessPoolExecutor
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from tqdm.auto import tqdm
 
-from .errors import ActiveSlamError, ConfigurationError, ExecutorError
+from .errors import ActiveSlamError, ConfigurationError, ExecutorError, StoreError
 from .lookahead import compiled_kernels
 from .options import integer
 from .registry import default_registry
@@ -407,6 +407,10 @@ class SweepResult:
     failed_in_store: int
     """The sweep's runs stored as failed, after this call."""
     seconds: float
+    left_to_others: Mapping[str, int] = field(default_factory=dict)
+    """Runs another live sweep on the store had claimed, by its ``host:pid``: it runs them."""
+    taken_over: Mapping[str, int] = field(default_factory=dict)
+    """Runs claimed by a sweep that had died, by its ``host:pid``: this call ran them."""
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``activeslam sweep --json``."""
@@ -418,6 +422,8 @@ class SweepResult:
             "failed": self.failed,
             "failed_in_store": self.failed_in_store,
             "seconds": self.seconds,
+            "left_to_others": dict(self.left_to_others),
+            "taken_over": dict(self.taken_over),
         }
 
 
@@ -431,32 +437,45 @@ def run_sweep(
     retry_failed: bool = False,
 ) -> SweepResult:
     """Run the sweep's runs that ``store`` lacks (and its failed ones with ``retry_failed``),
-    storing each outcome as it arrives; see :func:`execute` for ``executor`` and ``workers``."""
+    storing each outcome as it arrives; see :func:`execute` for ``executor`` and ``workers``.
+
+    The runs are claimed in the store first (:meth:`~activeslam.store.ResultStore.claim`):
+    a run another live sweep has claimed is left to it, and when that leaves nothing to
+    run, :class:`~activeslam.errors.StoreError` names the other sweep and nothing runs.
+    The claims of a sweep that died are taken over; this call's are released at its end."""
     started = time.perf_counter()
-    stored = store.stored()
-    todo = [
-        spec
-        for spec in sweep.runs
-        if spec.key not in stored or (retry_failed and stored[spec.key] == "failed")
-    ]
-    store.record_sweep(sweep.name, sweep.source, sweep.document, len(sweep.runs))
-    failed = 0
+    claim = store.claim([spec.key for spec in sweep.runs], retry_failed=retry_failed)
+    try:
+        if not claim.mine and claim.others:
+            owners = ", ".join(f"{owner} ({count} runs)" for owner, count in claim.others.items())
+            raise StoreError(
+                f"{store.path}: the {sum(claim.others.values())} runs of sweep {sweep.name} left to run "
+                f"are being run by another sweep on this store: {owners}; wait for it to end"
+            )
+        store.record_sweep(sweep.name, sweep.source, sweep.document, len(sweep.runs))
+        mine = set(claim.mine)
+        todo = [spec for spec in sweep.runs if spec.key in mine]
+        failed = 0
 
-    def record(outcome: Outcome) -> None:
-        nonlocal failed
-        store.put(outcome, keep_paths=sweep.keep_paths)
-        failed += isinstance(outcome, RunFailure)
+        def record(outcome: Outcome) -> None:
+            nonlocal failed
+            store.put(outcome, keep_paths=sweep.keep_paths)
+            failed += isinstance(outcome, RunFailure)
 
-    execute(todo, record, executor=executor, workers=workers, progress=progress, desc=sweep.name)
+        execute(todo, record, executor=executor, workers=workers, progress=progress, desc=sweep.name)
+    finally:
+        store.release()
     now = store.stored()
     return SweepResult(
         name=sweep.name,
         runs=len(sweep.runs),
-        already_stored=len(sweep.runs) - len(todo),
+        already_stored=claim.stored,
         ran=len(todo),
         failed=failed,
         failed_in_store=sum(now.get(spec.key) == "failed" for spec in sweep.runs),
         seconds=time.perf_counter() - started,
+        left_to_others=claim.others,
+        taken_over=claim.taken_over,
     )
 
 

@@ -2,17 +2,26 @@
 
 Only the process driving a study writes, one transaction per finished run, in WAL mode
 with full synchronisation: a study killed at any moment leaves every run it finished
-stored and none half-written, and starting it again runs only the missing keys. The
-schema is versioned (``meta.schema_version``) and documented in ``docs/studies.md``.
+stored and none half-written, and starting it again runs only the missing keys. A sweep
+claims the keys it runs (:meth:`ResultStore.claim`), so two sweeps on one store never run
+a key twice, and the claims of a process that died are taken over. The schema is
+versioned (``meta.schema_version``) and documented in ``docs/studies.md``.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import json
+import os
+import socket
 import sqlite3
-from collections.abc import Iterable, Iterator, Mapping
-from contextlib import contextmanager, suppress
+import threading
+import time
+import uuid
+from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import closing, contextmanager, suppress
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +29,7 @@ from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -31,13 +40,28 @@ CREATE TABLE paths (
     est_poses  TEXT NOT NULL
 )"""
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE}
-"""The statement that upgrades a store of each older version to the next one: version 2
-adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``)."""
+CLAIMS_TABLES = """
+CREATE TABLE claimants (
+    id         TEXT PRIMARY KEY,
+    host       TEXT NOT NULL,
+    pid        INTEGER NOT NULL,
+    started_at TEXT NOT NULL,
+    heartbeat  REAL NOT NULL
+);
+CREATE TABLE claims (
+    key      TEXT PRIMARY KEY,
+    claimant TEXT NOT NULL REFERENCES claimants (id)
+)"""
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES}
+"""The statements that upgrade a store of each older version to the next one: version 2
+adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
+``claimants`` and ``claims`` tables (the keys live sweeps are running)."""
 
 TABLES: dict[int, frozenset[str]] = {
     1: frozenset({"meta", "runs", "sweeps"}),
     2: frozenset({"meta", "runs", "sweeps", "paths"}),
+    3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
 }
 """The tables a store of each known version has (a store lacking one is refused)."""
 
@@ -81,6 +105,8 @@ CREATE TABLE sweeps (
 );
 """
     + PATHS_TABLE
+    + ";"
+    + CLAIMS_TABLES
 )
 
 COLUMNS = (
@@ -118,6 +144,64 @@ _INSERT = (
 
 def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
+
+
+HEARTBEAT_SECONDS = 10.0
+"""How often a sweep holding claims tells the store it is alive."""
+STALE_SECONDS = 120.0
+"""A claimant silent for longer is taken for dead (a sweep on another host, or a pid that
+another process now has); clocks of the hosts sharing a store must agree within this."""
+
+
+@dataclass(frozen=True)
+class Claimant:
+    """A process holding claims on a store's keys: ``host:pid``, and when it last said it
+    was alive (seconds since the epoch)."""
+
+    id: str
+    host: str
+    pid: int
+    heartbeat: float
+
+    def __str__(self) -> str:
+        return f"{self.host}:{self.pid}"
+
+    def alive(self, now: float) -> bool:
+        """A fresh heartbeat, and on this host a process of that pid still running."""
+        if now - self.heartbeat > STALE_SECONDS:
+            return False
+        return self.host != socket.gethostname() or _running(self.pid)
+
+
+def _running(pid: int) -> bool:
+    """Whether a process of ``pid`` runs on this host (a zombie, killed but not yet
+    reaped, does not)."""
+    if os.name != "posix":
+        return True  # no cheap check: the heartbeat decides
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    with suppress(OSError, IndexError):
+        if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What :meth:`ResultStore.claim` found and took among the keys asked for."""
+
+    mine: tuple[str, ...]
+    """The keys this store object now holds, in the order asked: to run."""
+    stored: int
+    """Keys asked for that are stored already (and not retried)."""
+    others: Mapping[str, int] = field(default_factory=dict)
+    """Keys held by other live sweeps, by ``host:pid``: they are running them."""
+    taken_over: Mapping[str, int] = field(default_factory=dict)
+    """Keys whose claimant was dead (killed, or silent too long), by ``host:pid``."""
 
 
 def _read_only_uri(file: Path) -> str:
@@ -184,6 +268,8 @@ class ResultStore:
     def __init__(self, path: str | Path, *, create: bool = True, read_only: bool = False) -> None:
         self.path = str(path)
         self.read_only = read_only
+        self._claimant = Claimant(uuid.uuid4().hex, socket.gethostname(), os.getpid(), 0.0)
+        self._heartbeat: tuple[threading.Event, threading.Thread] | None = None
         if self.path == ":memory:":
             if read_only:
                 raise StoreError(":memory: is no results store to read; give a file")
@@ -237,9 +323,7 @@ class ResultStore:
             self._db.execute("PRAGMA journal_mode = WAL")
         self._db.execute("PRAGMA synchronous = FULL")
         with self._transaction():
-            for statement in SCHEMA.split(";"):
-                if statement.strip():
-                    self._db.execute(statement)
+            self._execute_script(SCHEMA)
             self._db.executemany(
                 "INSERT INTO meta (name, value) VALUES (?, ?)",
                 [
@@ -250,6 +334,12 @@ class ResultStore:
             )
         return TABLES[SCHEMA_VERSION]
 
+    def _execute_script(self, script: str) -> None:
+        """Each statement of ``script`` (``;``-separated), inside the open transaction."""
+        for statement in script.split(";"):
+            if statement.strip():
+                self._db.execute(statement)
+
     def _upgrade(self) -> frozenset[str]:
         """Apply :data:`MIGRATIONS` up to :data:`SCHEMA_VERSION`, one transaction a version
         (the version is read again in each, in case another process upgraded it meanwhile)."""
@@ -258,7 +348,7 @@ class ResultStore:
                 version = int(_schema_version(self._db) or 0)
                 if version >= SCHEMA_VERSION:
                     return TABLES[SCHEMA_VERSION]
-                self._db.execute(MIGRATIONS[version])
+                self._execute_script(MIGRATIONS[version])
                 self._db.execute(
                     "UPDATE meta SET value = ? WHERE name = 'schema_version'", (str(version + 1),)
                 )
@@ -296,7 +386,9 @@ class ResultStore:
             raise StoreError(f"{self.path}: cannot be read ({exc})") from None
 
     def close(self) -> None:
-        """Close the database (everything put is already committed)."""
+        """Release this object's claims and close the database (everything put is already
+        committed)."""
+        self.release()
         self._db.close()
 
     def __enter__(self) -> ResultStore:
@@ -359,6 +451,7 @@ class ResultStore:
         what = f"run {spec.key[:12]} ({spec.planner} on {spec.scenario}, seed {spec.seed}) was not stored"
         with self._transaction(what):
             cursor = self._db.execute(_INSERT, [row[c] for c in COLUMNS])
+            self._db.execute("DELETE FROM claims WHERE key = ?", (spec.key,))
             if cursor.rowcount > 0 and keep_paths and isinstance(outcome, RunSummary):
                 self._db.execute(
                     "INSERT OR REPLACE INTO paths (key, true_poses, est_poses) VALUES (?, ?, ?)",
@@ -406,6 +499,78 @@ class ResultStore:
                 "INSERT INTO sweeps (name, source, document, runs, started_at) VALUES (?, ?, ?, ?, ?)",
                 (name, source, canonical_json(dict(document)), runs, _now()),
             )
+
+    def claim(self, keys: Sequence[str], *, retry_failed: bool = False) -> Claim:
+        """Claim the ``keys`` that are not stored (and the failed ones with ``retry_failed``)
+        and that no live claimant holds, in one transaction; the claims of dead claimants
+        are taken over. While this object holds claims, a thread keeps its heartbeat fresh;
+        :meth:`release` (or :meth:`close`) gives them up, and :meth:`put` drops each key's."""
+        now = time.time()
+        with self._transaction("no key was claimed"):
+            stored = dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            todo = [k for k in keys if k not in stored or (retry_failed and stored[k] == "failed")]
+            claimants = {
+                row[0]: Claimant(*row)
+                for row in self._db.execute("SELECT id, host, pid, heartbeat FROM claimants")
+            }
+            me = self._claimant
+            dead = [(i,) for i, c in claimants.items() if i != me.id and not c.alive(now)]
+            busy = {i for i in claimants if i != me.id} - {i for (i,) in dead}
+            held = dict(self._db.execute("SELECT key, claimant FROM claims").fetchall())
+            self._db.executemany("DELETE FROM claims WHERE claimant = ?", dead)
+            self._db.executemany("DELETE FROM claimants WHERE id = ?", dead)
+            mine = tuple(k for k in todo if held.get(k) not in busy)
+            if mine:
+                self._db.execute(
+                    "INSERT OR REPLACE INTO claimants (id, host, pid, started_at, heartbeat) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (me.id, me.host, me.pid, _now(), now),
+                )
+                self._db.executemany(
+                    "INSERT OR REPLACE INTO claims (key, claimant) VALUES (?, ?)", [(k, me.id) for k in mine]
+                )
+
+        def owner(key: str) -> str:
+            known = claimants.get(held[key])
+            return str(known) if known is not None else "unknown"
+
+        others = Counter(owner(k) for k in todo if held.get(k) in busy)
+        taken = Counter(owner(k) for k in mine if held.get(k) not in {None, me.id})
+        if mine:
+            self._keep_alive()
+        return Claim(mine, len(keys) - len(todo), dict(others), dict(taken))
+
+    def _keep_alive(self) -> None:
+        """Start the heartbeat thread (once), on its own connection."""
+        if self._heartbeat is not None or self.path == ":memory:":
+            return
+        stop = threading.Event()
+        claimant, path = self._claimant.id, self.path
+
+        def beat() -> None:
+            with closing(sqlite3.connect(path, isolation_level=None, timeout=HEARTBEAT_SECONDS)) as db:
+                while not stop.wait(HEARTBEAT_SECONDS):
+                    with suppress(sqlite3.Error):  # a full disk, a busy store: the next beat
+                        db.execute("UPDATE claimants SET heartbeat = ? WHERE id = ?", (time.time(), claimant))
+
+        thread = threading.Thread(target=beat, name="activeslam-store-heartbeat", daemon=True)
+        thread.start()
+        self._heartbeat = (stop, thread)
+
+    def release(self) -> None:
+        """Give up every claim of this object (what it did not store is free to run again).
+        Best effort: claims left by a failure here are a dead claimant's once this process
+        ends or its heartbeat goes stale."""
+        if self._heartbeat is not None:
+            stop, thread = self._heartbeat
+            stop.set()
+            thread.join()
+            self._heartbeat = None
+        if self.read_only or "claims" not in self._tables:
+            return
+        with suppress(StoreError), self._transaction("the claims were not released"):
+            self._db.execute("DELETE FROM claims WHERE claimant = ?", (self._claimant.id,))
+            self._db.execute("DELETE FROM claimants WHERE id = ?", (self._claimant.id,))
 
     def report_defaults(self) -> dict[str, Any]:
         """The ``[report]`` table of the latest sweep started on this store (may be empty)."""
