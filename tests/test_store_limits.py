@@ -5,6 +5,7 @@ result lost to a write that could have been checked first."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import sqlite3
 
@@ -12,7 +13,7 @@ import pytest
 
 from activeslam import cli
 from activeslam.cli import main
-from activeslam.errors import StoreError, SweepError
+from activeslam.errors import ConfigurationError, StoreError, SweepError
 from activeslam.executors import run_sweep
 from activeslam.runs import RunSpec, attempt
 from activeslam.store import ResultStore
@@ -84,6 +85,18 @@ def test_seeds_a_store_cannot_keep_are_refused_with_the_field(seeds, field):
     with pytest.raises(SweepError, match=field.replace("[", r"\[").replace("]", r"\]")):
         sweep_from_tables({**TINY, "seeds": seeds})
     assert sweep_from_tables({**TINY, "seeds": [MAX_SEED]}).runs[0].seed == MAX_SEED
+
+
+def test_a_sweep_built_by_hand_with_a_seed_too_large_fails_before_it_runs(tmp_path):
+    sweep = sweep_from_tables({**TINY, "seeds": 1})
+    (spec,) = sweep.runs
+    huge = dataclasses.replace(sweep, runs=(dataclasses.replace(spec, seed=MAX_SEED + 1),))
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        with pytest.raises(ConfigurationError, match="seed must be at most"):
+            run_sweep(huge, store, workers=1)
+        assert len(store) == 0
+    with contextlib.closing(sqlite3.connect(tmp_path / "r.sqlite")) as db:
+        assert db.execute("SELECT COUNT(*) FROM sweeps").fetchone()[0] == 0  # nothing written
 
 
 def test_the_largest_seed_is_stored_and_one_more_is_refused_before_the_run(tmp_path, capsys):

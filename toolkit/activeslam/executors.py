@@ -49,7 +49,7 @@ from .runs import (
     pin_blas_threads,
 )
 from .store import ResultStore
-from .sweepfile import Sweep
+from .sweepfile import MAX_SEED, Sweep
 
 DEFAULT_RETRIES = 2
 """Times a run whose worker process died is submitted again before it is recorded failed."""
@@ -444,6 +444,8 @@ def run_sweep(
     run, :class:`~activeslam.errors.StoreError` names the other sweep and nothing runs.
     The claims of a sweep that died are taken over; this call's are released at its end."""
     started = time.perf_counter()
+    for spec in sweep.runs:  # what the store cannot keep fails now, not once it has run
+        integer(f"run {spec.key[:12]}: seed", spec.seed, minimum=0, maximum=MAX_SEED)
     claim = store.claim([spec.key for spec in sweep.runs], retry_failed=retry_failed)
     try:
         if not claim.mine and claim.others:
