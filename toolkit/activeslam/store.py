@@ -270,38 +270,32 @@ class ResultStore:
         self.read_only = read_only
         self._claimant = Claimant(uuid.uuid4().hex, socket.gethostname(), os.getpid(), 0.0)
         self._heartbeat: tuple[threading.Event, threading.Thread] | None = None
+        file = Path(self.path)
+        version = None
         if self.path == ":memory:":
             if read_only:
                 raise StoreError(":memory: is no results store to read; give a file")
-            self._db = self._connect(self.path)
-            self._tables = self._create()
-            return
-        file = Path(self.path)
-        if file.exists() and not file.is_file():
-            raise StoreError(f"{self.path}: not a file, so not a results store")
-        if not file.exists():
-            if read_only or not create:
-                raise StoreError(f"{self.path}: no such results store")
-            self._db = self._connect(self.path)
-            self._tables = self._create()
-            return
-        reader = self._connect(_read_only_uri(file), uri=True)
-        try:
-            version, self._tables = _validated(reader, self.path)
-            if read_only and version is None:
-                raise StoreError(f"{self.path}: an empty database, not a results store")
-        except BaseException:
+        elif file.exists():
+            if not file.is_file():
+                raise StoreError(f"{self.path}: not a file, so not a results store")
+            reader = self._connect(_read_only_uri(file), uri=True)
+            try:
+                version, self._tables = _validated(reader, self.path)
+                if version is None and (read_only or not create):
+                    raise StoreError(f"{self.path}: an empty database, not a results store")
+            except BaseException:
+                reader.close()
+                raise
+            if read_only:
+                self._db = reader
+                return
             reader.close()
-            raise
-        if read_only:
-            self._db = reader
-            return
-        reader.close()
-        if version is None and not create:
-            raise StoreError(f"{self.path}: an empty database, not a results store")
+        elif read_only or not create:
+            raise StoreError(f"{self.path}: no such results store")
         self._db = self._connect(self.path)
         try:
-            self._db.execute("PRAGMA journal_mode = WAL")
+            if self.path != ":memory:":
+                self._db.execute("PRAGMA journal_mode = WAL")
             self._db.execute("PRAGMA synchronous = FULL")
             self._tables = self._create() if version is None else self._upgrade()
         except sqlite3.DatabaseError as exc:
@@ -319,9 +313,6 @@ class ResultStore:
 
     def _create(self) -> frozenset[str]:
         """Lay out the tables of :data:`SCHEMA_VERSION` in an empty database."""
-        if self.path != ":memory:":
-            self._db.execute("PRAGMA journal_mode = WAL")
-        self._db.execute("PRAGMA synchronous = FULL")
         with self._transaction():
             self._execute_script(SCHEMA)
             self._db.executemany(
@@ -345,7 +336,7 @@ class ResultStore:
         (the version is read again in each, in case another process upgraded it meanwhile)."""
         while True:
             with self._transaction():
-                version = int(_schema_version(self._db) or 0)
+                version = int(_schema_version(self._db) or SCHEMA_VERSION)  # validated: known
                 if version >= SCHEMA_VERSION:
                     return TABLES[SCHEMA_VERSION]
                 self._execute_script(MIGRATIONS[version])
