@@ -539,7 +539,7 @@ class ResultStore:
         claimant, path = self._claimant.id, self.path
 
         def beat() -> None:
-            with closing(sqlite3.connect(path, isolation_level=None, timeout=HEARTBEAT_SECONDS)) as db:
+            with closing(sqlite3.connect(path, isolation_level=None, timeout=1.0)) as db:
                 while not stop.wait(HEARTBEAT_SECONDS):
                     with suppress(sqlite3.Error):  # a full disk, a busy store: the next beat
                         db.execute("UPDATE claimants SET heartbeat = ? WHERE id = ?", (time.time(), claimant))
@@ -555,7 +555,7 @@ class ResultStore:
         if self._heartbeat is not None:
             stop, thread = self._heartbeat
             stop.set()
-            thread.join()
+            thread.join(timeout=2.0)  # at most one beat's busy wait: an interrupt ends soon
             self._heartbeat = None
         if self.read_only or "claims" not in self._tables:
             return
