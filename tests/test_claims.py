@@ -195,36 +195,40 @@ def sweep_command(sweep_file, db, *extra):
 
 @pytest.mark.slow
 def test_two_sweeps_at_once_on_one_store_share_the_work(tmp_path):
-    """A runs 50 seeds; C, the same sweep, started while A runs, refuses naming A; B, 60 seeds
-    started while A runs, runs only the 10 that A does not hold. Every run once, none lost."""
+    """A runs 30 seeds; C, the same sweep, and B, 36 seeds, both started once A has stored a
+    run: C refuses naming A, B runs only the 6 runs that A does not hold. Every run once."""
     first, same, wider = (tmp_path / f"{n}.toml" for n in ("first", "same", "wider"))
-    first.write_text(SHARED.format(seeds=50))
-    same.write_text(SHARED.format(seeds=50))
-    wider.write_text(SHARED.format(seeds=60))
+    first.write_text(SHARED.format(seeds=30))
+    same.write_text(SHARED.format(seeds=30))
+    wider.write_text(SHARED.format(seeds=36))
     db = tmp_path / "r.sqlite"
-    a = subprocess.Popen(sweep_command(first, db, "--json"), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+    a = subprocess.Popen(sweep_command(first, db, "--json"), **pipes)
+    started = [a]
     try:
         wait_for_runs(db, 1, a)
-        refused = subprocess.run(sweep_command(same, db), capture_output=True, text=True, timeout=120)
-        b = subprocess.run(sweep_command(wider, db, "--json"), capture_output=True, text=True, timeout=300)
-        out, err = a.communicate(timeout=300)
+        c = subprocess.Popen(sweep_command(same, db), **pipes)
+        b = subprocess.Popen(sweep_command(wider, db, "--json"), **pipes)
+        started += [c, b]
+        (out, err), (_, refusal), (b_out, b_err) = (p.communicate(timeout=300) for p in (a, c, b))
     finally:
-        if a.poll() is None:
-            a.kill()
+        for process in started:
+            if process.poll() is None:
+                process.kill()
     assert a.returncode == 0, err
-    assert refused.returncode == 2
-    assert refused.stderr.count("\n") == 1
-    assert f"being run by another sweep on this store: {HOST}:{a.pid}" in refused.stderr
-    assert b.returncode == 0, b.stderr
-    mine, theirs = json.loads(out), json.loads(b.stdout)
-    assert mine["ran"] == 50
-    assert theirs["ran"] == 10
+    assert c.returncode == 2
+    assert refusal.count("\n") == 1
+    assert f"being run by another sweep on this store: {HOST}:{a.pid}" in refusal
+    assert b.returncode == 0, b_err
+    mine, theirs = json.loads(out), json.loads(b_out)
+    assert mine["ran"] == 30
+    assert theirs["ran"] == 6
     assert list(theirs["left_to_others"]) == [f"{HOST}:{a.pid}"]
-    assert theirs["already_stored"] + theirs["left_to_others"][f"{HOST}:{a.pid}"] == 50
+    assert theirs["already_stored"] + theirs["left_to_others"][f"{HOST}:{a.pid}"] == 30
     with contextlib.closing(sqlite3.connect(db)) as reader:
         count, distinct = reader.execute("SELECT COUNT(*), COUNT(DISTINCT key) FROM runs").fetchone()
         assert reader.execute("SELECT COUNT(*) FROM claims").fetchone()[0] == 0
-    assert count == distinct == 60
+    assert count == distinct == 36
 
 
 @pytest.mark.slow
