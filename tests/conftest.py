@@ -7,6 +7,7 @@ import os
 from hypothesis import settings
 
 from activeslam.registry import DISABLE_AUTOLOAD_ENV
+from helpers import hypothesis_profile
 
 os.environ.setdefault(DISABLE_AUTOLOAD_ENV, "1")
 
@@ -15,6 +16,4 @@ os.environ.setdefault(DISABLE_AUTOLOAD_ENV, "1")
 settings.register_profile("ci", settings.get_profile("ci"), max_examples=60)
 settings.register_profile("dev", max_examples=30, deadline=None)
 settings.register_profile("thorough", max_examples=400, deadline=None)
-settings.load_profile(
-    os.environ.get("ACTIVESLAM_HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev")
-)
+settings.load_profile(hypothesis_profile())

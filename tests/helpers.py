@@ -4,6 +4,7 @@ and scenario files that differ from a built-in in a few fields."""
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,13 @@ import tomli_w_free
 from activeslam import load_scenario
 from activeslam.testing.numerics import is_psd
 
-__all__ = ["is_psd", "variant_scenario"]
+__all__ = ["hypothesis_profile", "is_psd", "variant_scenario"]
+
+
+def hypothesis_profile() -> str:
+    """The hypothesis profile of this test session: ``ACTIVESLAM_HYPOTHESIS_PROFILE`` if
+    set, else ``ci`` when ``CI`` is set, else ``dev`` (profiles: tests/conftest.py)."""
+    return os.environ.get("ACTIVESLAM_HYPOTHESIS_PROFILE") or ("ci" if os.environ.get("CI") else "dev")
 
 
 def variant_scenario(path: Path, base: str, **changes: dict[str, Any]) -> Path:

@@ -33,12 +33,13 @@ from hypothesis import strategies as st
 from activeslam.cli import main
 from activeslam.scenario import builtin_scenarios, load_scenario
 from activeslam.sweepfile import builtin_sweep_tables
+from helpers import hypothesis_profile
 
 QUICK_EXAMPLES = 15
 """Cases per fuzz test under the default (``dev``) profile: seconds in all."""
 FUZZ_EXAMPLES = {"ci": 40, "thorough": 2000}
 """Cases per fuzz test by hypothesis profile (three tests: 6000 under ``thorough``)."""
-EXAMPLES = FUZZ_EXAMPLES.get(settings.get_current_profile_name(), QUICK_EXAMPLES)
+EXAMPLES = FUZZ_EXAMPLES.get(hypothesis_profile(), QUICK_EXAMPLES)
 
 fuzz = settings(
     max_examples=EXAMPLES,
