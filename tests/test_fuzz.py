@@ -148,6 +148,8 @@ def file_bytes(draw: st.DrawFn, document: dict[str, Any]) -> bytes:
 
 @dataclass(frozen=True)
 class CliResult:
+    """One run of the command: its arguments, exit code, stdout and stderr."""
+
     argv: tuple[str, ...]
     code: int
     out: str
@@ -167,39 +169,54 @@ def run_cli(*argv: str | Path) -> CliResult:
 
 
 def strict_json(text: str) -> Any:
+    """``text`` parsed as JSON without NaN or ±Infinity (which strict JSON lacks)."""
+
     def refuse(constant: str) -> Any:
         raise AssertionError(f"not strict JSON: {constant}")
 
     return json.loads(text, parse_constant=refuse)
 
 
-def check(outcome: CliResult, *, names: str) -> None:
+def check(result: CliResult, *, names: str) -> None:
     """A success (strict JSON under ``--json``, nothing on stderr), or exit code 2 with one
     line on stderr that names ``names`` (one JSON object under ``--json``); no traceback."""
-    command, as_json = outcome.argv[0], "--json" in outcome.argv
-    event(f"{command} exit {outcome.code}")
-    assert "Traceback" not in outcome.out + outcome.err, outcome
-    if outcome.code == 0:
-        assert outcome.err == "", outcome
+    command, as_json = result.argv[0], "--json" in result.argv
+    event(f"{command} exit {result.code}")
+    assert "Traceback" not in result.out + result.err, result
+    if result.code == 0:
+        assert result.err == "", result
         if as_json:
-            strict_json(outcome.out)
+            strict_json(result.out)
         return
-    assert outcome.code == 2, outcome
-    lines = outcome.err.splitlines()
-    assert len(lines) == 1, outcome
+    assert result.code == 2, result
+    lines = result.err.splitlines()
+    assert len(lines) == 1, result
     if as_json:
         error = strict_json(lines[0])
-        assert error == {"error": error["error"], "command": command, "exit_code": 2}, outcome
+        assert error == {"error": error["error"], "command": command, "exit_code": 2}, result
         message = error["error"]
     else:
-        assert lines[0].startswith(f"activeslam {command}: error: "), outcome
+        assert lines[0].startswith(f"activeslam {command}: error: "), result
         message = lines[0]
-    assert names in message, outcome
+    assert names in message, result
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
     """Every file of ``folder`` with its bytes."""
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def changes(before: dict[str, bytes], after: dict[str, bytes]) -> list[str]:
+    """What differs between two snapshots: files made or removed, the first offsets of
+    changed bytes (18 and 19 of an SQLite file: its journal mode)."""
+    found = [f"{name}: made" for name in after.keys() - before.keys()]
+    found += [f"{name}: removed" for name in before.keys() - after.keys()]
+    for name in before.keys() & after.keys():
+        old, new = before[name], after[name]
+        if old != new:
+            offsets = [i for i, (a, b) in enumerate(zip(old, new, strict=False)) if a != b][:8]
+            found.append(f"{name}: {len(old)} -> {len(new)} bytes, differing at {offsets}")
+    return found
 
 
 # --- scenario files -----------------------------------------------------------------------
@@ -279,7 +296,7 @@ def test_mutated_sweep_files_give_a_result_or_one_line(full_store, data):
         outcome = run_cli("sweep", path, "--db", store, "--workers", "1", *(["--json"] if as_json else []))
         check(outcome, names=str(path))
         if outcome.code != 0:
-            assert snapshot(Path(folder)) == before, outcome
+            assert not changes(before, snapshot(Path(folder))), outcome
         elif as_json:  # how often a fuzzed sweep runs anything (the rest are stored already)
             event("sweep ran runs" if strict_json(outcome.out)["ran"] else "sweep ran none")
 
@@ -388,4 +405,4 @@ def test_mutated_stores_give_a_result_or_one_line_and_stay_unchanged_when_refuse
         outcome = run_cli(*argv, *(["--json"] if as_json else []))
         check(outcome, names=str(store))
         if outcome.code != 0:
-            assert snapshot(Path(folder)) == before, outcome
+            assert not changes(before, snapshot(Path(folder))), outcome
