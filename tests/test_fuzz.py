@@ -222,16 +222,18 @@ def changes(before: dict[str, bytes], after: dict[str, bytes]) -> list[str]:
 # --- scenario files -----------------------------------------------------------------------
 
 SCENARIOS = {name: dict(load_scenario(name).document) for name in builtin_scenarios()}
-SCENARIO_COMMANDS = [
-    ("simulate", "--planner", "greedy", "--steps", "3"),
-    ("plan", "--planner", "greedy", "--steps-left", "2"),
-]
+SCENARIO_COMMANDS = [("simulate", "--steps", "3"), ("plan", "--steps-left", "2")]
+PLANNERS = [("greedy",), ("circular",), ("hybrid", "-o", "horizon=2"), ("greedy", "--objective", "logdet")]
+"""Planners a fuzzed scenario is run with: the one-step search, a fixed path, a two-step
+look-ahead, and the log-det objective (``-Infinity`` for a singular covariance)."""
 
 
 @st.composite
 def scenario_case(draw: st.DrawFn) -> tuple[bytes, tuple[str, ...], bool]:
     document = SCENARIOS[draw(st.sampled_from(sorted(SCENARIOS)))]
-    return draw(file_bytes(document)), draw(st.sampled_from(SCENARIO_COMMANDS)), draw(st.booleans())
+    command, *steps = draw(st.sampled_from(SCENARIO_COMMANDS))
+    planner, *options = draw(st.sampled_from(PLANNERS))
+    return draw(file_bytes(document)), (command, "--planner", planner, *options, *steps), draw(st.booleans())
 
 
 @fuzz
