@@ -12,7 +12,9 @@ from helpers import hypothesis_profile
 os.environ.setdefault(DISABLE_AUTOLOAD_ENV, "1")
 
 # hypothesis loads its built-in ``ci`` profile (derandomised, no deadline) when CI is set;
-# the project's profiles extend it with an explicit example count.
+# the project's profiles extend it with an explicit example count. ``thorough`` runs on
+# demand (ACTIVESLAM_HYPOTHESIS_PROFILE=thorough, see the README); tests/test_fuzz.py sets
+# its own case counts by profile.
 settings.register_profile("ci", settings.get_profile("ci"), max_examples=60)
 settings.register_profile("dev", max_examples=30, deadline=None)
 settings.register_profile("thorough", max_examples=400, deadline=None)
