@@ -22,7 +22,7 @@ from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
-from .specs import REQUIRED, OptionDoc
+from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -133,6 +133,39 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final pose error    {_pose_error(run)}")
     if args.plot:
         print(f"figure written to   {args.plot}")
+    return 0
+
+
+def command_animate(args: argparse.Namespace, registry: Registry) -> int:
+    """Run one closed-loop simulation and write it as an animation, one frame per step."""
+    from .plot import animate
+
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = _planner(args, registry)
+    beliefs: list[Any] = []
+    run = simulate(
+        scenario,
+        planner,
+        steps=args.steps,
+        seed=args.seed,
+        progress=_progress_wanted(args),
+        on_step=lambda k, belief: beliefs.append(belief),
+    )
+    frames = animate(
+        run,
+        beliefs,
+        args.out,
+        sensor=scenario.sensor,
+        objective=args.objective or _options(args.option).get("objective", DEFAULT_OBJECTIVE),
+        registry=registry,
+        fps=args.fps,
+        dpi=args.dpi,
+        progress=_progress_wanted(args),
+    )
+    if args.json:
+        print(_json({"out": args.out, "frames": frames, **run.to_dict()}))
+        return 0
+    print(f"animation written to {args.out}: {frames} frames of {run.planner} on {scenario.name}")
     return 0
 
 
@@ -471,6 +504,23 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.set_defaults(handler=command_simulate)
+
+    anim = commands.add_parser("animate", help="run one closed-loop simulation and write it as an animation")
+    _add_run_arguments(anim)
+    anim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
+    anim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    anim.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.gif",
+        help="the animation: .gif, or .mp4 when ffmpeg is installed",
+    )
+    anim.add_argument("--fps", type=float, default=8.0, help="frames per second (default 8)")
+    anim.add_argument(
+        "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
+    )
+    anim.add_argument("--json", action="store_true", help="print the run as JSON")
+    anim.set_defaults(handler=command_animate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
     _add_run_arguments(plan)

@@ -1,10 +1,12 @@
-"""Figures of runs and studies: paths with 95 % uncertainty ellipses (one run, Fig. 1),
-trace(P)/M over time with 95 % bands, and the spread of a final metric per planner."""
+"""Figures of runs and studies: paths with 95 % uncertainty ellipses (one run, Fig. 1, and
+an animation of a run), trace(P)/M over time with 95 % bands, and the spread of a final
+metric per planner."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +19,10 @@ from matplotlib.patches import Ellipse as EllipsePatch
 from matplotlib.patches import Wedge
 from matplotlib.ticker import MaxNLocator
 
-from .belief import Ellipse
+from .belief import Belief, Ellipse
+from .errors import ConfigurationError
 from .models import Array, SensorModel
-from .registry import Registry, default_registry
+from .registry import Registry, default_registry, get_objective
 from .runs import OWN_METRIC
 from .simulate import Run
 
@@ -180,7 +183,9 @@ def _legend_entries(axes: Iterable[Axes]) -> tuple[list[Artist], list[str]]:
     return list(entries.values()), list(entries)
 
 
-def run_figure(run: Run, *, sensor: SensorModel | None = None, confidence: float = 0.95) -> Figure:
+def run_figure(
+    run: Run, *, sensor: SensorModel | None = None, confidence: float = 0.95, title: str | None = None
+) -> Figure:
     """The figure of one run (``activeslam simulate --plot``): :func:`draw_run` with its
     legend beside the map.
 
@@ -192,17 +197,171 @@ def run_figure(run: Run, *, sensor: SensorModel | None = None, confidence: float
         The run's sensor, for its footprint (see :func:`draw_run`); ``None`` draws none.
     confidence
         The probability mass inside each ellipse.
+    title
+        The axes' title; by default scenario, planner, seed, steps and final trace(P)/M.
 
     Returns
     -------
     Figure
-        One axes, titled with scenario, planner, seed and steps.
+        One axes.
     """
     figure = Figure(figsize=(8.6, 5.6), layout="constrained")
     ax = figure.add_subplot()
-    draw_run(ax, run, sensor=sensor, confidence=confidence)
+    draw_run(ax, run, sensor=sensor, confidence=confidence, title=title)
     figure.legend(*_legend_entries([ax]), loc="outside right upper", fontsize="small")
     return figure
+
+
+def run_until(run: Run, k: int, belief: Belief) -> Run:
+    """The first ``k`` steps of ``run``, ending with ``belief`` (the belief at step ``k``).
+
+    Parameters
+    ----------
+    run
+        A run of ``N`` steps.
+    k
+        The last step kept, ``0 … N``.
+    belief
+        The belief at step ``k``, as :func:`~activeslam.simulate.simulate` hands it to
+        ``on_step``.
+
+    Returns
+    -------
+    Run
+        The run as it stood at step ``k``: what :func:`draw_run` draws as one frame of
+        :func:`animate`.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``k`` is not a step of ``run``.
+    """
+    steps = len(run.controls)
+    if not 0 <= k <= steps:
+        raise ConfigurationError(f"step {k} is not a step of a run of {steps} steps")
+    return replace(
+        run,
+        controls=run.controls[:k],
+        control_indices=run.control_indices[:k],
+        true_poses=run.true_poses[: k + 1],
+        est_poses=run.est_poses[: k + 1],
+        robot_covs=run.robot_covs[: k + 1],
+        trace=run.trace[: k + 1],
+        states=run.states[: k + 1],
+        planning_seconds=run.planning_seconds[:k],
+        final_belief=belief,
+    )
+
+
+ANIMATION_WRITERS = {".gif": "pillow", ".mp4": "ffmpeg"}
+"""The file types :func:`animate` writes, with the matplotlib writer of each."""
+
+
+def animation_title(run: Run, k: int, label: str, value: float) -> str:
+    """The title of frame ``k`` of :func:`animate`: the run, its step, and the objective."""
+    return (
+        f"{run.planner} on {run.scenario}, seed {run.seed}, step {k} of {len(run.controls)}\n"
+        f"{label} = {value:.4g}"
+    )
+
+
+def animate(
+    run: Run,
+    beliefs: Sequence[Belief],
+    path: str | Path,
+    *,
+    sensor: SensorModel | None = None,
+    objective: str = "trace",
+    registry: Registry | None = None,
+    confidence: float = 0.95,
+    fps: float = 8.0,
+    dpi: float = 80.0,
+    progress: bool = False,
+) -> int:
+    """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N``.
+
+    Each frame is :func:`draw_run` of the run as it stood at step ``k``
+    (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
+    ellipses, the landmarks estimated so far (each appears when first seen) and the
+    sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
+    axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
+    run (``activeslam simulate --plot``) with that title.
+
+    Parameters
+    ----------
+    run
+        The run, of ``N`` steps.
+    beliefs
+        The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
+        ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
+    path
+        The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
+    sensor
+        The run's sensor, for its footprint; ``None`` draws none.
+    objective
+        A registered objective's name, evaluated on each belief for the title.
+    registry
+        Where the objective is registered (default: the default registry).
+    confidence
+        The probability mass inside each ellipse.
+    fps
+        Frames per second.
+    dpi
+        Dots per inch of the frames (the figure is 8.6 × 5.6 inches).
+    progress
+        Show a progress bar (tqdm) while the frames render.
+
+    Returns
+    -------
+    int
+        The number of frames written, ``N + 1``.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
+        ``ffmpeg``, ``beliefs`` does not hold one belief per step, or ``objective`` is not
+        registered.
+    """
+    from matplotlib.animation import FuncAnimation, writers
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from tqdm.auto import tqdm
+
+    target = Path(path)
+    writer = ANIMATION_WRITERS.get(target.suffix.lower())
+    if writer is None:
+        raise ConfigurationError(f"{target}: an animation is written as .gif or .mp4, not {target.suffix!r}")
+    if not writers.is_available(writer):
+        raise ConfigurationError(
+            f"{target}: writing {target.suffix} needs {writer} on the PATH; write a .gif"
+        )
+    steps = len(run.controls)
+    if len(beliefs) != steps + 1:
+        raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
+    cost = get_objective(objective, registry=registry)
+    label = metric_label(objective, registry)
+
+    def frame(k: int) -> tuple[Run, str]:
+        return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))
+
+    last, last_title = frame(steps)
+    figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title)
+    FigureCanvasAgg(figure)
+    (ax,) = figure.axes
+    extent = ax.dataLim.frozen()
+
+    def draw(k: int) -> list[Artist]:
+        ax.clear()
+        shown, title = frame(k)
+        draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title)
+        ax.dataLim.set(extent)  # every frame autoscales to the last frame's data: one view
+        return []
+
+    movie = FuncAnimation(figure, draw, frames=steps + 1, blit=False, repeat=False, cache_frame_data=False)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tqdm(total=steps + 1, desc=f"{target.name}", unit="frame", disable=not progress, leave=False) as bar:
+        movie.save(target, writer=writer, fps=fps, dpi=dpi, progress_callback=lambda i, n: bar.update())
+    return steps + 1
 
 
 def _distinct(values: Iterable[int]) -> list[str]:

@@ -1,0 +1,100 @@
+"""Animations of a run: one frame per step, the last one the figure of ``simulate --plot``,
+and bad requests refused in one line."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from activeslam import get_planner, load_scenario, simulate
+from activeslam.cli import main
+from activeslam.errors import ConfigurationError
+from activeslam.plot import animate, animation_title, metric_label, run_figure, run_until
+
+STEPS = 4
+DPI = 80
+FIGURE_INCHES = (8.6, 5.6)
+STROKE = 64
+"""A pixel differs between two renderings when a channel moves by more than this (of 255):
+a line or a glyph, not the GIF's palette of 256 colours shading an anti-aliased edge."""
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """A short run on a scenario whose sensor has a limited range, with its beliefs."""
+    scenario = load_scenario("paper-3")
+    beliefs = []
+    run = simulate(
+        scenario, get_planner("greedy"), steps=STEPS, seed=2, on_step=lambda k, b: beliefs.append(b)
+    )
+    return scenario, run, beliefs
+
+
+def frames_of(path):
+    frames = []
+    with Image.open(path) as image:
+        for index in range(image.n_frames):
+            image.seek(index)
+            frames.append(np.asarray(image.convert("RGB"), dtype=float))
+    return frames
+
+
+def changed_pixels(image, other):
+    """The fraction of pixels where ``image`` and ``other`` differ by more than a palette's shading."""
+    return float((np.abs(image - other).max(axis=-1) > STROKE).mean())
+
+
+def picture(figure):
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=DPI)
+    return np.asarray(Image.open(buffer).convert("RGB"), dtype=float)
+
+
+def test_an_animation_has_one_frame_per_step_and_ends_on_the_run_figure(recorded, tmp_path):
+    scenario, run, beliefs = recorded
+    path = tmp_path / "run.gif"
+    assert animate(run, beliefs, path, sensor=scenario.sensor, dpi=DPI) == STEPS + 1
+    frames = frames_of(path)
+    assert len(frames) == STEPS + 1
+    assert frames[0].shape == (round(FIGURE_INCHES[1] * DPI), round(FIGURE_INCHES[0] * DPI), 3)
+    title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
+    simulate_plot = picture(run_figure(run, sensor=scenario.sensor, title=title))
+    assert changed_pixels(frames[-1], simulate_plot) == 0
+    assert changed_pixels(frames[0], simulate_plot) > 0.001
+
+
+def test_a_frame_is_the_run_as_it_stood_at_its_step(recorded):
+    _, run, beliefs = recorded
+    early = run_until(run, 1, beliefs[1])
+    assert len(early.controls) == 1
+    assert early.true_poses.shape == (2, 3)
+    assert early.final_trace == run.trace[1]
+    assert run_until(run, STEPS, beliefs[STEPS]).final_trace == run.final_trace
+    with pytest.raises(ConfigurationError, match="step 5 is not a step of a run of 4 steps"):
+        run_until(run, STEPS + 1, beliefs[-1])
+
+
+def test_animate_refuses_a_wrong_file_type_and_missing_beliefs(recorded, tmp_path):
+    _, run, beliefs = recorded
+    with pytest.raises(ConfigurationError, match=r"written as \.gif or \.mp4, not '\.avi'"):
+        animate(run, beliefs, tmp_path / "run.avi")
+    with pytest.raises(ConfigurationError, match="a run of 4 steps has 5 beliefs, got 4"):
+        animate(run, beliefs[:-1], tmp_path / "run.gif")
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run.gif"
+    argv = ["animate", "paper-3", "--planner", "greedy", "--steps", "2", "--dpi", str(DPI)]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert len(frames_of(out)) == 3
+    assert "3 frames" in capsys.readouterr().out
+    monkeypatch.setattr("matplotlib.animation.writers.is_available", lambda name: name != "ffmpeg")
+    assert main([*argv, "--out", str(tmp_path / "run.mp4")]) == 2
+    error = capsys.readouterr().err
+    assert error.strip().splitlines() == [
+        f"activeslam animate: error: {tmp_path / 'run.mp4'}: writing .mp4 needs ffmpeg on the PATH; write a .gif"
+    ]
