@@ -1,8 +1,12 @@
-"""How often does Lemma 1 hold beyond N = 2? Measures tr(P^new) ≤ tr(P^Nstep) over seeds.
+"""
+Lemma 1 beyond N = 2, measured
+==============================
+
+How often does Lemma 1 hold beyond N = 2? Measures tr(P^new) ≤ tr(P^Nstep) over seeds.
 
 The paper proves Lemma 1 (the shrinking-horizon MPC ends no worse than the open-loop
 N-step plan) for N = 2 and sketches an induction for larger N. This script runs both
-planners on the same seeds (common random numbers, truth noise on) and counts.
+planners on the same seeds (common random numbers, truth noise on) and counts::
 
     python examples/lemma1.py --seeds 100 --json lemma1.json
 """
@@ -42,7 +46,7 @@ def measure(scenario_name: str, horizon: int, seeds: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
     parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--horizons", default="2,3,4,5")
     parser.add_argument("--scenarios", default="paper-3,paper-7")

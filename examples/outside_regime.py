@@ -1,6 +1,10 @@
-"""Circular, greedy and MPC outside the built-in scenarios' regime, paired on common seeds.
+"""
+Outside the paper's regime
+==========================
 
-python examples/outside_regime.py examples/scenarios/noisy-odometry.toml --seeds 20 --steps 50
+Circular, greedy and MPC outside the built-in scenarios' regime, paired on common seeds::
+
+    python examples/outside_regime.py examples/scenarios/noisy-odometry.toml --seeds 20 --steps 50
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ PLANNERS = {"circular": {"index": 2}, "greedy": {}, "hybrid": {"horizon": 3}}
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
     parser.add_argument("scenario")
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--steps", type=int, default=50)

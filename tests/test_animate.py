@@ -95,6 +95,5 @@ def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, c
     monkeypatch.setattr("matplotlib.animation.writers.is_available", lambda name: name != "ffmpeg")
     assert main([*argv, "--out", str(tmp_path / "run.mp4")]) == 2
     error = capsys.readouterr().err
-    assert error.strip().splitlines() == [
-        f"activeslam animate: error: {tmp_path / 'run.mp4'}: writing .mp4 needs ffmpeg on the PATH; write a .gif"
-    ]
+    needs = "writing .mp4 needs ffmpeg on the PATH; write a .gif"
+    assert error.strip().splitlines() == [f"activeslam animate: error: {tmp_path / 'run.mp4'}: {needs}"]

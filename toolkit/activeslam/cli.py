@@ -515,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE.gif",
         help="the animation: .gif, or .mp4 when ffmpeg is installed",
     )
-    anim.add_argument("--fps", type=float, default=8.0, help="frames per second (default 8)")
+    anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
     anim.add_argument(
         "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
     )

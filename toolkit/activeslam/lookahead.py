@@ -22,7 +22,7 @@ problem:
   formed.
 
 Two backends do that algebra: ``numpy`` (the reference) and ``numba`` (compiled loops
-over nodes, :mod:`activeslam._kernels`; built ahead of time at install, so that a fresh
+over nodes, ``activeslam._kernels``; built ahead of time at install, so that a fresh
 process pays no compiler start-up, else compiled by numba on first use).
 """
 
@@ -54,7 +54,7 @@ DEFAULT_MEMORY_MB = 512.0
 
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
-m = 7, |U| = 7 on one core); a larger search is refused before it starts."""
+m = 7, ``|U| = 7`` on one core); a larger search is refused before it starts."""
 
 BACKENDS = ("numpy", "numba")
 
@@ -224,7 +224,7 @@ numba, needed only without it, takes a third of a second to start."""
 @cache
 def compiled_kernels() -> ModuleType:
     """The kernels of the ``numba`` backend: the build made ahead of time from the current
-    source if it is installed, else :mod:`activeslam._kernels` compiled by numba."""
+    source if it is installed, else ``activeslam._kernels`` compiled by numba."""
     return _AHEAD_OF_TIME_KERNELS or importlib.import_module("._kernels", __package__)
 
 
@@ -234,7 +234,7 @@ def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:
 
 
 def _kernel_children(c: Children) -> tuple[NDArray[Any], ...]:
-    """A batch of children as the kernels' typed tuple (:data:`activeslam._kernels.SIGNATURES`)."""
+    """A batch of children as the kernels' typed tuple (``activeslam._kernels.SIGNATURES``)."""
     return (
         _c_array(c.parent_of, np.int64),
         _c_array(c.f1),

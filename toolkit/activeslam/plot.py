@@ -274,7 +274,7 @@ def animate(
     objective: str = "trace",
     registry: Registry | None = None,
     confidence: float = 0.95,
-    fps: float = 8.0,
+    fps: int = 8,
     dpi: float = 80.0,
     progress: bool = False,
 ) -> int:

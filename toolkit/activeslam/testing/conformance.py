@@ -68,6 +68,7 @@ __all__ = [
     "Check",
     "CheckOutcome",
     "ConformanceError",
+    "Subject",
     "check_control_in_u",
     "check_every_horizon",
     "check_inputs_not_mutated",
@@ -175,14 +176,21 @@ class _Falsified(Exception):
 
 
 @dataclass(frozen=True)
-class _Subject:
+class Subject:
+    """A component as the kit checks it: what :attr:`Check.applies` is asked about."""
+
     kind: str
+    """``planner``, ``motion_model``, ``sensor_model`` or ``objective``."""
     name: str
+    """Its registered name (or its own ``name``)."""
     make: Callable[[], Any]
+    """Builds a fresh instance for each check."""
     capabilities: PlannerCapabilities
+    """What the planner declares (the defaults for other kinds)."""
 
     @property
     def label(self) -> str:
+        """How messages name it: ``planner 'greedy'``."""
         return f"{self.kind.replace('_', ' ')} {self.name!r}"
 
 
@@ -213,13 +221,13 @@ def _registered_capabilities(instance: Any, registry: Registry) -> PlannerCapabi
     return PlannerCapabilities()
 
 
-def _subject(component: Any, kind: str | None = None, registry: Registry | None = None) -> _Subject:
+def _subject(component: Any, kind: str | None = None, registry: Registry | None = None) -> Subject:
     """Normalise a spec or an instance; ``kind`` is the one the caller needs, if any.
 
     An instance's planner capabilities are looked up in ``registry`` (default: the default
     registry).
     """
-    if isinstance(component, _Subject):
+    if isinstance(component, Subject):
         subject = component
     elif isinstance(component, ComponentSpec):
         capabilities = component.capabilities if isinstance(component, PlannerSpec) else PlannerCapabilities()
@@ -229,7 +237,7 @@ def _subject(component: Any, kind: str | None = None, registry: Registry | None 
             if capabilities.uses_objective
             else component.factory
         )
-        subject = _Subject(component.kind, component.name, make, capabilities)
+        subject = Subject(component.kind, component.name, make, capabilities)
     else:
         found = _kind_of_instance(component)
         if found is None and kind == "objective" and callable(component):
@@ -246,7 +254,7 @@ def _subject(component: Any, kind: str | None = None, registry: Registry | None 
             if found == "planner"
             else PlannerCapabilities()
         )
-        subject = _Subject(
+        subject = Subject(
             found,
             name if isinstance(name, str) else type(component).__name__,
             functools.partial(copy.deepcopy, component),
@@ -257,7 +265,7 @@ def _subject(component: Any, kind: str | None = None, registry: Registry | None 
     return subject
 
 
-def _build(subject: _Subject) -> Any:
+def _build(subject: Subject) -> Any:
     try:
         return subject.make()
     except Exception as exc:
@@ -330,7 +338,7 @@ def _storage(database: ExampleDatabase | None) -> Iterator[None]:
 
 
 def _run(
-    subject: _Subject,
+    subject: Subject,
     check: str,
     cases: st.SearchStrategy[Any],
     prop: Callable[[Any], object],
@@ -445,7 +453,7 @@ class Check:
     """The kind of component it checks."""
     function: Callable[..., None]
     """The public ``check_*`` function; call it with the component."""
-    applies: Callable[[_Subject], bool]
+    applies: Callable[[Subject], bool]
     """Whether it applies to a component (as the kit normalises it: kind, name, capabilities)."""
     when: str
     """When it applies, in words: ``always``, ``looks_ahead``, ``not stochastic`` or
@@ -461,12 +469,12 @@ class Check:
 _CHECKS: dict[str, Check] = {}
 
 
-def _always(subject: _Subject) -> bool:
+def _always(subject: Subject) -> bool:
     return True
 
 
 def _register(
-    kind: str, applies: Callable[[_Subject], bool] = _always, when: str = "always"
+    kind: str, applies: Callable[[Subject], bool] = _always, when: str = "always"
 ) -> Callable[[Callable[..., None]], Callable[..., None]]:
     def decorate(function: Callable[..., None]) -> Callable[..., None]:
         _CHECKS[function.__name__] = Check(function.__name__, kind, function, applies, when)
@@ -547,7 +555,7 @@ class _PlannerCases:
 
     def run(
         self,
-        subject: _Subject,
+        subject: Subject,
         check: str,
         prop: Callable[[_Case], object],
         draw: _Draw,
@@ -574,7 +582,7 @@ class _PlannerCases:
 
 
 def _plan(
-    subject: _Subject,
+    subject: Subject,
     belief: Belief,
     steps_left: Any,
     problem: PlanningProblem,
@@ -635,7 +643,7 @@ def _result_problems(result: PlanResult, problem: PlanningProblem, looks_ahead: 
     return ""
 
 
-def _valid_result(subject: _Subject, case: _Case, steps_left: int | None = None) -> PlanResult:
+def _valid_result(subject: Subject, case: _Case, steps_left: int | None = None) -> PlanResult:
     left = case.steps_left if steps_left is None else steps_left
     result = _plan(subject, case.belief, left, case.problem)
     problem = _result_problems(result, case.problem, subject.capabilities.looks_ahead)
@@ -765,7 +773,7 @@ def check_inputs_not_mutated(
     )
 
 
-def _not_stochastic(subject: _Subject) -> bool:
+def _not_stochastic(subject: Subject) -> bool:
     return not subject.capabilities.stochastic
 
 
@@ -798,7 +806,7 @@ def check_same_input_same_plan(
     )
 
 
-def _stochastic(subject: _Subject) -> bool:
+def _stochastic(subject: Subject) -> bool:
     return subject.capabilities.stochastic
 
 
@@ -859,7 +867,7 @@ def _objective_of(planner: Any, registry: Registry) -> tuple[Objective, str]:
     )
 
 
-def _looks_ahead(subject: _Subject) -> bool:
+def _looks_ahead(subject: Subject) -> bool:
     return subject.capabilities.looks_ahead
 
 
@@ -1050,7 +1058,7 @@ def _covariance_problem(cov: Any, dim: int, what: str) -> str:
     return ""
 
 
-def _static_check(subject: _Subject, check: str, model: Any, attribute: str, dim: int) -> None:
+def _static_check(subject: Subject, check: str, model: Any, attribute: str, dim: int) -> None:
     try:
         value = getattr(model, attribute)
     except Exception as exc:
@@ -1346,7 +1354,7 @@ def _sensor_edge_cases() -> list[_Case]:
     return [_Case(pose=pose, landmarks=_around(pose, distances, bearings)) for pose in _edge_poses()]
 
 
-def _sensor_run(subject: _Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
+def _sensor_run(subject: Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
     """Run ``prop`` on the sensor edge cases, then on drawn poses and landmarks."""
     _run(subject, check, _sensor_cases(), prop, draw, _sensor_edge_cases())
 
@@ -1655,7 +1663,7 @@ _SINGLE_BATCHES = st.integers(1, 3).map(lambda b: (b,))
 _EDGE_SINGLE_SHAPE = (3,)
 
 
-def _run_on_batches(subject: _Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
+def _run_on_batches(subject: Subject, check: str, prop: Callable[[_Case], object], draw: _Draw) -> None:
     """Run ``prop`` on ``(b, n, n)`` batches: fixed ones of every state size, then drawn ones."""
     cases = st.builds(_Case, covs=_cov_batches(_SINGLE_BATCHES))
     _run(subject, check, cases, prop, draw, _edge_batches(_EDGE_SINGLE_SHAPE))
@@ -1768,7 +1776,7 @@ def check_objective_loewner_monotone(
     )
 
 
-def _has_diagonal_weights(subject: _Subject) -> bool:
+def _has_diagonal_weights(subject: Subject) -> bool:
     """Whether the objective has ``diagonal_weights`` (one that cannot be built counts: the
     construction failure is then reported)."""
     try:
@@ -1820,7 +1828,7 @@ def check_objective_diagonal_weights(
 
 
 def _expected(
-    subject: _Subject, expected_failed_checks: Mapping[str, str] | None, applicable: Iterable[Check]
+    subject: Subject, expected_failed_checks: Mapping[str, str] | None, applicable: Iterable[Check]
 ) -> dict[str, str]:
     if expected_failed_checks is None:
         return {}
@@ -1976,7 +1984,7 @@ def check_objective(
     return _run_all(objective, "objective", expected_failed_checks, options)
 
 
-def _component_id(subject: _Subject) -> str:
+def _component_id(subject: Subject) -> str:
     return f"{subject.kind}-{subject.name}"
 
 
