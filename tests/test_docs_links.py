@@ -74,15 +74,27 @@ def defined_names(source: Path) -> set[str]:
     }
 
 
+def build_outputs(root: Path) -> list[str]:
+    """The folders inside the repository's folders that its ``.gitignore`` names
+    (``docs/_build``): a command may write there, and a clone does not have them."""
+    gitignore = root / ".gitignore"
+    lines = gitignore.read_text(encoding="utf-8").splitlines() if gitignore.exists() else []
+    return [line.strip().rstrip("/") for line in lines if "/" in line.strip().rstrip("/")]
+
+
 def missing_repository_paths(page: Path, root: Path = ROOT) -> list[str]:
     """Paths into ``root`` cited anywhere on ``page`` (prose, code spans, commands) that do
-    not exist; a file tree's lines are relative to its own root and are left out."""
+    not exist; a file tree's lines are relative to its own root and are left out, and so
+    are the build outputs ``.gitignore`` names."""
     pattern = repository_path_pattern(root)
+    outputs = build_outputs(root)
     missing = []
     for line in page.read_text(encoding="utf-8").splitlines():
         if FILE_TREE_DRAWING.search(line):
             continue
         for cited, name in pattern.findall(line):
+            if any(cited == output or cited.startswith(f"{output}/") for output in outputs):
+                continue
             path = root / cited.rstrip(".,")
             if not path.exists() or (name and name not in defined_names(path)):
                 missing.append(f"{cited}::{name}" if name else cited)
@@ -112,14 +124,15 @@ def test_the_checks_catch_a_broken_link_anchor_path_and_test_name(tmp_path):
     (tmp_path / "tests").mkdir()
     (tmp_path / "tests" / "test_real.py").write_text("def test_there():\n    pass\n", encoding="utf-8")
     (tmp_path / ".venv").mkdir()
-    (tmp_path / ".gitignore").write_text(".venv/\n", encoding="utf-8")
+    (tmp_path / ".gitignore").write_text(".venv/\ndocs/_build/\n", encoding="utf-8")
     page.write_text(
         "# A page\n\n[gone](gone.md), [bad anchor](#no-such-heading), [fine](#a-page),\n"
         "[web](https://example.org), `tests/test_real.py::test_there`,\n"
-        "`tests/test_real.py::test_missing` and `tests/test_gone.py`; `.venv/bin/pip` is not ours.\n\n"
+        "`tests/test_real.py::test_missing` and `tests/test_gone.py`; `.venv/bin/pip` is not ours,\n"
+        "`docs/_build/html/index.html` is built, `docs/_built/gone.html` is not.\n\n"
         "```\n└── tests/only_in_a_tree.py\n```\n",
         encoding="utf-8",
     )
     assert missing_link_targets(page) == ["gone.md", "#no-such-heading"]
-    expected = ["tests/test_real.py::test_missing", "tests/test_gone.py"]
+    expected = ["tests/test_real.py::test_missing", "tests/test_gone.py", "docs/_built/gone.html"]
     assert missing_repository_paths(page, tmp_path) == expected
