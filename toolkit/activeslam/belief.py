@@ -23,7 +23,28 @@ class Ellipse(NamedTuple):
 
 
 def confidence_ellipse(mean: ArrayLike, cov: ArrayLike, confidence: float = 0.95) -> Ellipse:
-    """The ellipse holding ``confidence`` of the mass of ``N(mean, cov)`` in 2-D."""
+    """The ellipse holding ``confidence`` of the mass of ``N(mean, cov)`` in 2-D.
+
+    Parameters
+    ----------
+    mean
+        The centre, ``(2,)``.
+    cov
+        The 2×2 covariance, symmetric positive semi-definite.
+    confidence
+        The probability mass inside, in ``(0, 1)``; the axes scale with the χ² quantile of
+        2 degrees of freedom.
+
+    Returns
+    -------
+    Ellipse
+        Centre, full width and height (major and minor axis) and the major axis's angle.
+
+    Raises
+    ------
+    ValueError
+        If ``confidence`` is not in ``(0, 1)``.
+    """
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
     cov2 = np.asarray(cov, dtype=float)
@@ -45,6 +66,23 @@ class Belief:
     """Mean and covariance of ``[x_r, y_r, φ_r, x_f1, y_f1, …]`` with landmark ids by slot.
 
     Arrays are copied and made read-only, so a belief can be shared freely.
+
+    Parameters
+    ----------
+    mean
+        ``(M,)`` with ``M = 3 + 2·len(landmark_ids)``: the pose, then each landmark's
+        ``[x, y]`` in slot order.
+    cov
+        ``(M, M)``, symmetric positive semi-definite (up to :mod:`activeslam.numerics`'s
+        tolerances).
+    landmark_ids
+        The id of the landmark in each slot, unique integers.
+
+    Raises
+    ------
+    ValueError
+        If the shapes do not match, a value is not finite, an id is not an integer or
+        repeats, or ``cov`` is not symmetric positive semi-definite.
     """
 
     mean: Array
@@ -115,20 +153,21 @@ class Belief:
             ) from None
 
     def landmark_mean(self, landmark_id: int) -> Array:
-        """Estimated ``[x, y]`` of one landmark."""
+        """Estimated ``[x, y]`` of one landmark (``KeyError`` if it is not in the belief)."""
         return self.mean[landmark_slice(self.slot(landmark_id))]
 
     def landmark_cov(self, landmark_id: int) -> Array:
-        """2×2 covariance block of one landmark."""
+        """2×2 covariance block of one landmark (``KeyError`` if it is not in the belief)."""
         block = landmark_slice(self.slot(landmark_id))
         return self.cov[block, block]
 
     def robot_ellipse(self, confidence: float = 0.95) -> Ellipse:
-        """Confidence ellipse of the robot position."""
+        """Confidence ellipse of the robot position (see :func:`confidence_ellipse`)."""
         return confidence_ellipse(self.robot_mean[:2], self.robot_cov[:2, :2], confidence)
 
     def landmark_ellipse(self, landmark_id: int, confidence: float = 0.95) -> Ellipse:
-        """Confidence ellipse of one landmark."""
+        """Confidence ellipse of one landmark (see :func:`confidence_ellipse`); ``KeyError``
+        if it is not in the belief."""
         return confidence_ellipse(self.landmark_mean(landmark_id), self.landmark_cov(landmark_id), confidence)
 
     def landmark_ellipses(self, confidence: float = 0.95) -> list[Ellipse]:
@@ -148,5 +187,13 @@ class Belief:
 
     @classmethod
     def for_robot(cls, pose: ArrayLike, pose_cov: ArrayLike) -> Belief:
-        """A belief over the pose alone, before any landmark is seen."""
+        """A belief over the pose alone, before any landmark is seen.
+
+        Parameters
+        ----------
+        pose
+            ``[x, y, φ]``.
+        pose_cov
+            Its 3×3 covariance.
+        """
         return cls(np.asarray(pose, dtype=float), np.asarray(pose_cov, dtype=float), ())

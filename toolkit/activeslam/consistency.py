@@ -57,7 +57,33 @@ class NeesSummary:
 def nees_study(
     scenario: Scenario, planner: Planner, *, runs: int, steps: int, seed: int = 0, progress: bool = False
 ) -> NeesSummary:
-    """NEES of ``runs`` closed-loop runs with seeds ``seed … seed + runs − 1``."""
+    """NEES of ``runs`` closed-loop runs with seeds ``seed … seed + runs − 1``.
+
+    Parameters
+    ----------
+    scenario
+        A scenario whose truth is noisy (``truth_noise = true``).
+    planner
+        The planner of every run.
+    runs
+        The number of Monte Carlo runs, at least 1.
+    steps
+        The length of each run.
+    seed
+        The first seed.
+    progress
+        Show a progress bar (tqdm) over the runs.
+
+    Returns
+    -------
+    NeesSummary
+        The mean NEES at each step and its 95 % χ² acceptance interval.
+
+    Raises
+    ------
+    ConfigurationError
+        If the scenario's truth is exact, or ``runs`` is not a positive integer.
+    """
     if not scenario.truth_noise:
         raise ConfigurationError("a NEES study needs a scenario with truth_noise = true")
     runs = integer("runs", runs, minimum=1)

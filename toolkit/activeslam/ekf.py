@@ -126,7 +126,20 @@ class SlamEKF:
         return Belief(self._mean, self._cov, tuple(self._landmark_ids))
 
     def predict(self, control: ArrayLike) -> None:
-        """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``."""
+        """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``.
+
+        Parameters
+        ----------
+        control
+            The control applied, ``(control_dim,)`` of the motion model.
+
+        Raises
+        ------
+        ControlError
+            If ``control`` has the wrong shape or is not finite; the filter is unchanged.
+        FilterError
+            If the predicted estimate would not be finite; the filter is unchanged.
+        """
         try:
             u = real_array("control", control, (self.motion.control_dim,))
         except ConfigurationError as exc:
@@ -150,9 +163,24 @@ class SlamEKF:
     def update(self, observations: Mapping[Any, ArrayLike]) -> None:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
 
-        Raises :class:`ObservationError` and leaves the filter unchanged if any entry is
-        malformed (an id that is not a non-negative integer, a ``z`` of the wrong shape or not finite),
-        :class:`FilterError` if the new estimate would be invalid.
+        Known landmarks correct the estimate in one stacked update (eq. 7–9, Joseph form);
+        new ones are then added from their observation (state augmentation), in ascending
+        id order.
+
+        Parameters
+        ----------
+        observations
+            Landmark id (a non-negative integer) → ``z`` of shape ``(obs_dim,)``; empty
+            when nothing is seen.
+
+        Raises
+        ------
+        ObservationError
+            If any entry is malformed (an id that is not a non-negative integer, a ``z`` of
+            the wrong shape or not finite); the filter is unchanged.
+        FilterError
+            If the new estimate would be invalid (not finite, not positive semi-definite);
+            the filter is unchanged.
         """
         checked = self._checked(observations)
         known = sorted(

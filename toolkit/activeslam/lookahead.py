@@ -375,7 +375,27 @@ class LookaheadEngine:
         return c.poses, children
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence."""
+        """``(pose, P)`` after each step of one control sequence, predicted under
+        Assumptions II and III (eq. 13 and 16: noise-free motion, each visible landmark
+        observed at its estimate).
+
+        Parameters
+        ----------
+        belief
+            The belief the sequence starts from.
+        indices
+            The sequence, as rows of ``U``.
+
+        Returns
+        -------
+        list of tuple
+            One ``(pose (3,), P (M, M))`` per step.
+
+        Raises
+        ------
+        ConfigurationError
+            If ``indices`` is empty or names a row ``U`` does not have.
+        """
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
@@ -388,7 +408,25 @@ class LookaheadEngine:
         return path
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
-        """Objective after the last step of one control sequence (as the search computes it)."""
+        """Objective after the last step of one control sequence (as the search computes it).
+
+        Parameters
+        ----------
+        belief
+            The belief the sequence starts from.
+        indices
+            The sequence, as rows of ``U``.
+
+        Returns
+        -------
+        float
+            The objective of the predicted covariance after the last step.
+
+        Raises
+        ------
+        ConfigurationError
+            If ``indices`` is empty or names a row ``U`` does not have.
+        """
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
@@ -400,7 +438,30 @@ class LookaheadEngine:
         return float(values[0])
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
-        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
+        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first.
+
+        An exhaustive search of the tree (eq. 13 and 16 at every node), in chunks that keep
+        its working memory under the engine's bound.
+
+        Parameters
+        ----------
+        belief
+            The belief at the root.
+        horizon
+            The search depth ``N``, at least 1.
+
+        Returns
+        -------
+        SearchResult
+            The best sequence, its objective and the nodes visited.
+
+        Raises
+        ------
+        SearchTooLargeError
+            If the tree has more nodes than the engine's ``max_nodes``, before any work.
+        ConfigurationError
+            If ``horizon`` is not a positive integer.
+        """
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
         nodes = self.node_count(horizon)

@@ -30,7 +30,7 @@ def wrap_angle(angle: NDArray[np.floating] | float) -> Array:
 
 @runtime_checkable
 class MotionModel(Protocol):
-    """Robot motion ``x_{k+1} = f(x_k, u_k, d)`` with Gaussian noise ``d ~ N(0, Σ)``."""
+    """Robot motion ``x_{k+1} = f(x_k, u_k, d)`` (eq. 1) with Gaussian noise ``d ~ N(0, Σ)``."""
 
     name: str
     control_dim: int
@@ -46,13 +46,13 @@ class MotionModel(Protocol):
         ...
 
     def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
-        """``(F1[..., 3, 3], F2[..., 3, noise_dim])``: ∂f/∂pose and ∂f/∂d at ``d = 0``."""
+        """``(F1[..., 3, 3], F2[..., 3, noise_dim])``: ∂f/∂pose and ∂f/∂d at ``d = 0`` (eq. 6)."""
         ...
 
 
 @runtime_checkable
 class SensorModel(Protocol):
-    """Per-landmark observation ``z = h(pose, landmark) + e`` with ``e ~ N(0, R)``."""
+    """Per-landmark observation ``z = h(pose, landmark) + e`` (eq. 3) with ``e ~ N(0, R)``."""
 
     name: str
     obs_dim: int
@@ -67,7 +67,8 @@ class SensorModel(Protocol):
         ...
 
     def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
-        """``(H_robot[..., m, obs_dim, 3], H_landmark[..., m, obs_dim, 2])``."""
+        """``(H_robot[..., m, obs_dim, 3], H_landmark[..., m, obs_dim, 2])``: ∂h/∂pose and
+        ∂h/∂landmark, the blocks of ``H`` (eq. 9)."""
         ...
 
     def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:

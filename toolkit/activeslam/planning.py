@@ -68,7 +68,19 @@ class Objective(Protocol):
     name: str
 
     def __call__(self, covs: Array) -> Array:
-        """Costs ``(...)`` of covariances ``(..., n, n)``."""
+        """Costs ``(...)`` of covariances ``(..., n, n)``.
+
+        Parameters
+        ----------
+        covs
+            A batch of symmetric positive semi-definite covariances, ``(..., n, n)``.
+
+        Returns
+        -------
+        Array
+            One cost per covariance, ``(...)``; lower is better, and a larger covariance
+            (in the Loewner order) never costs less.
+        """
         ...
 
 
@@ -95,7 +107,29 @@ class Planner(Protocol):
     name: str
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
-        """The decision at a step with ``steps_left`` steps of the horizon remaining."""
+        """The decision at a step with ``steps_left`` steps of the horizon remaining.
+
+        Parameters
+        ----------
+        belief
+            The current estimate (read-only).
+        steps_left
+            Steps of the run still to go, including this one (``N − k``), at least 1.
+        problem
+            The models and the control set ``U``.
+
+        Returns
+        -------
+        PlanResult
+            The control to apply now (a row of ``U``), the planned sequence and its
+            predicted objective.
+
+        Raises
+        ------
+        ValueError
+            If ``steps_left`` is not a positive integer (or :class:`TypeError`; the
+            conformance kit's ``check_invalid_input_raises`` holds every planner to it).
+        """
         ...
 
 

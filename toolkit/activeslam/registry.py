@@ -149,7 +149,29 @@ class Registry:
     def create(self, kind: str, name: str, **options: Any) -> Any: ...
 
     def create(self, kind: str, name: str, **options: Any) -> Any:
-        """Build component ``name`` of ``kind`` with keyword ``options`` (see :meth:`build`)."""
+        """Build component ``name`` of ``kind`` with keyword ``options`` (see :meth:`build`).
+
+        Parameters
+        ----------
+        kind
+            ``planner``, ``motion_model``, ``sensor_model`` or ``objective``.
+        name
+            The component's registered name.
+        **options
+            Its factory's keyword options.
+
+        Returns
+        -------
+        Any
+            A new component, of the kind's protocol.
+
+        Raises
+        ------
+        UnknownComponentError
+            If ``name`` is not registered under ``kind``; the message lists those that are.
+        ConfigurationError
+            If ``kind`` is unknown, or an option is unknown, missing or rejected.
+        """
         return self.build(self.spec(kind, name), **options)
 
     def build(self, spec: ComponentSpec, **options: Any) -> Any:
@@ -208,20 +230,108 @@ def default_registry() -> Registry:
 
 
 def get_planner(name: str, *, registry: Registry | None = None, **options: Any) -> Planner:
-    """A new planner ``name`` built with ``options``."""
+    """A new planner ``name`` built with ``options``.
+
+    Parameters
+    ----------
+    name
+        Its registered name (``activeslam plugins`` lists them).
+    registry
+        Where to look it up (default: the default registry, built-ins and installed plugins).
+    **options
+        Its factory's keyword options.
+
+    Returns
+    -------
+    Planner
+        A new instance.
+
+    Raises
+    ------
+    UnknownComponentError
+        If no planner of that name is registered; the message lists those that are.
+    ConfigurationError
+        If an option is unknown, missing or rejected by the factory; the message names it.
+    """
     return (registry or default_registry()).create("planner", name, **options)
 
 
 def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> MotionModel:
-    """A new motion model ``name`` built with ``options``."""
+    """A new motion model ``name`` built with ``options``.
+
+    Parameters
+    ----------
+    name
+        Its registered name (``activeslam plugins`` lists them).
+    registry
+        Where to look it up (default: the default registry, built-ins and installed plugins).
+    **options
+        Its factory's keyword options.
+
+    Returns
+    -------
+    MotionModel
+        A new instance.
+
+    Raises
+    ------
+    UnknownComponentError
+        If no motion model of that name is registered; the message lists those that are.
+    ConfigurationError
+        If an option is unknown, missing or rejected by the factory; the message names it.
+    """
     return (registry or default_registry()).create("motion_model", name, **options)
 
 
 def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> SensorModel:
-    """A new sensor model ``name`` built with ``options``."""
+    """A new sensor model ``name`` built with ``options``.
+
+    Parameters
+    ----------
+    name
+        Its registered name (``activeslam plugins`` lists them).
+    registry
+        Where to look it up (default: the default registry, built-ins and installed plugins).
+    **options
+        Its factory's keyword options.
+
+    Returns
+    -------
+    SensorModel
+        A new instance.
+
+    Raises
+    ------
+    UnknownComponentError
+        If no sensor model of that name is registered; the message lists those that are.
+    ConfigurationError
+        If an option is unknown, missing or rejected by the factory; the message names it.
+    """
     return (registry or default_registry()).create("sensor_model", name, **options)
 
 
 def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Objective:
-    """Objective ``name`` built with ``options``."""
+    """An objective ``name`` built with ``options``.
+
+    Parameters
+    ----------
+    name
+        Its registered name (``activeslam plugins`` lists them).
+    registry
+        Where to look it up (default: the default registry, built-ins and installed plugins).
+    **options
+        Its factory's keyword options.
+
+    Returns
+    -------
+    Objective
+        A new instance.
+
+    Raises
+    ------
+    UnknownComponentError
+        If no objective of that name is registered; the message lists those that are.
+    ConfigurationError
+        If an option is unknown, missing or rejected by the factory; the message names it.
+    """
     return (registry or default_registry()).create("objective", name, **options)

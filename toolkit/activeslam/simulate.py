@@ -175,9 +175,37 @@ def simulate(
     The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
     as a private copy, so state it keeps between decisions stays within this run; a
     :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
-    ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``. A filter step
-    that would leave an invalid estimate stops the run with a :class:`FilterError` that
-    names the step ``k`` it would have produced.
+
+    Parameters
+    ----------
+    scenario
+        Models, truth, landmarks, the control set ``U`` and the run length.
+    planner
+        Chooses each control from the belief and the steps left.
+    steps
+        The run length ``N`` (default: the scenario's ``[run] steps``).
+    seed
+        Fixes the run's noise (common random numbers: the same for every planner) and a
+        stochastic planner's stream.
+    progress
+        Show a progress bar (tqdm) over the steps.
+    on_step
+        Called as ``on_step(k, belief)`` with the belief at every ``k = 0 … N``, e.g. to
+        keep them for :func:`activeslam.plot.animate`.
+
+    Returns
+    -------
+    Run
+        The record of the run.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps`` or
+        ``seed`` is not a valid integer, or the planner returns a control not in ``U``.
+    FilterError
+        If a filter step would leave an invalid estimate; the message names the step ``k``
+        it would have produced.
     """
     if not isinstance(planner, Planner):
         raise ConfigurationError(
