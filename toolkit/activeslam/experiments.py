@@ -176,8 +176,38 @@ def table1(
 ) -> Table1:
     """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
     ``store`` (default: one in memory), skipping the runs it holds, then the table.
-    ``registry`` checks the sweep and reads its scenarios (the runs themselves build the
-    default registry in their worker processes)."""
+
+    Parameters
+    ----------
+    seeds
+        Seeds per cell, at least 2 (for a confidence interval).
+    steps
+        The run lengths, Table I's columns.
+    executor
+        Where the runs run (a process pool, a Dask client's executor); default: a local
+        pool of ``workers`` processes (see :func:`activeslam.executors.execute`).
+    workers
+        Worker processes of the default pool (1: in this process).
+    progress
+        Show a progress bar over the runs.
+    store
+        A results store to keep the runs in and resume from (default: one in memory).
+    registry
+        Checks the sweep and reads its scenarios (the runs themselves build the default
+        registry in their worker processes).
+
+    Returns
+    -------
+    Table1
+        trace(P)/M of every run, by Sim, scenario and run length, with the time taken.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``seeds`` or ``steps`` is not valid.
+    ActiveSlamError
+        If any run failed; the message names how many and the first failure.
+    """
     sweep = table1_sweep(seeds, steps, registry=registry)
     started = time.perf_counter()
     own = store is None
