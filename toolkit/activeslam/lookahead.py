@@ -408,25 +408,8 @@ class LookaheadEngine:
         return path
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
-        """Objective after the last step of one control sequence (as the search computes it).
-
-        Parameters
-        ----------
-        belief
-            The belief the sequence starts from.
-        indices
-            The sequence, as rows of ``U``.
-
-        Returns
-        -------
-        float
-            The objective of the predicted covariance after the last step.
-
-        Raises
-        ------
-        ConfigurationError
-            If ``indices`` is empty or names a row ``U`` does not have.
-        """
+        """Objective after the last step of one control sequence (as the search computes it),
+        a float; parameters and errors as :meth:`rollout`'s."""
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means

@@ -257,81 +257,18 @@ def get_planner(name: str, *, registry: Registry | None = None, **options: Any) 
 
 
 def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> MotionModel:
-    """A new motion model ``name`` built with ``options``.
-
-    Parameters
-    ----------
-    name
-        Its registered name (``activeslam plugins`` lists them).
-    registry
-        Where to look it up (default: the default registry, built-ins and installed plugins).
-    **options
-        Its factory's keyword options.
-
-    Returns
-    -------
-    MotionModel
-        A new instance.
-
-    Raises
-    ------
-    UnknownComponentError
-        If no motion model of that name is registered; the message lists those that are.
-    ConfigurationError
-        If an option is unknown, missing or rejected by the factory; the message names it.
-    """
+    """A new motion model ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("motion_model", name, **options)
 
 
 def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> SensorModel:
-    """A new sensor model ``name`` built with ``options``.
-
-    Parameters
-    ----------
-    name
-        Its registered name (``activeslam plugins`` lists them).
-    registry
-        Where to look it up (default: the default registry, built-ins and installed plugins).
-    **options
-        Its factory's keyword options.
-
-    Returns
-    -------
-    SensorModel
-        A new instance.
-
-    Raises
-    ------
-    UnknownComponentError
-        If no sensor model of that name is registered; the message lists those that are.
-    ConfigurationError
-        If an option is unknown, missing or rejected by the factory; the message names it.
-    """
+    """A new sensor model ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("sensor_model", name, **options)
 
 
 def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Objective:
-    """An objective ``name`` built with ``options``.
-
-    Parameters
-    ----------
-    name
-        Its registered name (``activeslam plugins`` lists them).
-    registry
-        Where to look it up (default: the default registry, built-ins and installed plugins).
-    **options
-        Its factory's keyword options.
-
-    Returns
-    -------
-    Objective
-        A new instance.
-
-    Raises
-    ------
-    UnknownComponentError
-        If no objective of that name is registered; the message lists those that are.
-    ConfigurationError
-        If an option is unknown, missing or rejected by the factory; the message names it.
-    """
+    """An objective ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("objective", name, **options)
