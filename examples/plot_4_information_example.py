@@ -1,12 +1,13 @@
 """
-The §III.A example: why moving pays
+The §III.A example: when moving pays
 ===================================
 
 One beacon, a robot that observes it from ``(5, 5)`` and then from ``(7, 0)``. Observing
 from one place forever bounds the smallest eigenvalue of the information matrix
-(2.9038); moving to a second place lifts the bound, less the more noise the move adds
-(50.5, 3.4986, 1.9605 for process noise 0, 0.2 and 0.5). The curves are the same numbers
-after ``n`` observations at each place, approaching those limits.
+(2.9038). Moving to a second place lifts the bound when the move adds little process
+noise (50.5 with none, 3.4986 with 0.2 per pose variable) and lowers it when it adds much
+(1.9605 with 0.5): moving pays only while it costs less than it shows. The curves are the
+same numbers after ``n`` observations at each place, approaching those limits (dotted).
 """
 
 import matplotlib.pyplot as plt

@@ -50,7 +50,7 @@ beliefs = []
 run = slam.simulate(
     scenario, slam.get_planner("greedy"), seed=3, on_step=lambda k, belief: beliefs.append(belief)
 )
-figure, axes = plt.subplots(1, 3, figsize=(12, 4.2), layout="constrained")
+figure, axes = plt.subplots(1, 3, figsize=(12, 5.2), layout="constrained")
 for ax, k in zip(axes, [8, 20, 40], strict=True):
     draw_run(
         ax,
@@ -58,4 +58,4 @@ for ax, k in zip(axes, [8, 20, 40], strict=True):
         sensor=scenario.sensor,
         title=f"step {k}: {beliefs[k].num_landmarks} landmarks known",
     )
-axes[0].legend(fontsize="xx-small", loc="lower left")
+figure.legend(*axes[-1].get_legend_handles_labels(), loc="outside lower center", ncols=4, fontsize="small")

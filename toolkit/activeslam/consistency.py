@@ -20,6 +20,17 @@ def robot_nees(run: Run) -> Array:
     """``(N+1,)`` ``eᵀ P_rr⁻¹ e`` of the pose error at each step (heading error wrapped).
 
     A step whose pose covariance is singular (an exact start) gets NaN.
+
+    Parameters
+    ----------
+    run
+        A run whose truth is noisy (else the NEES says nothing).
+
+    Returns
+    -------
+    Array
+        The normalised estimation error squared of the pose, ``k = 0 … N``; χ² with 3
+        degrees of freedom for a consistent filter.
     """
     error = run.est_poses - run.true_poses
     error[:, 2] = wrap_angle(error[:, 2])

@@ -121,7 +121,8 @@ class Registry:
         return found
 
     def components(self, kind: str) -> Mapping[str, Registered]:
-        """Registered components of ``kind``, by name."""
+        """Registered components of ``kind``, by name; :class:`ConfigurationError` for an
+        unknown kind, naming the known ones."""
         if kind not in self._by_kind:
             raise ConfigurationError(f"unknown component kind {kind!r}; known: " + ", ".join(self._by_kind))
         return self._by_kind[kind]
@@ -183,6 +184,25 @@ class Registry:
         :data:`~activeslam.specs.DEFAULT_OBJECTIVE`; the factory gets an
         :class:`~activeslam.planning.Objective`. The built component must be of the kind's
         protocol (a planner factory returns a :class:`~activeslam.planning.Planner`).
+
+        Parameters
+        ----------
+        spec
+            The component's spec.
+        **options
+            Its factory's keyword options.
+
+        Returns
+        -------
+        Any
+            The new component.
+
+        Raises
+        ------
+        ConfigurationError
+            If an option is unknown or missing, the factory rejects one, the objective is
+            not registered, or the factory returns no instance of the kind's protocol; the
+            message names the component.
         """
         kind = spec.kind
         label = f"{kind.replace('_', ' ')} {spec.name!r}"
