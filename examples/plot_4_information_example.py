@@ -1,6 +1,6 @@
 """
 The §III.A example: when moving pays
-===================================
+====================================
 
 One beacon, a robot that observes it from ``(5, 5)`` and then from ``(7, 0)``. Observing
 from one place forever bounds the smallest eigenvalue of the information matrix
