@@ -77,6 +77,31 @@ def test_a_frame_is_the_run_as_it_stood_at_its_step(recorded):
         run_until(run, STEPS + 1, beliefs[-1])
 
 
+def test_every_nth_step_keeps_the_first_and_the_last(recorded, tmp_path):
+    scenario, run, beliefs = recorded
+    path = tmp_path / "run.gif"
+    assert animate(run, beliefs, path, sensor=scenario.sensor, dpi=DPI, every=3) == 3  # steps 0, 3, 4
+    frames = frames_of(path)
+    assert len(frames) == 3
+    title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
+    assert changed_pixels(frames[-1], picture(run_figure(run, sensor=scenario.sensor, title=title))) == 0
+
+
+@pytest.mark.parametrize(
+    ("option", "says"),
+    [
+        ({"fps": 0}, "fps must be at least 1, got 0"),
+        ({"every": 0}, "every must be at least 1, got 0"),
+        ({"dpi": -5.0}, "dpi must be a positive number, got -5.0"),
+    ],
+)
+def test_animate_refuses_options_out_of_range(recorded, tmp_path, option, says):
+    _, run, beliefs = recorded
+    with pytest.raises(ConfigurationError, match=says):
+        animate(run, beliefs, tmp_path / "run.gif", **option)
+    assert not list(tmp_path.iterdir())
+
+
 def test_animate_refuses_a_wrong_file_type_and_missing_beliefs(recorded, tmp_path):
     _, run, beliefs = recorded
     with pytest.raises(ConfigurationError, match=r"written as \.gif or \.mp4, not '\.avi'"):

@@ -160,6 +160,7 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
         registry=registry,
         fps=args.fps,
         dpi=args.dpi,
+        every=args.every,
         progress=_progress_wanted(args),
     )
     if args.json:
@@ -518,6 +519,9 @@ def build_parser() -> argparse.ArgumentParser:
     anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
     anim.add_argument(
         "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
+    )
+    anim.add_argument(
+        "--every", type=int, default=1, help="draw every N-th step, and the last (default 1: every step)"
     )
     anim.add_argument("--json", action="store_true", help="print the run as JSON")
     anim.set_defaults(handler=command_animate)

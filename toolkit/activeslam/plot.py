@@ -22,6 +22,7 @@ from matplotlib.ticker import MaxNLocator
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
 from .models import Array, SensorModel
+from .options import integer
 from .registry import Registry, default_registry, get_objective
 from .runs import OWN_METRIC
 from .simulate import Run
@@ -276,52 +277,57 @@ def animate(
     confidence: float = 0.95,
     fps: int = 8,
     dpi: float = 80.0,
+    every: int = 1,
     progress: bool = False,
 ) -> int:
-    """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N``.
+    """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N`` (or per
+    ``every`` steps).
 
-    Each frame is :func:`draw_run` of the run as it stood at step ``k``
-    (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
-    ellipses, the landmarks estimated so far (each appears when first seen) and the
-    sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
-    axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
-    run (``activeslam simulate --plot``) with that title.
+        Each frame is :func:`draw_run` of the run as it stood at step ``k``
+        (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
+        ellipses, the landmarks estimated so far (each appears when first seen) and the
+        sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
+        axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
+        run (``activeslam simulate --plot``) with that title.
 
-    Parameters
-    ----------
-    run
-        The run, of ``N`` steps.
-    beliefs
-        The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
-        ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
-    path
-        The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
-    sensor
-        The run's sensor, for its footprint; ``None`` draws none.
-    objective
-        A registered objective's name, evaluated on each belief for the title.
-    registry
-        Where the objective is registered (default: the default registry).
-    confidence
-        The probability mass inside each ellipse.
-    fps
-        Frames per second.
-    dpi
-        Dots per inch of the frames (the figure is 8.6 × 5.6 inches).
-    progress
-        Show a progress bar (tqdm) while the frames render.
+        Parameters
+        ----------
+        run
+            The run, of ``N`` steps.
+        beliefs
+            The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
+            ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
+        path
+            The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
+        sensor
+            The run's sensor, for its footprint; ``None`` draws none.
+        objective
+            A registered objective's name, evaluated on each belief for the title.
+        registry
+            Where the objective is registered (default: the default registry).
+        confidence
+            The probability mass inside each ellipse.
+        fps
+            Frames per second, at least 1.
+        dpi
+            Dots per inch of the frames (the figure is 8.6 × 5.6 inches), positive.
+        every
+            Draw every ``every``-th step, and always the last: fewer frames for a long run (the
+            frames are held in memory until the file is written).
+        progress
+            Show a progress bar (tqdm) while the frames render.
 
-    Returns
-    -------
-    int
-        The number of frames written, ``N + 1``.
+        Returns
+        -------
+        int
+            The number of frames written: ``N + 1`` with ``every = 1``.
 
-    Raises
-    ------
-    ConfigurationError
-        If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
-        ``ffmpeg``, ``beliefs`` does not hold one belief per step, or ``objective`` is not
-        registered.
+        Raises
+        ------
+        ConfigurationError
+            If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
+            ``ffmpeg``, ``beliefs`` does not hold one belief per step, ``objective`` is not
+            registered, or ``fps``, ``dpi`` or ``every`` is out of range.
     """
     from matplotlib.animation import FuncAnimation, writers
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -338,6 +344,11 @@ def animate(
     steps = len(run.controls)
     if len(beliefs) != steps + 1:
         raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
+    fps = integer("fps", fps, minimum=1)
+    every = integer("every", every, minimum=1)
+    if not (isinstance(dpi, int | float) and not isinstance(dpi, bool) and math.isfinite(dpi) and dpi > 0):
+        raise ConfigurationError(f"dpi must be a positive number, got {dpi!r}")
+    shown_steps = sorted({*range(0, steps, every), steps})
     cost = get_objective(objective, registry=registry)
     label = metric_label(objective, registry)
 
@@ -357,11 +368,13 @@ def animate(
         ax.dataLim.set(extent)  # every frame autoscales to the last frame's data: one view
         return []
 
-    movie = FuncAnimation(figure, draw, frames=steps + 1, blit=False, repeat=False, cache_frame_data=False)
+    movie = FuncAnimation(figure, draw, frames=shown_steps, blit=False, repeat=False, cache_frame_data=False)
     target.parent.mkdir(parents=True, exist_ok=True)
-    with tqdm(total=steps + 1, desc=f"{target.name}", unit="frame", disable=not progress, leave=False) as bar:
+    with tqdm(
+        total=len(shown_steps), desc=target.name, unit="frame", disable=not progress, leave=False
+    ) as bar:
         movie.save(target, writer=writer, fps=fps, dpi=dpi, progress_callback=lambda i, n: bar.update())
-    return steps + 1
+    return len(shown_steps)
 
 
 def _distinct(values: Iterable[int]) -> list[str]:
