@@ -283,51 +283,51 @@ def animate(
     """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N`` (or per
     ``every`` steps).
 
-        Each frame is :func:`draw_run` of the run as it stood at step ``k``
-        (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
-        ellipses, the landmarks estimated so far (each appears when first seen) and the
-        sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
-        axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
-        run (``activeslam simulate --plot``) with that title.
+    Each frame is :func:`draw_run` of the run as it stood at step ``k``
+    (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
+    ellipses, the landmarks estimated so far (each appears when first seen) and the
+    sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
+    axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
+    run (``activeslam simulate --plot``) with that title.
 
-        Parameters
-        ----------
-        run
-            The run, of ``N`` steps.
-        beliefs
-            The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
-            ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
-        path
-            The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
-        sensor
-            The run's sensor, for its footprint; ``None`` draws none.
-        objective
-            A registered objective's name, evaluated on each belief for the title.
-        registry
-            Where the objective is registered (default: the default registry).
-        confidence
-            The probability mass inside each ellipse.
-        fps
-            Frames per second, at least 1.
-        dpi
-            Dots per inch of the frames (the figure is 8.6 × 5.6 inches), positive.
-        every
-            Draw every ``every``-th step, and always the last: fewer frames for a long run (the
-            frames are held in memory until the file is written).
-        progress
-            Show a progress bar (tqdm) while the frames render.
+    Parameters
+    ----------
+    run
+        The run, of ``N`` steps.
+    beliefs
+        The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
+        ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
+    path
+        The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
+    sensor
+        The run's sensor, for its footprint; ``None`` draws none.
+    objective
+        A registered objective's name, evaluated on each belief for the title.
+    registry
+        Where the objective is registered (default: the default registry).
+    confidence
+        The probability mass inside each ellipse.
+    fps
+        Frames per second, at least 1.
+    dpi
+        Dots per inch of the frames (the figure is 8.6 × 5.6 inches), positive.
+    every
+        Draw every ``every``-th step, and always the last: fewer frames for a long run (the
+        frames are held in memory until the file is written).
+    progress
+        Show a progress bar (tqdm) while the frames render.
 
-        Returns
-        -------
-        int
-            The number of frames written: ``N + 1`` with ``every = 1``.
+    Returns
+    -------
+    int
+        The number of frames written: ``N + 1`` with ``every = 1``.
 
-        Raises
-        ------
-        ConfigurationError
-            If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
-            ``ffmpeg``, ``beliefs`` does not hold one belief per step, ``objective`` is not
-            registered, or ``fps``, ``dpi`` or ``every`` is out of range.
+    Raises
+    ------
+    ConfigurationError
+        If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
+        ``ffmpeg``, ``beliefs`` does not hold one belief per step, ``objective`` is not
+        registered, or ``fps``, ``dpi`` or ``every`` is out of range.
     """
     from matplotlib.animation import FuncAnimation, writers
     from matplotlib.backends.backend_agg import FigureCanvasAgg
