@@ -28,7 +28,24 @@ def observation_information(
     sensor: SensorModel, pose: Array, landmarks: Array, observed: Sequence[int] | None = None
 ) -> Array:
     """``J = Hᵀ R⁻¹ H`` (eq. 10) of one observation from ``pose`` of the landmarks in slots
-    ``observed`` (default all), for the state ``[pose, landmarks…]``."""
+    ``observed`` (default all), for the state ``[pose, landmarks…]``.
+
+    Parameters
+    ----------
+    sensor
+        The sensor, for ``H`` (eq. 9) and ``R``.
+    pose
+        ``[x, y, φ]`` the observation is made from.
+    landmarks
+        ``(m, 2)`` landmark positions, the state's landmarks in slot order.
+    observed
+        The slots observed (default: all).
+
+    Returns
+    -------
+    Array
+        ``(3 + 2m, 3 + 2m)`` information added by the observation.
+    """
     landmarks = np.asarray(landmarks, dtype=float).reshape(-1, 2)
     slots = list(range(landmarks.shape[0])) if observed is None else list(observed)
     n = ROBOT_DIM + 2 * landmarks.shape[0]
@@ -134,7 +151,23 @@ PAPER_REPORTED: dict[str, Any] = {"stationary": 2.9038, "moved": {"0": 50.5, "0.
 
 def worked_example(sensor: SensorModel, example: dict[str, Any] = PAPER_EXAMPLE) -> dict[str, Any]:
     """λ_min limits of the §III.A example, computed with ``sensor`` (whose ``R`` must be
-    the example's observation covariance)."""
+    the example's observation covariance).
+
+    Parameters
+    ----------
+    sensor
+        A range-bearing sensor with the example's ``R`` (the ``info-example`` scenario's).
+    example
+        The example's inputs: prior (eq. 12), beacon, the two poses and the process noises
+        (default :data:`PAPER_EXAMPLE`).
+
+    Returns
+    -------
+    dict
+        ``stationary``: the bound observing forever from the first pose; ``moved``: process
+        noise (as text, ``"0.2"``) → the bound after moving to the second pose. Compare
+        :data:`PAPER_REPORTED`.
+    """
     prior = np.diag(example["prior"])
     beacon = np.asarray([example["beacon"]], dtype=float)
     first = observation_information(sensor, np.asarray(example["first_pose"]), beacon)

@@ -56,7 +56,11 @@ PAPER_TABLE1: dict[tuple[int, int, int], float] = {
 def table1_sweep(
     seeds: int = 20, steps: Sequence[int] = (50, 500), *, registry: Registry | None = None
 ) -> Sweep:
-    """The built-in ``table1`` sweep with seeds ``0 … seeds − 1`` and run lengths ``steps``."""
+    """The built-in ``table1`` sweep with seeds ``0 … seeds − 1`` and run lengths ``steps``.
+
+    Raises :class:`ConfigurationError` for fewer than 2 seeds (no interval) or a run length
+    that is not a positive integer.
+    """
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
         raise ConfigurationError(f"seeds must be an integer of at least 2 (for a CI), got {seeds!r}")
     if not steps or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in steps):
@@ -72,12 +76,19 @@ class Cell:
     """One cell of Table I."""
 
     sim: int
+    """The Sim number: 0 circular, 1 greedy, 2 MPC."""
     planner: str
+    """The planner's label with its options."""
     scenario: str
+    """The scenario's name."""
     steps: int
+    """The run length."""
     landmarks: int
+    """The scenario's number of landmarks, Table I's ``m``."""
     controls: int | None
+    """``|U|``, the size of the control set (``None`` for the circle, which uses one)."""
     values: list[float] = field(repr=False)
+    """trace(P)/M at the last step of each seed's run, in seed order."""
 
     def row(self) -> dict[str, Any]:
         """The JSON row of the cell."""
@@ -116,8 +127,11 @@ class Table1:
     """Table I and the runs behind it."""
 
     cells: list[Cell]
+    """One per Sim, scenario and run length."""
     summaries: list[RunSummary]
+    """Every run of the table."""
     seconds: float
+    """Wall-clock time of :func:`table1`."""
     sims: dict[str, int]
     """The Sim number of each planner (by its label with options)."""
     labels: dict[int, str]

@@ -42,11 +42,35 @@ class MotionModel(Protocol):
         ...
 
     def step(self, pose: Array, control: Array, noise: Array | None = None) -> Array:
-        """Next pose ``f(pose, control, noise)``; heading wrapped. ``noise=None`` means 0."""
+        """Next pose ``f(pose, control, noise)``; heading wrapped. ``noise=None`` means 0.
+
+        Parameters
+        ----------
+        pose
+            ``[..., 3]`` poses ``[x, y, φ]``; leading axes broadcast against ``control``'s.
+        control
+            ``[..., control_dim]`` controls.
+        noise
+            ``[..., noise_dim]`` process noise ``d``, or ``None`` for none (the filter's
+            prediction and the look-ahead engine).
+
+        Returns
+        -------
+        Array
+            ``[..., 3]`` next poses, headings in (−π, π].
+        """
         ...
 
     def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
-        """``(F1[..., 3, 3], F2[..., 3, noise_dim])``: ∂f/∂pose and ∂f/∂d at ``d = 0`` (eq. 6)."""
+        """``(F1[..., 3, 3], F2[..., 3, noise_dim])``: ∂f/∂pose and ∂f/∂d at ``d = 0`` (eq. 6).
+
+        Parameters
+        ----------
+        pose
+            ``[..., 3]`` poses the Jacobians are taken at.
+        control
+            ``[..., control_dim]`` controls.
+        """
         ...
 
 
@@ -63,7 +87,20 @@ class SensorModel(Protocol):
         ...
 
     def observe(self, pose: Array, landmarks: Array) -> Array:
-        """``z[..., m, obs_dim]`` of landmarks ``[..., m, 2]`` from ``pose[..., 3]``."""
+        """``z[..., m, obs_dim]`` of landmarks ``[..., m, 2]`` from ``pose[..., 3]``, noise-free.
+
+        Parameters
+        ----------
+        pose
+            ``[..., 3]`` poses; leading axes broadcast against ``landmarks``'.
+        landmarks
+            ``[..., m, 2]`` landmark positions.
+
+        Returns
+        -------
+        Array
+            ``h(pose, landmark)`` of every landmark, seen or not (see :meth:`visible`).
+        """
         ...
 
     def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
@@ -72,7 +109,15 @@ class SensorModel(Protocol):
         ...
 
     def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
-        """``mask[..., m]``: which landmarks the sensor sees from ``pose``."""
+        """``mask[..., m]``: which landmarks the sensor sees from ``pose``.
+
+        Parameters
+        ----------
+        pose
+            ``[..., 3]`` poses.
+        landmarks
+            ``[..., m, 2]`` landmark positions.
+        """
         ...
 
     def residual(self, z: Array, z_predicted: Array) -> Array:
@@ -80,7 +125,16 @@ class SensorModel(Protocol):
         ...
 
     def inverse(self, pose: Array, z: Array) -> Array:
-        """Landmark positions ``[..., m, 2]`` that would produce ``z[..., m, obs_dim]``."""
+        """Landmark positions ``[..., m, 2]`` that would produce ``z[..., m, obs_dim]``: how
+        a landmark first seen joins the state.
+
+        Parameters
+        ----------
+        pose
+            ``[..., 3]`` poses the observations were made from.
+        z
+            ``[..., m, obs_dim]`` observations.
+        """
         ...
 
     def inverse_jacobians(self, pose: Array, z: Array) -> tuple[Array, Array]:

@@ -56,7 +56,21 @@ class PlanResult:
         nodes: int,
         seconds: float,
     ) -> PlanResult:
-        """A result whose sequence is the rows ``indices`` of the problem's ``U``."""
+        """A result whose sequence is the rows ``indices`` of the problem's ``U``.
+
+        Parameters
+        ----------
+        problem
+            The problem planned for.
+        indices
+            The planned sequence as rows of ``U``; the first is the control to apply.
+        objective
+            The predicted objective after the last step, or ``None``.
+        nodes
+            Predicted filter steps evaluated.
+        seconds
+            Wall-clock time of the decision.
+        """
         sequence = problem.controls[list(indices)]
         return cls(sequence[0].copy(), sequence, tuple(int(i) for i in indices), objective, nodes, seconds)
 
