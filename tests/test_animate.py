@@ -118,6 +118,7 @@ def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, c
     assert len(frames_of(out)) == 3
     assert "3 frames" in capsys.readouterr().out
     monkeypatch.setattr("matplotlib.animation.writers.is_available", lambda name: name != "ffmpeg")
+    monkeypatch.setattr("activeslam.cli.simulate", lambda *a, **k: pytest.fail("ran before refusing"))
     assert main([*argv, "--out", str(tmp_path / "run.mp4")]) == 2
     error = capsys.readouterr().err
     needs = "writing .mp4 needs ffmpeg on the PATH; write a .gif"

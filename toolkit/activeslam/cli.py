@@ -138,8 +138,9 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
 
 def command_animate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation and write it as an animation, one frame per step."""
-    from .plot import animate
+    from .plot import animate, check_animation_settings
 
+    check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     beliefs: list[Any] = []

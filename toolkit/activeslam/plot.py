@@ -258,6 +258,43 @@ ANIMATION_WRITERS = {".gif": "pillow", ".mp4": "ffmpeg"}
 """The file types :func:`animate` writes, with the matplotlib writer of each."""
 
 
+def check_animation_settings(path: str | Path, *, fps: int = 8, dpi: float = 80.0, every: int = 1) -> str:
+    """The matplotlib writer of an animation to ``path``, once its settings are checked: what
+    :func:`animate` checks first, and ``activeslam animate`` before its run.
+
+    Parameters
+    ----------
+    path, fps, dpi, every
+        As :func:`animate` takes them.
+
+    Returns
+    -------
+    str
+        ``pillow`` for a ``.gif``, ``ffmpeg`` for an ``.mp4``.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``path`` is neither ``.gif`` nor ``.mp4``, ``.mp4`` is asked for without
+        ``ffmpeg``, or ``fps``, ``dpi`` or ``every`` is out of range.
+    """
+    from matplotlib.animation import writers
+
+    target = Path(path)
+    writer = ANIMATION_WRITERS.get(target.suffix.lower())
+    if writer is None:
+        raise ConfigurationError(f"{target}: an animation is written as .gif or .mp4, not {target.suffix!r}")
+    if not writers.is_available(writer):
+        raise ConfigurationError(
+            f"{target}: writing {target.suffix} needs {writer} on the PATH; write a .gif"
+        )
+    integer("fps", fps, minimum=1)
+    integer("every", every, minimum=1)
+    if not (isinstance(dpi, int | float) and not isinstance(dpi, bool) and math.isfinite(dpi) and dpi > 0):
+        raise ConfigurationError(f"dpi must be a positive number, got {dpi!r}")
+    return writer
+
+
 def animation_title(run: Run, k: int, label: str, value: float) -> str:
     """The title of frame ``k`` of :func:`animate`: the run, its step, and the objective."""
     return (
@@ -329,25 +366,15 @@ def animate(
         ``ffmpeg``, ``beliefs`` does not hold one belief per step, ``objective`` is not
         registered, or ``fps``, ``dpi`` or ``every`` is out of range.
     """
-    from matplotlib.animation import FuncAnimation, writers
+    from matplotlib.animation import FuncAnimation
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from tqdm.auto import tqdm
 
     target = Path(path)
-    writer = ANIMATION_WRITERS.get(target.suffix.lower())
-    if writer is None:
-        raise ConfigurationError(f"{target}: an animation is written as .gif or .mp4, not {target.suffix!r}")
-    if not writers.is_available(writer):
-        raise ConfigurationError(
-            f"{target}: writing {target.suffix} needs {writer} on the PATH; write a .gif"
-        )
+    writer = check_animation_settings(target, fps=fps, dpi=dpi, every=every)
     steps = len(run.controls)
     if len(beliefs) != steps + 1:
         raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
-    fps = integer("fps", fps, minimum=1)
-    every = integer("every", every, minimum=1)
-    if not (isinstance(dpi, int | float) and not isinstance(dpi, bool) and math.isfinite(dpi) and dpi > 0):
-        raise ConfigurationError(f"dpi must be a positive number, got {dpi!r}")
     shown_steps = sorted({*range(0, steps, every), steps})
     cost = get_objective(objective, registry=registry)
     label = metric_label(objective, registry)
