@@ -22,7 +22,7 @@ problem:
   formed.
 
 Two backends do that algebra: ``numpy`` (the reference) and ``numba`` (compiled loops
-over nodes, :mod:`activeslam._kernels`; built ahead of time at install, so that a fresh
+over nodes, ``activeslam._kernels``; built ahead of time at install, so that a fresh
 process pays no compiler start-up, else compiled by numba on first use).
 """
 
@@ -54,7 +54,7 @@ DEFAULT_MEMORY_MB = 512.0
 
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
-m = 7, |U| = 7 on one core); a larger search is refused before it starts."""
+m = 7, ``|U| = 7`` on one core); a larger search is refused before it starts."""
 
 BACKENDS = ("numpy", "numba")
 
@@ -224,7 +224,7 @@ numba, needed only without it, takes a third of a second to start."""
 @cache
 def compiled_kernels() -> ModuleType:
     """The kernels of the ``numba`` backend: the build made ahead of time from the current
-    source if it is installed, else :mod:`activeslam._kernels` compiled by numba."""
+    source if it is installed, else ``activeslam._kernels`` compiled by numba."""
     return _AHEAD_OF_TIME_KERNELS or importlib.import_module("._kernels", __package__)
 
 
@@ -234,7 +234,7 @@ def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:
 
 
 def _kernel_children(c: Children) -> tuple[NDArray[Any], ...]:
-    """A batch of children as the kernels' typed tuple (:data:`activeslam._kernels.SIGNATURES`)."""
+    """A batch of children as the kernels' typed tuple (``activeslam._kernels.SIGNATURES``)."""
     return (
         _c_array(c.parent_of, np.int64),
         _c_array(c.f1),
@@ -375,7 +375,27 @@ class LookaheadEngine:
         return c.poses, children
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence."""
+        """``(pose, P)`` after each step of one control sequence, predicted under
+        Assumptions II and III (eq. 13 and 16: noise-free motion, each visible landmark
+        observed at its estimate).
+
+        Parameters
+        ----------
+        belief
+            The belief the sequence starts from.
+        indices
+            The sequence, as rows of ``U``.
+
+        Returns
+        -------
+        list of tuple
+            One ``(pose (3,), P (M, M))`` per step.
+
+        Raises
+        ------
+        ConfigurationError
+            If ``indices`` is empty or names a row ``U`` does not have.
+        """
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
@@ -388,7 +408,8 @@ class LookaheadEngine:
         return path
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
-        """Objective after the last step of one control sequence (as the search computes it)."""
+        """Objective after the last step of one control sequence (as the search computes it),
+        a float; parameters and errors as :meth:`rollout`'s."""
         controls = self._controls(indices)
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
@@ -400,7 +421,30 @@ class LookaheadEngine:
         return float(values[0])
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
-        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
+        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first.
+
+        An exhaustive search of the tree (eq. 13 and 16 at every node), in chunks that keep
+        its working memory under the engine's bound.
+
+        Parameters
+        ----------
+        belief
+            The belief at the root.
+        horizon
+            The search depth ``N``, at least 1.
+
+        Returns
+        -------
+        SearchResult
+            The best sequence, its objective and the nodes visited.
+
+        Raises
+        ------
+        SearchTooLargeError
+            If the tree has more nodes than the engine's ``max_nodes``, before any work.
+        ConfigurationError
+            If ``horizon`` is not a positive integer.
+        """
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
         nodes = self.node_count(horizon)

@@ -121,7 +121,8 @@ class Registry:
         return found
 
     def components(self, kind: str) -> Mapping[str, Registered]:
-        """Registered components of ``kind``, by name."""
+        """Registered components of ``kind``, by name; :class:`ConfigurationError` for an
+        unknown kind, naming the known ones."""
         if kind not in self._by_kind:
             raise ConfigurationError(f"unknown component kind {kind!r}; known: " + ", ".join(self._by_kind))
         return self._by_kind[kind]
@@ -149,7 +150,29 @@ class Registry:
     def create(self, kind: str, name: str, **options: Any) -> Any: ...
 
     def create(self, kind: str, name: str, **options: Any) -> Any:
-        """Build component ``name`` of ``kind`` with keyword ``options`` (see :meth:`build`)."""
+        """Build component ``name`` of ``kind`` with keyword ``options`` (see :meth:`build`).
+
+        Parameters
+        ----------
+        kind
+            ``planner``, ``motion_model``, ``sensor_model`` or ``objective``.
+        name
+            The component's registered name.
+        **options
+            Its factory's keyword options.
+
+        Returns
+        -------
+        Any
+            A new component, of the kind's protocol.
+
+        Raises
+        ------
+        UnknownComponentError
+            If ``name`` is not registered under ``kind``; the message lists those that are.
+        ConfigurationError
+            If ``kind`` is unknown, or an option is unknown, missing or rejected.
+        """
         return self.build(self.spec(kind, name), **options)
 
     def build(self, spec: ComponentSpec, **options: Any) -> Any:
@@ -161,6 +184,25 @@ class Registry:
         :data:`~activeslam.specs.DEFAULT_OBJECTIVE`; the factory gets an
         :class:`~activeslam.planning.Objective`. The built component must be of the kind's
         protocol (a planner factory returns a :class:`~activeslam.planning.Planner`).
+
+        Parameters
+        ----------
+        spec
+            The component's spec.
+        **options
+            Its factory's keyword options.
+
+        Returns
+        -------
+        Any
+            The new component.
+
+        Raises
+        ------
+        ConfigurationError
+            If an option is unknown or missing, the factory rejects one, the objective is
+            not registered, or the factory returns no instance of the kind's protocol; the
+            message names the component.
         """
         kind = spec.kind
         label = f"{kind.replace('_', ' ')} {spec.name!r}"
@@ -208,20 +250,45 @@ def default_registry() -> Registry:
 
 
 def get_planner(name: str, *, registry: Registry | None = None, **options: Any) -> Planner:
-    """A new planner ``name`` built with ``options``."""
+    """A new planner ``name`` built with ``options``.
+
+    Parameters
+    ----------
+    name
+        Its registered name (``activeslam plugins`` lists them).
+    registry
+        Where to look it up (default: the default registry, built-ins and installed plugins).
+    **options
+        Its factory's keyword options.
+
+    Returns
+    -------
+    Planner
+        A new instance.
+
+    Raises
+    ------
+    UnknownComponentError
+        If no planner of that name is registered; the message lists those that are.
+    ConfigurationError
+        If an option is unknown, missing or rejected by the factory; the message names it.
+    """
     return (registry or default_registry()).create("planner", name, **options)
 
 
 def get_motion_model(name: str, *, registry: Registry | None = None, **options: Any) -> MotionModel:
-    """A new motion model ``name`` built with ``options``."""
+    """A new motion model ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("motion_model", name, **options)
 
 
 def get_sensor_model(name: str, *, registry: Registry | None = None, **options: Any) -> SensorModel:
-    """A new sensor model ``name`` built with ``options``."""
+    """A new sensor model ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("sensor_model", name, **options)
 
 
 def get_objective(name: str, *, registry: Registry | None = None, **options: Any) -> Objective:
-    """Objective ``name`` built with ``options``."""
+    """An objective ``name`` built with ``options``: parameters and errors as
+    :func:`get_planner`'s."""
     return (registry or default_registry()).create("objective", name, **options)
