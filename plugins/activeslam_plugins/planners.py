@@ -10,6 +10,7 @@ planner               horizon searched with ``s`` steps left            paper
 ``mpc``               ``s`` (shrinking), first control applied          eq. (17)
 ``hybrid``            ``N0`` while ``s > N0``, then ``s``                §V.D
 ``receding``          ``N0`` at every step                              §V.B
+``continuous``        as ``hybrid``, then refined inside a box of controls
 ====================  ===============================================  ==========
 """
 
@@ -25,6 +26,7 @@ from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
 from activeslam.options import integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
+from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
 from .objectives import TRACE
@@ -159,7 +161,7 @@ class NStep(LookaheadPlanner):
         """At the first decision, the best sequence; afterwards, its next control."""
         steps_left = integer("steps_left", steps_left, minimum=1)
         kept = self._plan
-        if kept is None or len(kept.sequence_indices) - self._applied != steps_left:
+        if kept is None or kept.sequence_indices is None or len(kept.sequence) - self._applied != steps_left:
             self._plan, self._applied = super().plan(belief, steps_left, problem), 1
             return self._plan
         started = time.perf_counter()
@@ -206,6 +208,76 @@ class Receding(Hybrid):
         return self.horizon
 
 
+class Continuous(Hybrid):
+    """The hybrid's best discrete sequence, refined inside the problem's box of controls.
+
+    At each decision: the exhaustive search of ``U^h`` (``h`` by the hybrid's rule), then
+    L-BFGS-B over the whole sequence inside the box ``[lower, upper]`` on the same rollout
+    objective (:func:`activeslam.refine.refine`); the first control is applied. The plan
+    is never worse than the discrete optimum, and its controls need not be rows of ``U``
+    (``sequence_indices`` is ``None``).
+
+    Parameters
+    ----------
+    horizon : int
+        ``N0``, the steps searched and refined while more than ``N0`` are left.
+    iterations : int
+        Most L-BFGS-B iterations of one refinement.
+    tolerance : float
+        L-BFGS-B's ftol and gtol: the refinement stops below this relative decrease or gradient.
+    """
+
+    name = "continuous"
+
+    def __init__(
+        self,
+        horizon: Any = 3,
+        objective: Objective | None = None,
+        iterations: Any = 50,
+        tolerance: Any = 1e-8,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        super().__init__(horizon, objective, max_memory_mb, max_nodes)
+        self.iterations = integer("iterations", iterations, minimum=1)
+        self.tolerance = real_number("tolerance", tolerance, strictly_positive=True)
+
+    def check_problem(self, problem: PlanningProblem) -> None:
+        """:class:`ConfigurationError` unless the problem has a box of controls."""
+        if problem.box is None:
+            raise ConfigurationError(
+                "continuous: the problem has no box of controls; give [controls] lower and upper"
+            )
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The first control of the refined best sequence over the chosen horizon."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        self.check_problem(problem)
+        assert problem.box is not None
+        engine = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        found = engine.search(belief, self.horizon_for(steps_left))
+        refined = refine(
+            engine,
+            belief,
+            problem.controls[list(found.indices)],
+            *problem.box,
+            iterations=self.iterations,
+            tolerance=self.tolerance,
+        )
+        return PlanResult(
+            refined.controls[0].copy(),
+            refined.controls,
+            None,
+            refined.objective,
+            found.nodes + refined.nodes,
+            time.perf_counter() - started,
+            {"discrete_objective": refined.start_objective, "iterations": refined.iterations},
+        )
+
+
 LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True)
 
 
@@ -228,4 +300,10 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             "hybrid", Hybrid, "receding horizon N0 (option horizon), then shrinking, §V.D", LOOKS_AHEAD
         ),
         PlannerSpec("receding", Receding, "fixed-horizon MPC with horizon N0 (option horizon)", LOOKS_AHEAD),
+        PlannerSpec(
+            "continuous",
+            Continuous,
+            "hybrid's discrete plan refined inside the box of controls by L-BFGS-B",
+            PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True, discrete=False),
+        ),
     ]

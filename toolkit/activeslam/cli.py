@@ -165,10 +165,11 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         "steps_left": steps_left,
         "control": result.control.tolist(),
         "sequence": result.sequence.tolist(),
-        "sequence_indices": list(result.sequence_indices),
+        "sequence_indices": None if result.sequence_indices is None else list(result.sequence_indices),
         "objective": result.objective,
         "nodes": result.nodes,
         "seconds": result.seconds,
+        **result.details,
     }
     if args.json:
         print(_json(record))
@@ -176,9 +177,14 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
     print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
     print(f"control now          {record['control']}")
-    print(f"planned indices      {record['sequence_indices']}")
+    if result.sequence_indices is None:
+        print(f"planned controls     {record['sequence']}")
+    else:
+        print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
     print(f"predicted objective  {objective}")
+    for key, value in result.details.items():
+        print(f"{key.replace('_', ' '):<20} {value:.6g}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
 

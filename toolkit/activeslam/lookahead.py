@@ -83,9 +83,16 @@ class Children:
 
 
 def children_of(
-    problem: PlanningProblem, poses: Array, landmarks: Array, parent_of: Indices, controls: Array
+    problem: PlanningProblem,
+    poses: Array,
+    landmarks: Array,
+    parent_of: Indices,
+    controls: Array,
+    seen: Mask | None = None,
 ) -> Children:
-    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models."""
+    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models; the
+    landmarks each child observes are the sensor's ``visible`` from its predicted pose, or
+    ``seen`` (``(B, m)``) when given."""
     motion, sensor = problem.motion, problem.sensor
     start = poses[parent_of]
     f1, f2 = motion.jacobians(start, controls)
@@ -101,7 +108,8 @@ def children_of(
             np.zeros((batch, 0, k, ROBOT_DIM)),
             np.zeros((batch, 0, k, LANDMARK_DIM)),
         )
-    seen = sensor.visible(predicted, landmarks)
+    if seen is None:
+        seen = sensor.visible(predicted, landmarks)
     # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
     # the predicted pose, say); both backends read the Jacobians of the seen ones only.
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -363,10 +371,11 @@ class LookaheadEngine:
         *,
         leaf: bool,
         weights: Array | None = None,
+        seen: Mask | None = None,
     ) -> tuple[Array, Array]:
         """Children's poses and either their objectives (``leaf``; from the diagonal
         ``weights`` when the objective has them) or their covariances."""
-        c = children_of(self.problem, poses, landmarks, parent_of, controls)
+        c = children_of(self.problem, poses, landmarks, parent_of, controls, seen)
         if leaf and weights is not None:
             return c.poses, self.algebra.leaf_values(covs, c, weights)
         children = self.algebra.child_covariances(covs, c)
@@ -375,12 +384,15 @@ class LookaheadEngine:
         return c.poses, children
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence."""
-        controls = self._controls(indices)
+        """``(pose, P)`` after each step of one control sequence (rows of ``U``)."""
+        return self.rollout_controls(belief, self._controls(indices))
+
+    def rollout_controls(self, belief: Belief, controls: Array) -> list[tuple[Array, Array]]:
+        """``(pose, P)`` after each step of one sequence of any controls ``(L, control_dim)``."""
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
         path = []
-        for u in controls:
+        for u in np.asarray(controls, dtype=float):
             poses, covs = self._expand(
                 poses, covs, landmarks, np.zeros(1, dtype=np.int64), u[None], leaf=False
             )
@@ -389,15 +401,47 @@ class LookaheadEngine:
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
         """Objective after the last step of one control sequence (as the search computes it)."""
-        controls = self._controls(indices)
-        poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
+        return float(self.evaluate_controls(belief, self._controls(indices)[None])[0])
+
+    def evaluate_controls(self, belief: Belief, sequences: Array, seen: Mask | None = None) -> Array:
+        """Objectives after the last step of a batch of sequences of any controls ``(B, L,
+        control_dim)``, all from ``belief``, in one pass of ``L`` batched steps.
+
+        ``seen`` (``(B, L, m)``), when given, fixes the landmarks observed at each step
+        instead of the sensor's ``visible`` from the predicted pose (a finite-difference
+        gradient on one smooth piece of the objective, :mod:`activeslam.refine`).
+        """
+        sequences = np.asarray(sequences, dtype=float)
+        batch, length = sequences.shape[:2]
+        poses = np.repeat(belief.robot_mean[None, :], batch, axis=0)
+        covs = np.repeat(belief.cov[None], batch, axis=0)
         landmarks = belief.landmark_means
-        one = np.zeros(1, dtype=np.int64)
-        for u in controls[:-1]:
-            poses, covs = self._expand(poses, covs, landmarks, one, u[None], leaf=False)
+        own = np.arange(batch, dtype=np.int64)
         weights = self._weights(belief.num_states)
-        _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True, weights=weights)
-        return float(values[0])
+        for step in range(length):
+            poses, covs = self._expand(
+                poses,
+                covs,
+                landmarks,
+                own,
+                sequences[:, step],
+                leaf=step + 1 == length,
+                weights=weights,
+                seen=None if seen is None else seen[:, step],
+            )
+        return covs
+
+    def visible_along(self, belief: Belief, controls: Array) -> Mask:
+        """``(L, m)`` the landmarks in the state that the sensor sees from each predicted pose
+        of one sequence of controls ``(L, control_dim)``."""
+        pose, poses = belief.robot_mean[None, :], []
+        for u in np.asarray(controls, dtype=float):
+            pose = self.problem.motion.step(pose, u[None])  # batched, as children_of steps
+            poses.append(pose[0])
+        landmarks = belief.landmark_means
+        if landmarks.shape[0] == 0:
+            return np.zeros((len(poses), 0), dtype=bool)
+        return np.asarray(self.problem.sensor.visible(np.array(poses), landmarks), dtype=bool)
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
         """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""

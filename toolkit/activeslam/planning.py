@@ -2,31 +2,87 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from .belief import Belief
+from .errors import ConfigurationError
 from .models import Array, MotionModel, SensorModel
+
+
+def check_box(controls: Array, lower: Array, upper: Array) -> None:
+    """:class:`ConfigurationError`, naming the field, unless ``lower ≤ upper`` holds
+    entrywise and every row of ``controls`` lies in the box ``[lower, upper]``."""
+    empty = np.flatnonzero(lower > upper)
+    if empty.size:
+        i = int(empty[0])
+        raise ConfigurationError(
+            f"controls.lower[{i}] = {lower[i]:g} is above controls.upper[{i}] = {upper[i]:g}: "
+            "the box is empty"
+        )
+    outside = np.flatnonzero(np.any((controls < lower) | (controls > upper), axis=1))
+    if outside.size:
+        row = int(outside[0])
+        raise ConfigurationError(
+            f"controls: the control set's row {row}, {controls[row].tolist()}, lies outside the box "
+            f"controls.lower = {lower.tolist()}, controls.upper = {upper.tolist()}"
+        )
 
 
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
-    """The models and the finite control set ``U`` (``(c, control_dim)``) a planner uses."""
+    """The models, the finite control set ``U`` (``(c, control_dim)``) a planner uses and,
+    optionally, a box ``[lower, upper]`` of feasible controls around ``U`` for planners that
+    choose controls outside ``U`` (``continuous``)."""
 
     motion: MotionModel
     sensor: SensorModel
     controls: Array
+    lower: Array | None = None
+    """``(control_dim,)`` lower corner of the box of controls, or ``None`` (no box)."""
+    upper: Array | None = None
+    """``(control_dim,)`` upper corner, given with ``lower``."""
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)
-        if controls.ndim != 2 or controls.shape[0] < 1 or (controls.shape[1] != self.motion.control_dim):
-            raise ValueError(
-                f"controls must have shape (c >= 1, {self.motion.control_dim}), got {controls.shape}"
-            )
+        dim = self.motion.control_dim
+        if controls.ndim != 2 or controls.shape[0] < 1 or (controls.shape[1] != dim):
+            raise ValueError(f"controls must have shape (c >= 1, {dim}), got {controls.shape}")
         controls.flags.writeable = False
         object.__setattr__(self, "controls", controls)
+        if (self.lower is None) != (self.upper is None):
+            raise ConfigurationError("controls: give both lower and upper for a box of controls, or neither")
+        if self.lower is None or self.upper is None:
+            return
+        corners = []
+        for name, corner in (("lower", self.lower), ("upper", self.upper)):
+            array = np.array(corner, dtype=float)
+            if array.shape != (dim,) or not np.all(np.isfinite(array)):
+                raise ConfigurationError(f"controls.{name} must be {dim} finite numbers, got {corner!r}")
+            array.flags.writeable = False
+            corners.append(array)
+        check_box(controls, *corners)
+        object.__setattr__(self, "lower", corners[0])
+        object.__setattr__(self, "upper", corners[1])
+
+    @property
+    def box(self) -> tuple[Array, Array] | None:
+        """``(lower, upper)`` of the box of controls, or ``None``."""
+        if self.lower is None or self.upper is None:
+            return None
+        return self.lower, self.upper
+
+    def in_box(self, controls: Array) -> bool:
+        """Whether every control of ``controls`` (``(..., control_dim)``) lies in the box
+        (``False`` without a box)."""
+        box, array = self.box, np.asarray(controls, dtype=float)
+        if box is None or array.shape[-1:] != box[0].shape:
+            return False
+        return bool(np.all((box[0] <= array) & (array <= box[1])))
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,17 +90,22 @@ class PlanResult:
     """A planner's decision: the control to apply now and the plan behind it."""
 
     control: Array
-    """The control to apply at this step, a row of ``U``."""
+    """The control to apply at this step: a row of ``U`` for a discrete planner, a point of
+    the problem's box for a continuous one."""
     sequence: Array
     """The planned controls ``(L, control_dim)``, ``sequence[0] == control``."""
-    sequence_indices: tuple[int, ...]
-    """Row indices of ``sequence`` in ``U``."""
+    sequence_indices: tuple[int, ...] | None
+    """Row indices of ``sequence`` in ``U``; ``None`` when the sequence is not made of rows
+    of ``U`` (a continuous planner's)."""
     objective: float | None
     """Predicted objective after the last planned step, or ``None`` if not predicted."""
     nodes: int
     """Predicted filter steps evaluated to reach the decision."""
     seconds: float
     """Wall-clock time of the decision."""
+    details: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    """Planner-specific figures of the decision (``continuous``: ``discrete_objective``,
+    ``iterations``), JSON-ready; ``activeslam plan --json`` adds them to its record."""
 
     @classmethod
     def from_indices(

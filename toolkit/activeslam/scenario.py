@@ -20,7 +20,7 @@ from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import integer, real_array
-from .planning import PlanningProblem
+from .planning import PlanningProblem, check_box
 from .registry import Registry, default_registry
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
@@ -29,7 +29,7 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "sensor": ({"model"}, set()),
     "robot": ({"pose"}, {"pose_std"}),
     "landmarks": ({"positions"}, set()),
-    "controls": (set(), {"set", "speed", "turn_rates"}),
+    "controls": (set(), {"set", "speed", "turn_rates", "lower", "upper"}),
     "run": (set(), {"steps", "truth_noise"}),
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
 }
@@ -65,11 +65,14 @@ class Scenario:
     belief: Belief | None
     document: Mapping[str, Any]
     """The TOML tables as read, for records and stable keys."""
+    control_box: tuple[Array, Array] | None = None
+    """``(lower, upper)`` from ``[controls] lower/upper``, around ``controls``; or ``None``."""
 
     @property
     def problem(self) -> PlanningProblem:
-        """The models and control set a planner works with."""
-        return PlanningProblem(self.motion, self.sensor, self.controls)
+        """The models, control set and box of controls a planner works with."""
+        lower, upper = self.control_box or (None, None)
+        return PlanningProblem(self.motion, self.sensor, self.controls, lower, upper)
 
     @property
     def num_landmarks(self) -> int:
@@ -141,6 +144,7 @@ def scenario_from_tables(
         landmarks = landmarks.reshape(0, 2)
     _check_landmarks(landmarks, pose, source)
     controls = _read_controls(document["controls"], motion.control_dim, source)
+    control_box = _read_control_box(document["controls"], controls, source)
     run = document.get("run", {})
     steps = (
         field("run", "steps", lambda k, v: integer(k, v, minimum=1, maximum=MAX_STEPS))
@@ -166,6 +170,7 @@ def scenario_from_tables(
         truth_noise=truth_noise,
         belief=belief,
         document=MappingProxyType(dict(document)),
+        control_box=control_box,
     )
 
 
@@ -235,6 +240,27 @@ def _read_controls(table: Mapping[str, Any], control_dim: int, source: str) -> A
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     return controls
+
+
+def _read_control_box(table: Mapping[str, Any], controls: Array, source: str) -> tuple[Array, Array] | None:
+    """``(lower, upper)`` of ``[controls] lower/upper`` (both or neither), non-empty and
+    holding the control set; ``None`` without them."""
+    given = {"lower", "upper"} & set(table)
+    if not given:
+        return None
+    try:
+        if given != {"lower", "upper"}:
+            missing = ({"lower", "upper"} - given).pop()
+            raise ConfigurationError(f"controls.{missing}: a box of controls needs both lower and upper")
+        dim = (controls.shape[1],)
+        lower = real_array("controls.lower", table["lower"], dim, magnitude=MAX_CONTROL)
+        upper = real_array("controls.upper", table["upper"], dim, magnitude=MAX_CONTROL)
+        check_box(controls, lower, upper)
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    for corner in (lower, upper):
+        corner.flags.writeable = False
+    return lower, upper
 
 
 def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> Belief:

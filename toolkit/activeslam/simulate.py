@@ -22,7 +22,7 @@ from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
 from .models import Array
-from .planning import Planner, PlanResult, StochasticPlanner
+from .planning import Planner, PlanningProblem, PlanResult, StochasticPlanner
 from .scenario import Scenario
 
 PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
@@ -39,7 +39,7 @@ class Run:
     controls: Array
     """``(N, control_dim)`` controls applied."""
     control_indices: Array
-    """``(N,)`` their rows in ``U``."""
+    """``(N,)`` their rows in ``U``; ``-1`` for a control of the box that is no row of ``U``."""
     true_poses: Array
     """``(N+1, 3)``."""
     est_poses: Array
@@ -92,15 +92,19 @@ def noise_factor(cov: Array) -> Array:
     return np.asarray(eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None)))
 
 
-def control_index(result: PlanResult, controls: Array, planner: str) -> int:
-    """Row of ``U`` that the planner chose; a clear error if it is not in ``U``."""
-    matches = np.flatnonzero(np.all(controls == np.asarray(result.control), axis=-1))
-    if matches.size == 0:
-        raise ConfigurationError(
-            f"planner {planner!r} returned control {np.asarray(result.control).tolist()}, "
-            f"which is not in the control set U"
-        )
-    return int(matches[0])
+def control_index(result: PlanResult, problem: PlanningProblem, planner: str) -> int:
+    """Row of ``U`` that the planner chose, ``-1`` for a control inside the problem's box
+    that is no row of ``U`` (a continuous planner's); a clear error for any other."""
+    control = np.asarray(result.control)
+    matches = np.flatnonzero(np.all(problem.controls == control, axis=-1))
+    if matches.size:
+        return int(matches[0])
+    if control.ndim == 1 and problem.in_box(control):
+        return -1
+    where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
+    raise ConfigurationError(
+        f"planner {planner!r} returned control {control.tolist()}, which is not in the control set {where}"
+    )
 
 
 def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
@@ -218,8 +222,8 @@ def simulate(
         started = time.perf_counter()
         result = chooser.plan(ekf.belief, horizon - k, problem)
         seconds.append(time.perf_counter() - started)
-        index = control_index(result, problem.controls, name)
-        u = problem.controls[index]
+        index = control_index(result, problem, name)
+        u = problem.controls[index] if index >= 0 else np.array(result.control, dtype=float)
         truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
         with at_step(k + 1):
             ekf.predict(u)

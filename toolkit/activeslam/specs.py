@@ -84,6 +84,10 @@ class PlannerCapabilities:
     """Whether the factory takes an ``objective`` option (an
     :class:`~activeslam.planning.Objective`): the registry then resolves an objective's name
     given as that option, and runs and sweeps pass the run's objective through it."""
+    discrete: bool = True
+    """Whether its controls are rows of ``U`` (with ``sequence_indices``); a planner with
+    ``discrete=False`` chooses controls inside the problem's box (``continuous``), and the
+    conformance kit checks that instead."""
 
 
 @dataclass(frozen=True)

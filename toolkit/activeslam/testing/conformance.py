@@ -24,6 +24,7 @@ up in ``registry``, the default registry unless given.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import math
 import tempfile
@@ -68,6 +69,7 @@ __all__ = [
     "Check",
     "CheckOutcome",
     "ConformanceError",
+    "check_control_in_box",
     "check_control_in_u",
     "check_every_horizon",
     "check_inputs_not_mutated",
@@ -506,6 +508,9 @@ EDGE_CONTROLS = ((1.0, -0.4), (1.0, 0.0), (1.0, 0.7))
 """``U`` of the planner checks' edge cases: three controls, asymmetric so that no blend of
 them (their mean, say) is one of them."""
 
+EDGE_BOX = ((0.5, -0.6), (1.5, 0.9))
+"""``(lower, upper)``, the box of controls around :data:`EDGE_CONTROLS` in the edge cases."""
+
 
 def _edge_beliefs(max_landmarks: int) -> list[Belief]:
     """The robot alone heading just below π, and three landmarks with ids that are not their
@@ -524,7 +529,7 @@ def _edge_beliefs(max_landmarks: int) -> list[Belief]:
 def _planner_edge_cases(registry: Registry, max_landmarks: int, with_steps_left: bool) -> list[_Case]:
     """Each edge belief with one step left and an unlimited sensor, and with
     :data:`MAX_STEPS_LEFT` and a 6 m range (which hides the 9 m landmark); the built-in
-    unicycle and range-bearing sensor, :data:`EDGE_CONTROLS`."""
+    unicycle and range-bearing sensor, :data:`EDGE_CONTROLS` in :data:`EDGE_BOX`."""
     motion = registry.create("motion_model", "unicycle", dt=0.5, noise_std=[0.1, 0.05])
     cases = []
     for belief in _edge_beliefs(max_landmarks):
@@ -533,7 +538,9 @@ def _planner_edge_cases(registry: Registry, max_landmarks: int, with_steps_left:
             fields: dict[str, Any] = {"belief": belief}
             if with_steps_left:
                 fields["steps_left"] = steps_left
-            fields["problem"] = PlanningProblem(motion, sensor, np.array(EDGE_CONTROLS))
+            fields["problem"] = PlanningProblem(
+                motion, sensor, np.array(EDGE_CONTROLS), *map(np.array, EDGE_BOX)
+            )
             cases.append(_Case(**fields))
     return cases
 
@@ -592,8 +599,9 @@ def _plan(
     return result
 
 
-def _result_problems(result: PlanResult, problem: PlanningProblem, looks_ahead: bool) -> str:
-    """What is wrong with a plan's shapes and bookkeeping (empty when nothing is)."""
+def _result_problems(result: PlanResult, problem: PlanningProblem, capabilities: PlannerCapabilities) -> str:
+    """What is wrong with a plan's shapes and bookkeeping (empty when nothing is); the
+    sequence must be rows of ``U`` only for a planner that declares ``discrete``."""
     controls = problem.controls
     count, dim = controls.shape
     control = np.asarray(result.control)
@@ -606,11 +614,14 @@ def _result_problems(result: PlanResult, problem: PlanningProblem, looks_ahead: 
     length = sequence.shape[0]
     if length < 1:
         return "sequence is empty; it must hold at least the control to apply now"
-    if not isinstance(indices, tuple) or len(indices) != length:
+    if not capabilities.discrete:
+        if indices is not None:
+            return f"sequence_indices is {indices!r}, but a planner with discrete=False must leave it None"
+    elif not isinstance(indices, tuple) or len(indices) != length:
         return f"sequence_indices {indices!r} is not a tuple of {length} indices, one per planned control"
-    if not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < count for i in indices):
+    elif not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < count for i in indices):
         return f"sequence_indices {indices!r} are not all row indices of U (0 to {count - 1})"
-    if not np.array_equal(sequence, controls[list(indices)]):
+    elif not np.array_equal(sequence, controls[list(indices)]):
         return f"sequence {sequence.tolist()} is not U[sequence_indices] = {controls[list(indices)].tolist()}"
     if not np.array_equal(sequence[0], control):
         return f"sequence[0] {sequence[0].tolist()} differs from control {control.tolist()}"
@@ -624,7 +635,7 @@ def _result_problems(result: PlanResult, problem: PlanningProblem, looks_ahead: 
         return f"seconds must be a non-negative finite number, got {result.seconds!r}"
     objective = result.objective
     if objective is None:
-        if looks_ahead:
+        if capabilities.looks_ahead:
             return "objective is None, but the planner declares looks_ahead=True"
     elif (
         isinstance(objective, bool)
@@ -638,7 +649,7 @@ def _result_problems(result: PlanResult, problem: PlanningProblem, looks_ahead: 
 def _valid_result(subject: _Subject, case: _Case, steps_left: int | None = None) -> PlanResult:
     left = case.steps_left if steps_left is None else steps_left
     result = _plan(subject, case.belief, left, case.problem)
-    problem = _result_problems(result, case.problem, subject.capabilities.looks_ahead)
+    problem = _result_problems(result, case.problem, subject.capabilities)
     if problem:
         _fail(problem if steps_left is None else f"with steps_left={left}: {problem}")
     return result
@@ -654,11 +665,13 @@ def check_plan_result_shapes(
     problems: st.SearchStrategy[PlanningProblem] | None = None,
     registry: Registry | None = None,
 ) -> None:
-    """``plan`` returns a PlanResult of the right shapes, its sequence made of rows of ``U``.
+    """``plan`` returns a PlanResult of the right shapes, a discrete planner's sequence made
+    of rows of ``U``.
 
     ``control`` is ``(control_dim,)``; ``sequence`` is ``(L, control_dim)`` with ``L ≥ 1``
-    (a planner may plan past the end of the run, as a fixed-horizon MPC does), equal to
-    ``U[sequence_indices]`` and starting with ``control``; ``nodes`` is a non-negative int,
+    (a planner may plan past the end of the run, as a fixed-horizon MPC does), starting
+    with ``control`` and, for a planner that declares ``discrete`` (the default), equal to
+    ``U[sequence_indices]`` (``sequence_indices`` is ``None`` otherwise); ``nodes`` is a non-negative int,
     ``seconds`` a non-negative number, ``objective`` a finite number (required when the
     planner looks ahead) or ``None``.
     """
@@ -671,7 +684,15 @@ def check_plan_result_shapes(
     )
 
 
-@_register("planner")
+def _discrete(subject: _Subject) -> bool:
+    return subject.capabilities.discrete
+
+
+def _continuous(subject: _Subject) -> bool:
+    return not subject.capabilities.discrete
+
+
+@_register("planner", applies=_discrete, when="discrete")
 def check_control_in_u(
     planner: Any,
     *,
@@ -692,6 +713,33 @@ def check_control_in_u(
 
     _PlannerCases(problems, registry).run(
         subject, "check_control_in_u", prop, _Draw(max_examples, seed, database)
+    )
+
+
+@_register("planner", applies=_continuous, when="not discrete")
+def check_control_in_box(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
+) -> None:
+    """A continuous planner's controls, the whole planned sequence, lie in the problem's box
+    ``[lower, upper]`` (the kit's problems all have one around ``U``)."""
+    subject = _subject(planner, "planner", registry)
+
+    def prop(case: _Case) -> None:
+        result = _plan(subject, case.belief, case.steps_left, case.problem)
+        if not case.problem.in_box(np.asarray(result.sequence)):
+            _fail(
+                f"the sequence {np.asarray(result.sequence).tolist()} leaves the box "
+                f"lower = {case.problem.lower!r}, upper = {case.problem.upper!r}"
+            )
+
+    _PlannerCases(problems, registry).run(
+        subject, "check_control_in_box", prop, _Draw(max_examples, seed, database)
     )
 
 
@@ -765,6 +813,13 @@ def check_inputs_not_mutated(
     )
 
 
+def _planned(result: PlanResult) -> Any:
+    """How a message names a plan: its rows of ``U``, else its controls."""
+    if result.sequence_indices is not None:
+        return result.sequence_indices
+    return np.asarray(result.sequence).tolist()
+
+
 def _not_stochastic(subject: _Subject) -> bool:
     return not subject.capabilities.stochastic
 
@@ -785,8 +840,8 @@ def check_same_input_same_plan(
     def prop(case: _Case) -> None:
         first = _plan(subject, case.belief, case.steps_left, case.problem)
         second = _plan(subject, case.belief, case.steps_left, case.problem)
-        if first.sequence_indices != second.sequence_indices:
-            _fail(f"planned {first.sequence_indices}, then {second.sequence_indices}")
+        if not np.array_equal(first.sequence, second.sequence):
+            _fail(f"planned {_planned(first)}, then {_planned(second)}")
         a, b = first.objective, second.objective
         if (a is None) != (b is None) or (
             a is not None and b is not None and not math.isclose(a, b, rel_tol=BATCH_TOLERANCE)
@@ -825,9 +880,9 @@ def check_same_stream_same_plan(
             _plan(subject, case.belief, case.steps_left, case.problem, np.random.default_rng(STREAM_SEED))
             for _ in range(2)
         )
-        if first.sequence_indices != second.sequence_indices:
+        if not np.array_equal(first.sequence, second.sequence):
             _fail(
-                f"planned {first.sequence_indices}, then {second.sequence_indices} with the same "
+                f"planned {_planned(first)}, then {_planned(second)} with the same "
                 "stream: does it draw from a generator of its own?"
             )
 
@@ -877,7 +932,7 @@ def check_objective_matches_rollout(
 
     The objective is the planner's ``objective`` attribute (an objective, or a name
     registered in ``registry``), ``trace`` when it has none; the rollout is
-    :meth:`~activeslam.lookahead.LookaheadEngine.evaluate`.
+    :meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls` of the returned sequence.
     """
     subject = _subject(planner, "planner", registry)
 
@@ -887,10 +942,13 @@ def check_objective_matches_rollout(
         if not isinstance(result, PlanResult) or result.objective is None:
             _fail(f"plan() returned no predicted objective: {result!r}")
         objective, source = _objective_of(instance, registry or default_registry())
-        rolled = LookaheadEngine(case.problem, objective).evaluate(case.belief, list(result.sequence_indices))
+        engine = LookaheadEngine(case.problem, objective)
+        rolled = float(
+            engine.evaluate_controls(case.belief, np.asarray(result.sequence, dtype=float)[None])[0]
+        )
         if not math.isclose(result.objective, rolled, rel_tol=ROLLOUT_TOLERANCE, abs_tol=ROLLOUT_TOLERANCE):
             _fail(
-                f"predicted objective {result.objective!r} for {result.sequence_indices}, "
+                f"predicted objective {result.objective!r} for {_planned(result)}, "
                 f"but the engine's rollout with objective {source} gives {rolled!r}"
             )
 
@@ -930,17 +988,18 @@ def check_single_control(
     problems: st.SearchStrategy[PlanningProblem] | None = None,
     registry: Registry | None = None,
 ) -> None:
-    """With one control in ``U`` the plan is that control, at every step of the sequence."""
+    """With one control in ``U`` the plan is valid, and a discrete planner's is that control
+    at every step of the sequence (the box, if any, is kept)."""
     subject = _subject(planner, "planner", registry)
 
     def prop(case: _Case) -> None:
         problem = case.problem
-        alone = PlanningProblem(problem.motion, problem.sensor, problem.controls[:1])
+        alone = dataclasses.replace(problem, controls=problem.controls[:1])
         result = _plan(subject, case.belief, case.steps_left, alone)
-        wrong = _result_problems(result, alone, subject.capabilities.looks_ahead)
+        wrong = _result_problems(result, alone, subject.capabilities)
         if wrong:
             _fail(wrong)
-        if set(result.sequence_indices) != {0}:
+        if subject.capabilities.discrete and set(result.sequence_indices or ()) != {0}:
             _fail(f"U has one control, but sequence_indices are {result.sequence_indices}")
 
     _PlannerCases(problems, registry).run(
@@ -1008,7 +1067,7 @@ def check_invalid_input_raises(
                     "TypeError naming steps_left"
                 )
             else:
-                planned = getattr(result, "sequence_indices", result)
+                planned = _planned(result) if isinstance(result, PlanResult) else result
                 _fail(f"steps_left={bad!r} was accepted (planned {planned!r}) instead of raising an error")
 
     _PlannerCases(problems, registry).run(

@@ -295,6 +295,10 @@ def _built(registry: Registry, kind: str, table: dict[str, Any]) -> Any:
     return registry.create(kind, options.pop("model"), **options)
 
 
+BOX_MARGIN = 0.5
+"""Largest reach of a drawn problem's box of controls past its control set, per side."""
+
+
 def planning_problems(
     *,
     min_controls: int = 1,
@@ -304,10 +308,11 @@ def planning_problems(
 ) -> st.SearchStrategy[PlanningProblem]:
     """Planning problems with the built-in unicycle and range-bearing models.
 
-    Defaults: 1 to 3 controls from :func:`control_sets`; ``dt`` 0.2 to 1.5 s; process
-    noise std up to (0.2, 0.05); sensor noise std (0.05 to 2, 0.005 to 0.1); a
-    ``max_range`` of 4 to 10 m drawn or not when ``limited_range`` is ``None`` (the
-    default), always with ``True``, never with ``False``.
+    Defaults: 1 to 3 controls from :func:`control_sets`, in a box of controls that reaches
+    0 to 0.5 past them on each side (for planners that choose controls inside it); ``dt``
+    0.2 to 1.5 s; process noise std up to (0.2, 0.05); sensor noise std (0.05 to 2, 0.005
+    to 0.1); a ``max_range`` of 4 to 10 m drawn or not when ``limited_range`` is ``None``
+    (the default), always with ``True``, never with ``False``.
     """
     sets = control_sets(min_size=min_controls, max_size=max_controls)
     _check_choice("limited_range", limited_range)
@@ -318,7 +323,9 @@ def planning_problems(
         motion = _built(chosen, "motion_model", _motion_table(draw))
         sensor = _built(chosen, "sensor_model", _sensor_table(draw, limited_range))
         controls = draw(sets)
-        return PlanningProblem(motion, sensor, controls)
+        margins = draw(hnp.arrays(float, (2, controls.shape[1]), elements=_floats(0.0, BOX_MARGIN)))
+        lower, upper = controls.min(axis=0) - margins[0], controls.max(axis=0) + margins[1]
+        return PlanningProblem(motion, sensor, controls, lower, upper)
 
     return problem()
 
