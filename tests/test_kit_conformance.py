@@ -166,6 +166,18 @@ class Discounted:
         return result(problem, [int(weight) % problem.controls.shape[0]])
 
 
+class Overshoot:
+    """A continuous planner that extrapolates past U's first control by the box's width:
+    always outside the box."""
+
+    name = "overshoot"
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        control = problem.controls[0] + (problem.upper - problem.lower) + 0.1
+        return PlanResult(control, control[None], None, None, 0, 0.0)
+
+
 class Lenient:
     """Never looks at steps_left, so nonsense is accepted silently."""
 
@@ -336,6 +348,9 @@ LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True)
 BROKEN = {
     "check_plan_result_shapes": PlannerSpec("miscounted", Miscounted, "reports too many indices"),
     "check_control_in_u": PlannerSpec("blended", Blended, "applies the mean of U"),
+    "check_control_in_box": PlannerSpec(
+        "overshoot", Overshoot, "leaves the box", PlannerCapabilities(discrete=False)
+    ),
     "check_inputs_not_mutated": PlannerSpec("regularising", Regularising, "edits the belief in place"),
     "check_same_input_same_plan": PlannerSpec("round_robin", RoundRobin, "shares a counter"),
     "check_same_stream_same_plan": PlannerSpec(
@@ -448,6 +463,23 @@ def test_counter_examples_show_the_cause():
     assert "noise_cov = [[0.01, 0.001], [0.0, 0.0025]]" in noise.counterexample
 
 
+def test_a_continuous_planner_leaves_sequence_indices_none():
+    """Rows of U are not asked of a planner with discrete=False, and indices it gives anyway
+    are refused: they would describe a sequence that is not rows of U."""
+
+    class Indexed(Overshoot):
+        name = "indexed"
+
+        def plan(self, belief, steps_left, problem):
+            integer("steps_left", steps_left, minimum=1)
+            control = 0.5 * (problem.lower + problem.upper)
+            return PlanResult(control, control[None], (0,), None, 0, 0.0)
+
+    spec = PlannerSpec("indexed", Indexed, "indexes a continuous plan", PlannerCapabilities(discrete=False))
+    error = failure(kit.check_plan_result_shapes, spec)
+    assert "must leave it None" in error.message
+
+
 def test_each_broken_planner_passes_the_checks_it_does_not_target():
     """The checks are specific: a planner that only mishandles steps_left fails only that."""
     outcomes = check_planner(
@@ -477,8 +509,16 @@ def test_checks_are_chosen_by_capabilities():
 
     everything = {c.name for c in registered_checks("planner")}
     stochastic_only = {"check_same_stream_same_plan"}
-    assert names(PlannerCapabilities(looks_ahead=True)) == everything - stochastic_only
-    assert names(PlannerCapabilities()) == everything - {"check_objective_matches_rollout", *stochastic_only}
+    continuous_only = {"check_control_in_box"}
+    assert names(PlannerCapabilities(looks_ahead=True)) == everything - stochastic_only - continuous_only
+    assert names(PlannerCapabilities()) == everything - {
+        "check_objective_matches_rollout",
+        *stochastic_only,
+        *continuous_only,
+    }
+    continuous = names(PlannerCapabilities(discrete=False))
+    assert "check_control_in_box" in continuous
+    assert "check_control_in_u" not in continuous
     assert "check_same_input_same_plan" not in names(PlannerCapabilities(stochastic=True))
     assert "check_same_stream_same_plan" in names(PlannerCapabilities(stochastic=True))
 
