@@ -88,18 +88,18 @@ def refine(
         gradient[free] = (values[1:] - values[0]) / steps
         return float(values[0]), gradient
 
-    end, steps, rollouts = start.ravel(), 0, 0
+    flat, steps, rollouts = start.ravel(), 0, 0
     if free.size:  # else the box is one point: nothing to refine
         found = minimize(
             value_and_gradient,
-            end,
+            flat,
             jac=True,
             method="L-BFGS-B",
             bounds=Bounds(low, high),
             options={"maxiter": iterations, "ftol": tolerance, "gtol": tolerance},
         )
-        end, steps, rollouts = np.clip(found.x, low, high), int(found.nit), int(found.nfev)
-    end = end.reshape(length, dim)
+        flat, steps, rollouts = np.clip(found.x, low, high), int(found.nit), int(found.nfev)
+    end = flat.reshape(length, dim)
     start_value, end_value = engine.evaluate_controls(belief, np.stack([start, end]))
     nodes += 2 * length
     best, value = (end, end_value) if end_value < start_value else (start.copy(), start_value)
