@@ -19,9 +19,11 @@ its exact value is lower; the result is the better of the start and the end by e
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from scipy.optimize import Bounds, minimize
+from threadpoolctl import ThreadpoolController
 
 from .belief import Belief
 from .lookahead import LookaheadEngine
@@ -29,6 +31,12 @@ from .models import Array
 
 RELATIVE_STEP = float(np.sqrt(np.finfo(float).eps))
 """Finite-difference step relative to ``max(1, |u|)``, scipy's own ``2-point`` choice."""
+
+
+@cache
+def _blas() -> ThreadpoolController:
+    """The process's BLAS pools, inspected once (a few milliseconds; limiting is then cheap)."""
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -90,14 +98,17 @@ def refine(
 
     flat, steps, rollouts = start.ravel(), 0, 0
     if free.size:  # else the box is one point: nothing to refine
-        found = minimize(
-            value_and_gradient,
-            flat,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=Bounds(low, high),
-            options={"maxiter": iterations, "ftol": tolerance, "gtol": tolerance},
-        )
+        # L-BFGS-B's BLAS calls work on vectors of L · control_dim entries, where a pool of
+        # threads only costs: on a busy 2-core machine 4× the whole decision's time.
+        with _blas().limit(limits=1, user_api="blas"):
+            found = minimize(
+                value_and_gradient,
+                flat,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=Bounds(low, high),
+                options={"maxiter": iterations, "ftol": tolerance, "gtol": tolerance},
+            )
         flat, steps, rollouts = np.clip(found.x, low, high), int(found.nit), int(found.nfev)
     end = flat.reshape(length, dim)
     start_value, end_value = engine.evaluate_controls(belief, np.stack([start, end]))
