@@ -11,16 +11,26 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from activeslam import ConfigurationError, get_objective, get_planner, load_scenario, simulate
+from activeslam import (
+    ConfigurationError,
+    get_objective,
+    get_planner,
+    get_sensor_model,
+    load_scenario,
+    simulate,
+)
 from activeslam.cli import main
 from activeslam.errors import ScenarioError
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
-from activeslam.refine import refine
+from activeslam.refine import RELATIVE_STEP, refine, value_and_gradient
 from activeslam.simulate import initial_belief
 from activeslam.testing.strategies import beliefs, planning_problems
 from helpers import variant_scenario
 from tolerances import EXACT_TOLERANCE
+
+FORWARD_DIFFERENCE_TOLERANCE = 1e-2
+"""Relative agreement of a forward difference (error of order its step) with a central one."""
 
 OPTIMUM_TOLERANCE = 1e-6
 """Relative agreement of two L-BFGS-B runs on one objective whose gradients differ in
@@ -151,6 +161,42 @@ def test_where_visibility_changes_the_objective_is_still_the_exact_rollout(tmp_p
     assert (seen != start_seen).any(), "the refinement must end on other visible sets"
     assert result.objective == pytest.approx(exact_objective(scenario, result.sequence), rel=EXACT_TOLERANCE)
     assert result.objective < found.objective
+
+
+def test_the_gradient_is_that_of_the_smooth_piece_at_a_range_limit():
+    """Landmark 0 is 1e-12 m beyond the range at the last step: a perturbation of ~1e-8
+    brings it into view, and plain forward differences see the jump (of order 1e8). With
+    the visible sets fixed to the sequence's own, the gradient is the smooth piece's,
+    equal to central differences on that piece."""
+    scenario = load_scenario("paper-3-box")
+    belief = initial_belief(scenario, 0)
+    sequence = np.array([[1.0, 0.1], [1.0, -0.2], [1.0, 0.3]])
+    reach = LookaheadEngine(scenario.problem, get_objective("trace")).rollout_controls(belief, sequence)
+    distance = float(np.linalg.norm(belief.landmark_means[0] - reach[-1][0][:2]))
+    sensor = get_sensor_model("range_bearing", noise_std=[1.5, 0.02], max_range=distance - 1e-12)
+    lower, upper = scenario.problem.box
+    problem = PlanningProblem(scenario.motion, sensor, scenario.controls, lower, upper)
+    engine = LookaheadEngine(problem, get_objective("trace"))
+    seen = engine.visible_along(belief, sequence)
+    assert not seen[-1, 0], "the landmark must be just out of view"
+    value, gradient = value_and_gradient(engine, belief, sequence, lower, upper)
+    x, free = sequence.ravel(), [1, 3, 5]  # the turn rates; the box fixes the speed
+    plain, smooth = [], []
+    for i in free:
+        step = RELATIVE_STEP * max(1.0, abs(x[i]))
+        ahead = x.copy()
+        ahead[i] += step
+        plain.append((engine.evaluate_controls(belief, ahead.reshape(1, 3, 2))[0] - value) / step)
+        around = np.stack([x, x])
+        around[0, i] += 1e-6
+        around[1, i] -= 1e-6
+        both = engine.evaluate_controls(
+            belief, around.reshape(2, 3, 2), np.broadcast_to(seen, (2, *seen.shape))
+        )
+        smooth.append((both[0] - both[1]) / 2e-6)
+    assert max(abs(g) for g in plain) > 1e6, "the case must put a jump within one step"
+    np.testing.assert_allclose(gradient.ravel()[free], smooth, rtol=FORWARD_DIFFERENCE_TOLERANCE, atol=1e-9)
+    assert gradient[:, 0].tolist() == [0.0, 0.0, 0.0]
 
 
 @settings(max_examples=20, deadline=None)

@@ -57,6 +57,37 @@ class Refinement:
     """Predicted filter steps evaluated: rollouts × batch × ``L``."""
 
 
+def value_and_gradient(
+    engine: LookaheadEngine, belief: Belief, sequence: Array, lower: Array, upper: Array
+) -> tuple[float, Array]:
+    """The rollout objective of ``sequence`` (``(L, control_dim)``) and its gradient on the
+    smooth piece the sequence lies on, in one batched rollout.
+
+    Forward differences with the landmarks each step observes fixed to the sequence's own
+    (so a perturbation across a range limit does not turn the jump into a derivative);
+    inward at the upper bound; zero for an entry the box ``[lower, upper]`` fixes. A
+    non-finite value gives ``inf`` and a zero gradient (L-BFGS-B's line search backs off).
+    """
+    x = np.asarray(sequence, dtype=float).ravel()
+    length, dim = np.shape(sequence)
+    high = np.tile(upper, length)
+    free = np.flatnonzero(np.tile(lower, length) < high)
+    batch = 1 + free.size
+    seen = engine.visible_along(belief, x.reshape(length, dim))
+    steps = RELATIVE_STEP * np.maximum(1.0, np.abs(x[free]))
+    steps = np.where(x[free] + steps > high[free], -steps, steps)
+    points = np.repeat(x[None], batch, axis=0)
+    points[1 + np.arange(free.size), free] += steps
+    values = engine.evaluate_controls(
+        belief, points.reshape(batch, length, dim), np.broadcast_to(seen, (batch, *seen.shape))
+    )
+    gradient = np.zeros_like(x)
+    if not np.all(np.isfinite(values)):
+        return np.inf, gradient.reshape(length, dim)
+    gradient[free] = (values[1:] - values[0]) / steps
+    return float(values[0]), gradient.reshape(length, dim)
+
+
 def refine(
     engine: LookaheadEngine,
     belief: Belief,
@@ -75,26 +106,14 @@ def refine(
     start = np.asarray(start, dtype=float)
     length, dim = start.shape
     low, high = np.tile(lower, length), np.tile(upper, length)
-    free = np.flatnonzero(low < high)  # a control entry the box fixes has no derivative
-    batch = 1 + free.size
+    free = np.flatnonzero(low < high)
     nodes = 0
 
-    def value_and_gradient(x: Array) -> tuple[float, Array]:
+    def objective(x: Array) -> tuple[float, Array]:
         nonlocal nodes
-        seen = engine.visible_along(belief, x.reshape(length, dim))
-        steps = RELATIVE_STEP * np.maximum(1.0, np.abs(x[free]))
-        steps = np.where(x[free] + steps > high[free], -steps, steps)  # inward at the upper bound
-        points = np.repeat(x[None], batch, axis=0)
-        points[1 + np.arange(free.size), free] += steps
-        values = engine.evaluate_controls(
-            belief, points.reshape(batch, length, dim), np.broadcast_to(seen, (batch, *seen.shape))
-        )
-        nodes += batch * length
-        gradient = np.zeros_like(x)
-        if not np.all(np.isfinite(values)):
-            return np.inf, gradient
-        gradient[free] = (values[1:] - values[0]) / steps
-        return float(values[0]), gradient
+        nodes += (1 + free.size) * length
+        value, gradient = value_and_gradient(engine, belief, x.reshape(length, dim), lower, upper)
+        return value, gradient.ravel()
 
     flat, steps, rollouts = start.ravel(), 0, 0
     if free.size:  # else the box is one point: nothing to refine
@@ -102,7 +121,7 @@ def refine(
         # threads only costs: on a busy 2-core machine 4× the whole decision's time.
         with _blas().limit(limits=1, user_api="blas"):
             found = minimize(
-                value_and_gradient,
+                objective,
                 flat,
                 jac=True,
                 method="L-BFGS-B",
