@@ -255,3 +255,11 @@ def test_a_control_outside_the_box_is_refused():
 
     with pytest.raises(ConfigurationError, match=r"not in the control set U nor in its box"):
         simulate(load_scenario("paper-3-box"), Outside(), steps=1, seed=0)
+
+
+def test_the_engine_refuses_a_malformed_batch_of_sequences():
+    scenario = load_scenario("paper-3")
+    engine = LookaheadEngine(scenario.problem, get_objective("trace"))
+    for bad in (np.zeros((1, 0, 2)), np.zeros((3, 2)), np.zeros((1, 2, 3))):
+        with pytest.raises(ConfigurationError, match=r"sequences must have shape \(B, L >= 1, 2\)"):
+            engine.evaluate_controls(initial_belief(scenario, 0), bad)

@@ -412,16 +412,19 @@ class LookaheadEngine:
         gradient on one smooth piece of the objective, :mod:`activeslam.refine`).
         """
         sequences = np.asarray(sequences, dtype=float)
+        dim = self.problem.motion.control_dim
+        if sequences.ndim != 3 or sequences.shape[1] < 1 or sequences.shape[2] != dim:
+            raise ConfigurationError(f"sequences must have shape (B, L >= 1, {dim}), got {sequences.shape}")
         batch, length = sequences.shape[:2]
         poses = np.repeat(belief.robot_mean[None, :], batch, axis=0)
-        covs = np.repeat(belief.cov[None], batch, axis=0)
+        state = np.repeat(belief.cov[None], batch, axis=0)  # covariances, at the end objectives
         landmarks = belief.landmark_means
         own = np.arange(batch, dtype=np.int64)
         weights = self._weights(belief.num_states)
         for step in range(length):
-            poses, covs = self._expand(
+            poses, state = self._expand(
                 poses,
-                covs,
+                state,
                 landmarks,
                 own,
                 sequences[:, step],
@@ -429,7 +432,7 @@ class LookaheadEngine:
                 weights=weights,
                 seen=None if seen is None else seen[:, step],
             )
-        return covs
+        return state
 
     def visible_along(self, belief: Belief, controls: Array) -> Mask:
         """``(L, m)`` the landmarks in the state that the sensor sees from each predicted pose
