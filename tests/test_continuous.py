@@ -263,3 +263,12 @@ def test_the_engine_refuses_a_malformed_batch_of_sequences():
     for bad in (np.zeros((1, 0, 2)), np.zeros((3, 2)), np.zeros((1, 2, 3))):
         with pytest.raises(ConfigurationError, match=r"sequences must have shape \(B, L >= 1, 2\)"):
             engine.evaluate_controls(initial_belief(scenario, 0), bad)
+
+
+def test_plan_command_prints_the_controls_and_details(capsys):
+    assert main(["plan", "paper-3-box", "--planner", "continuous", "--steps-left", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "planned controls     [[1.0, " in out
+    assert "planned indices" not in out
+    assert "discrete objective" in out
+    assert "iterations" in out
