@@ -1,4 +1,8 @@
-"""How much does the continuous refinement gain over the discrete optimum, decision by decision?
+"""
+The continuous refinement's gain, decision by decision
+======================================================
+
+How much does the continuous refinement gain over the discrete optimum, decision by decision?
 
 Runs ``continuous`` closed loop on the boxed Table I scenarios and, at every decision,
 compares the refined plan's predicted objective with the discrete optimum it started
