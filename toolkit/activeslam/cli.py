@@ -22,7 +22,7 @@ from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
-from .specs import REQUIRED, OptionDoc
+from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 from .sweepfile import MAX_SEED
 
 
@@ -178,6 +178,41 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def command_animate(args: argparse.Namespace, registry: Registry) -> int:
+    """Run one closed-loop simulation and write it as an animation, one frame per step."""
+    from .plot import animate, check_animation_settings
+
+    check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = _planner(args, registry)
+    beliefs: list[Any] = []
+    run = simulate(
+        scenario,
+        planner,
+        steps=args.steps,
+        seed=args.seed,
+        progress=_progress_wanted(args),
+        on_step=lambda k, belief: beliefs.append(belief),
+    )
+    frames = animate(
+        run,
+        beliefs,
+        args.out,
+        sensor=scenario.sensor,
+        objective=args.objective or _options(args.option).get("objective", DEFAULT_OBJECTIVE),
+        registry=registry,
+        fps=args.fps,
+        dpi=args.dpi,
+        every=args.every,
+        progress=_progress_wanted(args),
+    )
+    if args.json:
+        print(_json({"out": args.out, "frames": frames, **run.to_dict()}))
+        return 0
+    print(f"animation written to {args.out}: {frames} frames of {run.planner} on {scenario.name}")
+    return 0
+
+
 def _steps(count: int) -> str:
     return f"{count} step{'' if count == 1 else 's'}"
 
@@ -208,10 +243,11 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         "steps_left": steps_left,
         "control": result.control.tolist(),
         "sequence": result.sequence.tolist(),
-        "sequence_indices": list(result.sequence_indices),
+        "sequence_indices": None if result.sequence_indices is None else list(result.sequence_indices),
         "objective": result.objective,
         "nodes": result.nodes,
         "seconds": result.seconds,
+        **result.details,
     }
     if args.json:
         print(_json(record))
@@ -219,9 +255,14 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
     print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
     print(f"control now          {record['control']}")
-    print(f"planned indices      {record['sequence_indices']}")
+    if result.sequence_indices is None:
+        print(f"planned controls     {record['sequence']}")
+    else:
+        print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
     print(f"predicted objective  {objective}")
+    for key, value in result.details.items():
+        print(f"{key.replace('_', ' '):<20} {value:.6g}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
 
@@ -535,6 +576,26 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.set_defaults(handler=command_simulate)
+
+    anim = commands.add_parser("animate", help="run one closed-loop simulation and write it as an animation")
+    _add_run_arguments(anim)
+    anim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
+    anim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    anim.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.gif",
+        help="the animation: .gif, or .mp4 when ffmpeg is installed",
+    )
+    anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
+    anim.add_argument(
+        "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
+    )
+    anim.add_argument(
+        "--every", type=int, default=1, help="draw every N-th step, and the last (default 1: every step)"
+    )
+    anim.add_argument("--json", action="store_true", help="print the run as JSON")
+    anim.set_defaults(handler=command_animate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
     _add_run_arguments(plan)
