@@ -5,16 +5,29 @@ worker processes find it the way they find any third-party plugin.
 ``fragile`` drives a circle, but at its first decision it misbehaves when landmark 0's
 first estimate lies east of ``threshold`` (which seeds those are follows from the seed):
 ``mode = "raise"`` raises, ``"exit"`` kills its worker process, ``"exit-once"`` kills it
-only the first time (a flag file in the folder ``marker`` remembers), then runs normally.
+only the first time (a flag file in the folder ``marker`` remembers), then runs normally;
+``"sigkill"`` sends SIGKILL to its own process, ``"hang"`` never returns (a busy loop in
+Python), and ``"system-exit"``, ``"keyboard-interrupt"`` and ``"generator-exit"`` raise
+those exceptions. ``marker`` given with ``"hang"``: a file ``hanging-<pid>`` is
+made there first, so a test sees the hang has begun.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import time
 from pathlib import Path
 
 from activeslam import PlannerSpec, hookimpl
 from activeslam_plugins.planners import Circular
+
+
+BASE_EXCEPTIONS = {
+    "system-exit": SystemExit(3),
+    "keyboard-interrupt": KeyboardInterrupt("raised by the planner"),
+    "generator-exit": GeneratorExit("raised by the planner"),
+}
 
 
 class Fragile(Circular):
@@ -36,6 +49,15 @@ class Fragile(Circular):
                     raise RuntimeError(f"fragile: landmark 0 first seen at x = {x!r}")
                 if self.mode == "exit":
                     os._exit(13)
+                if self.mode == "sigkill":
+                    os.kill(os.getpid(), signal.SIGKILL)
+                if self.mode == "hang":
+                    if self.marker:
+                        (Path(self.marker) / f"hanging-{os.getpid()}").touch()
+                    while True:
+                        time.sleep(0.01)
+                if self.mode in BASE_EXCEPTIONS:
+                    raise BASE_EXCEPTIONS[self.mode]
                 flag = Path(self.marker) / f"died-at-{x!r}"
                 if not flag.exists():
                     flag.touch()

@@ -9,25 +9,16 @@ died on another worker. Each finished run is stored at once, by this process onl
 
 from __future__ import annotations
 
-import atexit
 import multiprocessing
 import multiprocessing.connection
 import os
+import signal
 import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import (
-    FIRST_COMPLETED,
-    BrokenExecutor,
-    CancelledError,
-    Executor,
-    Future,
-    as_completed,
-    wait,
-)
-from concurrent.futures.process import ProcessPoolExecutor
+from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, as_completed
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from typing import Any
@@ -36,7 +27,7 @@ from tqdm.auto import tqdm
 
 from .errors import ActiveSlamError, ConfigurationError, ExecutorError
 from .lookahead import compiled_kernels
-from .options import integer
+from .options import integer, real_number
 from .registry import default_registry
 from .runs import (
     Outcome,
@@ -45,8 +36,9 @@ from .runs import (
     RunSummary,
     attempt,
     canonical_json,
-    outcome_of,
     pin_blas_threads,
+    timed_out,
+    worker_name,
 )
 from .store import ResultStore
 from .sweepfile import Sweep
@@ -77,20 +69,13 @@ class _Progress:
         self.bar.close()
 
 
-def local_pool(workers: int) -> ProcessPoolExecutor:
-    """A pool of ``workers`` fresh processes (spawned: no state inherited from this one)
-    that end with the process that made them, even when it is killed, and start warm."""
-    return ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_start_worker
-    )
-
-
 def _start_worker() -> None:
-    """In a new pool worker: watch the parent, leave quickly at the end, pin BLAS to one
-    thread, and load the plugins and the engine's compiled backend so that the first run
-    does not pay for them (an error there is left to the runs, which record it as theirs)."""
+    """In a new pool worker: ignore SIGINT (Ctrl-C in a terminal reaches the whole process
+    group; the driver ends the workers), watch the parent, leave quickly at the end, pin
+    BLAS to one thread, and load the plugins and the engine's compiled backend so that the
+    first run does not pay for them (an error there is left to the runs, which record it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _exit_with_parent()
-    atexit.register(_leave)
     pin_blas_threads()
     with suppress(Exception):
         default_registry()
@@ -98,7 +83,7 @@ def _start_worker() -> None:
 
 
 def _leave() -> None:
-    """A pool worker's exit, once the pool has shut it down: flush and go, without tearing
+    """A pool worker's exit once the driver closed its pipe: flush and go, without tearing
     numpy, scipy and numba down first (a fifth of a second a worker, which the sweep waits)."""
     for stream in (sys.stdout, sys.stderr):
         with suppress(Exception):
@@ -108,7 +93,7 @@ def _leave() -> None:
 
 def _exit_with_parent() -> None:
     """In a pool worker: exit as soon as the parent is gone (a killed sweep leaves no worker
-    behind; its queues' pipes would keep an orphan waiting for ever)."""
+    behind, even one busy in a run that never ends)."""
     parent = multiprocessing.parent_process()
     if parent is None:
         return
@@ -121,11 +106,74 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="activeslam-parent-watch", daemon=True).start()
 
 
+def _serve(connection: multiprocessing.connection.Connection) -> None:
+    """A pool worker's loop: take a chunk of runs, and for each run send its start time
+    (``time.monotonic()``, one clock for every process of the machine), then its outcome;
+    leave when the driver closes the pipe."""
+    _start_worker()
+    while True:
+        try:
+            chunk: list[RunSpec] = connection.recv()
+        except EOFError:
+            _leave()
+        for spec in chunk:
+            connection.send(time.monotonic())
+            connection.send(attempt(spec))
+
+
+class _Worker:
+    """One spawned worker process of the local pool, the pipe to it, and the runs it holds:
+    ``runs[0]`` is running since ``started`` (``None`` until the worker says it started)."""
+
+    def __init__(self) -> None:
+        context = multiprocessing.get_context("spawn")  # fresh: no state inherited from the driver
+        self.connection, theirs = context.Pipe()
+        self.process = context.Process(target=_serve, args=(theirs,), name="activeslam-worker", daemon=True)
+        self.process.start()
+        theirs.close()
+        self.runs: deque[RunSpec] = deque()
+        self.started: float | None = None
+
+    @property
+    def name(self) -> str:
+        return worker_name(self.process.pid)
+
+    def give(self, chunk: Sequence[RunSpec]) -> None:
+        self.runs.extend(chunk)
+        self.connection.send(list(chunk))
+
+    def receive(self) -> list[Outcome]:
+        """The outcomes the worker has sent (noting the start of the next run); at its
+        death, the last ones it sent are read too."""
+        outcomes = []
+        with suppress(EOFError, OSError):
+            while self.connection.poll():
+                message = self.connection.recv()
+                if isinstance(message, float):
+                    self.started = message
+                else:
+                    self.runs.popleft()
+                    self.started = None
+                    outcomes.append(message)
+        return outcomes
+
+    def dead(self) -> bool:
+        return self.process.exitcode is not None
+
+    def stop(self) -> None:
+        """End the worker now, whatever it is doing (SIGKILL), and reap it."""
+        self.process.kill()
+        self.process.join(timeout=5)
+        self.connection.close()
+
+    def close(self) -> None:
+        """Let an idle worker leave by itself (it sees the pipe close)."""
+        self.connection.close()
+
+
 def _died(spec: RunSpec, times: int) -> RunFailure:
     return RunFailure(
-        spec=spec,
-        error=f"WorkerDied: the worker process died while running this run ({times} times, "
-        f"the last ones with no other run beside it)",
+        spec=spec, error=f"WorkerDied: the worker process died while running this run ({times} times)"
     )
 
 
@@ -137,18 +185,28 @@ def execute(
     workers: int | None = None,
     progress: bool = False,
     retries: int = DEFAULT_RETRIES,
+    timeout: float | None = None,
+    in_process: bool = False,
     desc: str = "runs",
 ) -> None:
     """Run every spec once and hand each outcome to ``record`` as soon as it is there.
 
     ``executor`` given: everything is submitted to it at once (a Dask client schedules and
-    retries itself). Otherwise a local process pool of ``workers`` (default: the CPU
-    count), or this process for ``workers=1``. When a pool process dies, the runs it may
-    have held are submitted again, one at a time, to a new pool; a run whose process
-    dies more than ``retries`` times is recorded as failed.
+    retries itself). Otherwise a local pool of ``workers`` processes (default: the CPU
+    count; one is a pool too: runs never execute in the driver), or with ``in_process``
+    this process itself, for debugging (a debugger stops in the run; an exception other
+    than an ``Exception``, a ``SystemExit`` say, ends the sweep). A run of the pool whose
+    process dies is submitted again, and recorded as failed (``WorkerDied``) once it has
+    died more than ``retries`` times. ``timeout``: seconds a run may take, from its own
+    start; a run over it is recorded as failed (``RunTimeout``) and, in the pool, its
+    worker is killed and replaced.
     """
     if workers is not None:
         workers = integer("workers", workers, minimum=1)
+    if timeout is not None:
+        timeout = real_number("timeout", timeout, strictly_positive=True)
+    if in_process and executor is not None:
+        raise ConfigurationError("in_process runs in this process; it takes no executor")
     shown = _Progress(len(specs), enabled=progress, desc=desc)
 
     def finish(outcome: Outcome) -> None:
@@ -159,15 +217,15 @@ def execute(
         if not specs:
             return
         if executor is not None:
-            _run_on(executor, specs, finish)
-        elif (workers or os.cpu_count() or 1) <= 1:
+            _run_on(executor, specs, finish, timeout)
+        elif in_process:
             from threadpoolctl import threadpool_limits
 
             with threadpool_limits(limits=1):
                 for spec in specs:
-                    finish(outcome_of(spec))
+                    finish(attempt(spec, timeout, catching=Exception))
         else:
-            _run_on_pool(workers or os.cpu_count() or 1, specs, finish, retries)
+            _run_on_pool(workers or os.cpu_count() or 1, specs, finish, retries, timeout)
     finally:
         shown.close()
 
@@ -200,8 +258,12 @@ def _results(future: Future[list[Outcome]], chunk: Sequence[RunSpec]) -> list[Ou
     return future.result() if error is None else [RunFailure(spec=spec, error=error) for spec in chunk]
 
 
-def _run_on(executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None]) -> None:
-    futures = {executor.submit(attempt, spec): spec for spec in specs}
+def _run_on(
+    executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None], timeout: float | None
+) -> None:
+    """Every run submitted at once; the time limit is kept by each run in its worker
+    (:func:`~activeslam.runs.time_limit`)."""
+    futures = {executor.submit(attempt, spec, timeout): spec for spec in specs}
     try:
         for future in as_completed(futures):
             finish(_result(future, futures.pop(future)))
@@ -264,81 +326,79 @@ class _RunQueue:
         self.waiting.extendleft(reversed(chunk))
 
 
-def _attempt_chunk(chunk: Sequence[RunSpec]) -> list[Outcome]:
-    """In a pool worker: :func:`~activeslam.runs.attempt` on each run of a chunk."""
-    return [attempt(spec) for spec in chunk]
-
-
 def _run_on_pool(
-    workers: int, specs: Sequence[RunSpec], finish: Callable[[Outcome], None], retries: int
+    workers: int,
+    specs: Sequence[RunSpec],
+    finish: Callable[[Outcome], None],
+    retries: int,
+    timeout: float | None,
 ) -> None:
-    """Up to ``2 × workers`` chunks of runs (see :class:`_RunQueue`) in flight, each outcome
-    handed on as its chunk returns. When a process dies the pool breaks and every run of every chunk
-    in flight is a suspect, charged with the death on its own: suspects then run alone in a
-    new pool, so a run that kills its worker is charged with it and the others complete."""
+    """``workers`` processes, each given a chunk of runs (see :class:`_RunQueue`) at a time,
+    the next as soon as it has sent the last outcome. A worker says when each run starts,
+    so the driver knows which run it is in: a run over ``timeout`` seconds from its own
+    start is recorded as ``RunTimeout``; a worker that dies charges the run it was in, which
+    is queued again until it has died more than ``retries`` times (then ``WorkerDied``).
+    Either way the worker is killed and replaced, and the rest of its chunk queued again,
+    uncharged; the other workers go on. On any exception (an interrupt, the store failing)
+    every worker is killed at once."""
     pending = _RunQueue(specs)
-    suspects = _RunQueue(chunked=False)
     deaths: dict[str, int] = {}
-    in_flight: dict[Future[list[Outcome]], list[RunSpec]] = {}
     fruitless = 0
-
-    def hand_on(outcomes: Sequence[Outcome]) -> None:
-        for outcome in outcomes:
-            pending.timed(outcome)
-            finish(outcome)
-
-    pool = local_pool(workers)
+    pool = [_Worker() for _ in range(min(workers, len(specs)))]
     try:
-        while pending or suspects or in_flight:
-            isolating = bool(suspects) or any(
-                spec.key in deaths for chunk in in_flight.values() for spec in chunk
+        while True:
+            for worker in pool:
+                if not worker.runs and pending:
+                    worker.give(pending.next())
+            busy = [worker for worker in pool if worker.runs]
+            if not busy:
+                break
+            starts = [worker.started for worker in busy if worker.started is not None]
+            left = None
+            if timeout is not None and starts:
+                left = max(0.0, min(starts) + timeout - time.monotonic())
+            multiprocessing.connection.wait(
+                [w.connection for w in busy] + [w.process.sentinel for w in busy], timeout=left
             )
-            queue, limit = (suspects, 1) if isolating else (pending, 2 * workers)
-            broken = False
-            while queue and len(in_flight) < limit:
-                chunk = queue.next()
-                try:
-                    in_flight[pool.submit(_attempt_chunk, chunk)] = chunk
-                except BrokenExecutor:
-                    queue.put_back(chunk)
-                    broken = True
-                    break
-            if not broken:
-                done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
-                for future in done:
-                    if isinstance(future.exception(), BrokenExecutor):
-                        broken = True
+            for worker in list(pool):
+                dead = worker.dead()  # before reading: a dead worker's last messages are all in the pipe
+                outcomes = worker.receive()
+                started = worker.started
+                over = timeout is not None and started is not None and time.monotonic() - started > timeout
+                if dead or over:
+                    worker.stop()
+                    lost = list(worker.runs)
+                    if started is None:  # between runs: nobody to charge
+                        fruitless += 1
+                        if fruitless > retries:
+                            raise ExecutorError("the local pool's workers die before they run anything")
                     else:
-                        hand_on(_results(future, in_flight.pop(future)))
                         fruitless = 0
-            if not broken:
-                continue
-            lost = []
-            for future, chunk in in_flight.items():
-                if _succeeded(future):
-                    hand_on(future.result())
-                else:
-                    lost.extend(chunk)
-            in_flight.clear()
-            for spec in lost:
-                deaths[spec.key] = deaths.get(spec.key, 0) + 1
-                if deaths[spec.key] > retries:
-                    finish(_died(spec, deaths[spec.key]))
-                else:
-                    suspects.append(spec)
-            fruitless = 0 if lost else fruitless + 1
-            if fruitless > retries:
-                raise ExecutorError("the local process pool keeps breaking before it runs anything")
-            pool.shutdown(wait=True, cancel_futures=True)
-            pool = local_pool(workers)
-    except BaseException:  # an interrupt, or the store failing: do not wait for the runs in flight
-        pool.shutdown(wait=False, cancel_futures=True)
+                        spec = lost.pop(0)
+                        if over:
+                            assert timeout is not None
+                            outcomes.append(timed_out(spec, timeout, time.monotonic() - started, worker.name))
+                        else:
+                            deaths[spec.key] = deaths.get(spec.key, 0) + 1
+                            if deaths[spec.key] > retries:
+                                outcomes.append(_died(spec, deaths[spec.key]))
+                            else:
+                                lost.insert(0, spec)
+                    pending.put_back(lost)
+                    pool.remove(worker)
+                    if pending:
+                        pool.append(_Worker())
+                elif not worker.runs and pending:
+                    worker.give(pending.next())  # before storing: the worker does not wait for the store
+                for outcome in outcomes:
+                    pending.timed(outcome)
+                    finish(outcome)
+    except BaseException:  # an interrupt, or the store failing: the runs in flight are abandoned
+        for worker in pool:
+            worker.stop()
         raise
-    pool.shutdown(wait=True)
-
-
-def _succeeded(future: Future[Any]) -> bool:
-    return future.done() and not future.cancelled() and future.exception() is None
+    for worker in pool:
+        worker.close()
 
 
 def run_all(

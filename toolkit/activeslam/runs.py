@@ -8,15 +8,18 @@ with its message instead of an exception, so one bad run never stops a study.
 
 from __future__ import annotations
 
+import ctypes
 import datetime as dt
 import hashlib
 import json
 import math
 import os
 import socket
+import threading
 import time
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -150,9 +153,9 @@ class RunSpec:
         return options
 
 
-def worker_name() -> str:
-    """``host:pid`` of this process, recorded with each outcome."""
-    return f"{socket.gethostname()}:{os.getpid()}"
+def worker_name(pid: int | None = None) -> str:
+    """``host:pid`` of this process (or of process ``pid`` of this host), recorded with each outcome."""
+    return f"{socket.gethostname()}:{os.getpid() if pid is None else pid}"
 
 
 @dataclass(frozen=True)
@@ -267,19 +270,48 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
     )
 
 
-def attempt(spec: RunSpec) -> Outcome:
-    """Run one spec in whatever process this is, as studies do: BLAS pinned to one thread,
-    and an exception recorded as a :class:`RunFailure` (top-level, so executors can ship it)."""
+class RunTimeout(BaseException):
+    """Raised in a run that is over its time limit (a ``BaseException``, so that a plugin's
+    ``except Exception`` does not swallow it)."""
+
+
+def timed_out(spec: RunSpec, limit: float, seconds: float, worker: str = "") -> RunFailure:
+    """The failure of a run stopped at its time limit of ``limit`` seconds."""
+    return RunFailure(
+        spec=spec,
+        error=f"RunTimeout: the run was stopped after {seconds:.3g} s (limit {limit:g} s)",
+        seconds=seconds,
+        worker=worker or worker_name(),
+    )
+
+
+def attempt(
+    spec: RunSpec, limit: float | None = None, *, catching: type[BaseException] = BaseException
+) -> Outcome:
+    """Run one spec in a worker process, as studies do: BLAS pinned to one thread, and
+    whatever the run raises, ``SystemExit`` and ``KeyboardInterrupt`` included, recorded
+    as a :class:`RunFailure` (top-level, so executors can ship it; ``catching=Exception``
+    lets the others through, for a run in the driver). With ``limit``, a run
+    still running after ``limit`` seconds is interrupted (see :func:`time_limit`)."""
     pin_blas_threads()
-    return outcome_of(spec)
+    started = time.perf_counter()
+    try:
+        with time_limit(limit):
+            return outcome_of(spec, catching=catching)
+    except RunTimeout:
+        assert limit is not None
+        return timed_out(spec, limit, time.perf_counter() - started)
 
 
-def outcome_of(spec: RunSpec) -> Outcome:
-    """:func:`run_spec`, with an exception recorded as a :class:`RunFailure`."""
+def outcome_of(spec: RunSpec, *, catching: type[BaseException] = Exception) -> Outcome:
+    """:func:`run_spec`, with an exception of type ``catching`` recorded as a :class:`RunFailure`
+    (:class:`RunTimeout` is let through to :func:`attempt`)."""
     started = time.perf_counter()
     try:
         return run_spec(spec)
-    except Exception as exc:
+    except RunTimeout:
+        raise
+    except catching as exc:
         return RunFailure(
             spec=spec,
             error=f"{type(exc).__name__}: {exc}",
@@ -287,6 +319,35 @@ def outcome_of(spec: RunSpec) -> Outcome:
             seconds=time.perf_counter() - started,
             worker=worker_name(),
         )
+
+
+@contextmanager
+def time_limit(limit: float | None) -> Iterator[None]:
+    """Raise :class:`RunTimeout` in this thread once ``limit`` seconds have passed
+    (``None``: no limit). It interrupts Python code only: a call into compiled code that
+    never returns is not interrupted (the local pool kills such a worker instead)."""
+    if limit is None:
+        yield
+        return
+    thread = threading.get_ident()
+    guard = threading.Lock()
+    armed = [True]
+
+    def interrupt() -> None:
+        with guard:
+            if armed[0]:
+                exception = ctypes.py_object(RunTimeout)
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread), exception)
+
+    timer = threading.Timer(limit, interrupt)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        with guard:  # after this, the timer cannot interrupt: a RunTimeout it raised is raised here
+            armed[0] = False
+        timer.cancel()
 
 
 def pin_blas_threads() -> None:
