@@ -22,7 +22,6 @@ from pathlib import Path
 from activeslam import PlannerSpec, hookimpl
 from activeslam_plugins.planners import Circular
 
-
 BASE_EXCEPTIONS = {
     "system-exit": SystemExit(3),
     "keyboard-interrupt": KeyboardInterrupt("raised by the planner"),

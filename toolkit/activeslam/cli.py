@@ -6,7 +6,9 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
 from contextlib import contextmanager
@@ -17,7 +19,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
-from .options import parse_option
+from .options import parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
@@ -259,6 +261,8 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
     """The executor of ``--workers`` / ``--dask``: ``(None, workers)`` for the local pool."""
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be at least 1, got {args.workers}")
+    if args.in_process and (args.workers is not None or args.dask is not None):
+        raise ConfigurationError("--in-process runs in this process: give neither --workers nor --dask")
     if args.dask is None:
         yield None, args.workers
         return
@@ -266,6 +270,48 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
 
     with dask_executor(args.dask, workers=args.workers) as executor:
         yield executor, None
+
+
+def _run_timeout(args: argparse.Namespace) -> float | None:
+    """``--run-timeout``, checked (``None`` when not given)."""
+    if args.run_timeout is None:
+        return None
+    return real_number("--run-timeout", args.run_timeout, strictly_positive=True)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM, raised in the driver as SIGINT raises :class:`KeyboardInterrupt`."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """While a study runs, SIGTERM interrupts it as SIGINT does: the workers are ended,
+    the store keeps every finished run (in the main thread only, where signals arrive)."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(args: argparse.Namespace, stored: str, exc: KeyboardInterrupt) -> int:
+    """The one-line note of an interrupted study, and its exit code: 128 + the signal's
+    number (130 for SIGINT, 143 for SIGTERM), as a shell reports a process the signal ended."""
+    signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+    name = signal.Signals(signum).name
+    print(f"activeslam {args.command}: interrupted ({name}); {stored}", file=sys.stderr)
+    return 128 + signum
 
 
 def _open_store(path: str) -> Any:
@@ -285,9 +331,10 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
     experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
+    timeout = _run_timeout(args)
     store = _open_store(args.db) if args.db else None
     try:
-        with _executor(args) as (executor, workers):
+        with _interruptible(), _executor(args) as (executor, workers):
             table = experiments.table1(
                 seeds=args.seeds,
                 steps=steps,
@@ -296,7 +343,16 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
                 progress=_progress_wanted(args),
                 store=store,
                 registry=registry,
+                timeout=timeout,
+                in_process=args.in_process,
             )
+    except KeyboardInterrupt as exc:
+        kept = (
+            f"{len(store)} runs are stored in {args.db}; run the same command again to resume"
+            if store is not None
+            else "the runs were kept in memory only (give --db FILE to keep and resume them)"
+        )
+        return _interrupted(args, kept, exc)
     finally:
         if store is not None:
             store.close()
@@ -336,7 +392,8 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     from .sweepfile import load_sweep
 
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
-    with _executor(args) as (executor, workers), _open_store(args.db) as store:
+    timeout = _run_timeout(args)
+    with _interruptible(), _executor(args) as (executor, workers), _open_store(args.db) as store:
         try:
             result = run_sweep(
                 sweep,
@@ -345,14 +402,12 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
                 workers=workers,
                 progress=_progress_wanted(args),
                 retry_failed=args.retry_failed,
+                timeout=timeout,
+                in_process=args.in_process,
             )
-        except KeyboardInterrupt:
-            print(
-                f"activeslam sweep: interrupted; {len(store)} runs are stored in {args.db}; "
-                "run the same command again to resume",
-                file=sys.stderr,
-            )
-            return 130
+        except KeyboardInterrupt as exc:
+            kept = f"{len(store)} runs are stored in {args.db}; run the same command again to resume"
+            return _interrupted(args, kept, exc)
     if args.json:
         print(_json({**result.to_dict(), "source": sweep.source, "db": args.db}))
         return 0
@@ -401,16 +456,28 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
-    """--workers and --dask, shared by the commands that run studies."""
-    parser.add_argument(
-        "--workers", type=int, default=None, help="worker processes (default: CPU count; 1: in this process)"
-    )
+    """--workers, --dask, --in-process and --run-timeout, shared by the commands that run studies."""
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     parser.add_argument(
         "--dask",
         metavar="ADDRESS",
         default=None,
         help="run on a Dask cluster: a scheduler address (tcp://host:8786), or 'local' for a "
         "LocalCluster of --workers processes on this machine",
+    )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run every run in this process, one after another, for debugging (e.g. under pdb); "
+        "a run that exits or crashes ends the command",
+    )
+    parser.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="seconds one run may take, from its own start; a run over it is stored as failed "
+        "(RunTimeout) and its worker replaced (default: the sweep file's timeout, else no limit)",
     )
 
 

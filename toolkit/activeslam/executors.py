@@ -9,6 +9,7 @@ died on another worker. Each finished run is stored at once, by this process onl
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -75,6 +76,7 @@ def _start_worker() -> None:
     BLAS to one thread, and load the plugins and the engine's compiled backend so that the
     first run does not pay for them (an error there is left to the runs, which record it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tqdm.set_lock(threading.RLock())  # not tqdm's default, a semaphore that a killed worker would leak
     _exit_with_parent()
     pin_blas_threads()
     with suppress(Exception):
@@ -489,9 +491,12 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = False,
     retry_failed: bool = False,
+    timeout: float | None = None,
+    in_process: bool = False,
 ) -> SweepResult:
     """Run the sweep's runs that ``store`` lacks (and its failed ones with ``retry_failed``),
-    storing each outcome as it arrives; see :func:`execute` for ``executor`` and ``workers``."""
+    storing each outcome as it arrives; see :func:`execute` for ``executor``, ``workers``,
+    ``in_process`` and ``timeout`` (default: the sweep file's)."""
     started = time.perf_counter()
     stored = store.stored()
     todo = [
@@ -507,7 +512,16 @@ def run_sweep(
         store.put(outcome, keep_paths=sweep.keep_paths)
         failed += isinstance(outcome, RunFailure)
 
-    execute(todo, record, executor=executor, workers=workers, progress=progress, desc=sweep.name)
+    execute(
+        todo,
+        record,
+        executor=executor,
+        workers=workers,
+        progress=progress,
+        timeout=sweep.timeout if timeout is None else timeout,
+        in_process=in_process,
+        desc=sweep.name,
+    )
     now = store.stored()
     return SweepResult(
         name=sweep.name,
@@ -524,11 +538,25 @@ LOCAL = "local"
 """``--dask local``: a ``LocalCluster`` of worker processes on this machine (loopback)."""
 
 
+def _local_security() -> Any:
+    """TLS with a certificate and key made for one ``LocalCluster``, held by its processes only."""
+    if importlib.util.find_spec("cryptography") is None:  # distributed makes the credentials with it
+        raise ConfigurationError(
+            "--dask local needs the 'cryptography' package for TLS: pip install 'activeslam[dask]'"
+        )
+    from distributed.security import Security
+
+    return Security.temporary()
+
+
 @contextmanager
 def dask_executor(address: str, *, workers: int | None = None, timeout: float = 30.0) -> Iterator[Executor]:
     """A ``concurrent.futures`` executor on a Dask cluster: the scheduler at ``address``
     (``tcp://host:8786``), or for ``"local"`` a ``LocalCluster`` of ``workers``
-    single-threaded processes (default: the CPU count) listening on 127.0.0.1."""
+    single-threaded processes (default: the CPU count) listening on 127.0.0.1 over TLS with
+    credentials made for it (``security=True``: no other client can connect). For an
+    address, ``distributed.Client`` takes its TLS settings from Dask's configuration
+    (``distributed.comm.tls.*``, or ``DASK_DISTRIBUTED__COMM__TLS__…`` variables)."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -545,6 +573,7 @@ def dask_executor(address: str, *, workers: int | None = None, timeout: float = 
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",  # loopback too, on a free port (8787 may be taken)
+                security=_local_security(),
             )
             client = Client(cluster)
         else:

@@ -173,17 +173,28 @@ def table1(
     progress: bool = False,
     store: ResultStore | None = None,
     registry: Registry | None = None,
+    timeout: float | None = None,
+    in_process: bool = False,
 ) -> Table1:
     """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
     ``store`` (default: one in memory), skipping the runs it holds, then the table.
     ``registry`` checks the sweep and reads its scenarios (the runs themselves build the
-    default registry in their worker processes)."""
+    default registry in their worker processes). ``timeout`` and ``in_process``: see
+    :func:`~activeslam.executors.execute`."""
     sweep = table1_sweep(seeds, steps, registry=registry)
     started = time.perf_counter()
     own = store is None
     target = ResultStore(":memory:") if store is None else store
     try:
-        run_sweep(sweep, target, executor=executor, workers=workers, progress=progress)
+        run_sweep(
+            sweep,
+            target,
+            executor=executor,
+            workers=workers,
+            progress=progress,
+            timeout=timeout,
+            in_process=in_process,
+        )
         outcomes = target.outcomes(spec.key for spec in sweep.runs)
     finally:
         if own:

@@ -15,7 +15,7 @@ from typing import Any
 
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
-from .options import integer
+from .options import integer, real_number
 from .planning import Planner, ProblemCheckingPlanner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
@@ -23,7 +23,7 @@ from .scenario import MAX_STEPS, Scenario, load_scenario
 from .specs import DEFAULT_OBJECTIVE
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
-TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths"}
+TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths", "timeout"}
 REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
 MAX_SEEDS = 1_000_000
@@ -51,6 +51,9 @@ class Sweep:
     """The planner labels of each grid, in file order."""
     keep_paths: bool = False
     """``keep_paths``: store each run's true and estimated poses with its outcome."""
+    timeout: float | None = None
+    """``timeout``: seconds one run may take (``None``: no limit); a run over it is
+    stored as failed (``RunTimeout``)."""
 
 
 def builtin_sweeps() -> list[str]:
@@ -115,6 +118,12 @@ class _Reader:
         keep_paths = document.get("keep_paths", False)
         if not isinstance(keep_paths, bool):
             raise self.fail("keep_paths", f"must be true or false, got {keep_paths!r}")
+        timeout = document.get("timeout")
+        if timeout is not None:
+            try:
+                timeout = real_number("timeout", timeout, strictly_positive=True)
+            except ConfigurationError as exc:
+                raise self.fail("", f"{exc} (seconds one run may take)") from None
         runs: dict[str, RunSpec] = {}
         listed = 0
         planners: set[str] = set()
@@ -139,6 +148,7 @@ class _Reader:
             labels=MappingProxyType(dict(self.labels)),
             grid_planners=tuple(grid_planners),
             keep_paths=keep_paths,
+            timeout=timeout,
         )
 
     def check_keys(self, table: Mapping[str, Any], allowed: set[str], where: str) -> None:

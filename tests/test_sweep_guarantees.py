@@ -1,0 +1,255 @@
+"""What a sweep guarantees whatever its runs do: a run over its time limit is stopped and
+stored as failed, a run that raises any exception or kills its process is a recorded
+failure, SIGINT and SIGTERM end a busy sweep at once with every finished run stored, and
+a Dask ``--dask local`` cluster admits no client without its credentials."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from activeslam.cli import main
+from activeslam.executors import _RunQueue, run_sweep
+from activeslam.registry import default_registry
+from activeslam.runs import RunFailure, RunSummary
+from activeslam.scenario import load_scenario
+from activeslam.simulate import initial_belief
+from activeslam.store import ResultStore
+from activeslam.sweepfile import sweep_from_tables
+from test_studies import count_runs, dask_local, living_in_group, plugin_environment
+
+pytestmark = pytest.mark.slow  # process pools, Dask clusters and signalled subprocesses
+
+__all__ = ["dask_local", "plugin_environment"]  # fixtures shared with test_studies
+
+SEEDS = range(6)
+
+
+def first_x(seed: int) -> float:
+    return float(initial_belief(load_scenario("paper-3"), seed).landmark_means[0, 0])
+
+
+def misbehaving(mode: str, **options: object) -> dict[str, object]:
+    """A ``fragile`` planner that misbehaves (``mode``) on the seed of ``SEEDS`` whose
+    landmark 0 is seen furthest east, and drives its circle on the others."""
+    xs = sorted(first_x(s) for s in SEEDS)
+    return {"name": "fragile", "options": {"threshold": (xs[-2] + xs[-1]) / 2, "mode": mode, **options}}
+
+
+def the_misbehaving_seed() -> int:
+    return max(SEEDS, key=first_x)
+
+
+def fragile_sweep(*planners: dict[str, object], steps: int = 6, **top: object):
+    return sweep_from_tables(
+        {"scenarios": ["paper-3"], "planners": list(planners), "steps": steps, "seeds": len(SEEDS), **top},
+        registry=default_registry(),
+    )
+
+
+def sweep_file_of(folder: Path, planner: dict[str, object], top: str = "") -> Path:
+    """A sweep file of ``planner`` (a ``fragile`` table) on ``SEEDS`` of ``paper-3``."""
+    options = ", ".join(f"{key} = {json.dumps(value)}" for key, value in dict(planner["options"]).items())
+    path = folder / "study.toml"
+    path.write_text(
+        f'scenarios = ["paper-3"]\nsteps = 6\nseeds = {len(SEEDS)}\n{top}'
+        f'planners = [{{ name = "fragile", options = {{ {options} }} }}]\n'
+    )
+    return path
+
+
+def failures(store: ResultStore) -> dict[tuple[str, int], str]:
+    """``(mode, seed): error`` of every failed run."""
+    return {
+        (dict(o.spec.options)["mode"], o.spec.seed): o.error
+        for o in store.outcomes()
+        if isinstance(o, RunFailure)
+    }
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_run_over_its_time_limit_is_stored_as_a_timeout_and_the_sweep_goes_on(plugin_environment, workers):
+    """The hanging run is stopped at the sweep file's limit, its worker replaced; the other
+    runs, those in flight beside it included, complete and are charged with nothing."""
+    sweep = fragile_sweep(misbehaving("hang"), misbehaving("raise", index=1), timeout=1.5)
+    store = ResultStore(":memory:")
+    started = time.monotonic()
+    result = run_sweep(sweep, store, workers=workers)
+    assert time.monotonic() - started < 30
+    assert (result.ran, len(store)) == (12, 12)
+    seed = the_misbehaving_seed()
+    found = failures(store)
+    assert set(found) == {("hang", seed), ("raise", seed)}
+    assert found["hang", seed].startswith("RunTimeout: the run was stopped after ")
+    assert found["hang", seed].endswith("(limit 1.5 s)")
+    assert found["raise", seed].startswith("RuntimeError: fragile")
+    assert sum(isinstance(o, RunSummary) for o in store.outcomes()) == 10
+
+
+def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, monkeypatch):
+    """One worker, runs in chunks (the queue packs a kind's runs together once it is timed):
+    every run is shorter than the limit, while each chunk, and the wait of the runs behind
+    it, are longer; no run is stopped."""
+    monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
+    chunks = []
+    take = _RunQueue.next
+
+    def recorded(queue):
+        chunk = take(queue)
+        chunks.append(len(chunk))
+        return chunk
+
+    monkeypatch.setattr(_RunQueue, "next", recorded)
+    sweep = sweep_from_tables(
+        {"scenarios": ["paper-7"], "planners": ["greedy"], "steps": 30, "seeds": 16},
+        registry=default_registry(),
+    )
+    store = ResultStore(":memory:")
+    run_sweep(sweep, store, workers=1, timeout=1.0)
+    outcomes = store.outcomes()
+    assert all(isinstance(o, RunSummary) for o in outcomes), [getattr(o, "error", "") for o in outcomes]
+    assert max(chunks) > 1
+    assert max(o.seconds for o in outcomes) < 1.0 < sum(o.seconds for o in outcomes)
+
+
+@pytest.mark.parametrize(
+    ("mode", "error"),
+    [
+        ("system-exit", "SystemExit: 3"),
+        ("keyboard-interrupt", "KeyboardInterrupt: raised by the planner"),
+        ("generator-exit", "GeneratorExit: raised by the planner"),
+        ("sigkill", "WorkerDied: the worker process died while running this run (3 times)"),
+    ],
+)
+def test_with_one_worker_any_exception_or_death_of_a_run_is_a_recorded_failure(
+    plugin_environment, tmp_path, capsys, mode, error
+):
+    """``--workers 1`` runs in a worker process, not in the driver: a run raising any
+    ``BaseException`` or killing its process is stored as failed, and the sweep ends well."""
+    sweep_file = sweep_file_of(tmp_path, misbehaving(mode))
+    db = tmp_path / "results.sqlite"
+    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert (result["ran"], result["failed"]) == (len(SEEDS), 1)
+    with ResultStore(db) as store:
+        assert failures(store) == {(mode, the_misbehaving_seed()): error}
+        workers = {o.worker.rsplit(":", 1)[1] for o in store.outcomes() if isinstance(o, RunSummary)}
+    assert str(os.getpid()) not in workers
+
+
+def test_in_process_runs_in_the_driver(tmp_path, capsys):
+    db = tmp_path / "results.sqlite"
+    assert main(["table1", "--seeds", "2", "--steps", "3", "--in-process", "--db", str(db), "--json"]) == 0
+    capsys.readouterr()
+    with ResultStore(db) as store:
+        assert {o.worker.rsplit(":", 1)[1] for o in store.outcomes()} == {str(os.getpid())}
+    assert main(["table1", "--seeds", "2", "--steps", "3", "--in-process", "--workers", "2"]) == 2
+    assert "--in-process runs in this process" in capsys.readouterr().err
+
+
+def test_dask_stops_a_run_over_its_time_limit(plugin_environment, dask_local):
+    sweep = fragile_sweep(misbehaving("hang"), timeout=1.5)
+    store = ResultStore(":memory:")
+    run_sweep(sweep, store, executor=dask_local)
+    found = failures(store)
+    assert list(found) == [("hang", the_misbehaving_seed())]
+    assert found["hang", the_misbehaving_seed()].endswith("(limit 1.5 s)")
+    assert len(store) == len(SEEDS)
+
+
+@pytest.mark.parametrize(
+    ("signum", "target"),
+    [(signal.SIGINT, "driver"), (signal.SIGINT, "group"), (signal.SIGTERM, "driver")],
+    ids=["SIGINT", "SIGINT-to-the-group", "SIGTERM"],
+)
+def test_a_signal_ends_a_busy_sweep_at_once_with_every_finished_run_stored(
+    plugin_environment, tmp_path, signum, target
+):
+    """Both workers hang in runs that never end; the signal (to the driver, or to the whole
+    process group as Ctrl-C in a terminal sends it) ends the sweep within seconds: the
+    workers are gone, the finished runs are stored, the exit code is 128 + the signal."""
+    marker = tmp_path / "hanging"
+    marker.mkdir()
+    sweep_file = tmp_path / "study.toml"
+    sweep_file.write_text(
+        'scenarios = ["paper-3"]\nsteps = 6\nseeds = 2\n'
+        "planners = [\"circular\", { name = 'fragile', options = "
+        f"{{ threshold = -1e9, mode = 'hang', marker = '{marker}' }} }}]\n"
+    )
+    db = tmp_path / "results.sqlite"
+    command = [sys.executable, "-m", "activeslam", "sweep", str(sweep_file), "--db", str(db)]
+    process = subprocess.Popen(
+        [*command, "--workers", "2"], start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(marker.iterdir())) < 2 and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(list(marker.iterdir())) == 2  # both workers are in a run that never ends
+        sent = time.monotonic()
+        if target == "group":
+            os.killpg(process.pid, signum)
+        else:
+            os.kill(process.pid, signum)
+        code = process.wait(timeout=10)
+        took = time.monotonic() - sent
+        stderr = process.stderr.read().decode() if process.stderr else ""
+        deadline = time.monotonic() + 10
+        while living_in_group(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert living_in_group(process.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        for stream in (process.stdout, process.stderr):
+            if stream:
+                stream.close()
+    assert took < 5
+    assert code == 128 + signum
+    assert count_runs(db) == 2  # the two circles
+    name = signal.Signals(signum).name
+    assert stderr.strip() == (  # one line: nothing else, no warning of leaked semaphores
+        f"activeslam sweep: interrupted ({name}); 2 runs are stored in {db}; "
+        "run the same command again to resume"
+    )
+    with sqlite3.connect(db) as reader:
+        assert reader.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+
+
+def test_the_local_dask_cluster_admits_no_client_without_its_credentials(dask_local):
+    """``--dask local`` listens on TLS with credentials of its own: a client without them
+    can neither connect nor run code on the scheduler."""
+    from distributed import Client
+    from distributed.security import Security
+
+    address = dask_local._client.scheduler.address
+    assert address.startswith("tls://127.0.0.1:")
+    with pytest.raises((OSError, TimeoutError)):  # plain TCP: the scheduler speaks TLS only
+        Client(address.replace("tls://", "tcp://"), timeout=3)
+    with pytest.raises((OSError, TimeoutError)):  # TLS, but credentials the cluster did not make
+        Client(address, security=Security.temporary(), timeout=3)
+    assert dask_local.submit(os.getpid).result() != os.getpid()  # the sweep's own client works
+
+
+def test_run_timeout_on_the_command_line_overrides_the_file(plugin_environment, tmp_path, capsys):
+    sweep_file = sweep_file_of(tmp_path, misbehaving("hang"), top="timeout = 3600\n")
+    db = tmp_path / "results.sqlite"
+    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "2", "--run-timeout", "1"]) == 0
+    capsys.readouterr()
+    with ResultStore(db) as store:
+        (error,) = failures(store).values()
+    assert error.startswith("RunTimeout: ")
+    assert error.endswith("(limit 1 s)")
+    for bad, message in [("0", "must be positive"), ("nan", "must be finite")]:
+        assert main(["sweep", str(sweep_file), "--db", str(db), "--run-timeout", bad]) == 2
+        expected = f"activeslam sweep: error: --run-timeout {message}, got {float(bad)!r}\n"
+        assert capsys.readouterr().err == expected
