@@ -20,7 +20,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import BrokenExecutor, CancelledError, Executor, Future, as_completed
-from contextlib import contextmanager, suppress
+from contextlib import ExitStack, contextmanager, suppress
 from dataclasses import dataclass
 from typing import Any
 
@@ -537,6 +537,19 @@ def run_sweep(
 LOCAL = "local"
 """``--dask local``: a ``LocalCluster`` of worker processes on this machine (loopback)."""
 
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.deploy.lost-worker-timeout": "3650d",
+    "distributed.scheduler.allowed-failures": DEFAULT_RETRIES,
+    "distributed.scheduler.worker-saturation": 1.0,
+}
+"""Dask settings while a ``--dask local`` cluster runs. ``lost-worker-timeout``: by
+default a ``LocalCluster`` closes a worker's nanny for good when, 15 s after the worker
+was lost, no worker of its name is back, which a run that kills each new worker on
+start makes likely, and a cluster with no nanny left waits for ever; the nannies restart
+their workers themselves, so never. ``allowed-failures``: a task is retried as the local
+pool retries a run. ``worker-saturation`` 1.0: a worker holds only the task it runs, so
+its death is charged to that task alone."""
+
 
 def _local_security() -> Any:
     """TLS with a certificate and key made for one ``LocalCluster``, held by its processes only."""
@@ -558,15 +571,16 @@ def dask_executor(address: str, *, workers: int | None = None, timeout: float = 
     address, ``distributed.Client`` takes its TLS settings from Dask's configuration
     (``distributed.comm.tls.*``, or ``DASK_DISTRIBUTED__COMM__TLS__…`` variables)."""
     try:
+        import dask.config
         from distributed import Client, LocalCluster
     except ImportError:
         raise ConfigurationError(
             "--dask needs the 'distributed' package: pip install 'activeslam[dask]'"
         ) from None
-    cluster = None
-    try:
+    with ExitStack() as stack:
         if address == LOCAL:
             count = integer("workers", workers if workers is not None else (os.cpu_count() or 1), minimum=1)
+            stack.enter_context(dask.config.set(LOCAL_CLUSTER_CONFIG))
             cluster = LocalCluster(
                 n_workers=count,
                 threads_per_worker=1,
@@ -575,6 +589,7 @@ def dask_executor(address: str, *, workers: int | None = None, timeout: float = 
                 dashboard_address="127.0.0.1:0",  # loopback too, on a free port (8787 may be taken)
                 security=_local_security(),
             )
+            stack.callback(cluster.close)
             client = Client(cluster)
         else:
             if workers is not None:
@@ -586,10 +601,5 @@ def dask_executor(address: str, *, workers: int | None = None, timeout: float = 
                 client = Client(address, timeout=timeout)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ExecutorError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-        try:
-            yield client.get_executor(pure=False)
-        finally:
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
+        stack.callback(client.close)
+        yield client.get_executor(pure=False)
