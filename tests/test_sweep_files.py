@@ -200,6 +200,10 @@ BAD = [
         "grid[0].planner: unknown field",
     ),
     ("seeds = 2\ngrid = 3\n", "grid: must be one or more [[grid]] tables"),
+    (ONE + 'planners = ["greedy"]\ntimeout = 0\n', "timeout must be positive, got 0 (seconds one run"),
+    (ONE + 'planners = ["greedy"]\ntimeout = "1 h"\n', "timeout must be a number, got '1 h'"),
+    (ONE + 'planners = ["greedy"]\ntimeout = true\n', "timeout must be a number, got True"),
+    (ONE + 'planners = ["greedy"]\ntimeout = inf\n', "timeout must be finite, got inf"),
 ]
 
 
@@ -240,6 +244,12 @@ def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
         path.write_text(block)
         counts.append(len(load_sweep(path).runs))
     assert counts == [1280, 160, 240]  # as the page says: 2 × 2 × 2 × 4 × 40, …, 240
+
+
+def test_the_timeout_of_a_sweep_file():
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "seeds": 1}
+    assert sweep_from_tables(tables).timeout is None  # no limit unless one is given
+    assert sweep_from_tables({**tables, "timeout": 90}).timeout == 90.0
 
 
 def test_a_planner_keeps_one_label_and_labels_are_strings():

@@ -253,3 +253,36 @@ def test_run_timeout_on_the_command_line_overrides_the_file(plugin_environment, 
         assert main(["sweep", str(sweep_file), "--db", str(db), "--run-timeout", bad]) == 2
         expected = f"activeslam sweep: error: --run-timeout {message}, got {float(bad)!r}\n"
         assert capsys.readouterr().err == expected
+
+
+def test_a_dask_sweep_whose_run_kills_its_workers_ends_with_that_run_stored_as_killed_worker(
+    plugin_environment, tmp_path
+):
+    """A LocalCluster closes for good the nanny of a worker that is not back within
+    ``distributed.deploy.lost-worker-timeout`` (15 s by default; 0.5 s here, so that it
+    always happens): once the run has killed each worker in turn, no worker is left and the
+    sweep would wait for ever. ``--dask local`` keeps its nannies: the run is stored as
+    ``KilledWorker`` after the local pool's number of tries, the others complete."""
+    sweep_file = sweep_file_of(tmp_path, misbehaving("exit"))
+    db = tmp_path / "results.sqlite"
+    command = [sys.executable, "-m", "activeslam", "sweep", str(sweep_file), "--db", str(db)]
+    environment = {**os.environ, "DASK_DISTRIBUTED__DEPLOY__LOST_WORKER_TIMEOUT": "0.5s"}
+    process = subprocess.Popen(
+        [*command, "--dask", "local", "--workers", "2", "--json"],
+        start_new_session=True,
+        env=environment,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        out, _ = process.communicate(timeout=120)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 0
+    assert json.loads(out)["failed"] == 1
+    with ResultStore(db) as store:
+        (error,) = failures(store).values()
+        assert sum(isinstance(o, RunSummary) for o in store.outcomes()) == len(SEEDS) - 1
+    assert error.startswith("KilledWorker: Attempted to run task ")
+    assert "on 3 different workers" in error
