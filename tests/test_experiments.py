@@ -39,7 +39,7 @@ def test_table1_command_writes_table_figures_and_json(capsys, tmp_path):
 
 
 def test_every_planner_meets_the_same_seeds():
-    table = table1(seeds=2, steps=[5], workers=1)
+    table = table1(seeds=2, steps=[5], in_process=True)
     seeds = {}
     for summary in table.summaries:
         seeds.setdefault((summary.spec.scenario, summary.spec.planner), set()).add(summary.spec.seed)
@@ -80,7 +80,7 @@ def test_table1_rejects_bad_seeds_in_the_api():
 
 def test_table1_is_a_built_in_sweep_kept_in_a_store_and_reported(capsys, tmp_path):
     db = tmp_path / "table1.sqlite"
-    argv = ["table1", "--seeds", "2", "--steps", "5", "--workers", "1", "--db", str(db), "--json"]
+    argv = ["table1", "--seeds", "2", "--steps", "5", "--in-process", "--db", str(db), "--json"]
     assert main(argv) == 0
     first = json.loads(capsys.readouterr().out)
     assert main(argv) == 0  # everything is stored: nothing runs again

@@ -104,13 +104,13 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
 
     tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "steps": 4, "seeds": 2}
     with ResultStore(tmp_path / "kept.sqlite") as store:
-        run_sweep(sweep_from_tables({**tables, "keep_paths": True}), store, workers=1)
+        run_sweep(sweep_from_tables({**tables, "keep_paths": True}), store, in_process=True)
         for summary in store.outcomes():
             true_poses, est_poses = store.paths(summary.spec.key)
             assert len(true_poses) == len(est_poses) == 5
             assert all(len(pose) == 3 for pose in true_poses + est_poses)
     with ResultStore(tmp_path / "plain.sqlite") as store:
-        run_sweep(sweep_from_tables(tables), store, workers=1)
+        run_sweep(sweep_from_tables(tables), store, in_process=True)
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 

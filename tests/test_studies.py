@@ -97,7 +97,7 @@ def failing_seeds(scenario: str, seeds: range, threshold: float) -> set[int]:
 
 def test_a_local_pool_and_a_dask_cluster_store_what_this_process_stores(dask_local):
     sweep = sweep_from_tables(SMALL)
-    here = stored(sweep, workers=1).results()
+    here = stored(sweep, in_process=True).results()
     pool = stored(sweep, workers=2)
     cluster = stored(sweep, executor=dask_local)
     assert pool.results() == here
@@ -192,9 +192,9 @@ def taking(spec, seconds):
     return RunFailure(spec=spec, error="timed only", seconds=seconds)
 
 
-def test_a_death_in_a_chunk_is_charged_to_each_of_its_runs(plugin_environment, monkeypatch):
-    """The run that kills its worker rides in a chunk with others: each of them is charged
-    and run alone, the killer fails after three deaths, the others complete."""
+def test_a_death_in_a_chunk_is_charged_to_the_run_that_caused_it(plugin_environment, monkeypatch):
+    """The run that kills its worker rides in a chunk with others: the killer is charged
+    (the worker said it had started it) and fails after three deaths, the others complete."""
     xs = {s: float(initial_belief(load_scenario("paper-3"), s).landmark_means[0, 0]) for s in range(12)}
     killer = max(xs, key=xs.get)
     threshold = (xs[killer] + max(x for s, x in xs.items() if s != killer)) / 2
