@@ -8,7 +8,7 @@ N0 = 3 on ``paper-3`` and ``paper-7``): ``short``, 24 seeds of 60-step runs (144
 Each configuration is one fresh ``activeslam table1 --seeds K --steps S --workers N``
 process (``--dask local --workers N`` with ``--dask``), timed from its start to its exit:
 interpreter start, imports, starting the workers, the runs, the table. ``--workers 1``
-runs in that process; ``--workers 2`` is the local pool of two spawned workers. The
+is a pool of one spawned worker; ``--workers 2`` the local pool of two. The
 configurations are interleaved (1, 2, 1, 2, …) so that the load of a shared machine falls
 on all alike. The speed-up ``t(1 worker) / t(2 workers)`` comes from the best time of
 each (other work only ever adds time) and, for comparison, from the medians. Beside the

@@ -216,6 +216,7 @@ def test_a_death_in_a_chunk_is_charged_to_the_run_that_caused_it(plugin_environm
         return chunk
 
     monkeypatch.setattr(_RunQueue, "next", recorded)
+    monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # once timed, the rest in one chunk
     store = ResultStore(":memory:")
     run_sweep(sweep, store, workers=2)
     assert any(killer in chunk and len(chunk) > 1 for chunk in chunks)

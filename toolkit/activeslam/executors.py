@@ -1,10 +1,12 @@
 """Running sweeps: runs over an executor, each outcome stored as soon as it is there.
 
-:func:`run_sweep` skips the keys already in the store and runs the rest over any
-``concurrent.futures.Executor``: a local process pool by default (short runs travel
-several to a task; the runs of a worker that dies are resubmitted), or a
-``dask.distributed`` client (:func:`dask_executor`), which retries a task whose worker
-died on another worker. Each finished run is stored at once, by this process only.
+:func:`run_sweep` skips the keys already in the store and runs the rest on a local pool
+of worker processes by default (short runs travel several together; a run over its time
+limit is stopped, a run whose worker dies is tried again, and either way the worker is
+replaced), or over any ``concurrent.futures.Executor``, such as a ``dask.distributed``
+client (:func:`dask_executor`), which retries a task whose worker died on another worker.
+Runs never execute in the driving process unless asked (``in_process``, for debugging).
+Each finished run is stored at once, by this process only.
 """
 
 from __future__ import annotations
@@ -141,8 +143,10 @@ class _Worker:
         return worker_name(self.process.pid)
 
     def give(self, chunk: Sequence[RunSpec]) -> None:
+        """Hand the worker a chunk (if it died meanwhile, its death is found next round)."""
         self.runs.extend(chunk)
-        self.connection.send(list(chunk))
+        with suppress(OSError):
+            self.connection.send(list(chunk))
 
     def receive(self) -> list[Outcome]:
         """The outcomes the worker has sent (noting the start of the next run); at its
