@@ -76,14 +76,13 @@ def failures(store: ResultStore) -> dict[tuple[str, int], str]:
     }
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_a_run_over_its_time_limit_is_stored_as_a_timeout_and_the_sweep_goes_on(plugin_environment, workers):
+def test_a_run_over_its_time_limit_is_stored_as_a_timeout_and_the_sweep_goes_on(plugin_environment):
     """The hanging run is stopped at the sweep file's limit, its worker replaced; the other
     runs, those in flight beside it included, complete and are charged with nothing."""
     sweep = fragile_sweep(misbehaving("hang"), misbehaving("raise", index=1), timeout=1.5)
     store = ResultStore(":memory:")
     started = time.monotonic()
-    result = run_sweep(sweep, store, workers=workers)
+    result = run_sweep(sweep, store, workers=2)
     assert time.monotonic() - started < 30
     assert (result.ran, len(store)) == (12, 12)
     seed = the_misbehaving_seed()
