@@ -19,12 +19,13 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
-from .options import parse_option, real_number
+from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
-from .specs import REQUIRED, OptionDoc
+from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
+from .sweepfile import MAX_SEED
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -41,6 +42,43 @@ def _print_table(rows: list[list[str]], header: list[str]) -> None:
     widths = [max(len(str(cell)) for cell in column) for column in zip(header, *rows, strict=True)]
     for row in [header, ["-" * w for w in widths], *rows]:
         print("  ".join(str(cell).ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+
+
+def _check_seeds(args: argparse.Namespace, count: int = 1) -> None:
+    """``--seed`` (and the ``count - 1`` seeds after it) within ``0 … 2⁶³ − 1``, the seeds a
+    results store can keep, checked before any work."""
+    integer("--seed", args.seed, minimum=0, maximum=MAX_SEED - max(count - 1, 0))
+
+
+def _check_writable(option: str, target: Path, *, files: Sequence[str] = ()) -> None:
+    """Fail before the work, not after it: ``option``'s ``target`` can be written, a file or,
+    given the ``files`` it gets, a folder (created with its parents where missing)."""
+    if files:
+        if target.exists() and not target.is_dir():
+            raise ConfigurationError(f"{option} {target}: not a folder")
+        for name in files:
+            file = target / name
+            if file.is_dir() or (file.exists() and not os.access(file, os.W_OK)):
+                raise ConfigurationError(f"{option} {target}: {file} cannot be written")
+        folder = target
+    else:
+        if target.is_dir() or (target.exists() and not os.access(target, os.W_OK)):
+            raise ConfigurationError(f"{option} {target}: cannot be written (a folder, or read-only)")
+        folder = target.parent
+    existing = next(p for p in [folder, *folder.parents] if p.exists())
+    if not existing.is_dir():
+        raise ConfigurationError(f"{option} {target}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigurationError(f"{option} {target}: cannot write in {existing}")
+
+
+@contextmanager
+def _writing(option: str, target: Path) -> Iterator[None]:
+    """Writing the outputs of ``option``: an OS error (the disk full, say) as one line."""
+    try:
+        yield
+    except OSError as exc:
+        raise ActiveSlamError(f"{option} {target}: cannot be written: {exc}") from None
 
 
 def _progress_wanted(args: argparse.Namespace) -> bool:
@@ -116,13 +154,17 @@ def _planner(args: argparse.Namespace, registry: Registry) -> Any:
 
 def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
+    _check_seeds(args)
+    if args.plot:
+        _check_writable("--plot", Path(args.plot))
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     run = simulate(scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args))
     if args.plot:
         from .plot import run_figure, save_figure
 
-        save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
+        with _writing("--plot", Path(args.plot)):
+            save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
     if args.json:
         print(_json(run.to_dict()))
         return 0
@@ -135,6 +177,41 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final pose error    {_pose_error(run)}")
     if args.plot:
         print(f"figure written to   {args.plot}")
+    return 0
+
+
+def command_animate(args: argparse.Namespace, registry: Registry) -> int:
+    """Run one closed-loop simulation and write it as an animation, one frame per step."""
+    from .plot import animate, check_animation_settings
+
+    check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = _planner(args, registry)
+    beliefs: list[Any] = []
+    run = simulate(
+        scenario,
+        planner,
+        steps=args.steps,
+        seed=args.seed,
+        progress=_progress_wanted(args),
+        on_step=lambda k, belief: beliefs.append(belief),
+    )
+    frames = animate(
+        run,
+        beliefs,
+        args.out,
+        sensor=scenario.sensor,
+        objective=args.objective or _options(args.option).get("objective", DEFAULT_OBJECTIVE),
+        registry=registry,
+        fps=args.fps,
+        dpi=args.dpi,
+        every=args.every,
+        progress=_progress_wanted(args),
+    )
+    if args.json:
+        print(_json({"out": args.out, "frames": frames, **run.to_dict()}))
+        return 0
+    print(f"animation written to {args.out}: {frames} frames of {run.planner} on {scenario.name}")
     return 0
 
 
@@ -154,6 +231,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         )
         if args.steps_left is not None:
             raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
+    _check_seeds(args)
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     given = args.steps_left if args.steps_left is not None else args.horizon
@@ -167,10 +245,11 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         "steps_left": steps_left,
         "control": result.control.tolist(),
         "sequence": result.sequence.tolist(),
-        "sequence_indices": list(result.sequence_indices),
+        "sequence_indices": None if result.sequence_indices is None else list(result.sequence_indices),
         "objective": result.objective,
         "nodes": result.nodes,
         "seconds": result.seconds,
+        **result.details,
     }
     if args.json:
         print(_json(record))
@@ -178,9 +257,14 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
     print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
     print(f"control now          {record['control']}")
-    print(f"planned indices      {record['sequence_indices']}")
+    if result.sequence_indices is None:
+        print(f"planned controls     {record['sequence']}")
+    else:
+        print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
     print(f"predicted objective  {objective}")
+    for key, value in result.details.items():
+        print(f"{key.replace('_', ' '):<20} {value:.6g}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
 
@@ -189,6 +273,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     """Monte Carlo NEES of the robot pose: is the filter consistent on this scenario?"""
     from .consistency import nees_study
 
+    _check_seeds(args, args.runs)
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     summary = nees_study(
@@ -331,6 +416,8 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
     experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
+    if args.out:
+        _check_writable("--out", Path(args.out), files=TABLE1_FILES)
     timeout = _run_timeout(args)
     store = _open_store(args.db) if args.db else None
     try:
@@ -357,15 +444,19 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         if store is not None:
             store.close()
     text = experiments.format_table1(table)
+    print(_json(table.to_dict()) if args.json else text, flush=True)  # shown even if --out fails
     if args.out:
-        _write_table1_outputs(table, text, Path(args.out), steps)
-    if args.json:
-        print(_json(table.to_dict()))
-    else:
-        print(text)
-        if args.out:
+        with _writing("--out", Path(args.out)):
+            _write_table1_outputs(table, text, Path(args.out), steps)
+        if not args.json:
             print(f"table, figures and JSON written to {args.out}")
     return 0
+
+
+TABLE1_FILES = ("table1.txt", "table1.json", "fig1.png", "trace.png")
+"""What ``table1 --out DIR`` writes in DIR."""
+REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png")
+"""What ``report --out DIR`` writes in DIR."""
 
 
 def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
@@ -391,6 +482,8 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     from .executors import run_sweep
     from .sweepfile import load_sweep
 
+    if args.db == ":memory:":
+        raise ConfigurationError("--db :memory: would keep no result; give a file (created if new)")
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
     timeout = _run_timeout(args)
     with _interruptible(), _executor(args) as (executor, workers), _open_store(args.db) as store:
@@ -417,7 +510,16 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
         f"{result.already_stored} already stored, {result.ran} ran ({result.failed} failed) "
         f"in {result.seconds:.1f} s"
     )
+    for owner, count in result.taken_over.items():
+        print(f"{count} of them claimed by {owner}, a sweep that died: taken over")
     note = f", {result.failed_in_store} of them failed" if result.failed_in_store else ""
+    if result.left_to_others:
+        others = ", ".join(f"{count} by {owner}" for owner, count in result.left_to_others.items())
+        print(
+            f"store {args.db}: {result.runs - sum(result.left_to_others.values())} of the {result.runs} "
+            f"runs stored{note}; the others are being run by another sweep on this store ({others})"
+        )
+        return 0
     print(
         f"store {args.db}: all {result.runs} runs of the sweep stored{note}; see: activeslam report {args.db}"
     )
@@ -430,7 +532,9 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
     from .runs import OWN_METRIC
     from .store import ResultStore
 
-    with ResultStore(args.db, create=False) as store:
+    if args.out:
+        _check_writable("--out", Path(args.out), files=REPORT_FILES)
+    with ResultStore(args.db, read_only=True) as store:
         defaults = store.report_defaults()
         outcomes = store.outcomes()
     metric = args.metric or defaults.get("metric") or OWN_METRIC
@@ -441,11 +545,12 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
         from .plot import save_figure
 
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "report.txt").write_text(text + "\n", encoding="utf-8")
-        (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
-        for name, figure in report_figures(report).items():
-            save_figure(figure, out / name)
+        with _writing("--out", out):
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "report.txt").write_text(text + "\n", encoding="utf-8")
+            (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
+            for name, figure in report_figures(report).items():
+                save_figure(figure, out / name)
     if args.json:
         print(_json(report.to_dict()))
         return 0
@@ -538,6 +643,26 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.set_defaults(handler=command_simulate)
+
+    anim = commands.add_parser("animate", help="run one closed-loop simulation and write it as an animation")
+    _add_run_arguments(anim)
+    anim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
+    anim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    anim.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.gif",
+        help="the animation: .gif, or .mp4 when ffmpeg is installed",
+    )
+    anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
+    anim.add_argument(
+        "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
+    )
+    anim.add_argument(
+        "--every", type=int, default=1, help="draw every N-th step, and the last (default 1: every step)"
+    )
+    anim.add_argument("--json", action="store_true", help="print the run as JSON")
+    anim.set_defaults(handler=command_animate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
     _add_run_arguments(plan)

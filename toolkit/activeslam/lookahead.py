@@ -22,7 +22,7 @@ problem:
   formed.
 
 Two backends do that algebra: ``numpy`` (the reference) and ``numba`` (compiled loops
-over nodes, :mod:`activeslam._kernels`; built ahead of time at install, so that a fresh
+over nodes, ``activeslam._kernels``; built ahead of time at install, so that a fresh
 process pays no compiler start-up, else compiled by numba on first use).
 """
 
@@ -54,7 +54,7 @@ DEFAULT_MEMORY_MB = 512.0
 
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
-m = 7, |U| = 7 on one core); a larger search is refused before it starts."""
+m = 7, ``|U| = 7`` on one core); a larger search is refused before it starts."""
 
 BACKENDS = ("numpy", "numba")
 
@@ -83,9 +83,16 @@ class Children:
 
 
 def children_of(
-    problem: PlanningProblem, poses: Array, landmarks: Array, parent_of: Indices, controls: Array
+    problem: PlanningProblem,
+    poses: Array,
+    landmarks: Array,
+    parent_of: Indices,
+    controls: Array,
+    seen: Mask | None = None,
 ) -> Children:
-    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models."""
+    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models; the
+    landmarks each child observes are the sensor's ``visible`` from its predicted pose, or
+    ``seen`` (``(B, m)``) when given."""
     motion, sensor = problem.motion, problem.sensor
     start = poses[parent_of]
     f1, f2 = motion.jacobians(start, controls)
@@ -101,7 +108,8 @@ def children_of(
             np.zeros((batch, 0, k, ROBOT_DIM)),
             np.zeros((batch, 0, k, LANDMARK_DIM)),
         )
-    seen = sensor.visible(predicted, landmarks)
+    if seen is None:
+        seen = sensor.visible(predicted, landmarks)
     # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
     # the predicted pose, say); both backends read the Jacobians of the seen ones only.
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -224,7 +232,7 @@ numba, needed only without it, takes a third of a second to start."""
 @cache
 def compiled_kernels() -> ModuleType:
     """The kernels of the ``numba`` backend: the build made ahead of time from the current
-    source if it is installed, else :mod:`activeslam._kernels` compiled by numba."""
+    source if it is installed, else ``activeslam._kernels`` compiled by numba."""
     return _AHEAD_OF_TIME_KERNELS or importlib.import_module("._kernels", __package__)
 
 
@@ -234,7 +242,7 @@ def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:
 
 
 def _kernel_children(c: Children) -> tuple[NDArray[Any], ...]:
-    """A batch of children as the kernels' typed tuple (:data:`activeslam._kernels.SIGNATURES`)."""
+    """A batch of children as the kernels' typed tuple (``activeslam._kernels.SIGNATURES``)."""
     return (
         _c_array(c.parent_of, np.int64),
         _c_array(c.f1),
@@ -363,10 +371,11 @@ class LookaheadEngine:
         *,
         leaf: bool,
         weights: Array | None = None,
+        seen: Mask | None = None,
     ) -> tuple[Array, Array]:
         """Children's poses and either their objectives (``leaf``; from the diagonal
         ``weights`` when the objective has them) or their covariances."""
-        c = children_of(self.problem, poses, landmarks, parent_of, controls)
+        c = children_of(self.problem, poses, landmarks, parent_of, controls, seen)
         if leaf and weights is not None:
             return c.poses, self.algebra.leaf_values(covs, c, weights)
         children = self.algebra.child_covariances(covs, c)
@@ -375,12 +384,35 @@ class LookaheadEngine:
         return c.poses, children
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence."""
-        controls = self._controls(indices)
+        """``(pose, P)`` after each step of one control sequence, predicted under
+        Assumptions II and III (eq. 13 and 16: noise-free motion, each visible landmark
+        observed at its estimate).
+
+        Parameters
+        ----------
+        belief
+            The belief the sequence starts from.
+        indices
+            The sequence, as rows of ``U``.
+
+        Returns
+        -------
+        list of tuple
+            One ``(pose (3,), P (M, M))`` per step.
+
+        Raises
+        ------
+        ConfigurationError
+            If ``indices`` is empty or names a row ``U`` does not have.
+        """
+        return self.rollout_controls(belief, self._controls(indices))
+
+    def rollout_controls(self, belief: Belief, controls: Array) -> list[tuple[Array, Array]]:
+        """``(pose, P)`` after each step of one sequence of any controls ``(L, control_dim)``."""
         poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
         landmarks = belief.landmark_means
         path = []
-        for u in controls:
+        for u in np.asarray(controls, dtype=float):
             poses, covs = self._expand(
                 poses, covs, landmarks, np.zeros(1, dtype=np.int64), u[None], leaf=False
             )
@@ -388,19 +420,78 @@ class LookaheadEngine:
         return path
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
-        """Objective after the last step of one control sequence (as the search computes it)."""
-        controls = self._controls(indices)
-        poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
+        """Objective after the last step of one control sequence (as the search computes it),
+        a float; parameters and errors as :meth:`rollout`'s."""
+        return float(self.evaluate_controls(belief, self._controls(indices)[None])[0])
+
+    def evaluate_controls(self, belief: Belief, sequences: Array, seen: Mask | None = None) -> Array:
+        """Objectives after the last step of a batch of sequences of any controls ``(B, L,
+        control_dim)``, all from ``belief``, in one pass of ``L`` batched steps.
+
+        ``seen`` (``(B, L, m)``), when given, fixes the landmarks observed at each step
+        instead of the sensor's ``visible`` from the predicted pose (a finite-difference
+        gradient on one smooth piece of the objective, :mod:`activeslam.refine`).
+        """
+        sequences = np.asarray(sequences, dtype=float)
+        dim = self.problem.motion.control_dim
+        if sequences.ndim != 3 or sequences.shape[1] < 1 or sequences.shape[2] != dim:
+            raise ConfigurationError(f"sequences must have shape (B, L >= 1, {dim}), got {sequences.shape}")
+        batch, length = sequences.shape[:2]
+        poses = np.repeat(belief.robot_mean[None, :], batch, axis=0)
+        state = np.repeat(belief.cov[None], batch, axis=0)  # covariances, at the end objectives
         landmarks = belief.landmark_means
-        one = np.zeros(1, dtype=np.int64)
-        for u in controls[:-1]:
-            poses, covs = self._expand(poses, covs, landmarks, one, u[None], leaf=False)
+        own = np.arange(batch, dtype=np.int64)
         weights = self._weights(belief.num_states)
-        _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True, weights=weights)
-        return float(values[0])
+        for step in range(length):
+            poses, state = self._expand(
+                poses,
+                state,
+                landmarks,
+                own,
+                sequences[:, step],
+                leaf=step + 1 == length,
+                weights=weights,
+                seen=None if seen is None else seen[:, step],
+            )
+        return state
+
+    def visible_along(self, belief: Belief, controls: Array) -> Mask:
+        """``(L, m)`` the landmarks in the state that the sensor sees from each predicted pose
+        of one sequence of controls ``(L, control_dim)``."""
+        pose, poses = belief.robot_mean[None, :], []
+        for u in np.asarray(controls, dtype=float):
+            pose = self.problem.motion.step(pose, u[None])  # batched, as children_of steps
+            poses.append(pose[0])
+        landmarks = belief.landmark_means
+        if landmarks.shape[0] == 0:
+            return np.zeros((len(poses), 0), dtype=bool)
+        return np.asarray(self.problem.sensor.visible(np.array(poses), landmarks), dtype=bool)
 
     def search(self, belief: Belief, horizon: int) -> SearchResult:
-        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
+        """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first.
+
+        An exhaustive search of the tree (eq. 13 and 16 at every node), in chunks that keep
+        its working memory under the engine's bound.
+
+        Parameters
+        ----------
+        belief
+            The belief at the root.
+        horizon
+            The search depth ``N``, at least 1.
+
+        Returns
+        -------
+        SearchResult
+            The best sequence, its objective and the nodes visited.
+
+        Raises
+        ------
+        SearchTooLargeError
+            If the tree has more nodes than the engine's ``max_nodes``, before any work.
+        ConfigurationError
+            If ``horizon`` is not a positive integer.
+        """
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
         nodes = self.node_count(horizon)

@@ -2,17 +2,26 @@
 
 Only the process driving a study writes, one transaction per finished run, in WAL mode
 with full synchronisation: a study killed at any moment leaves every run it finished
-stored and none half-written, and starting it again runs only the missing keys. The
-schema is versioned (``meta.schema_version``) and documented in ``docs/studies.md``.
+stored and none half-written, and starting it again runs only the missing keys. A sweep
+claims the keys it runs (:meth:`ResultStore.claim`), so two sweeps on one store never run
+a key twice, and the claims of a process that died are taken over. The schema is
+versioned (``meta.schema_version``) and documented in ``docs/studies.md``.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import json
+import os
+import socket
 import sqlite3
-from collections.abc import Iterable, Iterator, Mapping
-from contextlib import contextmanager
+import threading
+import time
+import uuid
+from collections import Counter
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import closing, contextmanager, suppress
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +29,7 @@ from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -31,9 +40,30 @@ CREATE TABLE paths (
     est_poses  TEXT NOT NULL
 )"""
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE}
-"""The statement that upgrades a store of each older version to the next one: version 2
-adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``)."""
+CLAIMS_TABLES = """
+CREATE TABLE claimants (
+    id         TEXT PRIMARY KEY,
+    host       TEXT NOT NULL,
+    pid        INTEGER NOT NULL,
+    started_at TEXT NOT NULL,
+    heartbeat  REAL NOT NULL
+);
+CREATE TABLE claims (
+    key      TEXT PRIMARY KEY,
+    claimant TEXT NOT NULL REFERENCES claimants (id)
+)"""
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES}
+"""The statements that upgrade a store of each older version to the next one: version 2
+adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
+``claimants`` and ``claims`` tables (the keys live sweeps are running)."""
+
+TABLES: dict[int, frozenset[str]] = {
+    1: frozenset({"meta", "runs", "sweeps"}),
+    2: frozenset({"meta", "runs", "sweeps", "paths"}),
+    3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
+}
+"""The tables a store of each known version has (a store lacking one is refused)."""
 
 SCHEMA = (
     """
@@ -75,6 +105,8 @@ CREATE TABLE sweeps (
 );
 """
     + PATHS_TABLE
+    + ";"
+    + CLAIMS_TABLES
 )
 
 COLUMNS = (
@@ -114,79 +146,240 @@ def _now() -> str:
     return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
 
 
+HEARTBEAT_SECONDS = 10.0
+"""How often a sweep holding claims tells the store it is alive."""
+STALE_SECONDS = 120.0
+"""A claimant silent for longer is taken for dead (a sweep on another host, or a pid that
+another process now has); clocks of the hosts sharing a store must agree within this."""
+
+
+@dataclass(frozen=True)
+class Claimant:
+    """A process holding claims on a store's keys: ``host:pid``, and when it last said it
+    was alive (seconds since the epoch)."""
+
+    id: str
+    host: str
+    pid: int
+    heartbeat: float
+
+    def __str__(self) -> str:
+        return f"{self.host}:{self.pid}"
+
+    def alive(self, now: float) -> bool:
+        """A fresh heartbeat, and on this host a process of that pid still running."""
+        if now - self.heartbeat > STALE_SECONDS:
+            return False
+        return self.host != socket.gethostname() or _running(self.pid)
+
+
+def _running(pid: int) -> bool:
+    """Whether a process of ``pid`` runs on this host (a zombie, killed but not yet
+    reaped, does not)."""
+    if os.name != "posix":
+        return True  # no cheap check: the heartbeat decides
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    with suppress(OSError, IndexError):
+        if Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+            return False
+    return True
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What :meth:`ResultStore.claim` found and took among the keys asked for."""
+
+    mine: tuple[str, ...]
+    """The keys this store object now holds, in the order asked: to run."""
+    stored: int
+    """Keys asked for that are stored already (and not retried)."""
+    others: Mapping[str, int] = field(default_factory=dict)
+    """Keys held by other live sweeps, by ``host:pid``: they are running them."""
+    taken_over: Mapping[str, int] = field(default_factory=dict)
+    """Keys whose claimant was dead (killed, or silent too long), by ``host:pid``."""
+
+
+def _read_only_uri(file: Path) -> str:
+    """The URI of a read-only connection to ``file`` that writes nothing beside it either:
+    ``immutable`` when no ``-wal`` or ``-journal`` file is there (everything committed is in
+    the file itself, and SQLite then needs no ``-shm`` file, so read-only media work), else
+    ``mode=ro``, which reads what the journal holds through the files already there."""
+    settled = not any(Path(f"{file}{suffix}").exists() for suffix in ("-wal", "-journal"))
+    return file.resolve().as_uri() + "?mode=ro" + ("&immutable=1" if settled else "")
+
+
+def _schema_version(db: sqlite3.Connection) -> str | None:
+    found = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
+    return None if found is None else str(found[0])
+
+
+def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset[str]]:
+    """The schema version of the store open (read-only) in ``db`` and its tables, or
+    :class:`StoreError` saying why it is no store this activeslam can use; ``None`` for an
+    empty database."""
+    try:
+        listed = db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+        tables = frozenset(row[0] for row in listed)
+        if not tables:
+            return None, tables
+        if "meta" not in tables:
+            raise StoreError(f"{path}: an SQLite database but not an activeslam results store")
+        text = _schema_version(db)
+        if text not in {str(v) for v in TABLES}:
+            raise StoreError(
+                f"{path}: results store schema version {text or 'missing'}; "
+                f"this activeslam reads version {SCHEMA_VERSION}"
+            )
+        version = int(text)
+        missing = sorted(TABLES[version] - tables)
+        if missing:
+            raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
+        columns = {row[1] for row in db.execute("PRAGMA table_info(runs)")}
+        lacking = [c for c in COLUMNS if c not in columns]
+        if lacking:
+            raise StoreError(f"{path}: a results store whose runs table lacks {', '.join(lacking)}")
+        problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
+        if problem != "ok":
+            first = " ".join(str(problem).replace("*** in database main ***", "").split())
+            raise StoreError(f"{path}: a damaged results store ({first})")
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path}: not a results store ({exc})") from None
+    return version, tables
+
+
 class ResultStore:
     """An SQLite results store, created on first use (``create=False``: it must exist).
+
+    An existing file is validated through a read-only connection before anything is
+    written to it, so a file that is refused (not SQLite, another program's database,
+    another schema version, damaged) is left byte for byte as it was. ``read_only=True``
+    never writes at all (``activeslam report``; a store on read-only media): it reads
+    every schema version this activeslam knows, without upgrading it.
 
     ``":memory:"`` gives a store that lives as long as the object. Use it as a context
     manager, or call :meth:`close`.
     """
 
-    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True, read_only: bool = False) -> None:
         self.path = str(path)
-        memory = self.path == ":memory:"
-        if not memory and not create and not Path(self.path).is_file():
+        self.read_only = read_only
+        self._claimant = Claimant(uuid.uuid4().hex, socket.gethostname(), os.getpid(), 0.0)
+        self._heartbeat: tuple[threading.Event, threading.Thread] | None = None
+        file = Path(self.path)
+        version = None
+        if self.path == ":memory:":
+            if read_only:
+                raise StoreError(":memory: is no results store to read; give a file")
+        elif file.exists():
+            if not file.is_file():
+                raise StoreError(f"{self.path}: not a file, so not a results store")
+            reader = self._connect(_read_only_uri(file), uri=True)
+            try:
+                version, self._tables = _validated(reader, self.path)
+                if version is None and (read_only or not create):
+                    raise StoreError(f"{self.path}: an empty database, not a results store")
+            except BaseException:
+                reader.close()
+                raise
+            if read_only:
+                self._db = reader
+                return
+            reader.close()
+        elif read_only or not create:
             raise StoreError(f"{self.path}: no such results store")
+        self._db = self._connect(self.path)
         try:
-            self._db = sqlite3.connect(self.path, isolation_level=None, timeout=60.0)
-        except sqlite3.Error as exc:
-            raise StoreError(f"{self.path}: cannot be opened: {exc}") from None
-        try:
-            self._prepare(create=create, memory=memory)
+            if self.path != ":memory:":
+                self._db.execute("PRAGMA journal_mode = WAL")
+            self._db.execute("PRAGMA synchronous = FULL")
+            self._tables = self._create() if version is None else self._upgrade()
         except sqlite3.DatabaseError as exc:
             self._db.close()
-            raise StoreError(f"{self.path}: not a results store ({exc})") from None
-        except StoreError:
+            raise StoreError(f"{self.path}: cannot be prepared for writing ({exc})") from None
+        except BaseException:
             self._db.close()
             raise
 
-    def _prepare(self, *, create: bool, memory: bool) -> None:
-        tables = {row[0] for row in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if not memory:
-            self._db.execute("PRAGMA journal_mode = WAL")
-        self._db.execute("PRAGMA synchronous = FULL")
-        if not tables:
-            if not create:
-                raise StoreError(f"{self.path}: an empty database, not a results store")
-            with self._transaction():
-                for statement in SCHEMA.split(";"):
-                    if statement.strip():
-                        self._db.execute(statement)
-                self._db.executemany(
-                    "INSERT INTO meta (name, value) VALUES (?, ?)",
-                    [
-                        ("schema_version", str(SCHEMA_VERSION)),
-                        ("created_by", f"activeslam {__version__}"),
-                        ("created_at", _now()),
-                    ],
-                )
-            return
-        if "meta" not in tables:
-            raise StoreError(f"{self.path}: an SQLite database but not an activeslam results store")
-        found = self._db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
-        version = found[0] if found else None
-        while version in {str(v) for v in MIGRATIONS}:
-            with self._transaction():
-                self._db.execute(MIGRATIONS[int(version)])
-                version = str(int(version) + 1)
-                self._db.execute("UPDATE meta SET value = ? WHERE name = 'schema_version'", (version,))
-        if version != str(SCHEMA_VERSION):
-            raise StoreError(
-                f"{self.path}: results store schema version {found[0] if found else 'missing'}; "
-                f"this activeslam reads version {SCHEMA_VERSION}"
+    def _connect(self, target: str, *, uri: bool = False) -> sqlite3.Connection:
+        try:
+            return sqlite3.connect(target, uri=uri, isolation_level=None, timeout=60.0)
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: cannot be opened: {exc}") from None
+
+    def _create(self) -> frozenset[str]:
+        """Lay out the tables of :data:`SCHEMA_VERSION` in an empty database."""
+        with self._transaction():
+            self._execute_script(SCHEMA)
+            self._db.executemany(
+                "INSERT INTO meta (name, value) VALUES (?, ?)",
+                [
+                    ("schema_version", str(SCHEMA_VERSION)),
+                    ("created_by", f"activeslam {__version__}"),
+                    ("created_at", _now()),
+                ],
             )
+        return TABLES[SCHEMA_VERSION]
+
+    def _execute_script(self, script: str) -> None:
+        """Each statement of ``script`` (``;``-separated), inside the open transaction."""
+        for statement in script.split(";"):
+            if statement.strip():
+                self._db.execute(statement)
+
+    def _upgrade(self) -> frozenset[str]:
+        """Apply :data:`MIGRATIONS` up to :data:`SCHEMA_VERSION`, one transaction a version
+        (the version is read again in each, in case another process upgraded it meanwhile)."""
+        while True:
+            with self._transaction():
+                version = int(_schema_version(self._db) or SCHEMA_VERSION)  # validated: known
+                if version >= SCHEMA_VERSION:
+                    return TABLES[SCHEMA_VERSION]
+                self._execute_script(MIGRATIONS[version])
+                self._db.execute(
+                    "UPDATE meta SET value = ? WHERE name = 'schema_version'", (str(version + 1),)
+                )
 
     @contextmanager
-    def _transaction(self) -> Iterator[None]:
-        self._db.execute("BEGIN IMMEDIATE")
+    def _transaction(self, what: str = "the store's tables") -> Iterator[None]:
+        """One write transaction; an SQLite error (a full disk, a read-only file) rolls it
+        back whole and is raised as a :class:`StoreError` saying what was not stored."""
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield
+                self._db.execute("COMMIT")
+            except BaseException:
+                if self._db.in_transaction:
+                    self._db.execute("ROLLBACK")
+                raise
+        except sqlite3.DatabaseError as exc:
+            with suppress(StoreError):
+                what += f"; {len(self)} runs are stored"
+            if getattr(exc, "sqlite_errorname", "") == "SQLITE_FULL":
+                raise StoreError(
+                    f"{self.path}: the disk or the store is full ({exc}): {what}; make room "
+                    "and run the same command again to resume"
+                ) from None
+            raise StoreError(f"{self.path}: cannot write ({exc}): {what}") from None
+
+    @contextmanager
+    def _reading(self) -> Iterator[None]:
+        """Reads: an SQLite error (a page damaged since the store was opened) as a
+        :class:`StoreError`."""
         try:
             yield
-        except BaseException:
-            self._db.execute("ROLLBACK")
-            raise
-        self._db.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{self.path}: cannot be read ({exc})") from None
 
     def close(self) -> None:
-        """Close the database (everything put is already committed)."""
+        """Release this object's claims and close the database (everything put is already
+        committed)."""
+        self.release()
         self._db.close()
 
     def __enter__(self) -> ResultStore:
@@ -202,14 +395,17 @@ class ResultStore:
 
     def meta(self) -> dict[str, str]:
         """The ``meta`` table: ``schema_version``, ``created_by``, ``created_at``."""
-        return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
+        with self._reading():
+            return dict(self._db.execute("SELECT name, value FROM meta").fetchall())
 
     def stored(self) -> dict[str, str]:
         """Status (``ok`` or ``failed``) of every stored key."""
-        return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+        with self._reading():
+            return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
 
     def __len__(self) -> int:
-        return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        with self._reading():
+            return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
     def put(self, outcome: Outcome, *, keep_paths: bool = False) -> bool:
         """Store one outcome in its own transaction; ``False`` if the key was already stored
@@ -243,8 +439,10 @@ class ResultStore:
             )
         else:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
-        with self._transaction():
+        what = f"run {spec.key[:12]} ({spec.planner} on {spec.scenario}, seed {spec.seed}) was not stored"
+        with self._transaction(what):
             cursor = self._db.execute(_INSERT, [row[c] for c in COLUMNS])
+            self._db.execute("DELETE FROM claims WHERE key = ?", (spec.key,))
             if cursor.rowcount > 0 and keep_paths and isinstance(outcome, RunSummary):
                 self._db.execute(
                     "INSERT OR REPLACE INTO paths (key, true_poses, est_poses) VALUES (?, ?, ?)",
@@ -255,21 +453,31 @@ class ResultStore:
     def paths(self, key: str) -> tuple[list[list[float]], list[list[float]]] | None:
         """The true and estimated poses ``(N+1, 3)`` of a run stored with ``keep_paths``,
         or ``None`` if its poses were not kept."""
-        row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
+        if "paths" not in self._tables:  # a version-1 store, read without upgrading it
+            return None
+        with self._reading():
+            row = self._db.execute("SELECT true_poses, est_poses FROM paths WHERE key = ?", (key,)).fetchone()
         return None if row is None else (json.loads(row[0]), json.loads(row[1]))
 
     def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
         """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
         in the order they were stored."""
-        if keys is None:
-            rows = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs ORDER BY rowid").fetchall()
-            return [_outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
-        found: list[Outcome] = []
-        for key in keys:
-            r = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs WHERE key = ?", (key,)).fetchone()
-            if r is not None:
-                found.append(_outcome(dict(zip(COLUMNS, r, strict=True))))
-        return found
+        select = f"SELECT {', '.join(COLUMNS)} FROM runs"
+        with self._reading():
+            if keys is None:
+                rows = self._db.execute(f"{select} ORDER BY rowid").fetchall()
+            else:
+                found = (self._db.execute(f"{select} WHERE key = ?", (key,)).fetchone() for key in keys)
+                rows = [r for r in found if r is not None]
+        return [self._outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
+
+    def _outcome(self, row: Mapping[str, Any]) -> Outcome:
+        try:
+            return _outcome(row)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise StoreError(
+                f"{self.path}: run {str(row['key'])[:12]}: a malformed row ({type(exc).__name__}: {exc})"
+            ) from None
 
     def results(self) -> dict[str, dict[str, Any]]:
         """The deterministic part of every stored outcome by key (for comparing stores)."""
@@ -277,18 +485,95 @@ class ResultStore:
 
     def record_sweep(self, name: str, source: str, document: Mapping[str, Any], runs: int) -> None:
         """Note that a sweep started on this store (its ``[report]`` table gives report defaults)."""
-        with self._transaction():
+        with self._transaction(f"sweep {name} was not recorded"):
             self._db.execute(
                 "INSERT INTO sweeps (name, source, document, runs, started_at) VALUES (?, ?, ?, ?, ?)",
                 (name, source, canonical_json(dict(document)), runs, _now()),
             )
 
+    def claim(self, keys: Sequence[str], *, retry_failed: bool = False) -> Claim:
+        """Claim the ``keys`` that are not stored (and the failed ones with ``retry_failed``)
+        and that no live claimant holds, in one transaction; the claims of dead claimants
+        are taken over. While this object holds claims, a thread keeps its heartbeat fresh;
+        :meth:`release` (or :meth:`close`) gives them up, and :meth:`put` drops each key's."""
+        now = time.time()
+        with self._transaction("no key was claimed"):
+            stored = dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            todo = [k for k in keys if k not in stored or (retry_failed and stored[k] == "failed")]
+            claimants = {
+                row[0]: Claimant(*row)
+                for row in self._db.execute("SELECT id, host, pid, heartbeat FROM claimants")
+            }
+            me = self._claimant
+            dead = [(i,) for i, c in claimants.items() if i != me.id and not c.alive(now)]
+            busy = {i for i in claimants if i != me.id} - {i for (i,) in dead}
+            held = dict(self._db.execute("SELECT key, claimant FROM claims").fetchall())
+            self._db.executemany("DELETE FROM claims WHERE claimant = ?", dead)
+            self._db.executemany("DELETE FROM claimants WHERE id = ?", dead)
+            mine = tuple(k for k in todo if held.get(k) not in busy)
+            if mine:
+                self._db.execute(
+                    "INSERT OR REPLACE INTO claimants (id, host, pid, started_at, heartbeat) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (me.id, me.host, me.pid, _now(), now),
+                )
+                self._db.executemany(
+                    "INSERT OR REPLACE INTO claims (key, claimant) VALUES (?, ?)", [(k, me.id) for k in mine]
+                )
+
+        def owner(key: str) -> str:
+            known = claimants.get(held[key])
+            return str(known) if known is not None else "unknown"
+
+        others = Counter(owner(k) for k in todo if held.get(k) in busy)
+        taken = Counter(owner(k) for k in mine if held.get(k) not in {None, me.id})
+        if mine:
+            self._keep_alive()
+        return Claim(mine, len(keys) - len(todo), dict(others), dict(taken))
+
+    def _keep_alive(self) -> None:
+        """Start the heartbeat thread (once), on its own connection."""
+        if self._heartbeat is not None or self.path == ":memory:":
+            return
+        stop = threading.Event()
+        claimant, path = self._claimant.id, self.path
+
+        def beat() -> None:
+            with closing(sqlite3.connect(path, isolation_level=None, timeout=1.0)) as db:
+                while not stop.wait(HEARTBEAT_SECONDS):
+                    with suppress(sqlite3.Error):  # a full disk, a busy store: the next beat
+                        db.execute("UPDATE claimants SET heartbeat = ? WHERE id = ?", (time.time(), claimant))
+
+        thread = threading.Thread(target=beat, name="activeslam-store-heartbeat", daemon=True)
+        thread.start()
+        self._heartbeat = (stop, thread)
+
+    def release(self) -> None:
+        """Give up every claim of this object (what it did not store is free to run again).
+        Best effort: claims left by a failure here are a dead claimant's once this process
+        ends or its heartbeat goes stale."""
+        if self._heartbeat is not None:
+            stop, thread = self._heartbeat
+            stop.set()
+            thread.join(timeout=2.0)  # at most one beat's busy wait: an interrupt ends soon
+            self._heartbeat = None
+        if self.read_only or "claims" not in self._tables:
+            return
+        with suppress(StoreError), self._transaction("the claims were not released"):
+            self._db.execute("DELETE FROM claims WHERE claimant = ?", (self._claimant.id,))
+            self._db.execute("DELETE FROM claimants WHERE id = ?", (self._claimant.id,))
+
     def report_defaults(self) -> dict[str, Any]:
         """The ``[report]`` table of the latest sweep started on this store (may be empty)."""
-        row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
+        with self._reading():
+            row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
         if row is None:
             return {}
-        report = json.loads(row[0]).get("report", {})
+        try:
+            document = json.loads(row[0])
+        except ValueError as exc:
+            raise StoreError(f"{self.path}: the latest sweep's document is malformed ({exc})") from None
+        report = document.get("report", {}) if isinstance(document, dict) else {}
         return dict(report) if isinstance(report, dict) else {}
 
 
