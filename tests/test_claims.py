@@ -131,7 +131,7 @@ def test_a_sweep_whose_runs_are_all_claimed_refuses_and_changes_nothing(tmp_path
     other_claimant(path, [s.key for s in sweep.runs], host="elsewhere", pid=42)
     with ResultStore(path) as store:
         with pytest.raises(StoreError, match="being run by another sweep on this store: elsewhere:42"):
-            run_sweep(sweep, store, workers=1)
+            run_sweep(sweep, store, in_process=True)
         assert len(store) == 0
     with contextlib.closing(sqlite3.connect(path)) as db:
         assert db.execute("SELECT COUNT(*) FROM sweeps").fetchone()[0] == 0
@@ -145,11 +145,11 @@ def test_a_sweep_shares_a_store_with_a_live_one_and_says_so(tmp_path, capsys):
     path = tmp_path / "r.sqlite"
     ResultStore(path).close()
     other_claimant(path, [s.key for s in load_sweep(sweep_file).runs[:3]], host="elsewhere", pid=42)
-    assert main(["sweep", str(sweep_file), "--db", str(path), "--workers", "1"]) == 0
+    assert main(["sweep", str(sweep_file), "--db", str(path), "--in-process"]) == 0
     out = capsys.readouterr().out
     assert "1 of the 4 runs stored; the others are being run by another sweep" in out
     assert "3 by elsewhere:42" in out
-    assert main(["sweep", str(sweep_file), "--db", str(path), "--workers", "1", "--json"]) == 2
+    assert main(["sweep", str(sweep_file), "--db", str(path), "--in-process", "--json"]) == 2
     assert "elsewhere:42 (3 runs)" in capsys.readouterr().err
 
 

@@ -55,12 +55,12 @@ def test_a_full_disk_stops_the_sweep_with_every_stored_run_whole(tmp_path):
     sweep = sweep_from_tables({**TINY, "seeds": 30, "keep_paths": True})
     with limited(tmp_path / "r.sqlite", 4) as store:
         with pytest.raises(StoreError, match=r"full .* runs are stored; make room and run the same"):
-            run_sweep(sweep, store, workers=1)
+            run_sweep(sweep, store, in_process=True)
         stored = store.stored()
         assert 0 < len(stored) < 30
         assert all(store.paths(key) is not None for key in stored)  # no run half-written
     with ResultStore(tmp_path / "r.sqlite") as store:  # room again: the sweep resumes
-        result = run_sweep(sweep, store, workers=1)
+        result = run_sweep(sweep, store, in_process=True)
         assert (result.already_stored, result.ran) == (len(stored), 30 - len(stored))
         assert set(store.stored()) == {spec.key for spec in sweep.runs}
 
@@ -69,7 +69,7 @@ def test_a_full_disk_ends_the_sweep_command_with_one_line(tmp_path, capsys, monk
     sweep = tmp_path / "s.toml"
     sweep.write_text('scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 3\nseeds = 30\n')
     monkeypatch.setattr(cli, "_open_store", lambda path: limited(path, 3))
-    assert main(["sweep", str(sweep), "--db", str(tmp_path / "r.sqlite"), "--workers", "1"]) == 2
+    assert main(["sweep", str(sweep), "--db", str(tmp_path / "r.sqlite"), "--in-process"]) == 2
     one_line_error(capsys, "the disk or the store is full", "runs are stored")
 
 
@@ -93,7 +93,7 @@ def test_a_sweep_built_by_hand_with_a_seed_too_large_fails_before_it_runs(tmp_pa
     huge = dataclasses.replace(sweep, runs=(dataclasses.replace(spec, seed=MAX_SEED + 1),))
     with ResultStore(tmp_path / "r.sqlite") as store:
         with pytest.raises(ConfigurationError, match="seed must be at most"):
-            run_sweep(huge, store, workers=1)
+            run_sweep(huge, store, in_process=True)
         assert len(store) == 0
     with contextlib.closing(sqlite3.connect(tmp_path / "r.sqlite")) as db:
         assert db.execute("SELECT COUNT(*) FROM sweeps").fetchone()[0] == 0  # nothing written
@@ -103,10 +103,10 @@ def test_the_largest_seed_is_stored_and_one_more_is_refused_before_the_run(tmp_p
     sweep = tmp_path / "s.toml"
     db = tmp_path / "r.sqlite"
     sweep.write_text(f'scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 3\nseeds = [{MAX_SEED}]\n')
-    assert main(["sweep", str(sweep), "--db", str(db), "--workers", "1"]) == 0
+    assert main(["sweep", str(sweep), "--db", str(db), "--in-process"]) == 0
     capsys.readouterr()
     sweep.write_text(f'scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 3\nseeds = [{MAX_SEED + 1}]\n')
-    assert main(["sweep", str(sweep), "--db", str(db), "--workers", "1"]) == 2
+    assert main(["sweep", str(sweep), "--db", str(db), "--in-process"]) == 2
     one_line_error(capsys, "seeds[0] must be at most")
     for command in (["simulate"], ["plan"], ["nees", "--runs", "2"]):
         assert main([*command, "paper-3", "--planner", "greedy", "--seed", str(MAX_SEED + 1)]) == 2
@@ -116,9 +116,9 @@ def test_the_largest_seed_is_stored_and_one_more_is_refused_before_the_run(tmp_p
 
 
 def test_a_store_in_memory_is_refused_by_sweep_and_never_suggested(tmp_path, capsys):
-    assert main(["sweep", "table1", "--db", ":memory:", "--workers", "1"]) == 2
+    assert main(["sweep", "table1", "--db", ":memory:", "--in-process"]) == 2
     one_line_error(capsys, "--db :memory: would keep no result")
-    assert main(["table1", "--seeds", "2", "--steps", "2", "--db", ":memory:", "--workers", "1"]) == 0
+    assert main(["table1", "--seeds", "2", "--steps", "2", "--db", ":memory:", "--in-process"]) == 0
     out = capsys.readouterr().out
     assert "Table I" in out
     assert "report" not in out

@@ -187,6 +187,8 @@ def table1(
     progress: bool = False,
     store: ResultStore | None = None,
     registry: Registry | None = None,
+    timeout: float | None = None,
+    in_process: bool = False,
 ) -> Table1:
     """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
     ``store`` (default: one in memory), skipping the runs it holds, then the table.
@@ -201,7 +203,7 @@ def table1(
         Where the runs run (a process pool, a Dask client's executor); default: a local
         pool of ``workers`` processes (see :func:`activeslam.executors.execute`).
     workers
-        Worker processes of the default pool (1: in this process).
+        Worker processes of the default pool.
     progress
         Show a progress bar over the runs.
     store
@@ -209,6 +211,10 @@ def table1(
     registry
         Checks the sweep and reads its scenarios (the runs themselves build the default
         registry in their worker processes).
+    timeout
+        Seconds one run may take (default: no limit); see :func:`activeslam.executors.execute`.
+    in_process
+        Run in this process, for debugging; see :func:`activeslam.executors.execute`.
 
     Returns
     -------
@@ -227,7 +233,15 @@ def table1(
     own = store is None
     target = ResultStore(":memory:") if store is None else store
     try:
-        run_sweep(sweep, target, executor=executor, workers=workers, progress=progress)
+        run_sweep(
+            sweep,
+            target,
+            executor=executor,
+            workers=workers,
+            progress=progress,
+            timeout=timeout,
+            in_process=in_process,
+        )
         outcomes = target.outcomes(spec.key for spec in sweep.runs)
     finally:
         if own:
