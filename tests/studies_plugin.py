@@ -8,8 +8,9 @@ first estimate lies east of ``threshold`` (which seeds those are follows from th
 only the first time (a flag file in the folder ``marker`` remembers), then runs normally;
 ``"sigkill"`` sends SIGKILL to its own process, ``"hang"`` never returns (a busy loop in
 Python), and ``"system-exit"``, ``"keyboard-interrupt"`` and ``"generator-exit"`` raise
-those exceptions. ``marker`` given with ``"hang"``: a file ``hanging-<pid>`` is
-made there first, so a test sees the hang has begun.
+those exceptions; ``"sleep"`` sleeps ``seconds``, then drives its circle. ``marker``
+given with ``"hang"``: a file ``hanging-<pid>`` is made there first, so a test sees the
+hang has begun.
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ BASE_EXCEPTIONS = {
 class Fragile(Circular):
     name = "fragile"
 
-    def __init__(self, index=0, threshold=0.0, mode="raise", marker=""):
+    def __init__(self, index=0, threshold=0.0, mode="raise", marker="", seconds=0.0):
         super().__init__(index)
         self.threshold = float(threshold)
         self.mode = mode
         self.marker = marker
+        self.seconds = float(seconds)
         self.started = False
 
     def plan(self, belief, steps_left, problem):
@@ -57,6 +59,9 @@ class Fragile(Circular):
                         time.sleep(0.01)
                 if self.mode in BASE_EXCEPTIONS:
                     raise BASE_EXCEPTIONS[self.mode]
+                if self.mode == "sleep":
+                    time.sleep(self.seconds)
+                    return super().plan(belief, steps_left, problem)
                 flag = Path(self.marker) / f"died-at-{x!r}"
                 if not flag.exists():
                     flag.touch()

@@ -96,8 +96,9 @@ def test_a_run_over_its_time_limit_is_stored_as_a_timeout_and_the_sweep_goes_on(
 
 def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, monkeypatch):
     """One worker, runs in chunks (the queue packs a kind's runs together once it is timed):
-    every run is shorter than the limit, while each chunk, and the wait of the runs behind
-    it, are longer; no run is stopped."""
+    every run sleeps 0.4 s, under the limit of 1.5 s, while a chunk of them, and the wait
+    of the runs behind it, are longer; no run is stopped."""
+    run_seconds, limit = 0.4, 1.5
     monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
     chunks = []
     take = _RunQueue.next
@@ -108,16 +109,13 @@ def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, 
         return chunk
 
     monkeypatch.setattr(_RunQueue, "next", recorded)
-    sweep = sweep_from_tables(
-        {"scenarios": ["paper-7"], "planners": ["greedy"], "steps": 30, "seeds": 16},
-        registry=default_registry(),
-    )
+    sleeper = {"name": "fragile", "options": {"threshold": -1e9, "mode": "sleep", "seconds": run_seconds}}
     store = ResultStore(":memory:")
-    run_sweep(sweep, store, workers=1, timeout=1.0)
+    run_sweep(fragile_sweep(sleeper), store, workers=1, timeout=limit)
     outcomes = store.outcomes()
     assert all(isinstance(o, RunSummary) for o in outcomes), [getattr(o, "error", "") for o in outcomes]
-    assert max(chunks) > 1
-    assert max(o.seconds for o in outcomes) < 1.0 < sum(o.seconds for o in outcomes)
+    assert max(chunks) * run_seconds > limit  # a chunk, and the wait behind it, outlast the limit
+    assert len(outcomes) * run_seconds > limit
 
 
 @pytest.mark.parametrize(
