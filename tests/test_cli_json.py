@@ -82,3 +82,28 @@ def test_an_error_without_json_stays_one_line_of_text(capsys, tmp_path, monkeypa
     assert len(captured.err.splitlines()) == 1
     assert captured.err.startswith(f"activeslam {argv[0]}: error: ")
     assert says in captured.err
+
+
+@pytest.mark.parametrize("as_json", [False, True])
+def test_an_interrupted_study_says_so_in_one_line_and_under_json_as_one_object(
+    capsys, tmp_path, monkeypatch, as_json
+):
+    """Ctrl-C during ``sweep`` ends with 130 and one line: text, or one JSON object."""
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("activeslam.executors.run_sweep", interrupted)
+    db = tmp_path / "results.sqlite"
+    argv = ["sweep", "table1", "--db", str(db), "--in-process", *(["--json"] if as_json else [])]
+    assert main(argv) == 130
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1
+    if as_json:
+        record = strict_loads(lines[0])
+        assert record == {"error": record["error"], "command": "sweep", "exit_code": 130}
+        assert record["error"].startswith("interrupted (SIGINT); ")
+    else:
+        assert lines[0].startswith("activeslam sweep: interrupted (SIGINT); ")

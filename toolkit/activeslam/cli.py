@@ -394,9 +394,17 @@ def _interrupted(args: argparse.Namespace, stored: str, exc: KeyboardInterrupt) 
     """The one-line note of an interrupted study, and its exit code: 128 + the signal's
     number (130 for SIGINT, 143 for SIGTERM), as a shell reports a process the signal ended."""
     signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
-    name = signal.Signals(signum).name
-    print(f"activeslam {args.command}: interrupted ({name}); {stored}", file=sys.stderr)
-    return 128 + signum
+    return _failed(args, f"interrupted ({signal.Signals(signum).name}); {stored}", 128 + signum)
+
+
+def _failed(args: argparse.Namespace, message: str, code: int) -> int:
+    """Say on stderr why the command ends, in one line (one JSON object under ``--json``),
+    and return its exit code."""
+    if getattr(args, "json", False):
+        print(_json({"error": message, "command": args.command, "exit_code": code}), file=sys.stderr)
+    else:
+        print(f"activeslam {args.command}: {_one_line(message)}", file=sys.stderr)
+    return code
 
 
 def _open_store(path: str) -> Any:
@@ -738,11 +746,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args, default_registry()))
     except ActiveSlamError as exc:
-        if getattr(args, "json", False):
-            print(_json({"error": str(exc), "command": args.command, "exit_code": 2}), file=sys.stderr)
-        else:
-            print(f"activeslam {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
-        return 2
+        return _failed(args, str(exc) if getattr(args, "json", False) else f"error: {exc}", 2)
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
