@@ -287,3 +287,41 @@ def test_a_store_read_for_a_report_is_opened_read_only(tmp_path, outcome):
             store._db.execute("CREATE TABLE scribble (x)")
         assert store.outcomes() == [outcome]
         assert sorted(p.name for p in tmp_path.iterdir()) == ["r.sqlite"]
+
+
+def _renamed_name_in_master(path):
+    """A store whose ``meta`` table's name in ``sqlite_master`` starts with a byte that is
+    no UTF-8 (a garbled page SQLite's quick check does not see)."""
+    ResultStore(path).close()
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA journal_mode = DELETE")
+    data = bytearray(path.read_bytes())
+    record = data.index(b"tablemetameta")  # type, name and table name of meta's record
+    data[record + len(b"table")] = 0x97
+    path.write_bytes(bytes(data))
+
+
+UNUSABLE = {
+    "a sweeps column renamed": (
+        _edited_store("ALTER TABLE sweeps RENAME COLUMN name TO name_old"),
+        "sweeps table lacks name",
+    ),
+    "the sweeps id renamed": (
+        _edited_store("ALTER TABLE sweeps RENAME COLUMN id TO id_old"),
+        "sweeps table lacks id",
+    ),
+    "a claimants column renamed": (
+        _edited_store("ALTER TABLE claimants RENAME COLUMN id TO id_old"),
+        "claimants table lacks id",
+    ),
+    "a paths column renamed": (
+        _edited_store("ALTER TABLE paths RENAME COLUMN est_poses TO e"),
+        "paths table lacks est_poses",
+    ),
+    "a table name not UTF-8": (_renamed_name_in_master, "not UTF-8"),
+}
+
+
+@pytest.mark.parametrize(("make", "message"), UNUSABLE.values(), ids=UNUSABLE.keys())
+def test_a_store_lacking_a_column_of_any_table_is_refused_unchanged(tmp_path, capsys, make, message):
+    test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message)

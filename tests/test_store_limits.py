@@ -162,3 +162,42 @@ def test_report_outputs_are_checked_before_the_store_is_read(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["trace.png"]  # nothing half-written
     assert main(["report", str(db), "--out", str(tmp_path / "fine"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["runs"] == 1
+
+
+@pytest.fixture(scope="module")
+def stored_run():
+    return attempt(RunSpec("paper-3", "greedy", steps=3).resolved())
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "complaint"),
+    [
+        ("final_objectives", "1", "final_objectives is not an object"),
+        ("final_objectives", "[1]", "final_objectives is not an object"),
+        ("final_objectives", '{"trace": "x"}', "final_objectives is not an object"),
+        ("final_objectives", '{"trace": Infinity}', "final_objectives is not an object"),
+        ("decision_seconds", "1", "decision_seconds is not a list of numbers"),
+        ("trace_per_state", '[1, "2"]', "trace_per_state is not a list of numbers"),
+        ("trace_per_state", b"[1.0]", "trace_per_state is not JSON text"),
+        ("states", "many", "states is not an integer"),
+        ("final_trace", "x", "final_trace is not a number"),
+        ("seconds", "x", "seconds is not a number"),
+        ("status", "done", "status is not ok or failed"),
+        ("params", "[1]", "params is not a JSON object"),
+        ("params", lambda params: json.dumps({**params, "steps": "3"}), "params.steps is not an integer"),
+    ],
+)
+def test_a_row_whose_cells_are_not_what_their_columns_hold_is_a_one_line_error(
+    tmp_path, capsys, stored_run, column, value, complaint
+):
+    db = tmp_path / "r.sqlite"
+    with ResultStore(db) as store:
+        store.put(stored_run)
+    if callable(value):  # a change of the stored JSON
+        value = value(stored_run.spec.params())
+    with contextlib.closing(sqlite3.connect(db)) as raw:
+        raw.execute("PRAGMA ignore_check_constraints = ON")
+        raw.execute(f"UPDATE runs SET {column} = ? WHERE key = ?", (value, stored_run.spec.key))
+        raw.commit()
+    assert main(["report", str(db)]) == 2
+    one_line_error(capsys, f"run {stored_run.spec.key[:12]}: a malformed row", complaint)

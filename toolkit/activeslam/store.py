@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import os
 import socket
 import sqlite3
@@ -19,7 +20,7 @@ import threading
 import time
 import uuid
 from collections import Counter
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import closing, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -109,29 +110,23 @@ CREATE TABLE sweeps (
     + CLAIMS_TABLES
 )
 
-COLUMNS = (
-    "key",
-    "params",
-    "scenario",
-    "planner",
-    "options",
-    "objective",
-    "steps",
-    "seed",
-    "status",
-    "error",
-    "traceback",
-    "final_trace",
-    "final_trace_per_state",
-    "final_objectives",
-    "states",
-    "trace_per_state",
-    "decision_seconds",
-    "seconds",
-    "worker",
-    "version",
-    "finished_at",
-)
+
+def _schema_columns(script: str) -> dict[str, tuple[str, ...]]:
+    """The columns of each table that ``script`` creates, in order, as SQLite reads them
+    (from a reference store in memory: the schema text is the one list of them)."""
+    with closing(sqlite3.connect(":memory:")) as db:
+        db.executescript(script)
+        listed = db.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"
+        )
+        tables = [row[0] for row in listed.fetchall()]
+        return {table: tuple(row[1] for row in db.execute(f"PRAGMA table_info({table})")) for table in tables}
+
+
+SCHEMA_COLUMNS = _schema_columns(SCHEMA)
+"""The columns of each table of :data:`SCHEMA` (a store lacking one is refused)."""
+
+COLUMNS = SCHEMA_COLUMNS["runs"]
 
 _INSERT = (
     f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' for _ in COLUMNS)}) "
@@ -239,17 +234,25 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
         missing = sorted(TABLES[version] - tables)
         if missing:
             raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
-        columns = {row[1] for row in db.execute("PRAGMA table_info(runs)")}
-        lacking = [c for c in COLUMNS if c not in columns]
-        if lacking:
-            raise StoreError(f"{path}: a results store whose runs table lacks {', '.join(lacking)}")
+        for table in sorted(TABLES[version]):
+            columns = {row[1] for row in db.execute(f"PRAGMA table_info({table})")}
+            lacking = [c for c in SCHEMA_COLUMNS[table] if c not in columns]
+            if lacking:
+                raise StoreError(f"{path}: a results store whose {table} table lacks {', '.join(lacking)}")
         problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
         if problem != "ok":
             first = " ".join(str(problem).replace("*** in database main ***", "").split())
             raise StoreError(f"{path}: a damaged results store ({first})")
     except sqlite3.DatabaseError as exc:
         raise StoreError(f"{path}: not a results store ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise StoreError(f"{path}: a damaged results store ({_undecodable(exc)})") from None
     return version, tables
+
+
+def _undecodable(exc: UnicodeDecodeError) -> str:
+    """What a text that SQLite holds but is no UTF-8 says, on one line."""
+    return f"text that is not UTF-8: {exc.reason} at byte {exc.start}"
 
 
 class ResultStore:
@@ -366,6 +369,8 @@ class ResultStore:
                     "and run the same command again to resume"
                 ) from None
             raise StoreError(f"{self.path}: cannot write ({exc}): {what}") from None
+        except UnicodeDecodeError as exc:
+            raise StoreError(f"{self.path}: cannot be read ({_undecodable(exc)}): {what}") from None
 
     @contextmanager
     def _reading(self) -> Iterator[None]:
@@ -375,6 +380,8 @@ class ResultStore:
             yield
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"{self.path}: cannot be read ({exc})") from None
+        except UnicodeDecodeError as exc:
+            raise StoreError(f"{self.path}: cannot be read ({_undecodable(exc)})") from None
 
     def close(self) -> None:
         """Release this object's claims and close the database (everything put is already
@@ -577,24 +584,95 @@ class ResultStore:
         return dict(report) if isinstance(report, dict) else {}
 
 
+class MalformedCell(ValueError):
+    """A stored cell that does not hold what its column is for."""
+
+
+def _is_number(value: object) -> bool:
+    """A finite number (what every number a run stores is); ``bool`` is none."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _is_numbers(value: object) -> bool:
+    return isinstance(value, list) and all(_is_number(v) for v in value)
+
+
+def _is_objectives(value: object) -> bool:
+    return isinstance(value, dict) and all(v is None or _is_number(v) for v in value.values())
+
+
+def _is_text(value: object) -> bool:
+    return isinstance(value, str)
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_table(value: object) -> bool:
+    return isinstance(value, dict)
+
+
+def _checked(value: Any, valid: Callable[[Any], bool], what: str, name: str) -> Any:
+    """``value`` if it is ``what`` ``valid`` checks, else :class:`MalformedCell` naming it."""
+    if not valid(value):
+        raise MalformedCell(f"{name} is not {what}: {str(value)[:40]!r}")
+    return value
+
+
+def _json_cell(row: Mapping[str, Any], column: str, valid: Callable[[Any], bool], what: str) -> Any:
+    """The JSON text of ``row[column]``, parsed and checked to be ``what``."""
+    text = _checked(row[column], _is_text, "JSON text", column)
+    return _checked(json.loads(text), valid, what, column)
+
+
+PARAMS_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "scenario": (_is_text, "a name"),
+    "planner": (_is_text, "a name"),
+    "options": (_is_table, "a JSON object"),
+    "objective": (_is_text, "a name"),
+    "steps": (_is_count, "an integer"),
+    "seed": (_is_count, "an integer"),
+    "tables": (_is_table, "a JSON object"),
+}
+"""What each field of a stored run's ``params`` holds."""
+
+
 def _outcome(row: Mapping[str, Any]) -> Outcome:
-    spec = RunSpec.from_params(json.loads(row["params"]))
-    if row["status"] == "failed":
+    """The outcome a ``runs`` row holds, each cell checked to be what its column is for."""
+    params = _json_cell(row, "params", _is_table, "a JSON object")
+    for name, (valid, what) in PARAMS_FIELDS.items():
+        _checked(params.get(name), valid, what, f"params.{name}")
+    spec = RunSpec.from_params(params)
+    status = _checked(row["status"], lambda s: s in {"ok", "failed"}, "ok or failed", "status")
+    seconds = _checked(row["seconds"], _is_number, "a number", "seconds")
+    worker = _checked(row["worker"], _is_text, "text", "worker")
+    if status == "failed":
         return RunFailure(
             spec=spec,
-            error=row["error"],
-            traceback=row["traceback"] or "",
-            seconds=row["seconds"],
-            worker=row["worker"],
+            error=_checked(row["error"], _is_text, "text", "error"),
+            traceback=_checked(row["traceback"], lambda t: t is None or _is_text(t), "text", "traceback")
+            or "",
+            seconds=seconds,
+            worker=worker,
         )
     return RunSummary(
         spec=spec,
-        final_trace=row["final_trace"],
-        final_trace_per_state=row["final_trace_per_state"],
-        trace_per_state=json.loads(row["trace_per_state"]),
-        decision_seconds=json.loads(row["decision_seconds"]),
-        final_objectives=json.loads(row["final_objectives"]),
-        states=row["states"],
-        seconds=row["seconds"],
-        worker=row["worker"],
+        final_trace=_checked(row["final_trace"], _is_number, "a number", "final_trace"),
+        final_trace_per_state=_checked(
+            row["final_trace_per_state"], _is_number, "a number", "final_trace_per_state"
+        ),
+        trace_per_state=_json_cell(row, "trace_per_state", _is_numbers, "a list of numbers"),
+        decision_seconds=_json_cell(row, "decision_seconds", _is_numbers, "a list of numbers"),
+        final_objectives=_json_cell(
+            row, "final_objectives", _is_objectives, "an object of numbers or nulls by objective"
+        ),
+        states=_checked(row["states"], _is_count, "an integer", "states"),
+        seconds=seconds,
+        worker=worker,
     )
