@@ -325,3 +325,19 @@ UNUSABLE = {
 @pytest.mark.parametrize(("make", "message"), UNUSABLE.values(), ids=UNUSABLE.keys())
 def test_a_store_lacking_a_column_of_any_table_is_refused_unchanged(tmp_path, capsys, make, message):
     test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message)
+
+
+def _stored_key_not_utf8(path):
+    """A store holding a run whose key is a byte that is no UTF-8."""
+    with ResultStore(path) as store:
+        store.put(RunFailure(RunSpec("s", "greedy", (), 3, 0, "trace", "{}"), "E: failed"))
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("UPDATE runs SET key = CAST(X'97' AS TEXT)")
+        db.commit()
+        db.execute("PRAGMA journal_mode = DELETE")
+
+
+def test_a_stored_key_that_is_not_utf8_refuses_the_store_unchanged(tmp_path, capsys):
+    test_a_refused_store_is_left_byte_for_byte_as_it_was(
+        tmp_path, capsys, _stored_key_not_utf8, "decode to UTF-8"
+    )

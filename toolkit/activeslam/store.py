@@ -208,6 +208,15 @@ def _read_only_uri(file: Path) -> str:
     return file.resolve().as_uri() + "?mode=ro" + ("&immutable=1" if settled else "")
 
 
+CLAIM_READS = {
+    "runs": "SELECT key, status FROM runs",
+    "claimants": "SELECT id, host, pid, heartbeat FROM claimants",
+    "claims": "SELECT key, claimant FROM claims",
+}
+"""What :meth:`ResultStore.claim` reads of each table before a sweep's first write: the
+check on open reads it too, so text there that is no UTF-8 refuses the store unchanged."""
+
+
 def _schema_version(db: sqlite3.Connection) -> str | None:
     found = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
     return None if found is None else str(found[0])
@@ -239,6 +248,9 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
             lacking = [c for c in SCHEMA_COLUMNS[table] if c not in columns]
             if lacking:
                 raise StoreError(f"{path}: a results store whose {table} table lacks {', '.join(lacking)}")
+        for table, query in CLAIM_READS.items():
+            if table in tables:
+                db.execute(query).fetchall()  # its text decodes (an OperationalError if not)
         problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
         if problem != "ok":
             first = " ".join(str(problem).replace("*** in database main ***", "").split())
@@ -246,13 +258,9 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
     except sqlite3.DatabaseError as exc:
         raise StoreError(f"{path}: not a results store ({exc})") from None
     except UnicodeDecodeError as exc:
-        raise StoreError(f"{path}: a damaged results store ({_undecodable(exc)})") from None
+        reason = f"a name that is not UTF-8: {exc.reason} at byte {exc.start}"
+        raise StoreError(f"{path}: a damaged results store ({reason})") from None
     return version, tables
-
-
-def _undecodable(exc: UnicodeDecodeError) -> str:
-    """What a text that SQLite holds but is no UTF-8 says, on one line."""
-    return f"text that is not UTF-8: {exc.reason} at byte {exc.start}"
 
 
 class ResultStore:
@@ -369,8 +377,6 @@ class ResultStore:
                     "and run the same command again to resume"
                 ) from None
             raise StoreError(f"{self.path}: cannot write ({exc}): {what}") from None
-        except UnicodeDecodeError as exc:
-            raise StoreError(f"{self.path}: cannot be read ({_undecodable(exc)}): {what}") from None
 
     @contextmanager
     def _reading(self) -> Iterator[None]:
@@ -380,8 +386,6 @@ class ResultStore:
             yield
         except sqlite3.DatabaseError as exc:
             raise StoreError(f"{self.path}: cannot be read ({exc})") from None
-        except UnicodeDecodeError as exc:
-            raise StoreError(f"{self.path}: cannot be read ({_undecodable(exc)})") from None
 
     def close(self) -> None:
         """Release this object's claims and close the database (everything put is already
@@ -408,7 +412,7 @@ class ResultStore:
     def stored(self) -> dict[str, str]:
         """Status (``ok`` or ``failed``) of every stored key."""
         with self._reading():
-            return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            return dict(self._db.execute(CLAIM_READS["runs"]).fetchall())
 
     def __len__(self) -> int:
         with self._reading():
@@ -505,16 +509,13 @@ class ResultStore:
         :meth:`release` (or :meth:`close`) gives them up, and :meth:`put` drops each key's."""
         now = time.time()
         with self._transaction("no key was claimed"):
-            stored = dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            stored = dict(self._db.execute(CLAIM_READS["runs"]).fetchall())
             todo = [k for k in keys if k not in stored or (retry_failed and stored[k] == "failed")]
-            claimants = {
-                row[0]: Claimant(*row)
-                for row in self._db.execute("SELECT id, host, pid, heartbeat FROM claimants")
-            }
+            claimants = {row[0]: Claimant(*row) for row in self._db.execute(CLAIM_READS["claimants"])}
             me = self._claimant
             dead = [(i,) for i, c in claimants.items() if i != me.id and not c.alive(now)]
             busy = {i for i in claimants if i != me.id} - {i for (i,) in dead}
-            held = dict(self._db.execute("SELECT key, claimant FROM claims").fetchall())
+            held = dict(self._db.execute(CLAIM_READS["claims"]).fetchall())
             self._db.executemany("DELETE FROM claims WHERE claimant = ?", dead)
             self._db.executemany("DELETE FROM claimants WHERE id = ?", dead)
             mine = tuple(k for k in todo if held.get(k) not in busy)
