@@ -341,3 +341,28 @@ def test_a_stored_key_that_is_not_utf8_refuses_the_store_unchanged(tmp_path, cap
     test_a_refused_store_is_left_byte_for_byte_as_it_was(
         tmp_path, capsys, _stored_key_not_utf8, "decode to UTF-8"
     )
+
+
+def _sweep_ids_used_up(path):
+    """A store whose latest sweep has SQLite's largest id: the next one cannot be recorded."""
+    with ResultStore(path) as store:
+        store.record_sweep("s", "s.toml", {}, 0)
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute(f"UPDATE sweeps SET id = {2**63 - 1}")
+        db.commit()
+        db.execute("PRAGMA journal_mode = DELETE")
+
+
+def test_a_sweep_on_a_store_whose_sweep_ids_are_used_up_is_refused_unchanged(tmp_path, capsys):
+    (tmp_path / "store").mkdir()
+    path = tmp_path / "store" / "given.sqlite"
+    _sweep_ids_used_up(path)
+    before = _snapshot(path)
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text('scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 2\nseeds = 1\n')
+    assert main(["sweep", str(sweep), "--db", str(path), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "sweeps ids are used up" in err
+    assert err.count("\n") == 1
+    assert _snapshot(path) == before
+    assert main(["report", str(path)]) == 0  # what it holds is still read

@@ -263,6 +263,27 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
     return version, tables
 
 
+LARGEST_ID = 2**63 - 1
+"""SQLite's largest integer: an ``AUTOINCREMENT`` table whose ids reached it takes no row."""
+
+
+def _check_room_to_record(db: sqlite3.Connection, path: str, tables: frozenset[str]) -> None:
+    """Refuse, before the first write, a store in which no sweep could be recorded because
+    the ``sweeps`` ids are used up (SQLite would fail the insert as a full database)."""
+    if "sweeps" not in tables:  # an empty database: the store is yet to be laid out
+        return
+    used = "SELECT EXISTS (SELECT 1 FROM sweeps WHERE id >= ?)"
+    if "sqlite_sequence" in tables:
+        used += " OR EXISTS (SELECT 1 FROM sqlite_sequence WHERE name = 'sweeps' AND seq >= ?)"
+    try:
+        full = db.execute(used, (LARGEST_ID,) * used.count("?")).fetchone()[0]
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path}: not a results store ({exc})") from None
+    if full:
+        used_up = f"sweeps ids are used up (id {LARGEST_ID})"
+        raise StoreError(f"{path}: a results store whose {used_up}: no sweep can be recorded")
+
+
 class ResultStore:
     """An SQLite results store, created on first use (``create=False``: it must exist).
 
@@ -300,7 +321,10 @@ class ResultStore:
             if read_only:
                 self._db = reader
                 return
-            reader.close()
+            try:
+                _check_room_to_record(reader, self.path, self._tables)
+            finally:
+                reader.close()
         elif read_only or not create:
             raise StoreError(f"{self.path}: no such results store")
         self._db = self._connect(self.path)
