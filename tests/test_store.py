@@ -7,6 +7,7 @@ import hashlib
 import json
 import re
 import sqlite3
+from dataclasses import replace
 
 import pytest
 
@@ -25,7 +26,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "3"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "4"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -82,7 +83,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 3"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 4"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -98,7 +99,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "3"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "4"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -117,10 +118,13 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
+NEW_COLUMNS = ["ALTER TABLE runs DROP COLUMN nodes", "ALTER TABLE runs DROP COLUMN regret"]
 OLDER = {
-    1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants"],  # activeslam 0.1.0
-    2: ["DROP TABLE claims", "DROP TABLE claimants"],
+    1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
+    2: ["DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
+    3: NEW_COLUMNS,
 }
+"""What each older version lacked (version 1 is activeslam 0.1.0's)."""
 
 
 def _older(path, version, outcome):
@@ -139,8 +143,10 @@ def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
     path = tmp_path / "old.sqlite"
     _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "3"
-        assert store.outcomes() == [outcome]
+        assert store.meta()["schema_version"] == "4"
+        assert store.outcomes() == [replace(outcome, nodes=[])]  # not kept before version 4
+        store.put(newer := attempt(RunSpec("paper-3", "greedy", steps=4, seed=2).resolved()))
+        assert store.outcomes()[1].nodes == newer.nodes == [3, 3, 3, 3]
         assert store.paths(outcome.spec.key) is None
         assert store.claim([outcome.spec.key, "new"]).mine == ("new",)
 
@@ -268,7 +274,7 @@ def test_a_version_1_store_is_reported_without_upgrading_it(tmp_path, capsys, ou
     _older(path, 1, outcome)
     before = _snapshot(path)
     with ResultStore(path, read_only=True) as store:
-        assert store.outcomes() == [outcome]
+        assert store.outcomes() == [replace(outcome, nodes=[])]
         assert store.paths(outcome.spec.key) is None
     assert main(["report", str(path)]) == 0
     assert _snapshot(path) == before

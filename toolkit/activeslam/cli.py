@@ -157,7 +157,14 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         _check_writable("--plot", Path(args.plot))
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
-    run = simulate(scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args))
+    run = simulate(
+        scenario,
+        planner,
+        steps=args.steps,
+        seed=args.seed,
+        progress=_progress_wanted(args),
+        regret_horizon=args.regret_horizon,
+    )
     if args.plot:
         from .plot import run_figure, save_figure
 
@@ -173,6 +180,13 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final trace(P)      {run.final_trace:.6g}")
     print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
     print(f"final pose error    {_pose_error(run)}")
+    if run.regret is not None:
+        regret = [r.regret for r in run.regret]
+        differ = sum(r.differs for r in run.regret)
+        print(
+            f"greedy's regret     mean {np.mean(regret):.3g}, max {np.max(regret):.3g} at horizon "
+            f"{args.regret_horizon}; first control differs at {differ} of {len(regret)} decisions"
+        )
     if args.plot:
         print(f"figure written to   {args.plot}")
     return 0
@@ -534,6 +548,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
+    sim.add_argument(
+        "--regret-horizon",
+        type=int,
+        default=None,
+        metavar="N",
+        help="record at each decision greedy's regret against the exhaustive N-step optimum",
+    )
     sim.set_defaults(handler=command_simulate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")

@@ -399,6 +399,29 @@ class LookaheadEngine:
         _, values = self._expand(poses, covs, landmarks, one, controls[-1][None], leaf=True, weights=weights)
         return float(values[0])
 
+    def step_objectives(self, belief: Belief) -> Array:
+        """``(|U|,)`` objective after one step of each control, as a one-step search
+        computes them (the values :meth:`search` with horizon 1 chooses among)."""
+        count = self.problem.controls.shape[0]
+        _, values = self._expand(
+            belief.robot_mean[None, :].copy(),
+            belief.cov[None].copy(),
+            belief.landmark_means,
+            np.zeros(count, dtype=np.int64),
+            self.problem.controls,
+            leaf=True,
+            weights=self._weights(belief.num_states),
+        )
+        return np.asarray(values, dtype=float)
+
+    @staticmethod
+    def least(values: Array) -> int:
+        """Index of the least of ``values`` under the search's tie rule (the first within
+        :data:`TIE_TOLERANCE` of the best)."""
+        best = _Best()
+        best.offer(np.asarray(values, dtype=float), np.arange(len(values), dtype=float))
+        return best.leaf
+
     def search(self, belief: Belief, horizon: int) -> SearchResult:
         """The sequence in ``U^horizon`` of least objective; ties to the lexicographic first."""
         horizon = integer("horizon", horizon, minimum=1)

@@ -111,6 +111,40 @@ class Group:
         times = [t for s in self.summaries for t in s.decision_seconds]
         return float(np.median(times)) if times else None
 
+    def mean_nodes_per_decision(self) -> float | None:
+        """Mean predicted filter steps of one decision, over every decision of every run
+        that has them stored (``None`` if none has: runs stored before schema version 4)."""
+        nodes = [n for s in self.summaries for n in s.nodes]
+        return float(np.mean(nodes)) if nodes else None
+
+    def regret_row(self) -> dict[str, Any] | None:
+        """Greedy's regret over every decision of the runs that recorded it (``None`` if
+        none did): its distribution, how often greedy's first control differs from the
+        optimum's, and that fraction in each third of a run."""
+        decisions = [
+            (k / len(s.regret), r) for s in self.summaries if s.regret for k, r in enumerate(s.regret)
+        ]
+        if not decisions:
+            return None
+        regret = np.array([r["regret"] for _, r in decisions], dtype=float)
+        relative = regret / np.abs([r["optimal_objective"] for _, r in decisions])
+        differs = np.array([r["differs"] for _, r in decisions], dtype=bool)
+        where = np.array([w for w, _ in decisions])
+        mean, low, high = mean_ci(regret.tolist())
+        thirds = [differs[(where >= a / 3) & (where < (a + 1) / 3)] for a in range(3)]
+        return {
+            "runs": sum(1 for s in self.summaries if s.regret),
+            "decisions": len(decisions),
+            "horizon": max(int(r["horizon"]) for _, r in decisions),
+            "mean_regret": _number(mean),
+            "ci95": [_number(low), _number(high)],
+            "median_regret": float(np.median(regret)),
+            "p90_regret": float(np.quantile(regret, 0.9)),
+            "mean_relative_regret": _number(float(np.mean(relative))),
+            "differs": float(differs.mean()),
+            "differs_by_third": [float(t.mean()) if t.size else None for t in thirds],
+        }
+
     def histories(self) -> np.ndarray:
         """``(runs, steps + 1)`` trace(P)/M over time, by seed."""
         ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
@@ -185,8 +219,20 @@ class Report:
                     "mean": _number(mean),
                     "ci95": [_number(low), _number(high)],
                     "median_decision_seconds": group.median_decision_seconds(),
+                    "mean_nodes_per_decision": group.mean_nodes_per_decision(),
                 }
             )
+        return rows
+
+    def regret_rows(self) -> list[dict[str, Any]]:
+        """One row per group whose runs recorded greedy's regret (:meth:`Group.regret_row`)."""
+        rows = []
+        for group in self.groups:
+            row = group.regret_row()
+            if row is not None:
+                rows.append(
+                    {"scenario": group.scenario, "steps": group.steps, "planner": group.planner, **row}
+                )
         return rows
 
     def baseline_of(self, key: GroupKey) -> Group | None:
@@ -258,6 +304,7 @@ class Report:
             "rows": self.rows(),
             "paired": self.comparisons(),
             "failures": self.failures(),
+            "regret": self.regret_rows(),
         }
 
 
@@ -274,7 +321,17 @@ def format_report(report: Report, *, title: str = "") -> str:
         f"metric: {metric} at the last step",
         "",
     ]
-    header = ["scenario", "steps", "objective", "planner", "runs", "failed", "mean [95 % CI]", "decision"]
+    header = [
+        "scenario",
+        "steps",
+        "objective",
+        "planner",
+        "runs",
+        "failed",
+        "mean [95 % CI]",
+        "decision",
+        "nodes/decision",
+    ]
     table = [
         [
             r["scenario"],
@@ -285,6 +342,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             str(r["failed"]),
             f"{_fmt(r['mean'])} [{_fmt(r['ci95'][0])}, {_fmt(r['ci95'][1])}]",
             "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
+            _fmt(r["mean_nodes_per_decision"], ".4g"),
         ]
         for r in data["rows"]
     ]
@@ -325,6 +383,37 @@ def format_report(report: Report, *, title: str = "") -> str:
                 else f"{100 * p['mean_relative_difference']:+.1f} %",
             ]
             for p in data["paired"]
+        ]
+        lines += _columns(header, table)
+    if data["regret"]:
+        lines += [
+            "",
+            "Greedy's regret at each decision (its N-step objective minus the exhaustive optimum's):",
+        ]
+        header = [
+            "scenario",
+            "steps",
+            "planner",
+            "N",
+            "decisions",
+            "mean [95 % CI]",
+            "relative",
+            "differs",
+            "by third",
+        ]
+        table = [
+            [
+                r["scenario"],
+                str(r["steps"]),
+                r["planner"],
+                str(r["horizon"]),
+                str(r["decisions"]),
+                f"{_fmt(r['mean_regret'], '.3e')} [{_fmt(r['ci95'][0], '.3e')}, {_fmt(r['ci95'][1], '.3e')}]",
+                "—" if r["mean_relative_regret"] is None else f"{100 * r['mean_relative_regret']:.2f} %",
+                f"{100 * r['differs']:.1f} %",
+                " / ".join("—" if t is None else f"{100 * t:.0f} %" for t in r["differs_by_third"]),
+            ]
+            for r in data["regret"]
         ]
         lines += _columns(header, table)
     if data["failures"]:

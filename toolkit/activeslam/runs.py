@@ -85,6 +85,9 @@ class RunSpec:
     """What the planner minimises: passed as its ``objective`` option when it takes one."""
     tables: str = ""
     """The scenario's TOML tables as canonical JSON; empty until :meth:`resolved`."""
+    regret_horizon: int = 0
+    """Record greedy's regret at this horizon at every decision (0: do not); part of the
+    key only when set, so the keys of runs without it are those of before."""
 
     def __post_init__(self) -> None:
         options = tuple(sorted((str(k), v) for k, v in self.options))
@@ -114,7 +117,7 @@ class RunSpec:
             "objective": self.objective,
             "steps": self.steps,
             "seed": self.seed,
-        }
+        } | ({"regret_horizon": self.regret_horizon} if self.regret_horizon else {})
 
     @cached_property
     def key(self) -> str:
@@ -132,6 +135,7 @@ class RunSpec:
             seed=params["seed"],
             objective=params["objective"],
             tables=canonical_json(params["tables"]),
+            regret_horizon=params.get("regret_horizon", 0),
         )
 
     def load_scenario(self, registry: Registry | None = None) -> Scenario:
@@ -179,6 +183,13 @@ class RunSummary:
     """``(N+1, 3)`` true poses (empty when read back from a store that did not keep them)."""
     est_poses: list[list[float]] = field(default_factory=list, compare=False, repr=False)
     """``(N+1, 3)`` estimated poses, likewise."""
+    nodes: list[int] = field(default_factory=list)
+    """Predicted filter steps of each of the ``N`` decisions (empty when read back from a
+    store older than schema version 4, which did not keep them)."""
+    regret: list[dict[str, Any]] | None = None
+    """Greedy's regret at each decision (:meth:`DecisionRegret.to_dict
+    <activeslam.lookahead_value.DecisionRegret.to_dict>` records) for runs with a
+    ``regret_horizon``, else ``None``."""
 
     @property
     def median_decision_seconds(self) -> float:
@@ -199,6 +210,8 @@ class RunSummary:
             "trace_per_state": self.trace_per_state,
             "final_objectives": self.final_objectives,
             "states": self.states,
+            "nodes": self.nodes,
+            "regret": self.regret,
         }
 
 
@@ -240,7 +253,9 @@ def full_run(spec: RunSpec, registry: Registry | None = None) -> Run:
     planner = (registry or default_registry()).create(
         "planner", spec.planner, **spec.planner_options(registry)
     )
-    return simulate(scenario, planner, steps=spec.steps, seed=spec.seed)
+    return simulate(
+        scenario, planner, steps=spec.steps, seed=spec.seed, regret_horizon=spec.regret_horizon or None
+    )
 
 
 def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
@@ -264,6 +279,8 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         worker=worker_name(),
         true_poses=run.true_poses.tolist(),
         est_poses=run.est_poses.tolist(),
+        nodes=run.nodes.tolist(),
+        regret=None if run.regret is None else [r.to_dict() for r in run.regret],
     )
 
 

@@ -21,8 +21,11 @@ from tqdm.auto import tqdm
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
+from .lookahead import LookaheadEngine
+from .lookahead_value import DecisionRegret, decision_regret
 from .models import Array
-from .planning import Planner, PlanResult, StochasticPlanner
+from .options import integer
+from .planning import Objective, Planner, PlanResult, StochasticPlanner
 from .scenario import Scenario
 
 PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
@@ -52,9 +55,13 @@ class Run:
     """``(N+1,)`` number of states ``M`` at each step."""
     planning_seconds: Array
     """``(N,)`` time of each decision."""
+    nodes: Array
+    """``(N,)`` predicted filter steps each decision evaluated (its ``PlanResult.nodes``)."""
     landmarks: Array
     """``(m, 2)`` true landmark positions."""
     final_belief: Belief
+    regret: tuple[DecisionRegret, ...] | None = None
+    """Greedy's regret at each decision (``simulate(..., regret_horizon=N)``), else ``None``."""
 
     @property
     def final_trace(self) -> float:
@@ -82,7 +89,9 @@ class Run:
             "true_poses": self.true_poses.tolist(),
             "est_poses": self.est_poses.tolist(),
             "planning_seconds": self.planning_seconds.tolist(),
+            "nodes": self.nodes.tolist(),
             "final_belief": self.final_belief.summary(),
+            "regret": None if self.regret is None else [r.to_dict() for r in self.regret],
         }
 
 
@@ -169,6 +178,7 @@ def simulate(
     seed: int = 0,
     progress: bool = False,
     on_step: Callable[[int, Belief], None] | None = None,
+    regret_horizon: int | None = None,
 ) -> Run:
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
@@ -177,7 +187,9 @@ def simulate(
     :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
     ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``. A filter step
     that would leave an invalid estimate stops the run with a :class:`FilterError` that
-    names the step ``k`` it would have produced.
+    names the step ``k`` it would have produced. ``regret_horizon=N`` also records, at
+    every decision, greedy's regret at horizon ``N`` (fewer where fewer steps are left) for
+    the planner's objective (:mod:`activeslam.lookahead_value`).
     """
     if not isinstance(planner, Planner):
         raise ConfigurationError(
@@ -188,6 +200,8 @@ def simulate(
         raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+    if regret_horizon is not None:
+        regret_horizon = integer("regret_horizon", regret_horizon, minimum=1)
     chooser = copy.deepcopy(planner)
     if isinstance(chooser, StochasticPlanner):
         chooser.use_rng(run_stream(seed, PLANNER_STREAM))
@@ -198,7 +212,9 @@ def simulate(
     with at_step(0):
         ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
     true_poses, est_poses, robot_covs, traces, states = [], [], [], [], []
-    controls, indices, seconds = [], [], []
+    controls, indices, seconds, nodes = [], [], [], []
+    regrets: list[DecisionRegret] = []
+    judge = None if regret_horizon is None else LookaheadEngine(problem, objective_of(chooser))
 
     def record(k: int) -> None:
         belief = ekf.belief
@@ -215,10 +231,13 @@ def simulate(
     for k in tqdm(
         range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
     ):
+        if judge is not None and regret_horizon is not None:
+            regrets.append(decision_regret(judge, ekf.belief, min(regret_horizon, horizon - k)))
         started = time.perf_counter()
         result = chooser.plan(ekf.belief, horizon - k, problem)
         seconds.append(time.perf_counter() - started)
         index = control_index(result, problem.controls, name)
+        nodes.append(int(result.nodes))
         u = problem.controls[index]
         truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
         with at_step(k + 1):
@@ -240,6 +259,20 @@ def simulate(
         trace=np.array(traces),
         states=np.array(states, dtype=int),
         planning_seconds=np.array(seconds),
+        nodes=np.array(nodes, dtype=np.int64),
         landmarks=scenario.landmarks.copy(),
         final_belief=ekf.belief,
+        regret=None if judge is None else tuple(regrets),
     )
+
+
+def objective_of(planner: Planner) -> Objective:
+    """What ``planner`` minimises (its ``objective``), else the default objective."""
+    own = getattr(planner, "objective", None)
+    if isinstance(own, Objective):
+        return own
+    from .registry import default_registry
+    from .specs import DEFAULT_OBJECTIVE
+
+    made: Objective = default_registry().create("objective", DEFAULT_OBJECTIVE)
+    return made

@@ -29,7 +29,7 @@ from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -53,15 +53,20 @@ CREATE TABLE claims (
     claimant TEXT NOT NULL REFERENCES claimants (id)
 )"""
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES}
+DECISION_COLUMNS = "ALTER TABLE runs ADD COLUMN nodes TEXT; ALTER TABLE runs ADD COLUMN regret TEXT"
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES, 3: DECISION_COLUMNS}
 """The statements that upgrade a store of each older version to the next one: version 2
 adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
-``claimants`` and ``claims`` tables (the keys live sweeps are running)."""
+``claimants`` and ``claims`` tables (the keys live sweeps are running), version 4 the
+``runs.nodes`` and ``runs.regret`` columns (the nodes and greedy's regret at each decision;
+``NULL`` for the runs stored before)."""
 
 TABLES: dict[int, frozenset[str]] = {
     1: frozenset({"meta", "runs", "sweeps"}),
     2: frozenset({"meta", "runs", "sweeps", "paths"}),
     3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
+    4: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
 }
 """The tables a store of each known version has (a store lacking one is refused)."""
 
@@ -89,6 +94,8 @@ CREATE TABLE runs (
     states                INTEGER,
     trace_per_state       TEXT,
     decision_seconds      TEXT,
+    nodes                 TEXT,
+    regret                TEXT,
     seconds               REAL NOT NULL,
     worker                TEXT NOT NULL,
     version               TEXT NOT NULL,
@@ -109,7 +116,7 @@ CREATE TABLE sweeps (
     + CLAIMS_TABLES
 )
 
-COLUMNS = (
+BASE_COLUMNS = (
     "key",
     "params",
     "scenario",
@@ -132,6 +139,19 @@ COLUMNS = (
     "version",
     "finished_at",
 )
+"""The ``runs`` columns of every schema version."""
+
+ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret")}
+"""The ``runs`` columns that each version added."""
+
+
+def columns_of(version: int) -> tuple[str, ...]:
+    """The ``runs`` columns of a store of schema ``version``."""
+    added = (c for v, names in sorted(ADDED_COLUMNS.items()) if v <= version for c in names)
+    return BASE_COLUMNS + tuple(added)
+
+
+COLUMNS = columns_of(SCHEMA_VERSION)
 
 _INSERT = (
     f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' for _ in COLUMNS)}) "
@@ -240,7 +260,7 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
         if missing:
             raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
         columns = {row[1] for row in db.execute("PRAGMA table_info(runs)")}
-        lacking = [c for c in COLUMNS if c not in columns]
+        lacking = [c for c in columns_of(version) if c not in columns]
         if lacking:
             raise StoreError(f"{path}: a results store whose runs table lacks {', '.join(lacking)}")
         problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
@@ -288,6 +308,7 @@ class ResultStore:
                 raise
             if read_only:
                 self._db = reader
+                self._columns = columns_of(version or SCHEMA_VERSION)
                 return
             reader.close()
         elif read_only or not create:
@@ -298,6 +319,7 @@ class ResultStore:
                 self._db.execute("PRAGMA journal_mode = WAL")
             self._db.execute("PRAGMA synchronous = FULL")
             self._tables = self._create() if version is None else self._upgrade()
+            self._columns = COLUMNS
         except sqlite3.DatabaseError as exc:
             self._db.close()
             raise StoreError(f"{self.path}: cannot be prepared for writing ({exc})") from None
@@ -436,6 +458,8 @@ class ResultStore:
                 states=outcome.states,
                 trace_per_state=json.dumps(outcome.trace_per_state),
                 decision_seconds=json.dumps(outcome.decision_seconds),
+                nodes=json.dumps(outcome.nodes),
+                regret=None if outcome.regret is None else json.dumps(outcome.regret),
             )
         else:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
@@ -462,14 +486,15 @@ class ResultStore:
     def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
         """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
         in the order they were stored."""
-        select = f"SELECT {', '.join(COLUMNS)} FROM runs"
+        columns = self._columns  # a store read without upgrading it has its own version's
+        select = f"SELECT {', '.join(columns)} FROM runs"
         with self._reading():
             if keys is None:
                 rows = self._db.execute(f"{select} ORDER BY rowid").fetchall()
             else:
                 found = (self._db.execute(f"{select} WHERE key = ?", (key,)).fetchone() for key in keys)
                 rows = [r for r in found if r is not None]
-        return [self._outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
+        return [self._outcome(dict(zip(columns, r, strict=True))) for r in rows]
 
     def _outcome(self, row: Mapping[str, Any]) -> Outcome:
         try:
@@ -597,4 +622,6 @@ def _outcome(row: Mapping[str, Any]) -> Outcome:
         states=row["states"],
         seconds=row["seconds"],
         worker=row["worker"],
+        nodes=json.loads(row.get("nodes") or "[]"),
+        regret=None if row.get("regret") is None else json.loads(row["regret"]),
     )

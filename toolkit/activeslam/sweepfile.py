@@ -22,7 +22,7 @@ from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
 from .scenario import MAX_STEPS, Scenario, load_scenario
 from .specs import DEFAULT_OBJECTIVE
 
-GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds"}
+GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths"}
 REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
@@ -188,6 +188,7 @@ class _Reader:
                 "missing; give a count (seeds 0 … count − 1), a list of seeds, or {start, count}",
             )
         seeds = self.seeds(where_seeds, seeds_value)
+        regret_horizon = self.regret_horizon(*self.value(prefix, grid, "regret_horizon"))
         for scenario in scenarios:
             self.check_planners(where, built, scenario)
             lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
@@ -196,7 +197,16 @@ class _Reader:
                 for objective in objectives:
                     for planner, options in planners:
                         for seed in seeds:
-                            yield RunSpec(scenario.name, planner, options, length, seed, objective, tables)
+                            yield RunSpec(
+                                scenario.name,
+                                planner,
+                                options,
+                                length,
+                                seed,
+                                objective,
+                                tables,
+                                regret_horizon,
+                            )
 
     def check_planners(
         self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario
@@ -273,6 +283,15 @@ class _Reader:
                 )
                 for i, v in enumerate(values)
             ]
+        except ConfigurationError as exc:
+            raise SweepError(f"{self.source}: {exc}") from None
+
+    def regret_horizon(self, where: str, value: Any) -> int:
+        """``regret_horizon``: record greedy's regret at that horizon (0 when not given)."""
+        if where == "":
+            return 0
+        try:
+            return integer(where, value, minimum=1, maximum=MAX_STEPS)
         except ConfigurationError as exc:
             raise SweepError(f"{self.source}: {exc}") from None
 

@@ -1,0 +1,141 @@
+"""The value of looking ahead: nodes per decision, regret per decision, the adaptive planner."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from activeslam import ConfigurationError, get_objective, get_planner, load_scenario, simulate
+from activeslam.cli import main
+from activeslam.errors import SweepError
+from activeslam.executors import run_sweep
+from activeslam.lookahead import LookaheadEngine
+from activeslam.lookahead_value import PREDICTORS, predicted_belief
+from activeslam.report import Report, format_report
+from activeslam.store import ResultStore
+from activeslam.sweepfile import sweep_from_tables
+from tolerances import EXACT_TOLERANCE
+
+PAPER_3_NODES = {  # |U| = 3: one step 3 nodes, two 3 + 9, three 3 + 9 + 27
+    "circular": [0, 0, 0, 0],
+    "greedy": [3, 3, 3, 3],
+    "hybrid": [39, 39, 12, 3],
+    "receding": [39, 39, 39, 39],
+    "mpc": [120, 39, 12, 3],
+    "nstep": [120, 0, 0, 0],
+}
+
+
+@pytest.mark.parametrize(("planner", "nodes"), PAPER_3_NODES.items())
+def test_a_run_records_the_nodes_of_every_decision(planner, nodes):
+    run = simulate(load_scenario("paper-3"), get_planner(planner), steps=4, seed=1)
+    assert run.nodes.tolist() == nodes
+    assert run.to_dict()["nodes"] == nodes
+
+
+def test_simulate_json_gives_nodes_per_decision(capsys):
+    assert main(["simulate", "paper-3", "--planner", "hybrid", "--steps", "4", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["nodes"] == PAPER_3_NODES["hybrid"]
+
+
+def test_the_store_keeps_nodes_and_the_report_gives_their_mean_per_decision(tmp_path):
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy", "hybrid"], "steps": 4, "seeds": 2}
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_sweep(sweep_from_tables(tables), store, workers=1)
+    with ResultStore(tmp_path / "r.sqlite", read_only=True) as store:
+        outcomes = store.outcomes()
+    assert sorted(o.nodes for o in outcomes) == [PAPER_3_NODES["greedy"]] * 2 + [PAPER_3_NODES["hybrid"]] * 2
+    report = Report.of(outcomes)
+    means = {row["planner"]: row["mean_nodes_per_decision"] for row in report.rows()}
+    assert means == {"greedy": 3.0, "hybrid": pytest.approx((39 + 39 + 12 + 3) / 4)}
+    assert "nodes/decision" in format_report(report)
+    assert "23.25" in format_report(report)
+
+
+def test_regret_compares_greedys_own_rollout_with_the_exhaustive_optimum():
+    scenario = load_scenario("paper-3")
+    run = simulate(scenario, get_planner("circular"), steps=6, seed=1, regret_horizon=3)
+    engine = LookaheadEngine(scenario.problem, get_objective("trace"))
+    assert [r.horizon for r in run.regret] == [3, 3, 3, 3, 2, 1]
+    assert any(r.regret > 0 for r in run.regret)
+    assert any(r.differs for r in run.regret)
+    for k, record in enumerate(run.regret):
+        belief = beliefs_of(scenario, "circular", 6, 1)[k]
+        optimum = engine.search(belief, record.horizon)
+        greedy, state = [], belief
+        for _ in range(record.horizon):  # greedy's choices, each a one-step search
+            greedy.append(engine.search(state, 1).indices[0])
+            state = predicted_belief(engine, state, greedy[-1])
+        assert record.optimal_objective == optimum.objective
+        assert record.greedy_objective == pytest.approx(engine.evaluate(belief, greedy), rel=EXACT_TOLERANCE)
+        assert (record.greedy_first, record.optimal_first) == (greedy[0], optimum.indices[0])
+        assert record.regret >= -EXACT_TOLERANCE * record.optimal_objective
+    assert [
+        r.horizon for r in simulate(scenario, get_planner("greedy"), steps=3, regret_horizon=5).regret
+    ] == [
+        3,
+        2,
+        1,
+    ]
+
+
+def beliefs_of(scenario, planner, steps, seed):
+    seen = []
+    simulate(scenario, get_planner(planner), steps=steps, seed=seed, on_step=lambda k, b: seen.append(b))
+    return seen
+
+
+def test_without_the_option_no_regret_is_recorded_and_a_bad_horizon_is_refused(capsys):
+    run = simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2)
+    assert run.regret is None
+    assert run.to_dict()["regret"] is None
+    with pytest.raises(ConfigurationError, match="regret_horizon"):
+        simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2, regret_horizon=0)
+    assert main(["simulate", "paper-3", "--planner", "greedy", "--steps", "2", "--regret-horizon", "0"]) == 2
+    assert "regret_horizon must be" in capsys.readouterr().err
+
+
+def test_simulate_json_gives_one_regret_entry_per_decision(capsys):
+    argv = ["simulate", "paper-3", "--planner", "hybrid", "--steps", "4", "--regret-horizon", "2", "--json"]
+    assert main(argv) == 0
+    regret = json.loads(capsys.readouterr().out)["regret"]
+    assert [r["horizon"] for r in regret] == [2, 2, 2, 1]
+    assert set(regret[0]) >= {"greedy_objective", "optimal_objective", "regret", "differs", "predictors"}
+    assert set(regret[0]["predictors"]) == set(PREDICTORS)
+
+
+def test_a_sweep_with_regret_horizon_stores_it_and_the_report_summarises_it(tmp_path):
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "steps": 6, "seeds": 2, "regret_horizon": 3}
+    sweep = sweep_from_tables(tables)
+    assert {spec.regret_horizon for spec in sweep.runs} == {3}
+    without = {k: v for k, v in tables.items() if k != "regret_horizon"}
+    assert not {s.key for s in sweep_from_tables(without).runs} & {s.key for s in sweep.runs}
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_sweep(sweep, store, workers=1)
+        outcomes = store.outcomes()
+    assert all(len(o.regret) == 6 for o in outcomes)
+    direct = simulate(load_scenario("paper-3"), get_planner("greedy"), steps=6, seed=0, regret_horizon=3)
+    stored = next(o for o in outcomes if o.spec.seed == 0)
+    assert [r["regret"] for r in stored.regret] == [r.regret for r in direct.regret]
+    (row,) = Report.of(outcomes).regret_rows()
+    assert (row["runs"], row["decisions"], row["horizon"]) == (2, 12, 3)
+    regrets = [r["regret"] for o in outcomes for r in o.regret]
+    assert row["mean_regret"] == pytest.approx(sum(regrets) / 12)
+    assert row["differs"] == sum(r["differs"] for o in outcomes for r in o.regret) / 12
+    assert "Greedy's regret" in format_report(Report.of(outcomes))
+
+
+@pytest.mark.parametrize(
+    ("value", "says"),
+    [(0, "regret_horizon must be"), ("3", "regret_horizon must be"), (True, "regret_horizon")],
+)
+def test_a_bad_regret_horizon_in_a_sweep_file_is_refused_naming_the_field(value, says):
+    tables = {
+        "scenarios": ["paper-3"],
+        "planners": ["greedy"],
+        "seeds": 1,
+        "grid": [{"regret_horizon": value}],
+    }
+    with pytest.raises(SweepError, match=f"grid\\[0\\].{says}"):
+        sweep_from_tables(tables)
