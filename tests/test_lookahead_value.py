@@ -139,3 +139,49 @@ def test_a_bad_regret_horizon_in_a_sweep_file_is_refused_naming_the_field(value,
     }
     with pytest.raises(SweepError, match=f"grid\\[0\\].{says}"):
         sweep_from_tables(tables)
+
+
+NEVER, ALWAYS = 0.0, 1e300
+"""Thresholds of ``margin`` (a relative margin, never negative) that never and always deepen."""
+
+
+@pytest.mark.parametrize("scenario", ["paper-3", "paper-7"])
+def test_adaptive_that_never_deepens_is_greedy_and_one_that_always_does_is_hybrid(scenario):
+    world = load_scenario(scenario)
+    count = world.problem.controls.shape[0]
+    greedy = simulate(world, get_planner("greedy"), steps=12, seed=2)
+    never = simulate(world, get_planner("adaptive", threshold=NEVER), steps=12, seed=2)
+    assert never.control_indices.tolist() == greedy.control_indices.tolist()
+    assert never.nodes.tolist() == greedy.nodes.tolist() == [count] * 12
+    hybrid = simulate(world, get_planner("hybrid", horizon=3), steps=12, seed=2)
+    always = simulate(world, get_planner("adaptive", max_horizon=3, threshold=ALWAYS), steps=12, seed=2)
+    assert always.control_indices.tolist() == hybrid.control_indices.tolist()
+    assert always.control_indices.tolist() != greedy.control_indices.tolist()
+    extra = [count] * 11 + [0]  # the first level, counted again where it searched deeper
+    assert always.nodes.tolist() == [n + e for n, e in zip(hybrid.nodes.tolist(), extra, strict=True)]
+
+
+def test_adaptive_deepens_only_where_the_predictor_says_contested():
+    world = load_scenario("paper-3")
+    belief = beliefs_of(world, "greedy", 3, 0)[1]
+    engine = LookaheadEngine(world.problem, get_objective("trace"))
+    margin = PREDICTORS["margin"].measure(engine, belief, engine.step_objectives(belief))
+    below = get_planner("adaptive", threshold=margin * 0.999).plan(belief, 10, world.problem)
+    above = get_planner("adaptive", threshold=margin * 1.001).plan(belief, 10, world.problem)
+    assert (below.nodes, len(below.sequence_indices)) == (3, 1)
+    assert (above.nodes, above.sequence_indices) == (3 + 39, engine.search(belief, 3).indices)
+    agreeing = get_planner("adaptive", predictor="agreement", threshold=0.5).plan(belief, 10, world.problem)
+    assert agreeing.nodes in (3 + 12, 3 + 12 + 39)
+
+
+@pytest.mark.parametrize(
+    ("options", "says"),
+    [
+        ({"predictor": "luck"}, "predictor must be one of margin, spread"),
+        ({"max_horizon": 0}, "max_horizon must be at least 1"),
+        ({"threshold": "high"}, "threshold"),
+    ],
+)
+def test_adaptive_refuses_bad_options_in_one_line(options, says):
+    with pytest.raises(ConfigurationError, match=says):
+        get_planner("adaptive", **options)

@@ -23,6 +23,7 @@ from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.lookahead_value import predictor as predictor_named
 from activeslam.options import integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
@@ -206,6 +207,75 @@ class Receding(Hybrid):
         return self.horizon
 
 
+class Adaptive(LookaheadPlanner):
+    """Looks one step ahead, and deeper only where a cheap predictor says the decision is
+    contested (:mod:`activeslam.lookahead_value`).
+
+    It computes the one-step objective of every control of ``U`` (greedy's decision), then
+    the predictor from them; where the decision is contested it searches ``U^h`` with
+    hybrid's horizon rule, ``h = min(max_horizon, steps left)``, and applies the first
+    control of that search. ``nodes`` counts every node evaluated: the ``|U|`` of the first
+    level, the predictor's own search if it runs one (``agreement``), and the deep search.
+    The deep search starts again from the root: the engine keeps no tree between searches,
+    and the first level is at most ``1/h`` of its nodes.
+
+    Parameters
+    ----------
+    max_horizon : int
+        The deepest search.
+    predictor : str
+        One of :data:`~activeslam.lookahead_value.PREDICTORS`.
+    threshold : float
+        Contested where the predictor is below it (``margin``, ``spread``, ``agreement``) or
+        above it (the others): with ``margin`` (≥ 0), ``0`` never deepens and a huge value
+        always does.
+    """
+
+    name = "adaptive"
+
+    def __init__(
+        self,
+        max_horizon: Any = 3,
+        predictor: Any = "margin",
+        threshold: Any = 0.05,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        super().__init__(objective, max_memory_mb, max_nodes)
+        self.max_horizon = integer("max_horizon", max_horizon, minimum=1)
+        self.predictor = predictor_named(predictor)
+        self.threshold = real_number("threshold", threshold)
+
+    def horizon_for(self, steps_left: int) -> int:
+        """The deepest search: ``max_horizon`` while more steps are left, then the steps left."""
+        return min(self.max_horizon, steps_left)
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """Greedy's control, or the first of the deep search where the decision is contested."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        engine = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        values = engine.step_objectives(belief)
+        best = engine.least(values)
+        indices: tuple[int, ...] = (best,)
+        objective, nodes = float(values[best]), len(values)
+        deepest = self.horizon_for(steps_left)
+        if deepest > 1:
+            value = self.predictor.measure(engine, belief, values)
+            nodes += (
+                engine.node_count(self.predictor.searched_horizon) if self.predictor.searched_horizon else 0
+            )
+            if self.predictor.contested(value, self.threshold):
+                found = engine.search(belief, deepest)
+                indices, objective, nodes = found.indices, found.objective, nodes + found.nodes
+        return PlanResult.from_indices(
+            problem, indices, objective=objective, nodes=nodes, seconds=time.perf_counter() - started
+        )
+
+
 LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True)
 
 
@@ -228,4 +298,10 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             "hybrid", Hybrid, "receding horizon N0 (option horizon), then shrinking, §V.D", LOOKS_AHEAD
         ),
         PlannerSpec("receding", Receding, "fixed-horizon MPC with horizon N0 (option horizon)", LOOKS_AHEAD),
+        PlannerSpec(
+            "adaptive",
+            Adaptive,
+            "one step ahead, deeper (to max_horizon) where a predictor says the decision is contested",
+            LOOKS_AHEAD,
+        ),
     ]

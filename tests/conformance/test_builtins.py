@@ -3,7 +3,8 @@
 One test per (component, check): every component the registry holds, built with its
 defaults, and the configurations whose behaviour the defaults do not reach (a sensor
 with a limited range and field of view, so that visibility is exercised; the fixed-horizon
-planners with a horizon longer than the steps left).
+planners with a horizon longer than the steps left, ``adaptive`` where it always searches
+deeper).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ CONFIGURED = [
     get_sensor_model("range_bearing", noise_std=[0.3, 0.02], max_range=8.0, field_of_view=2.0),
     get_planner("receding", horizon=5, objective="logdet"),
     get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
+    get_planner("adaptive", threshold=1e300, objective="logdet"),  # always searches deeper
 ]
 
 

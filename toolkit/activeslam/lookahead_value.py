@@ -21,7 +21,7 @@ import numpy as np
 from .belief import Belief
 from .errors import ConfigurationError
 from .lookahead import LookaheadEngine
-from .models import ROBOT_DIM
+from .models import ROBOT_DIM, Array
 
 RANGE_BEARING_DIM = 2
 """Observation size of a range–bearing sensor (the bearing-only ratio needs one)."""
@@ -99,7 +99,7 @@ def decision_regret(engine: LookaheadEngine, belief: Belief, horizon: int) -> De
         optimal_objective=optimum.objective,
         greedy_first=greedy[0],
         optimal_first=optimum.indices[0],
-        predictors={name: p.measure(engine, belief) for name, p in PREDICTORS.items()},
+        predictors=measure_all(engine, belief),
     )
 
 
@@ -109,26 +109,23 @@ def relative_margin(values: np.ndarray) -> float:
     return 0.0 if ordered.size < 2 else float((ordered[1] - ordered[0]) / abs(ordered[0]))
 
 
-def _margin(engine: LookaheadEngine, belief: Belief) -> float:
-    return relative_margin(engine.step_objectives(belief))
+def _margin(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
+    return relative_margin(values)
 
 
-def _spread(engine: LookaheadEngine, belief: Belief) -> float:
-    values = engine.step_objectives(belief)
+def _spread(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
     return float((values.max() - values.min()) / abs(values.min()))
 
 
-def _agreement(engine: LookaheadEngine, belief: Belief) -> float:
-    one = engine.least(engine.step_objectives(belief))
-    two = engine.search(belief, 2).indices[0]
-    return float(one == two)
+def _agreement(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
+    return float(engine.least(values) == engine.search(belief, 2).indices[0])
 
 
-def _robot_share(engine: LookaheadEngine, belief: Belief) -> float:
+def _robot_share(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
     return float(np.trace(belief.robot_cov) / np.trace(belief.cov))
 
 
-def _bearing_ratio(engine: LookaheadEngine, belief: Belief) -> float:
+def _bearing_ratio(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
     """Range σ over (mean range to the mapped landmarks × bearing σ); NaN without a
     range–bearing sensor or a mapped landmark."""
     noise = engine.problem.sensor.noise_cov
@@ -138,7 +135,7 @@ def _bearing_ratio(engine: LookaheadEngine, belief: Belief) -> float:
     return float(np.sqrt(noise[0, 0]) / (ranges.mean() * np.sqrt(noise[1, 1])))
 
 
-def _edge(engine: LookaheadEngine, belief: Belief) -> float:
+def _edge(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
     """Mapped landmarks whose visibility one step of some control of ``U`` would change."""
     if belief.num_landmarks == 0:
         return 0.0
@@ -155,10 +152,14 @@ def _edge(engine: LookaheadEngine, belief: Belief) -> float:
 class Predictor:
     """A cheap predictor of greedy's regret at a decision."""
 
-    measure: Callable[[LookaheadEngine, Belief], float]
+    measure: Callable[[LookaheadEngine, Belief, Array], float]
+    """The value at a belief, given the engine and the one-step objectives of ``U``
+    (:meth:`~activeslam.lookahead.LookaheadEngine.step_objectives`)."""
     contested_below: bool
     """Whether a decision is contested where the value is low (else where it is high)."""
     description: str
+    searched_horizon: int = 0
+    """The horizon of the search the measure runs beyond the one-step objectives (0: none)."""
 
     def contested(self, value: float, threshold: float) -> bool:
         """Whether ``value`` says the decision is contested at ``threshold`` (NaN: never)."""
@@ -168,12 +169,20 @@ class Predictor:
 PREDICTORS: dict[str, Predictor] = {
     "margin": Predictor(_margin, True, "(second best − best) / best of the one-step objectives"),
     "spread": Predictor(_spread, True, "(worst − best) / best of the one-step objectives across U"),
-    "agreement": Predictor(_agreement, True, "1 if the best one- and two-step first controls agree, else 0"),
+    "agreement": Predictor(
+        _agreement, True, "1 if the best one- and two-step first controls agree, else 0", searched_horizon=2
+    ),
     "robot_share": Predictor(_robot_share, False, "trace of the robot block over trace(P)"),
     "bearing_ratio": Predictor(_bearing_ratio, False, "range σ / (mean range × bearing σ)"),
     "edge": Predictor(_edge, False, "mapped landmarks whose visibility one step could change"),
 }
 """The cheap predictors by name."""
+
+
+def measure_all(engine: LookaheadEngine, belief: Belief) -> dict[str, float]:
+    """Every predictor's value at ``belief``."""
+    values = engine.step_objectives(belief)
+    return {name: p.measure(engine, belief, values) for name, p in PREDICTORS.items()}
 
 
 def predictor(name: Any) -> Predictor:
