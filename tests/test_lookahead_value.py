@@ -14,7 +14,7 @@ from activeslam.lookahead import LookaheadEngine
 from activeslam.lookahead_value import PREDICTORS, predicted_belief
 from activeslam.report import Report, format_report
 from activeslam.store import ResultStore
-from activeslam.sweepfile import sweep_from_tables
+from activeslam.sweepfile import load_sweep, sweep_from_tables
 from tolerances import EXACT_TOLERANCE
 
 PAPER_3_NODES = {  # |U| = 3: one step 3 nodes, two 3 + 9, three 3 + 9 + 27
@@ -185,3 +185,14 @@ def test_adaptive_deepens_only_where_the_predictor_says_contested():
 def test_adaptive_refuses_bad_options_in_one_line(options, says):
     with pytest.raises(ConfigurationError, match=says):
         get_planner("adaptive", **options)
+
+
+def test_the_built_in_lookahead_value_sweep():
+    sweep = load_sweep("lookahead-value")
+    table_one = [s for s in sweep.runs if s.scenario in ("paper-3", "paper-7") and s.planner == "adaptive"]
+    assert {s.seed for s in table_one} == set(range(20))
+    assert {s.steps for s in table_one} == {50, 500}
+    with_regret = [s for s in sweep.runs if s.regret_horizon]
+    assert {(s.planner, s.regret_horizon, s.steps) for s in with_regret} == {("greedy", 3, 50)}
+    assert len({s.scenario for s in with_regret}) == 8
+    assert (sweep.baseline, sweep.metric) == ("greedy", "trace_per_state")
