@@ -117,11 +117,11 @@ def gain_rows(
     for (scenario, steps), planners in sorted(cells.items()):
         if scenario not in scenarios or GREEDY not in planners or HYBRID not in planners:
             continue
-        common = sorted(set.intersection(*(set(p) for p in planners.values())))[:seeds]
         greedy, hybrid = planners[GREEDY], planners[HYBRID]
         for label, runs in sorted(planners.items()):
             if label == GREEDY or not label.startswith(("adaptive", "hybrid")):
                 continue
+            common = sorted(set(greedy) & set(hybrid) & set(runs))[:seeds]
             samples = [
                 ((final(greedy[k]) - final(runs[k])) / final(greedy[k]),
                  (final(greedy[k]) - final(hybrid[k])) / final(greedy[k]),

@@ -141,23 +141,34 @@ def test_a_bad_regret_horizon_in_a_sweep_file_is_refused_naming_the_field(value,
         sweep_from_tables(tables)
 
 
-NEVER, ALWAYS = 0.0, 1e300
-"""Thresholds of ``margin`` (a relative margin, never negative) that never and always deepen."""
+THRESHOLDS = {"margin": (0.0, 1e300), "agreement": (0.0, 2.0)}
+"""Thresholds that never and always deepen: ``margin`` is never negative and finite,
+``agreement`` is 0 or 1."""
 
 
+@pytest.mark.parametrize("predictor", sorted(THRESHOLDS))
 @pytest.mark.parametrize("scenario", ["paper-3", "paper-7"])
-def test_adaptive_that_never_deepens_is_greedy_and_one_that_always_does_is_hybrid(scenario):
+def test_adaptive_that_never_deepens_is_greedy_and_one_that_always_does_is_hybrid(scenario, predictor):
     world = load_scenario(scenario)
     count = world.problem.controls.shape[0]
+    never_threshold, always_threshold = THRESHOLDS[predictor]
+    measured = count + (count + count**2 if predictor == "agreement" else 0)  # what the predictor costs
     greedy = simulate(world, get_planner("greedy"), steps=12, seed=2)
-    never = simulate(world, get_planner("adaptive", threshold=NEVER), steps=12, seed=2)
+    never = simulate(
+        world, get_planner("adaptive", predictor=predictor, threshold=never_threshold), steps=12, seed=2
+    )
     assert never.control_indices.tolist() == greedy.control_indices.tolist()
-    assert never.nodes.tolist() == greedy.nodes.tolist() == [count] * 12
+    assert never.nodes.tolist() == [measured] * 11 + [count]  # the last decision has one step left
     hybrid = simulate(world, get_planner("hybrid", horizon=3), steps=12, seed=2)
-    always = simulate(world, get_planner("adaptive", max_horizon=3, threshold=ALWAYS), steps=12, seed=2)
+    always = simulate(
+        world,
+        get_planner("adaptive", predictor=predictor, max_horizon=3, threshold=always_threshold),
+        steps=12,
+        seed=2,
+    )
     assert always.control_indices.tolist() == hybrid.control_indices.tolist()
     assert always.control_indices.tolist() != greedy.control_indices.tolist()
-    extra = [count] * 11 + [0]  # the first level, counted again where it searched deeper
+    extra = [measured] * 11 + [0]  # the first level and the predictor, where it searched deeper
     assert always.nodes.tolist() == [n + e for n, e in zip(hybrid.nodes.tolist(), extra, strict=True)]
 
 
@@ -166,8 +177,12 @@ def test_adaptive_deepens_only_where_the_predictor_says_contested():
     belief = beliefs_of(world, "greedy", 3, 0)[1]
     engine = LookaheadEngine(world.problem, get_objective("trace"))
     margin = PREDICTORS["margin"].measure(engine, belief, engine.step_objectives(belief))
-    below = get_planner("adaptive", threshold=margin * 0.999).plan(belief, 10, world.problem)
-    above = get_planner("adaptive", threshold=margin * 1.001).plan(belief, 10, world.problem)
+    below = get_planner("adaptive", predictor="margin", threshold=margin * 0.999).plan(
+        belief, 10, world.problem
+    )
+    above = get_planner("adaptive", predictor="margin", threshold=margin * 1.001).plan(
+        belief, 10, world.problem
+    )
     assert (below.nodes, len(below.sequence_indices)) == (3, 1)
     assert (above.nodes, above.sequence_indices) == (3 + 39, engine.search(belief, 3).indices)
     agreeing = get_planner("adaptive", predictor="agreement", threshold=0.5).plan(belief, 10, world.problem)

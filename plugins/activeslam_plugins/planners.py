@@ -224,11 +224,13 @@ class Adaptive(LookaheadPlanner):
     max_horizon : int
         The deepest search.
     predictor : str
-        One of :data:`~activeslam.lookahead_value.PREDICTORS`.
+        One of :data:`~activeslam.lookahead_value.PREDICTORS`; the default, ``agreement``,
+        ranked decisions by greedy's regret best in ``docs/lookahead-value.md``.
     threshold : float
         Contested where the predictor is below it (``margin``, ``spread``, ``agreement``) or
-        above it (the others): with ``margin`` (≥ 0), ``0`` never deepens and a huge value
-        always does.
+        above it (the others): with ``agreement`` (0 or 1) the default 0.5 deepens where the
+        two-step search disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens
+        and a huge value always does.
     """
 
     name = "adaptive"
@@ -236,8 +238,8 @@ class Adaptive(LookaheadPlanner):
     def __init__(
         self,
         max_horizon: Any = 3,
-        predictor: Any = "margin",
-        threshold: Any = 0.05,
+        predictor: Any = "agreement",
+        threshold: Any = 0.5,
         objective: Objective | None = None,
         max_memory_mb: Any = DEFAULT_MEMORY_MB,
         max_nodes: Any = DEFAULT_MAX_NODES,

@@ -19,7 +19,7 @@ CONFIGURED = [
     get_sensor_model("range_bearing", noise_std=[0.3, 0.02], max_range=8.0, field_of_view=2.0),
     get_planner("receding", horizon=5, objective="logdet"),
     get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
-    get_planner("adaptive", threshold=1e300, objective="logdet"),  # always searches deeper
+    get_planner("adaptive", predictor="margin", threshold=1e300, objective="logdet"),  # always deeper
 ]
 
 
