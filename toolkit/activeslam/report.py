@@ -312,6 +312,11 @@ def _fmt(value: float | None, spec: str = ".5g") -> str:
     return "—" if value is None else format(value, spec)
 
 
+def _with_interval(mean: float | None, interval: Sequence[float | None], spec: str = ".5g") -> str:
+    """``mean [low, high]``, each formatted with ``spec``."""
+    return f"{_fmt(mean, spec)} [{_fmt(interval[0], spec)}, {_fmt(interval[1], spec)}]"
+
+
 def format_report(report: Report, *, title: str = "") -> str:
     """The report as text tables for people."""
     data = report.to_dict()
@@ -340,7 +345,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             r["planner"],
             str(r["runs"]),
             str(r["failed"]),
-            f"{_fmt(r['mean'])} [{_fmt(r['ci95'][0])}, {_fmt(r['ci95'][1])}]",
+            _with_interval(r["mean"], r["ci95"]),
             "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
             _fmt(r["mean_nodes_per_decision"], ".4g"),
         ]
@@ -376,8 +381,7 @@ def format_report(report: Report, *, title: str = "") -> str:
                 p["planner"],
                 str(p["seeds"]),
                 f"{100 * p['win_rate']:.1f} %",
-                f"{_fmt(p['mean_difference'], '+.3e')} "
-                f"[{_fmt(p['ci95'][0], '+.3e')}, {_fmt(p['ci95'][1], '+.3e')}]",
+                _with_interval(p["mean_difference"], p["ci95"], "+.3e"),
                 "—"
                 if p["mean_relative_difference"] is None
                 else f"{100 * p['mean_relative_difference']:+.1f} %",
@@ -390,17 +394,8 @@ def format_report(report: Report, *, title: str = "") -> str:
             "",
             "Greedy's regret at each decision (its N-step objective minus the exhaustive optimum's):",
         ]
-        header = [
-            "scenario",
-            "steps",
-            "planner",
-            "N",
-            "decisions",
-            "mean [95 % CI]",
-            "relative",
-            "differs",
-            "by third",
-        ]
+        header = ["scenario", "steps", "planner", "N", "decisions", "mean [95 % CI]"]
+        header += ["relative", "differs", "by third"]
         table = [
             [
                 r["scenario"],
@@ -408,7 +403,7 @@ def format_report(report: Report, *, title: str = "") -> str:
                 r["planner"],
                 str(r["horizon"]),
                 str(r["decisions"]),
-                f"{_fmt(r['mean_regret'], '.3e')} [{_fmt(r['ci95'][0], '.3e')}, {_fmt(r['ci95'][1], '.3e')}]",
+                _with_interval(r["mean_regret"], r["ci95"], ".3e"),
                 "—" if r["mean_relative_regret"] is None else f"{100 * r['mean_relative_regret']:.2f} %",
                 f"{100 * r['differs']:.1f} %",
                 " / ".join("—" if t is None else f"{100 * t:.0f} %" for t in r["differs_by_third"]),
