@@ -11,7 +11,7 @@ from activeslam.cli import main
 from activeslam.errors import SweepError
 from activeslam.executors import run_sweep
 from activeslam.lookahead import LookaheadEngine
-from activeslam.lookahead_value import PREDICTORS, predicted_belief
+from activeslam.lookahead_value import PREDICTORS, DecisionRegret, predicted_belief
 from activeslam.report import Report, format_report
 from activeslam.store import ResultStore
 from activeslam.sweepfile import load_sweep, sweep_from_tables
@@ -93,7 +93,7 @@ def test_without_the_option_no_regret_is_recorded_and_a_bad_horizon_is_refused(c
     with pytest.raises(ConfigurationError, match="regret_horizon"):
         simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2, regret_horizon=0)
     assert main(["simulate", "paper-3", "--planner", "greedy", "--steps", "2", "--regret-horizon", "0"]) == 2
-    assert "regret_horizon must be" in capsys.readouterr().err
+    assert "--regret-horizon must be at least 1" in capsys.readouterr().err
 
 
 def test_simulate_json_gives_one_regret_entry_per_decision(capsys):
@@ -211,3 +211,10 @@ def test_the_built_in_lookahead_value_sweep():
     assert {(s.planner, s.regret_horizon, s.steps) for s in with_regret} == {("greedy", 3, 50)}
     assert len({s.scenario for s in with_regret}) == 8
     assert (sweep.baseline, sweep.metric) == ("greedy", "trace_per_state")
+
+
+def test_a_predictor_undefined_at_a_decision_is_stored_as_null():
+    record = DecisionRegret(3, 1.0, 0.5, 0, 1, {"bearing_ratio": float("nan"), "margin": 0.25})
+    text = json.dumps(record.to_dict(), allow_nan=False)
+    assert json.loads(text)["predictors"] == {"bearing_ratio": None, "margin": 0.25}
+    assert (record.regret, record.differs) == (0.5, True)

@@ -155,6 +155,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     _check_seeds(args)
     if args.plot:
         _check_writable("--plot", Path(args.plot))
+    if args.regret_horizon is not None:
+        integer("--regret-horizon", args.regret_horizon, minimum=1)
     scenario = load_scenario(args.scenario, registry=registry)
     planner = _planner(args, registry)
     run = simulate(

@@ -12,6 +12,7 @@ The *predictors* are what a planner has at hand before it looks further than one
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -62,7 +63,8 @@ class DecisionRegret:
         return self.greedy_first != self.optimal_first
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready record (the store keeps this form)."""
+        """A JSON-ready record (the store keeps this form); a predictor that is not defined
+        at this decision (NaN) is ``None``, so the record is strict JSON."""
         return {
             "horizon": self.horizon,
             "greedy_objective": self.greedy_objective,
@@ -71,7 +73,7 @@ class DecisionRegret:
             "greedy_first": self.greedy_first,
             "optimal_first": self.optimal_first,
             "differs": self.differs,
-            "predictors": dict(self.predictors),
+            "predictors": {k: v if math.isfinite(v) else None for k, v in self.predictors.items()},
         }
 
 
