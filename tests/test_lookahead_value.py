@@ -146,23 +146,25 @@ THRESHOLDS = {"margin": (0.0, 1e300), "agreement": (0.0, 2.0)}
 ``agreement`` is 0 or 1."""
 
 
+@pytest.mark.parametrize("keep_plan", [False, True])
 @pytest.mark.parametrize("predictor", sorted(THRESHOLDS))
 @pytest.mark.parametrize("scenario", ["paper-3", "paper-7"])
-def test_adaptive_that_never_deepens_is_greedy_and_one_that_always_does_is_hybrid(scenario, predictor):
+def test_adaptive_that_never_deepens_is_greedy_and_one_that_always_does_is_hybrid(
+    scenario, predictor, keep_plan
+):
     world = load_scenario(scenario)
     count = world.problem.controls.shape[0]
     never_threshold, always_threshold = THRESHOLDS[predictor]
     measured = count + (count + count**2 if predictor == "agreement" else 0)  # what the predictor costs
     greedy = simulate(world, get_planner("greedy"), steps=12, seed=2)
-    never = simulate(
-        world, get_planner("adaptive", predictor=predictor, threshold=never_threshold), steps=12, seed=2
-    )
+    options = {"predictor": predictor, "keep_plan": keep_plan}
+    never = simulate(world, get_planner("adaptive", threshold=never_threshold, **options), steps=12, seed=2)
     assert never.control_indices.tolist() == greedy.control_indices.tolist()
     assert never.nodes.tolist() == [measured] * 11 + [count]  # the last decision has one step left
     hybrid = simulate(world, get_planner("hybrid", horizon=3), steps=12, seed=2)
     always = simulate(
         world,
-        get_planner("adaptive", predictor=predictor, max_horizon=3, threshold=always_threshold),
+        get_planner("adaptive", max_horizon=3, threshold=always_threshold, **options),
         steps=12,
         seed=2,
     )
@@ -189,9 +191,24 @@ def test_adaptive_deepens_only_where_the_predictor_says_contested():
     assert agreeing.nodes in (3 + 12, 3 + 12 + 39)
 
 
+def test_adaptive_with_keep_plan_follows_its_last_deep_plan_where_not_contested():
+    world = load_scenario("paper-3")
+    first, second = beliefs_of(world, "hybrid", 3, 0)[:2]
+    planner = get_planner("adaptive", predictor="margin", threshold=1e300, keep_plan=True)
+    deep = planner.plan(first, 10, world.problem)
+    assert (deep.nodes, len(deep.sequence_indices)) == (3 + 39, 3)
+    planner.threshold = 0.0  # from now on no decision is contested
+    followed = planner.plan(second, 9, world.problem)
+    assert (followed.sequence_indices, followed.nodes) == (deep.sequence_indices[1:], 3)
+    assert planner.plan(second, 8, world.problem).sequence_indices == deep.sequence_indices[2:]
+    greedy = planner.plan(second, 7, world.problem)  # the plan is used up
+    assert greedy.sequence_indices == get_planner("greedy").plan(second, 7, world.problem).sequence_indices
+
+
 @pytest.mark.parametrize(
     ("options", "says"),
     [
+        ({"keep_plan": "yes"}, "keep_plan must be true or false"),
         ({"predictor": "luck"}, "predictor must be one of margin, spread"),
         ({"max_horizon": 0}, "max_horizon must be at least 1"),
         ({"threshold": "high"}, "threshold"),

@@ -231,9 +231,16 @@ class Adaptive(LookaheadPlanner):
         above it (the others): with ``agreement`` (0 or 1) the default 0.5 deepens where the
         two-step search disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens
         and a huge value always does.
+    keep_plan : bool
+        Where a decision is not contested and the last deep search's plan has controls
+        left, apply its next one instead of greedy's (the plan is kept within one run:
+        :func:`~activeslam.simulate.simulate` runs a private copy of the planner).
     """
 
     name = "adaptive"
+    _kept: tuple[int, ...] = ()
+    """The controls left of the last deep search's plan (set on the instance)."""
+    _kept_objective: float | None = None
 
     def __init__(
         self,
@@ -243,8 +250,12 @@ class Adaptive(LookaheadPlanner):
         objective: Objective | None = None,
         max_memory_mb: Any = DEFAULT_MEMORY_MB,
         max_nodes: Any = DEFAULT_MAX_NODES,
+        keep_plan: Any = False,
     ) -> None:
         super().__init__(objective, max_memory_mb, max_nodes)
+        if not isinstance(keep_plan, bool):
+            raise ConfigurationError(f"keep_plan must be true or false, got {keep_plan!r}")
+        self.keep_plan = keep_plan
         self.max_horizon = integer("max_horizon", max_horizon, minimum=1)
         self.predictor = predictor_named(predictor)
         self.threshold = real_number("threshold", threshold)
@@ -263,8 +274,10 @@ class Adaptive(LookaheadPlanner):
         values = engine.step_objectives(belief)
         best = engine.least(values)
         indices: tuple[int, ...] = (best,)
-        objective, nodes = float(values[best]), len(values)
+        objective: float | None = float(values[best])
+        nodes = len(values)
         deepest = self.horizon_for(steps_left)
+        kept = self._kept if self.keep_plan and len(self._kept) <= steps_left else ()
         if deepest > 1:
             value = self.predictor.measure(engine, belief, values)
             nodes += (
@@ -273,6 +286,10 @@ class Adaptive(LookaheadPlanner):
             if self.predictor.contested(value, self.threshold):
                 found = engine.search(belief, deepest)
                 indices, objective, nodes = found.indices, found.objective, nodes + found.nodes
+                kept, self._kept_objective = found.indices, found.objective
+            elif kept:
+                indices, objective = kept, self._kept_objective
+        self._kept = kept[1:] if kept else ()
         return PlanResult.from_indices(
             problem, indices, objective=objective, nodes=nodes, seconds=time.perf_counter() - started
         )
