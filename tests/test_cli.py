@@ -119,6 +119,10 @@ def test_the_same_command_twice_prints_the_same_result():
         (["simulate", "paper-3", "--planner", "zigzag"], "unknown planner 'zigzag'"),
         (["simulate", "paper-3", "--planner", "circular", "-o", "index"], "key=value"),
         (["simulate", "paper-3", "--planner", "circular", "-o", "size=2"], "'size'"),
+        *[  # the names of Registry.create's own arguments are options like any other
+            (["simulate", "paper-3", "--planner", "circular", "-o", f"{name}=1"], f"argument {name!r}; it")
+            for name in ("name", "kind", "spec")
+        ],
         (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "steps must be"),
     ],
 )
@@ -140,3 +144,16 @@ def test_a_step_that_breaks_the_covariance_stops_the_run_with_one_line_naming_it
     assert err.startswith("activeslam simulate: error: step 2: update with landmarks [0, 1, 2]")
     assert "not positive semi-definite" in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", ["a\nb", "a\rb", "a\x85b", "a\u2028b"])
+def test_a_line_break_in_a_name_from_the_file_stays_on_the_error_line(capsys, tmp_path, name):
+    """A quoted TOML key may hold a line break; the error names it escaped, on one line."""
+    path = tmp_path / "world.toml"
+    path.write_text(f"{json.dumps(name)} = 1\n", encoding="utf-8")
+    code, out, err = run_cli(capsys, "simulate", str(path), "--planner", "greedy")
+    assert (code, out) == (2, "")
+    assert err.splitlines() == [
+        f"activeslam simulate: error: {path}: unknown table [{repr(name)[1:-1]}]; "
+        "expected: motion, sensor, robot, landmarks, controls, run, belief"
+    ]

@@ -108,13 +108,13 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
 
     tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "steps": 4, "seeds": 2}
     with ResultStore(tmp_path / "kept.sqlite") as store:
-        run_sweep(sweep_from_tables({**tables, "keep_paths": True}), store, workers=1)
+        run_sweep(sweep_from_tables({**tables, "keep_paths": True}), store, in_process=True)
         for summary in store.outcomes():
             true_poses, est_poses = store.paths(summary.spec.key)
             assert len(true_poses) == len(est_poses) == 5
             assert all(len(pose) == 3 for pose in true_poses + est_poses)
     with ResultStore(tmp_path / "plain.sqlite") as store:
-        run_sweep(sweep_from_tables(tables), store, workers=1)
+        run_sweep(sweep_from_tables(tables), store, in_process=True)
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
@@ -293,3 +293,82 @@ def test_a_store_read_for_a_report_is_opened_read_only(tmp_path, outcome):
             store._db.execute("CREATE TABLE scribble (x)")
         assert store.outcomes() == [outcome]
         assert sorted(p.name for p in tmp_path.iterdir()) == ["r.sqlite"]
+
+
+def _renamed_name_in_master(path):
+    """A store whose ``meta`` table's name in ``sqlite_master`` starts with a byte that is
+    no UTF-8 (a garbled page SQLite's quick check does not see)."""
+    ResultStore(path).close()
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("PRAGMA journal_mode = DELETE")
+    data = bytearray(path.read_bytes())
+    record = data.index(b"tablemetameta")  # type, name and table name of meta's record
+    data[record + len(b"table")] = 0x97
+    path.write_bytes(bytes(data))
+
+
+UNUSABLE = {
+    "a sweeps column renamed": (
+        _edited_store("ALTER TABLE sweeps RENAME COLUMN name TO name_old"),
+        "sweeps table lacks name",
+    ),
+    "the sweeps id renamed": (
+        _edited_store("ALTER TABLE sweeps RENAME COLUMN id TO id_old"),
+        "sweeps table lacks id",
+    ),
+    "a claimants column renamed": (
+        _edited_store("ALTER TABLE claimants RENAME COLUMN id TO id_old"),
+        "claimants table lacks id",
+    ),
+    "a paths column renamed": (
+        _edited_store("ALTER TABLE paths RENAME COLUMN est_poses TO e"),
+        "paths table lacks est_poses",
+    ),
+    "a table name not UTF-8": (_renamed_name_in_master, "not UTF-8"),
+}
+
+
+@pytest.mark.parametrize(("make", "message"), UNUSABLE.values(), ids=UNUSABLE.keys())
+def test_a_store_lacking_a_column_of_any_table_is_refused_unchanged(tmp_path, capsys, make, message):
+    test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message)
+
+
+def _stored_key_not_utf8(path):
+    """A store holding a run whose key is a byte that is no UTF-8."""
+    with ResultStore(path) as store:
+        store.put(RunFailure(RunSpec("s", "greedy", (), 3, 0, "trace", "{}"), "E: failed"))
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute("UPDATE runs SET key = CAST(X'97' AS TEXT)")
+        db.commit()
+        db.execute("PRAGMA journal_mode = DELETE")
+
+
+def test_a_stored_key_that_is_not_utf8_refuses_the_store_unchanged(tmp_path, capsys):
+    test_a_refused_store_is_left_byte_for_byte_as_it_was(
+        tmp_path, capsys, _stored_key_not_utf8, "decode to UTF-8"
+    )
+
+
+def _sweep_ids_used_up(path):
+    """A store whose latest sweep has SQLite's largest id: the next one cannot be recorded."""
+    with ResultStore(path) as store:
+        store.record_sweep("s", "s.toml", {}, 0)
+    with contextlib.closing(sqlite3.connect(path)) as db:
+        db.execute(f"UPDATE sweeps SET id = {2**63 - 1}")
+        db.commit()
+        db.execute("PRAGMA journal_mode = DELETE")
+
+
+def test_a_sweep_on_a_store_whose_sweep_ids_are_used_up_is_refused_unchanged(tmp_path, capsys):
+    (tmp_path / "store").mkdir()
+    path = tmp_path / "store" / "given.sqlite"
+    _sweep_ids_used_up(path)
+    before = _snapshot(path)
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text('scenarios = ["paper-3"]\nplanners = ["greedy"]\nsteps = 2\nseeds = 1\n')
+    assert main(["sweep", str(sweep), "--db", str(path), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "sweeps ids are used up" in err
+    assert err.count("\n") == 1
+    assert _snapshot(path) == before
+    assert main(["report", str(path)]) == 0  # what it holds is still read

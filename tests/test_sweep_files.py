@@ -154,6 +154,10 @@ BAD = [
         "planners[1]: with scenario 'paper-3': circular: index 3 is outside the 3 controls of U",
     ),
     (
+        ONE + 'planners = [{ name = "circular", options = { name = "x" } }]\n',
+        "planners[0]: planner 'circular': got an unexpected keyword argument 'name'; it takes: index",
+    ),
+    (
         ONE + 'planners = [{ name = "greedy", options = { objective = "logdet" } }]\n',
         "planners[0].options.objective: set the objectives field instead",
     ),
@@ -200,6 +204,10 @@ BAD = [
         "grid[0].planner: unknown field",
     ),
     ("seeds = 2\ngrid = 3\n", "grid: must be one or more [[grid]] tables"),
+    (ONE + 'planners = ["greedy"]\ntimeout = 0\n', "timeout must be positive, got 0 (seconds one run"),
+    (ONE + 'planners = ["greedy"]\ntimeout = "1 h"\n', "timeout must be a number, got '1 h'"),
+    (ONE + 'planners = ["greedy"]\ntimeout = true\n', "timeout must be a number, got True"),
+    (ONE + 'planners = ["greedy"]\ntimeout = inf\n', "timeout must be finite, got inf"),
 ]
 
 
@@ -220,7 +228,8 @@ def test_a_bad_sweep_file_is_one_clear_line_and_nothing_is_made(tmp_path, capsys
 
 def test_a_missing_sweep_names_the_built_in_ones(capsys, tmp_path):
     assert main(["sweep", "no-such-sweep", "--db", str(tmp_path / "x.sqlite")]) == 2
-    assert "no built-in sweep of that name; built-in: lookahead-value, table1" in capsys.readouterr().err
+    expected = "no built-in sweep of that name; built-in: continuous, lookahead-value, table1"
+    assert expected in capsys.readouterr().err
     with pytest.raises(SweepError, match="no built-in sweep 'nope'"):
         builtin_sweep_tables("nope")
 
@@ -240,6 +249,12 @@ def test_the_sweep_files_in_the_docs_are_valid(tmp_path):
         path.write_text(block)
         counts.append(len(load_sweep(path).runs))
     assert counts == [1280, 160, 240]  # as the page says: 2 × 2 × 2 × 4 × 40, …, 240
+
+
+def test_the_timeout_of_a_sweep_file():
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "seeds": 1}
+    assert sweep_from_tables(tables).timeout is None  # no limit unless one is given
+    assert sweep_from_tables({**tables, "timeout": 90}).timeout == 90.0
 
 
 def test_a_planner_keeps_one_label_and_labels_are_strings():

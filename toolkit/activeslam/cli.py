@@ -6,7 +6,9 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
 from contextlib import contextmanager
@@ -17,12 +19,12 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
-from .options import integer, parse_option
+from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import builtin_scenarios, load_scenario
 from .simulate import simulate
-from .specs import REQUIRED, OptionDoc
+from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 from .sweepfile import MAX_SEED
 
 
@@ -194,6 +196,41 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def command_animate(args: argparse.Namespace, registry: Registry) -> int:
+    """Run one closed-loop simulation and write it as an animation, one frame per step."""
+    from .plot import animate, check_animation_settings
+
+    check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = _planner(args, registry)
+    beliefs: list[Any] = []
+    run = simulate(
+        scenario,
+        planner,
+        steps=args.steps,
+        seed=args.seed,
+        progress=_progress_wanted(args),
+        on_step=lambda k, belief: beliefs.append(belief),
+    )
+    frames = animate(
+        run,
+        beliefs,
+        args.out,
+        sensor=scenario.sensor,
+        objective=args.objective or _options(args.option).get("objective", DEFAULT_OBJECTIVE),
+        registry=registry,
+        fps=args.fps,
+        dpi=args.dpi,
+        every=args.every,
+        progress=_progress_wanted(args),
+    )
+    if args.json:
+        print(_json({"out": args.out, "frames": frames, **run.to_dict()}))
+        return 0
+    print(f"animation written to {args.out}: {frames} frames of {run.planner} on {scenario.name}")
+    return 0
+
+
 def _steps(count: int) -> str:
     return f"{count} step{'' if count == 1 else 's'}"
 
@@ -224,10 +261,11 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         "steps_left": steps_left,
         "control": result.control.tolist(),
         "sequence": result.sequence.tolist(),
-        "sequence_indices": list(result.sequence_indices),
+        "sequence_indices": None if result.sequence_indices is None else list(result.sequence_indices),
         "objective": result.objective,
         "nodes": result.nodes,
         "seconds": result.seconds,
+        **result.details,
     }
     if args.json:
         print(_json(record))
@@ -235,9 +273,14 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     whole = " (the scenario's whole run; set --steps-left N)" if given is None else ""
     print(f"planner {args.planner} on {scenario.name}, {_steps(steps_left)} left{whole}")
     print(f"control now          {record['control']}")
-    print(f"planned indices      {record['sequence_indices']}")
+    if result.sequence_indices is None:
+        print(f"planned controls     {record['sequence']}")
+    else:
+        print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
     print(f"predicted objective  {objective}")
+    for key, value in result.details.items():
+        print(f"{key.replace('_', ' '):<20} {value:.6g}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
 
@@ -319,6 +362,8 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
     """The executor of ``--workers`` / ``--dask``: ``(None, workers)`` for the local pool."""
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers must be at least 1, got {args.workers}")
+    if args.in_process and (args.workers is not None or args.dask is not None):
+        raise ConfigurationError("--in-process runs in this process: give neither --workers nor --dask")
     if args.dask is None:
         yield None, args.workers
         return
@@ -326,6 +371,56 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
 
     with dask_executor(args.dask, workers=args.workers) as executor:
         yield executor, None
+
+
+def _run_timeout(args: argparse.Namespace) -> float | None:
+    """``--run-timeout``, checked (``None`` when not given)."""
+    if args.run_timeout is None:
+        return None
+    return real_number("--run-timeout", args.run_timeout, strictly_positive=True)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM, raised in the driver as SIGINT raises :class:`KeyboardInterrupt`."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """While a study runs, SIGTERM interrupts it as SIGINT does: the workers are ended,
+    the store keeps every finished run (in the main thread only, where signals arrive)."""
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupted(args: argparse.Namespace, stored: str, exc: KeyboardInterrupt) -> int:
+    """The one-line note of an interrupted study, and its exit code: 128 + the signal's
+    number (130 for SIGINT, 143 for SIGTERM), as a shell reports a process the signal ended."""
+    signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+    return _failed(args, f"interrupted ({signal.Signals(signum).name}); {stored}", 128 + signum)
+
+
+def _failed(args: argparse.Namespace, message: str, code: int) -> int:
+    """Say on stderr why the command ends, in one line (one JSON object under ``--json``),
+    and return its exit code."""
+    if getattr(args, "json", False):
+        print(_json({"error": message, "command": args.command, "exit_code": code}), file=sys.stderr)
+    else:
+        print(f"activeslam {args.command}: {_one_line(message)}", file=sys.stderr)
+    return code
 
 
 def _open_store(path: str) -> Any:
@@ -347,9 +442,10 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
     experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
     if args.out:
         _check_writable("--out", Path(args.out), files=TABLE1_FILES)
+    timeout = _run_timeout(args)
     store = _open_store(args.db) if args.db else None
     try:
-        with _executor(args) as (executor, workers):
+        with _interruptible(), _executor(args) as (executor, workers):
             table = experiments.table1(
                 seeds=args.seeds,
                 steps=steps,
@@ -358,7 +454,16 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
                 progress=_progress_wanted(args),
                 store=store,
                 registry=registry,
+                timeout=timeout,
+                in_process=args.in_process,
             )
+    except KeyboardInterrupt as exc:
+        kept = (
+            f"{len(store)} runs are stored in {args.db}; run the same command again to resume"
+            if store is not None
+            else "the runs were kept in memory only (give --db FILE to keep and resume them)"
+        )
+        return _interrupted(args, kept, exc)
     finally:
         if store is not None:
             store.close()
@@ -404,7 +509,8 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     if args.db == ":memory:":
         raise ConfigurationError("--db :memory: would keep no result; give a file (created if new)")
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
-    with _executor(args) as (executor, workers), _open_store(args.db) as store:
+    timeout = _run_timeout(args)
+    with _interruptible(), _executor(args) as (executor, workers), _open_store(args.db) as store:
         try:
             result = run_sweep(
                 sweep,
@@ -413,14 +519,12 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
                 workers=workers,
                 progress=_progress_wanted(args),
                 retry_failed=args.retry_failed,
+                timeout=timeout,
+                in_process=args.in_process,
             )
-        except KeyboardInterrupt:
-            print(
-                f"activeslam sweep: interrupted; {len(store)} runs are stored in {args.db}; "
-                "run the same command again to resume",
-                file=sys.stderr,
-            )
-            return 130
+        except KeyboardInterrupt as exc:
+            kept = f"{len(store)} runs are stored in {args.db}; run the same command again to resume"
+            return _interrupted(args, kept, exc)
     if args.json:
         print(_json({**result.to_dict(), "source": sweep.source, "db": args.db}))
         return 0
@@ -481,16 +585,28 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
 
 
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
-    """--workers and --dask, shared by the commands that run studies."""
-    parser.add_argument(
-        "--workers", type=int, default=None, help="worker processes (default: CPU count; 1: in this process)"
-    )
+    """--workers, --dask, --in-process and --run-timeout, shared by the commands that run studies."""
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
     parser.add_argument(
         "--dask",
         metavar="ADDRESS",
         default=None,
         help="run on a Dask cluster: a scheduler address (tcp://host:8786), or 'local' for a "
         "LocalCluster of --workers processes on this machine",
+    )
+    parser.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run every run in this process, one after another, for debugging (e.g. under pdb); "
+        "a run that exits or crashes ends the command",
+    )
+    parser.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="seconds one run may take, from its own start; a run over it is stored as failed "
+        "(RunTimeout) and its worker replaced (default: the sweep file's timeout, else no limit)",
     )
 
 
@@ -559,6 +675,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.set_defaults(handler=command_simulate)
 
+    anim = commands.add_parser("animate", help="run one closed-loop simulation and write it as an animation")
+    _add_run_arguments(anim)
+    anim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
+    anim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    anim.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.gif",
+        help="the animation: .gif, or .mp4 when ffmpeg is installed",
+    )
+    anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
+    anim.add_argument(
+        "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
+    )
+    anim.add_argument(
+        "--every", type=int, default=1, help="draw every N-th step, and the last (default 1: every step)"
+    )
+    anim.add_argument("--json", action="store_true", help="print the run as JSON")
+    anim.set_defaults(handler=command_animate)
+
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
     _add_run_arguments(plan)
     plan.add_argument(
@@ -616,6 +752,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+LINE_BREAKS = "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"
+"""What :meth:`str.splitlines` splits at."""
+
+
+def _one_line(message: str) -> str:
+    """``message`` on one line: each line break in it (a key or name read from a file may
+    hold one) written as its escape, ``\\n`` for a newline."""
+    return "".join(repr(c)[1:-1] if c in LINE_BREAKS else c for c in message)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, with a one-line message)."""
     parser = build_parser()
@@ -623,11 +769,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args, default_registry()))
     except ActiveSlamError as exc:
-        if getattr(args, "json", False):
-            print(_json({"error": str(exc), "command": args.command, "exit_code": 2}), file=sys.stderr)
-        else:
-            print(f"activeslam {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _failed(args, str(exc) if getattr(args, "json", False) else f"error: {exc}", 2)
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -25,7 +25,7 @@ from .lookahead import LookaheadEngine
 from .lookahead_value import DecisionRegret, decision_regret
 from .models import Array
 from .options import integer
-from .planning import Objective, Planner, PlanResult, StochasticPlanner
+from .planning import Objective, Planner, PlanningProblem, PlanResult, StochasticPlanner
 from .scenario import Scenario
 
 PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
@@ -42,7 +42,7 @@ class Run:
     controls: Array
     """``(N, control_dim)`` controls applied."""
     control_indices: Array
-    """``(N,)`` their rows in ``U``."""
+    """``(N,)`` their rows in ``U``; ``-1`` for a control of the box that is no row of ``U``."""
     true_poses: Array
     """``(N+1, 3)``."""
     est_poses: Array
@@ -101,15 +101,19 @@ def noise_factor(cov: Array) -> Array:
     return np.asarray(eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None)))
 
 
-def control_index(result: PlanResult, controls: Array, planner: str) -> int:
-    """Row of ``U`` that the planner chose; a clear error if it is not in ``U``."""
-    matches = np.flatnonzero(np.all(controls == np.asarray(result.control), axis=-1))
-    if matches.size == 0:
-        raise ConfigurationError(
-            f"planner {planner!r} returned control {np.asarray(result.control).tolist()}, "
-            f"which is not in the control set U"
-        )
-    return int(matches[0])
+def control_index(result: PlanResult, problem: PlanningProblem, planner: str) -> int:
+    """Row of ``U`` that the planner chose, ``-1`` for a control inside the problem's box
+    that is no row of ``U`` (a continuous planner's); a clear error for any other."""
+    control = np.asarray(result.control)
+    matches = np.flatnonzero(np.all(problem.controls == control, axis=-1))
+    if matches.size:
+        return int(matches[0])
+    if control.ndim == 1 and problem.in_box(control):
+        return -1
+    where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
+    raise ConfigurationError(
+        f"planner {planner!r} returned control {control.tolist()}, which is not in the control set {where}"
+    )
 
 
 def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
@@ -185,11 +189,40 @@ def simulate(
     The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
     as a private copy, so state it keeps between decisions stays within this run; a
     :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
-    ``on_step(k, belief)`` is called with the belief at every ``k = 0 … N``. A filter step
-    that would leave an invalid estimate stops the run with a :class:`FilterError` that
-    names the step ``k`` it would have produced. ``regret_horizon=N`` also records, at
-    every decision, greedy's regret at horizon ``N`` (fewer where fewer steps are left) for
-    the planner's objective (:mod:`activeslam.lookahead_value`).
+
+    Parameters
+    ----------
+    scenario
+        Models, truth, landmarks, the control set ``U`` and the run length.
+    planner
+        Chooses each control from the belief and the steps left.
+    steps
+        The run length ``N`` (default: the scenario's ``[run] steps``).
+    seed
+        Fixes the run's noise (common random numbers: the same for every planner) and a
+        stochastic planner's stream.
+    progress
+        Show a progress bar (tqdm) over the steps.
+    on_step
+        Called as ``on_step(k, belief)`` with the belief at every ``k = 0 … N``, e.g. to
+        keep them for :func:`activeslam.plot.animate`.
+    regret_horizon
+        Also record, at every decision, greedy's regret at this horizon (fewer where fewer
+        steps are left) for the planner's objective (:mod:`activeslam.lookahead_value`).
+
+    Returns
+    -------
+    Run
+        The record of the run.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps``,
+        ``seed`` or ``regret_horizon`` is not a valid integer, or the planner returns a control not in ``U``.
+    FilterError
+        If a filter step would leave an invalid estimate; the message names the step ``k``
+        it would have produced.
     """
     if not isinstance(planner, Planner):
         raise ConfigurationError(
@@ -236,9 +269,9 @@ def simulate(
         started = time.perf_counter()
         result = chooser.plan(ekf.belief, horizon - k, problem)
         seconds.append(time.perf_counter() - started)
-        index = control_index(result, problem.controls, name)
+        index = control_index(result, problem, name)
         nodes.append(int(result.nodes))
-        u = problem.controls[index]
+        u = problem.controls[index] if index >= 0 else np.array(result.control, dtype=float)
         truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
         with at_step(k + 1):
             ekf.predict(u)

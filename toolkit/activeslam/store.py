@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import os
 import socket
 import sqlite3
@@ -19,7 +20,7 @@ import threading
 import time
 import uuid
 from collections import Counter
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import closing, contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,42 +117,33 @@ CREATE TABLE sweeps (
     + CLAIMS_TABLES
 )
 
-BASE_COLUMNS = (
-    "key",
-    "params",
-    "scenario",
-    "planner",
-    "options",
-    "objective",
-    "steps",
-    "seed",
-    "status",
-    "error",
-    "traceback",
-    "final_trace",
-    "final_trace_per_state",
-    "final_objectives",
-    "states",
-    "trace_per_state",
-    "decision_seconds",
-    "seconds",
-    "worker",
-    "version",
-    "finished_at",
-)
-"""The ``runs`` columns of every schema version."""
+
+def _schema_columns(script: str) -> dict[str, tuple[str, ...]]:
+    """The columns of each table that ``script`` creates, in order, as SQLite reads them
+    (from a reference store in memory: the schema text is the one list of them)."""
+    with closing(sqlite3.connect(":memory:")) as db:
+        db.executescript(script)
+        listed = db.execute(
+            "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"
+        )
+        tables = [row[0] for row in listed.fetchall()]
+        return {table: tuple(row[1] for row in db.execute(f"PRAGMA table_info({table})")) for table in tables}
+
+
+SCHEMA_COLUMNS = _schema_columns(SCHEMA)
+"""The columns of each table of :data:`SCHEMA` (a store lacking one is refused)."""
+
+COLUMNS = SCHEMA_COLUMNS["runs"]
 
 ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret")}
-"""The ``runs`` columns that each version added."""
+"""The ``runs`` columns that each version added (the older versions lack them)."""
 
 
-def columns_of(version: int) -> tuple[str, ...]:
-    """The ``runs`` columns of a store of schema ``version``."""
-    added = (c for v, names in sorted(ADDED_COLUMNS.items()) if v <= version for c in names)
-    return BASE_COLUMNS + tuple(added)
+def columns_of(table: str, version: int) -> tuple[str, ...]:
+    """The columns of ``table`` in a store of schema ``version``."""
+    later = {c for v, names in ADDED_COLUMNS.items() if v > version for c in names}
+    return tuple(c for c in SCHEMA_COLUMNS[table] if table != "runs" or c not in later)
 
-
-COLUMNS = columns_of(SCHEMA_VERSION)
 
 _INSERT = (
     f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' for _ in COLUMNS)}) "
@@ -233,6 +225,15 @@ def _read_only_uri(file: Path) -> str:
     return file.resolve().as_uri() + "?mode=ro" + ("&immutable=1" if settled else "")
 
 
+CLAIM_READS = {
+    "runs": "SELECT key, status FROM runs",
+    "claimants": "SELECT id, host, pid, heartbeat FROM claimants",
+    "claims": "SELECT key, claimant FROM claims",
+}
+"""What :meth:`ResultStore.claim` reads of each table before a sweep's first write: the
+check on open reads it too, so text there that is no UTF-8 refuses the store unchanged."""
+
+
 def _schema_version(db: sqlite3.Connection) -> str | None:
     found = db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone()
     return None if found is None else str(found[0])
@@ -259,17 +260,45 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
         missing = sorted(TABLES[version] - tables)
         if missing:
             raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
-        columns = {row[1] for row in db.execute("PRAGMA table_info(runs)")}
-        lacking = [c for c in columns_of(version) if c not in columns]
-        if lacking:
-            raise StoreError(f"{path}: a results store whose runs table lacks {', '.join(lacking)}")
+        for table in sorted(TABLES[version]):
+            columns = {row[1] for row in db.execute(f"PRAGMA table_info({table})")}
+            lacking = [c for c in columns_of(table, version) if c not in columns]
+            if lacking:
+                raise StoreError(f"{path}: a results store whose {table} table lacks {', '.join(lacking)}")
+        for table, query in CLAIM_READS.items():
+            if table in tables:
+                db.execute(query).fetchall()  # its text decodes (an OperationalError if not)
         problem = db.execute("PRAGMA quick_check(1)").fetchone()[0]
         if problem != "ok":
             first = " ".join(str(problem).replace("*** in database main ***", "").split())
             raise StoreError(f"{path}: a damaged results store ({first})")
     except sqlite3.DatabaseError as exc:
         raise StoreError(f"{path}: not a results store ({exc})") from None
+    except UnicodeDecodeError as exc:
+        reason = f"a name that is not UTF-8: {exc.reason} at byte {exc.start}"
+        raise StoreError(f"{path}: a damaged results store ({reason})") from None
     return version, tables
+
+
+LARGEST_ID = 2**63 - 1
+"""SQLite's largest integer: an ``AUTOINCREMENT`` table whose ids reached it takes no row."""
+
+
+def _check_room_to_record(db: sqlite3.Connection, path: str, tables: frozenset[str]) -> None:
+    """Refuse, before the first write, a store in which no sweep could be recorded because
+    the ``sweeps`` ids are used up (SQLite would fail the insert as a full database)."""
+    if "sweeps" not in tables:  # an empty database: the store is yet to be laid out
+        return
+    used = "SELECT EXISTS (SELECT 1 FROM sweeps WHERE id >= ?)"
+    if "sqlite_sequence" in tables:
+        used += " OR EXISTS (SELECT 1 FROM sqlite_sequence WHERE name = 'sweeps' AND seq >= ?)"
+    try:
+        full = db.execute(used, (LARGEST_ID,) * used.count("?")).fetchone()[0]
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path}: not a results store ({exc})") from None
+    if full:
+        used_up = f"sweeps ids are used up (id {LARGEST_ID})"
+        raise StoreError(f"{path}: a results store whose {used_up}: no sweep can be recorded")
 
 
 class ResultStore:
@@ -308,9 +337,12 @@ class ResultStore:
                 raise
             if read_only:
                 self._db = reader
-                self._columns = columns_of(version or SCHEMA_VERSION)
+                self._columns = columns_of("runs", version or SCHEMA_VERSION)
                 return
-            reader.close()
+            try:
+                _check_room_to_record(reader, self.path, self._tables)
+            finally:
+                reader.close()
         elif read_only or not create:
             raise StoreError(f"{self.path}: no such results store")
         self._db = self._connect(self.path)
@@ -423,7 +455,7 @@ class ResultStore:
     def stored(self) -> dict[str, str]:
         """Status (``ok`` or ``failed``) of every stored key."""
         with self._reading():
-            return dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            return dict(self._db.execute(CLAIM_READS["runs"]).fetchall())
 
     def __len__(self) -> int:
         with self._reading():
@@ -523,16 +555,13 @@ class ResultStore:
         :meth:`release` (or :meth:`close`) gives them up, and :meth:`put` drops each key's."""
         now = time.time()
         with self._transaction("no key was claimed"):
-            stored = dict(self._db.execute("SELECT key, status FROM runs").fetchall())
+            stored = dict(self._db.execute(CLAIM_READS["runs"]).fetchall())
             todo = [k for k in keys if k not in stored or (retry_failed and stored[k] == "failed")]
-            claimants = {
-                row[0]: Claimant(*row)
-                for row in self._db.execute("SELECT id, host, pid, heartbeat FROM claimants")
-            }
+            claimants = {row[0]: Claimant(*row) for row in self._db.execute(CLAIM_READS["claimants"])}
             me = self._claimant
             dead = [(i,) for i, c in claimants.items() if i != me.id and not c.alive(now)]
             busy = {i for i in claimants if i != me.id} - {i for (i,) in dead}
-            held = dict(self._db.execute("SELECT key, claimant FROM claims").fetchall())
+            held = dict(self._db.execute(CLAIM_READS["claims"]).fetchall())
             self._db.executemany("DELETE FROM claims WHERE claimant = ?", dead)
             self._db.executemany("DELETE FROM claimants WHERE id = ?", dead)
             mine = tuple(k for k in todo if held.get(k) not in busy)
@@ -602,26 +631,105 @@ class ResultStore:
         return dict(report) if isinstance(report, dict) else {}
 
 
+class MalformedCell(ValueError):
+    """A stored cell that does not hold what its column is for."""
+
+
+def _is_number(value: object) -> bool:
+    """A finite number (what every number a run stores is); ``bool`` is none."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _is_numbers(value: object) -> bool:
+    return isinstance(value, list) and all(_is_number(v) for v in value)
+
+
+def _is_objectives(value: object) -> bool:
+    return isinstance(value, dict) and all(v is None or _is_number(v) for v in value.values())
+
+
+def _is_text(value: object) -> bool:
+    return isinstance(value, str)
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_counts(value: object) -> bool:
+    return isinstance(value, list) and all(_is_count(v) for v in value)
+
+
+def _is_records(value: object) -> bool:
+    return isinstance(value, list) and all(isinstance(v, dict) for v in value)
+
+
+def _is_table(value: object) -> bool:
+    return isinstance(value, dict)
+
+
+def _checked(value: Any, valid: Callable[[Any], bool], what: str, name: str) -> Any:
+    """``value`` if it is ``what`` ``valid`` checks, else :class:`MalformedCell` naming it."""
+    if not valid(value):
+        raise MalformedCell(f"{name} is not {what}: {str(value)[:40]!r}")
+    return value
+
+
+def _json_cell(row: Mapping[str, Any], column: str, valid: Callable[[Any], bool], what: str) -> Any:
+    """The JSON text of ``row[column]``, parsed and checked to be ``what``."""
+    text = _checked(row[column], _is_text, "JSON text", column)
+    return _checked(json.loads(text), valid, what, column)
+
+
+PARAMS_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "scenario": (_is_text, "a name"),
+    "planner": (_is_text, "a name"),
+    "options": (_is_table, "a JSON object"),
+    "objective": (_is_text, "a name"),
+    "steps": (_is_count, "an integer"),
+    "seed": (_is_count, "an integer"),
+    "tables": (_is_table, "a JSON object"),
+}
+"""What each field of a stored run's ``params`` holds."""
+
+
 def _outcome(row: Mapping[str, Any]) -> Outcome:
-    spec = RunSpec.from_params(json.loads(row["params"]))
-    if row["status"] == "failed":
+    """The outcome a ``runs`` row holds, each cell checked to be what its column is for."""
+    params = _json_cell(row, "params", _is_table, "a JSON object")
+    for name, (valid, what) in PARAMS_FIELDS.items():
+        _checked(params.get(name), valid, what, f"params.{name}")
+    spec = RunSpec.from_params(params)
+    status = _checked(row["status"], lambda s: s in {"ok", "failed"}, "ok or failed", "status")
+    seconds = _checked(row["seconds"], _is_number, "a number", "seconds")
+    worker = _checked(row["worker"], _is_text, "text", "worker")
+    if status == "failed":
         return RunFailure(
             spec=spec,
-            error=row["error"],
-            traceback=row["traceback"] or "",
-            seconds=row["seconds"],
-            worker=row["worker"],
+            error=_checked(row["error"], _is_text, "text", "error"),
+            traceback=_checked(row["traceback"], lambda t: t is None or _is_text(t), "text", "traceback")
+            or "",
+            seconds=seconds,
+            worker=worker,
         )
     return RunSummary(
         spec=spec,
-        final_trace=row["final_trace"],
-        final_trace_per_state=row["final_trace_per_state"],
-        trace_per_state=json.loads(row["trace_per_state"]),
-        decision_seconds=json.loads(row["decision_seconds"]),
-        final_objectives=json.loads(row["final_objectives"]),
-        states=row["states"],
-        seconds=row["seconds"],
-        worker=row["worker"],
-        nodes=json.loads(row.get("nodes") or "[]"),
-        regret=None if row.get("regret") is None else json.loads(row["regret"]),
+        final_trace=_checked(row["final_trace"], _is_number, "a number", "final_trace"),
+        final_trace_per_state=_checked(
+            row["final_trace_per_state"], _is_number, "a number", "final_trace_per_state"
+        ),
+        trace_per_state=_json_cell(row, "trace_per_state", _is_numbers, "a list of numbers"),
+        decision_seconds=_json_cell(row, "decision_seconds", _is_numbers, "a list of numbers"),
+        final_objectives=_json_cell(
+            row, "final_objectives", _is_objectives, "an object of numbers or nulls by objective"
+        ),
+        states=_checked(row["states"], _is_count, "an integer", "states"),
+        seconds=seconds,
+        worker=worker,
+        nodes=[] if row.get("nodes") is None else _json_cell(row, "nodes", _is_counts, "a list of counts"),
+        regret=None if row.get("regret") is None else _json_cell(row, "regret", _is_records, "a list"),
     )
