@@ -24,6 +24,7 @@ from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.lookahead_value import predictor as predictor_named
 from activeslam.options import integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.refine import refine
@@ -278,6 +279,94 @@ class Continuous(Hybrid):
         )
 
 
+class Adaptive(LookaheadPlanner):
+    """Looks one step ahead, and deeper only where a cheap predictor says the decision is
+    contested (:mod:`activeslam.lookahead_value`).
+
+    It computes the one-step objective of every control of ``U`` (greedy's decision), then
+    the predictor from them; where the decision is contested it searches ``U^h`` with
+    hybrid's horizon rule, ``h = min(max_horizon, steps left)``, and applies the first
+    control of that search. ``nodes`` counts every node evaluated: the ``|U|`` of the first
+    level, the predictor's own search if it runs one (``agreement``), and the deep search.
+    The deep search starts again from the root: the engine keeps no tree between searches,
+    and the first level is at most ``1/h`` of its nodes.
+
+    Parameters
+    ----------
+    max_horizon : int
+        The deepest search.
+    predictor : str
+        One of :data:`~activeslam.lookahead_value.PREDICTORS`; the default, ``agreement``,
+        ranked decisions by greedy's regret best in ``docs/lookahead-value.md``.
+    threshold : float
+        Contested where the predictor is below it (``margin``, ``spread``, ``agreement``) or
+        above it (the others): with ``agreement`` (0 or 1) the default 0.5 deepens where the
+        two-step search disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens
+        and a huge value always does.
+    keep_plan : bool
+        Where a decision is not contested and the last deep search's plan has controls
+        left, apply its next one instead of greedy's (the plan is kept within one run:
+        :func:`~activeslam.simulate.simulate` runs a private copy of the planner).
+    """
+
+    name = "adaptive"
+    _kept: tuple[int, ...] = ()
+    """The controls left of the last deep search's plan (set on the instance)."""
+    _kept_objective: float | None = None
+
+    def __init__(
+        self,
+        max_horizon: Any = 3,
+        predictor: Any = "agreement",
+        threshold: Any = 0.5,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+        keep_plan: Any = False,
+    ) -> None:
+        super().__init__(objective, max_memory_mb, max_nodes)
+        if not isinstance(keep_plan, bool):
+            raise ConfigurationError(f"keep_plan must be true or false, got {keep_plan!r}")
+        self.keep_plan = keep_plan
+        self.max_horizon = integer("max_horizon", max_horizon, minimum=1)
+        self.predictor = predictor_named(predictor)
+        self.threshold = real_number("threshold", threshold)
+
+    def horizon_for(self, steps_left: int) -> int:
+        """The deepest search: ``max_horizon`` while more steps are left, then the steps left."""
+        return min(self.max_horizon, steps_left)
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """Greedy's control, or the first of the deep search where the decision is contested."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        engine = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        values = engine.step_objectives(belief)
+        best = engine.least(values)
+        indices: tuple[int, ...] = (best,)
+        objective: float | None = float(values[best])
+        nodes = len(values)
+        deepest = self.horizon_for(steps_left)
+        kept = self._kept if self.keep_plan and len(self._kept) <= steps_left else ()
+        if deepest > 1:
+            value = self.predictor.measure(engine, belief, values)
+            nodes += (
+                engine.node_count(self.predictor.searched_horizon) if self.predictor.searched_horizon else 0
+            )
+            if self.predictor.contested(value, self.threshold):
+                found = engine.search(belief, deepest)
+                indices, objective, nodes = found.indices, found.objective, nodes + found.nodes
+                kept, self._kept_objective = found.indices, found.objective
+            elif kept:
+                indices, objective = kept, self._kept_objective
+        self._kept = kept[1:] if kept else ()
+        return PlanResult.from_indices(
+            problem, indices, objective=objective, nodes=nodes, seconds=time.perf_counter() - started
+        )
+
+
 LOOKS_AHEAD = PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True)
 
 
@@ -305,5 +394,11 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             Continuous,
             "hybrid's discrete plan refined inside the box of controls by L-BFGS-B",
             PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True, discrete=False),
+        ),
+        PlannerSpec(
+            "adaptive",
+            Adaptive,
+            "one step ahead, deeper (to max_horizon) where a predictor says the decision is contested",
+            LOOKS_AHEAD,
         ),
     ]

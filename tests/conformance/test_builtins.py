@@ -4,7 +4,7 @@ One test per (component, check): every component the registry holds, built with 
 defaults, and the configurations whose behaviour the defaults do not reach (a sensor
 with a limited range and field of view, so that visibility is exercised; the fixed-horizon
 planners with a horizon longer than the steps left; ``continuous`` with an objective
-that has no diagonal weights).
+that has no diagonal weights; ``adaptive`` where it always searches deeper).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ CONFIGURED = [
     get_planner("receding", horizon=5, objective="logdet"),
     get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
     get_planner("continuous", horizon=2, objective="logdet"),
+    get_planner("adaptive", predictor="margin", threshold=1e300, objective="logdet"),  # always deeper
 ]
 
 

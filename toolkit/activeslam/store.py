@@ -30,7 +30,7 @@ from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -54,15 +54,20 @@ CREATE TABLE claims (
     claimant TEXT NOT NULL REFERENCES claimants (id)
 )"""
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES}
+DECISION_COLUMNS = "ALTER TABLE runs ADD COLUMN nodes TEXT; ALTER TABLE runs ADD COLUMN regret TEXT"
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES, 3: DECISION_COLUMNS}
 """The statements that upgrade a store of each older version to the next one: version 2
 adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
-``claimants`` and ``claims`` tables (the keys live sweeps are running)."""
+``claimants`` and ``claims`` tables (the keys live sweeps are running), version 4 the
+``runs.nodes`` and ``runs.regret`` columns (the nodes and greedy's regret at each decision;
+``NULL`` for the runs stored before)."""
 
 TABLES: dict[int, frozenset[str]] = {
     1: frozenset({"meta", "runs", "sweeps"}),
     2: frozenset({"meta", "runs", "sweeps", "paths"}),
     3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
+    4: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
 }
 """The tables a store of each known version has (a store lacking one is refused)."""
 
@@ -90,6 +95,8 @@ CREATE TABLE runs (
     states                INTEGER,
     trace_per_state       TEXT,
     decision_seconds      TEXT,
+    nodes                 TEXT,
+    regret                TEXT,
     seconds               REAL NOT NULL,
     worker                TEXT NOT NULL,
     version               TEXT NOT NULL,
@@ -127,6 +134,16 @@ SCHEMA_COLUMNS = _schema_columns(SCHEMA)
 """The columns of each table of :data:`SCHEMA` (a store lacking one is refused)."""
 
 COLUMNS = SCHEMA_COLUMNS["runs"]
+
+ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret")}
+"""The ``runs`` columns that each version added (the older versions lack them)."""
+
+
+def columns_of(table: str, version: int) -> tuple[str, ...]:
+    """The columns of ``table`` in a store of schema ``version``."""
+    later = {c for v, names in ADDED_COLUMNS.items() if v > version for c in names}
+    return tuple(c for c in SCHEMA_COLUMNS[table] if table != "runs" or c not in later)
+
 
 _INSERT = (
     f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' for _ in COLUMNS)}) "
@@ -245,7 +262,7 @@ def _validated(db: sqlite3.Connection, path: str) -> tuple[int | None, frozenset
             raise StoreError(f"{path}: a results store without its {', '.join(missing)} table(s)")
         for table in sorted(TABLES[version]):
             columns = {row[1] for row in db.execute(f"PRAGMA table_info({table})")}
-            lacking = [c for c in SCHEMA_COLUMNS[table] if c not in columns]
+            lacking = [c for c in columns_of(table, version) if c not in columns]
             if lacking:
                 raise StoreError(f"{path}: a results store whose {table} table lacks {', '.join(lacking)}")
         for table, query in CLAIM_READS.items():
@@ -320,6 +337,7 @@ class ResultStore:
                 raise
             if read_only:
                 self._db = reader
+                self._columns = columns_of("runs", version or SCHEMA_VERSION)
                 return
             try:
                 _check_room_to_record(reader, self.path, self._tables)
@@ -333,6 +351,7 @@ class ResultStore:
                 self._db.execute("PRAGMA journal_mode = WAL")
             self._db.execute("PRAGMA synchronous = FULL")
             self._tables = self._create() if version is None else self._upgrade()
+            self._columns = COLUMNS
         except sqlite3.DatabaseError as exc:
             self._db.close()
             raise StoreError(f"{self.path}: cannot be prepared for writing ({exc})") from None
@@ -471,6 +490,8 @@ class ResultStore:
                 states=outcome.states,
                 trace_per_state=json.dumps(outcome.trace_per_state),
                 decision_seconds=json.dumps(outcome.decision_seconds),
+                nodes=json.dumps(outcome.nodes),
+                regret=None if outcome.regret is None else json.dumps(outcome.regret),
             )
         else:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
@@ -497,14 +518,15 @@ class ResultStore:
     def outcomes(self, keys: Iterable[str] | None = None) -> list[Outcome]:
         """Stored outcomes: of ``keys`` in that order (missing keys left out), or all of them
         in the order they were stored."""
-        select = f"SELECT {', '.join(COLUMNS)} FROM runs"
+        columns = self._columns  # a store read without upgrading it has its own version's
+        select = f"SELECT {', '.join(columns)} FROM runs"
         with self._reading():
             if keys is None:
                 rows = self._db.execute(f"{select} ORDER BY rowid").fetchall()
             else:
                 found = (self._db.execute(f"{select} WHERE key = ?", (key,)).fetchone() for key in keys)
                 rows = [r for r in found if r is not None]
-        return [self._outcome(dict(zip(COLUMNS, r, strict=True))) for r in rows]
+        return [self._outcome(dict(zip(columns, r, strict=True))) for r in rows]
 
     def _outcome(self, row: Mapping[str, Any]) -> Outcome:
         try:
@@ -639,6 +661,14 @@ def _is_count(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def _is_counts(value: object) -> bool:
+    return isinstance(value, list) and all(_is_count(v) for v in value)
+
+
+def _is_records(value: object) -> bool:
+    return isinstance(value, list) and all(isinstance(v, dict) for v in value)
+
+
 def _is_table(value: object) -> bool:
     return isinstance(value, dict)
 
@@ -700,4 +730,6 @@ def _outcome(row: Mapping[str, Any]) -> Outcome:
         states=_checked(row["states"], _is_count, "an integer", "states"),
         seconds=seconds,
         worker=worker,
+        nodes=[] if row.get("nodes") is None else _json_cell(row, "nodes", _is_counts, "a list of counts"),
+        regret=None if row.get("regret") is None else _json_cell(row, "regret", _is_records, "a list"),
     )
