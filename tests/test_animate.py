@@ -123,3 +123,25 @@ def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, c
     error = capsys.readouterr().err
     needs = "writing .mp4 needs ffmpeg on the PATH; write a .gif"
     assert error.strip().splitlines() == [f"activeslam animate: error: {tmp_path / 'run.mp4'}: {needs}"]
+
+
+def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_running(
+    tmp_path, capsys, monkeypatch
+):
+    """``--seed`` is checked as ``simulate`` checks it, before the run."""
+    monkeypatch.setattr("activeslam.cli.simulate", lambda *a, **k: pytest.fail("ran before refusing"))
+    argv = [
+        "animate",
+        "paper-3",
+        "--planner",
+        "greedy",
+        "--seed",
+        str(2**63),
+        "--out",
+        str(tmp_path / "a.gif"),
+    ]
+    assert main(argv) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1
+    assert error[0].startswith("activeslam animate: error: --seed must be at most ")
+    assert not list(tmp_path.iterdir())

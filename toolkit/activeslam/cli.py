@@ -22,8 +22,8 @@ from .errors import ActiveSlamError, ConfigurationError
 from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
-from .scenario import builtin_scenarios, load_scenario
-from .simulate import simulate
+from .scenario import Scenario, builtin_scenarios, load_scenario
+from .simulate import Run, simulate
 from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 from .sweepfile import MAX_SEED
 
@@ -152,6 +152,17 @@ def _planner(args: argparse.Namespace, registry: Registry) -> Any:
     return registry.create("planner", args.planner, **options)
 
 
+def _simulated(args: argparse.Namespace, registry: Registry, **settings: Any) -> tuple[Scenario, Run]:
+    """The scenario of ``args`` and one closed-loop run of its planner on it (``settings``:
+    further keywords of :func:`~activeslam.simulate.simulate`)."""
+    scenario = load_scenario(args.scenario, registry=registry)
+    planner = _planner(args, registry)
+    run = simulate(
+        scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args), **settings
+    )
+    return scenario, run
+
+
 def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
     _check_seeds(args)
@@ -159,16 +170,7 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         _check_writable("--plot", Path(args.plot))
     if args.regret_horizon is not None:
         integer("--regret-horizon", args.regret_horizon, minimum=1)
-    scenario = load_scenario(args.scenario, registry=registry)
-    planner = _planner(args, registry)
-    run = simulate(
-        scenario,
-        planner,
-        steps=args.steps,
-        seed=args.seed,
-        progress=_progress_wanted(args),
-        regret_horizon=args.regret_horizon,
-    )
+    scenario, run = _simulated(args, registry, regret_horizon=args.regret_horizon)
     if args.plot:
         from .plot import run_figure, save_figure
 
@@ -201,17 +203,9 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
     from .plot import animate, check_animation_settings
 
     check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
-    scenario = load_scenario(args.scenario, registry=registry)
-    planner = _planner(args, registry)
+    _check_seeds(args)
     beliefs: list[Any] = []
-    run = simulate(
-        scenario,
-        planner,
-        steps=args.steps,
-        seed=args.seed,
-        progress=_progress_wanted(args),
-        on_step=lambda k, belief: beliefs.append(belief),
-    )
+    scenario, run = _simulated(args, registry, on_step=lambda k, belief: beliefs.append(belief))
     frames = animate(
         run,
         beliefs,
