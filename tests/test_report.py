@@ -138,3 +138,31 @@ def test_two_scenario_files_of_one_name_in_a_sweep_are_two_groups(tmp_path, caps
     assert all(r["scenario"].startswith("world#") and r["runs"] == 2 for r in rows)
     assert rows[0]["scenario"] != rows[1]["scenario"]
     assert rows[0]["mean"] != rows[1]["mean"]
+
+
+def mapped_summary(planner, seed, mapped, world_uncertainty):
+    """A run of a world of 4 landmarks that mapped ``mapped`` of them."""
+    return replace(
+        summary(planner, seed, 1.0), mapped=mapped, landmarks=4, final_world_uncertainty=world_uncertainty
+    )
+
+
+def test_the_mapped_fraction_and_world_uncertainty_as_a_metric():
+    runs = [mapped_summary("greedy", 0, 4, 2.0), mapped_summary("greedy", 1, 2, 6.0)]
+    runs += [mapped_summary("circular", 0, 1, 9.0), mapped_summary("circular", 1, 1, 11.0)]
+    report = Report.of(runs, metric="world_uncertainty", baseline="circular")
+    rows = {r["planner"]: r for r in report.rows()}
+    assert rows["greedy"]["mean_mapped_fraction"] == pytest.approx(0.75)  # (4/4 + 2/4) / 2
+    assert rows["circular"]["mean_mapped_fraction"] == pytest.approx(0.25)
+    assert rows["greedy"]["mean"] == pytest.approx(4.0)
+    (row,) = report.comparisons()
+    assert row["mean_difference"] == pytest.approx(np.mean([2.0 - 9.0, 6.0 - 11.0]))
+    assert "75 %" in format_report(report)
+
+
+def test_a_world_metric_of_runs_stored_without_it_is_a_clear_error():
+    (row,) = Report.of([summary("greedy", 0, 1.0)]).rows()
+    assert row["mean_mapped_fraction"] is None
+    stored_before = r"metric 'world_uncertainty' is not stored .*schema version 5"
+    with pytest.raises(ConfigurationError, match=stored_before):
+        Report.of([summary("greedy", 0, 1.0)], metric="world_uncertainty")

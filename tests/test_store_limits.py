@@ -182,6 +182,8 @@ def stored_run():
         ("states", "many", "states is not an integer"),
         ("final_trace", "x", "final_trace is not a number"),
         ("seconds", "x", "seconds is not a number"),
+        ("mapped", 2.5, "mapped is not an integer"),
+        ("final_world_uncertainty", "wide", "final_world_uncertainty is not a number"),
         ("status", "done", "status is not ok or failed"),
         ("params", "[1]", "params is not a JSON object"),
         ("params", lambda params: json.dumps({**params, "steps": "3"}), "params.steps is not an integer"),

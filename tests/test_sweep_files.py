@@ -266,3 +266,9 @@ def test_a_planner_keeps_one_label_and_labels_are_strings():
         sweep_from_tables({**tables, "planners": [{"name": "greedy", "label": 3}]})
     with pytest.raises(SweepError, match="keep_paths: must be true or false"):
         sweep_from_tables({**tables, "planners": ["greedy"], "keep_paths": "yes"})
+
+
+def test_a_sweep_may_report_by_a_whole_world_metric():
+    tables = {"scenarios": ["paper-3"], "planners": ["greedy"], "seeds": 1}
+    sweep = sweep_from_tables({**tables, "report": {"metric": "world_uncertainty"}})
+    assert sweep.metric == "world_uncertainty"

@@ -184,6 +184,10 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final trace(P)      {run.final_trace:.6g}")
     print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
     print(f"final pose error    {_pose_error(run)}")
+    print(
+        f"mapped              {run.mapped} of {run.num_landmarks} landmarks; world uncertainty "
+        f"{run.final_world_uncertainty:.6g} (prior std {run.prior_std:g} m)"
+    )
     if run.regret is not None:
         regret = [r.regret for r in run.regret]
         differ = sum(r.differs for r in run.regret)

@@ -14,7 +14,7 @@ import numpy as np
 from scipy import stats
 
 from .errors import ConfigurationError
-from .runs import OWN_METRIC, Outcome, RunFailure, RunSpec, RunSummary, planner_label
+from .runs import OWN_METRIC, WORLD_METRICS, Outcome, RunFailure, RunSpec, RunSummary, planner_label
 
 
 def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
@@ -94,17 +94,39 @@ class Group:
 
     def values(self, metric: str) -> dict[int, float]:
         """The final ``metric`` of each successful run, by seed (NaN where not finite)."""
+        if metric in WORLD_METRICS:
+            return self.world_values(metric)
         found = {}
         for summary in self.summaries:
             name = summary.spec.objective if metric == OWN_METRIC else metric
             if name not in summary.final_objectives:
                 raise ConfigurationError(
                     f"metric {metric!r} is not stored with the runs; stored: "
-                    + ", ".join([OWN_METRIC, *sorted(summary.final_objectives)])
+                    + ", ".join([OWN_METRIC, *sorted(summary.final_objectives), *WORLD_METRICS])
                 )
             value = summary.final_objectives[name]
             found[summary.spec.seed] = float("nan") if value is None else value
         return found
+
+    def world_values(self, metric: str) -> dict[int, float]:
+        """The whole-world ``metric`` (a key of :data:`WORLD_METRICS`) of each successful
+        run, by seed (NaN where not finite); an error for runs stored without it."""
+        found = {}
+        for summary in self.summaries:
+            if summary.landmarks is None:
+                raise ConfigurationError(
+                    f"metric {metric!r} is not stored with the runs of {self.planner} on {self.scenario} "
+                    "(stored before schema version 5)"
+                )
+            value = getattr(summary, WORLD_METRICS[metric])
+            found[summary.spec.seed] = float("nan") if value is None else float(value)
+        return found
+
+    def mean_mapped_fraction(self) -> float | None:
+        """Mean over the runs of the fraction of the world's landmarks mapped at the end
+        (``None`` if no run has it stored, or the world has no landmark)."""
+        fractions = [s.mapped / s.landmarks for s in self.summaries if s.mapped is not None and s.landmarks]
+        return float(np.mean(fractions)) if fractions else None
 
     def median_decision_seconds(self) -> float | None:
         """Median time of one decision over every decision of every run."""
@@ -220,6 +242,7 @@ class Report:
                     "ci95": [_number(low), _number(high)],
                     "median_decision_seconds": group.median_decision_seconds(),
                     "mean_nodes_per_decision": group.mean_nodes_per_decision(),
+                    "mean_mapped_fraction": group.mean_mapped_fraction(),
                 }
             )
         return rows
@@ -336,6 +359,7 @@ def format_report(report: Report, *, title: str = "") -> str:
         "mean [95 % CI]",
         "decision",
         "nodes/decision",
+        "mapped",
     ]
     table = [
         [
@@ -348,6 +372,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             _with_interval(r["mean"], r["ci95"]),
             "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
             _fmt(r["mean_nodes_per_decision"], ".4g"),
+            "—" if r["mean_mapped_fraction"] is None else f"{100 * r['mean_mapped_fraction']:.0f} %",
         ]
         for r in data["rows"]
     ]

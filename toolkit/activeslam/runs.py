@@ -31,9 +31,18 @@ from .registry import Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
 from .specs import DEFAULT_OBJECTIVE, REQUIRED, PlannerSpec
+from .world import METRICS
 
 OWN_METRIC = "objective"
 """The report metric meaning "each run's own objective at the end"."""
+
+WORLD_METRICS = {
+    "world_uncertainty": "final_world_uncertainty",
+    "map_rmse": "map_rmse",
+    "robot_rmse": "robot_rmse",
+}
+"""The report metrics read from a run's whole-world metrics (lower is better for each),
+by the :class:`RunSummary` field that holds them."""
 
 KEY_VERSION = 1
 """Part of every key: bumped when what a key stands for changes, so old rows are not reused."""
@@ -193,6 +202,22 @@ class RunSummary:
     """Greedy's regret at each decision (:meth:`DecisionRegret.to_dict
     <activeslam.lookahead_value.DecisionRegret.to_dict>` records) for runs with a
     ``regret_horizon``, else ``None``."""
+    mapped: int | None = None
+    """Landmarks in the final belief (``None`` for every whole-world metric when read back
+    from a store older than schema version 5, which did not keep them)."""
+    landmarks: int | None = None
+    """Landmarks in the world."""
+    map_rmse: float | None = None
+    """RMSE of the mapped landmarks' final positions [m] (``None`` when none is mapped)."""
+    robot_rmse: float | None = None
+    """RMSE of the estimated robot position over ``k = 0 … N`` [m]."""
+    landmark_nees: float | None = None
+    """Final NEES of the mapped landmarks jointly (χ² with ``2·mapped`` degrees of freedom)."""
+    path_length: float | None = None
+    """Length of the true path [m]."""
+    final_world_uncertainty: float | None = None
+    """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped
+    (:func:`~activeslam.world.world_uncertainty`)."""
 
     @property
     def median_decision_seconds(self) -> float:
@@ -203,6 +228,10 @@ class RunSummary:
     def final_objective(self) -> float | None:
         """The run's own objective on ``P_N|N``."""
         return self.final_objectives.get(self.spec.objective)
+
+    def world_metrics(self) -> dict[str, float | int | None]:
+        """The whole-world metrics by name (:data:`activeslam.world.METRICS`)."""
+        return {name: getattr(self, name) for name in METRICS}
 
     def result(self) -> dict[str, Any]:
         """The deterministic part of the outcome (no timings, no worker): equal for equal keys."""
@@ -215,7 +244,7 @@ class RunSummary:
             "states": self.states,
             "nodes": self.nodes,
             "regret": self.regret,
-        }
+        } | self.world_metrics()
 
 
 @dataclass(frozen=True)
@@ -267,6 +296,7 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
     started = time.perf_counter()
     run = full_run(spec, registry)
     cov = run.final_belief.cov
+    world = run.world_metrics()
     objectives = {
         name: _finite(float(registry.create("objective", name)(cov))) for name in _plain_objectives(registry)
     }
@@ -284,6 +314,13 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         est_poses=run.est_poses.tolist(),
         nodes=run.nodes.tolist(),
         regret=None if run.regret is None else [r.to_dict() for r in run.regret],
+        mapped=run.mapped,
+        landmarks=run.num_landmarks,
+        map_rmse=world["map_rmse"],
+        robot_rmse=world["robot_rmse"],
+        landmark_nees=world["landmark_nees"],
+        path_length=world["path_length"],
+        final_world_uncertainty=world["final_world_uncertainty"],
     )
 
 

@@ -19,9 +19,10 @@ from .errors import ConfigurationError, ScenarioError, UnknownComponentError
 from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
-from .options import integer, real_array
+from .options import integer, real_array, real_number
 from .planning import PlanningProblem, check_box
 from .registry import Registry, default_registry
+from .world import DEFAULT_PRIOR_STD
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # table: (required keys, optional keys)
@@ -32,9 +33,10 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "controls": (set(), {"set", "speed", "turn_rates", "lower", "upper"}),
     "run": (set(), {"steps", "truth_noise"}),
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
+    "world": (set(), {"prior_std"}),
 }
 MODEL_TABLES = {"motion", "sensor"}
-OPTIONAL_TABLES = {"run", "belief"}
+OPTIONAL_TABLES = {"run", "belief", "world"}
 
 T = TypeVar("T")
 
@@ -67,6 +69,9 @@ class Scenario:
     """The TOML tables as read, for records and stable keys."""
     control_box: tuple[Array, Array] | None = None
     """``(lower, upper)`` from ``[controls] lower/upper``, around ``controls``; or ``None``."""
+    prior_std: float = DEFAULT_PRIOR_STD
+    """``[world] prior_std`` [m]: how uncertain a landmark not yet mapped counts in
+    :func:`~activeslam.world.world_uncertainty`."""
 
     @property
     def problem(self) -> PlanningProblem:
@@ -155,6 +160,12 @@ def scenario_from_tables(
     if not isinstance(truth_noise, bool):
         raise ScenarioError(f"{source}: run.truth_noise must be true or false, got {truth_noise!r}")
     belief = _read_belief(document["belief"], landmarks.shape[0], source) if "belief" in document else None
+    world = document.get("world", {})
+    prior_std = (
+        field("world", "prior_std", lambda k, v: real_number(k, v, minimum=0.0, maximum=MAX_COORDINATE))
+        if "prior_std" in world
+        else DEFAULT_PRIOR_STD
+    )
     for array in (pose, pose_std, landmarks, controls):
         array.flags.writeable = False
     return Scenario(
@@ -171,6 +182,7 @@ def scenario_from_tables(
         belief=belief,
         document=MappingProxyType(dict(document)),
         control_box=control_box,
+        prior_std=prior_std,
     )
 
 

@@ -9,6 +9,7 @@ does (common random numbers), so planners compare pair by pair on one seed.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from . import world
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
@@ -62,6 +64,8 @@ class Run:
     final_belief: Belief
     regret: tuple[DecisionRegret, ...] | None = None
     """Greedy's regret at each decision (``simulate(..., regret_horizon=N)``), else ``None``."""
+    prior_std: float = world.DEFAULT_PRIOR_STD
+    """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty`."""
 
     @property
     def final_trace(self) -> float:
@@ -72,6 +76,49 @@ class Run:
     def final_trace_per_state(self) -> float:
         """``trace(P_N|N) / M``, Table I's figure."""
         return float(self.trace[-1] / self.states[-1])
+
+    @property
+    def mapped(self) -> int:
+        """Landmarks in the final belief."""
+        return len(self.final_belief.landmark_ids)
+
+    @property
+    def num_landmarks(self) -> int:
+        """Landmarks in the world."""
+        return int(self.landmarks.shape[0])
+
+    @property
+    def map_rmse(self) -> float:
+        """RMSE of the mapped landmarks' final positions [m] (NaN when none is mapped)."""
+        return world.map_rmse(self.final_belief, self.landmarks)
+
+    @property
+    def robot_rmse(self) -> float:
+        """RMSE of the estimated robot position over ``k = 0 … N`` [m]."""
+        return world.robot_rmse(self.est_poses, self.true_poses)
+
+    @property
+    def landmark_nees(self) -> float:
+        """Final NEES of the mapped landmarks jointly (χ² with ``2·mapped`` degrees of freedom)."""
+        return world.landmark_nees(self.final_belief, self.landmarks)
+
+    @property
+    def path_length(self) -> float:
+        """Length of the true path [m]."""
+        return world.path_length(self.true_poses)
+
+    @property
+    def final_world_uncertainty(self) -> float:
+        """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped."""
+        return world.world_uncertainty(self.final_belief, self.num_landmarks, self.prior_std)
+
+    def world_metrics(self) -> dict[str, float | int | None]:
+        """The whole-world metrics by name (``None`` where not finite), as JSON and stores keep them."""
+        values: dict[str, float | int | None] = {"mapped": self.mapped, "landmarks": self.num_landmarks}
+        for name in world.MEASURES:
+            value = float(getattr(self, name))
+            values[name] = value if math.isfinite(value) else None
+        return values
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready record of the run."""
@@ -91,6 +138,7 @@ class Run:
             "planning_seconds": self.planning_seconds.tolist(),
             "nodes": self.nodes.tolist(),
             "final_belief": self.final_belief.summary(),
+            **self.world_metrics(),
             "regret": None if self.regret is None else [r.to_dict() for r in self.regret],
         }
 
@@ -296,6 +344,7 @@ def simulate(
         landmarks=scenario.landmarks.copy(),
         final_belief=ekf.belief,
         regret=None if judge is None else tuple(regrets),
+        prior_std=scenario.prior_std,
     )
 
 

@@ -29,8 +29,9 @@ from typing import Any
 from . import __version__
 from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
+from .world import COUNTS, METRICS
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -56,18 +57,24 @@ CREATE TABLE claims (
 
 DECISION_COLUMNS = "ALTER TABLE runs ADD COLUMN nodes TEXT; ALTER TABLE runs ADD COLUMN regret TEXT"
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES, 3: DECISION_COLUMNS}
+WORLD_COLUMNS = "; ".join(
+    f"ALTER TABLE runs ADD COLUMN {name} {'INTEGER' if name in COUNTS else 'REAL'}" for name in METRICS
+)
+
+MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES, 3: DECISION_COLUMNS, 4: WORLD_COLUMNS}
 """The statements that upgrade a store of each older version to the next one: version 2
 adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
 ``claimants`` and ``claims`` tables (the keys live sweeps are running), version 4 the
 ``runs.nodes`` and ``runs.regret`` columns (the nodes and greedy's regret at each decision;
-``NULL`` for the runs stored before)."""
+``NULL`` for the runs stored before), version 5 the whole-world metrics' columns
+(:data:`activeslam.world.METRICS`; ``NULL`` for the runs stored before)."""
 
 TABLES: dict[int, frozenset[str]] = {
     1: frozenset({"meta", "runs", "sweeps"}),
     2: frozenset({"meta", "runs", "sweeps", "paths"}),
     3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
     4: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
+    5: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
 }
 """The tables a store of each known version has (a store lacking one is refused)."""
 
@@ -97,6 +104,13 @@ CREATE TABLE runs (
     decision_seconds      TEXT,
     nodes                 TEXT,
     regret                TEXT,
+    mapped                INTEGER,
+    landmarks             INTEGER,
+    map_rmse              REAL,
+    robot_rmse            REAL,
+    landmark_nees         REAL,
+    path_length           REAL,
+    final_world_uncertainty REAL,
     seconds               REAL NOT NULL,
     worker                TEXT NOT NULL,
     version               TEXT NOT NULL,
@@ -135,7 +149,7 @@ SCHEMA_COLUMNS = _schema_columns(SCHEMA)
 
 COLUMNS = SCHEMA_COLUMNS["runs"]
 
-ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret")}
+ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret"), 5: METRICS}
 """The ``runs`` columns that each version added (the older versions lack them)."""
 
 
@@ -492,6 +506,7 @@ class ResultStore:
                 decision_seconds=json.dumps(outcome.decision_seconds),
                 nodes=json.dumps(outcome.nodes),
                 regret=None if outcome.regret is None else json.dumps(outcome.regret),
+                **outcome.world_metrics(),
             )
         else:
             row.update(status="failed", error=outcome.error, traceback=outcome.traceback)
@@ -732,4 +747,18 @@ def _outcome(row: Mapping[str, Any]) -> Outcome:
         worker=worker,
         nodes=[] if row.get("nodes") is None else _json_cell(row, "nodes", _is_counts, "a list of counts"),
         regret=None if row.get("regret") is None else _json_cell(row, "regret", _is_records, "a list"),
+        mapped=_optional(row, "mapped", _is_count, "an integer"),
+        landmarks=_optional(row, "landmarks", _is_count, "an integer"),
+        map_rmse=_optional(row, "map_rmse", _is_number, "a number"),
+        robot_rmse=_optional(row, "robot_rmse", _is_number, "a number"),
+        landmark_nees=_optional(row, "landmark_nees", _is_number, "a number"),
+        path_length=_optional(row, "path_length", _is_number, "a number"),
+        final_world_uncertainty=_optional(row, "final_world_uncertainty", _is_number, "a number"),
     )
+
+
+def _optional(row: Mapping[str, Any], column: str, valid: Callable[[Any], bool], what: str) -> Any:
+    """``row[column]`` checked to be ``what``, or ``None`` (``NULL``, or a column that a
+    store read without upgrading it lacks)."""
+    value = row.get(column)
+    return None if value is None else _checked(value, valid, what, column)

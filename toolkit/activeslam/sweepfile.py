@@ -18,7 +18,7 @@ from .files import builtin_names, read_builtin, read_toml
 from .options import integer, real_number
 from .planning import Planner, ProblemCheckingPlanner
 from .registry import Registry, default_registry
-from .runs import OWN_METRIC, RunSpec, canonical_json, planner_label
+from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
 from .scenario import MAX_STEPS, Scenario, load_scenario
 from .specs import DEFAULT_OBJECTIVE
 
@@ -44,7 +44,8 @@ class Sweep:
     baseline: str | None
     """``[report] baseline``: the planner the report compares the others with."""
     metric: str
-    """``[report] metric``: ``objective`` (each run's own) or an objective's name."""
+    """``[report] metric``: ``objective`` (each run's own), an objective's name, or a
+    whole-world metric (:data:`~activeslam.runs.WORLD_METRICS`)."""
     document: Mapping[str, Any]
     """The TOML tables as read."""
     labels: Mapping[str, str] = field(default_factory=dict)
@@ -344,6 +345,6 @@ class _Reader:
         metric = table.get("metric", OWN_METRIC)
         if not isinstance(metric, str):
             raise self.fail("report.metric", f"must be {OWN_METRIC!r} or an objective name, got {metric!r}")
-        if metric != OWN_METRIC:
+        if metric != OWN_METRIC and metric not in WORLD_METRICS:
             self.objective("report.metric", metric)
         return baseline, metric

@@ -1,0 +1,96 @@
+"""Whole-world metrics: each against a case worked by hand, and the ``[world]`` setting."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from activeslam import ScenarioError, get_planner, simulate
+from activeslam.belief import Belief
+from activeslam.scenario import parse_scenario, scenario_from_tables
+from activeslam.world import (
+    DEFAULT_PRIOR_STD,
+    landmark_nees,
+    map_rmse,
+    path_length,
+    robot_rmse,
+    world_uncertainty,
+)
+from test_scenario import GOOD
+
+TOLERANCE = 1e-12
+"""The hand-worked cases are exact up to rounding."""
+
+TRUTH = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 5.0]])
+
+
+def two_mapped() -> Belief:
+    """Landmarks 2 and 0 mapped, off by (3, 4) and (0, 0); covariance diagonal."""
+    mean = np.array([0.0, 0.0, 0.0, 8.0, 9.0, 0.0, 0.0])
+    return Belief(mean, np.diag([1.0, 2.0, 3.0, 9.0, 16.0, 1.0, 1.0]), (2, 0))
+
+
+def test_world_uncertainty_counts_each_unmapped_landmark_at_the_prior():
+    # trace 1+2+3+9+16+1+1 = 33; one of three landmarks unmapped: 2 · 2² = 8
+    assert world_uncertainty(two_mapped(), 3, 2.0) == pytest.approx(41.0, abs=TOLERANCE)
+    robot_only = Belief.for_robot(np.zeros(3), np.diag([1.0, 1.0, 1.0]))
+    assert world_uncertainty(robot_only, 4, 0.5) == pytest.approx(3.0 + 4 * 2 * 0.25, abs=TOLERANCE)
+
+
+def test_map_rmse_and_nees_of_the_mapped_landmarks():
+    # errors (3, 4) and (0, 0): mean squared norm 25 / 2
+    assert map_rmse(two_mapped(), TRUTH) == pytest.approx(math.sqrt(12.5), abs=TOLERANCE)
+    # 3²/9 + 4²/16 + 0 + 0 = 2
+    assert landmark_nees(two_mapped(), TRUTH) == pytest.approx(2.0, abs=TOLERANCE)
+
+
+def test_nees_uses_the_joint_landmark_covariance():
+    # one landmark, error (1, 1), covariance [[2, 1], [1, 2]]: inverse [[2, -1], [-1, 2]] / 3
+    cov = np.eye(5)
+    cov[3:, 3:] = [[2.0, 1.0], [1.0, 2.0]]
+    belief = Belief(np.array([0.0, 0.0, 0.0, 1.0, 1.0]), cov, (0,))
+    assert landmark_nees(belief, TRUTH) == pytest.approx(2.0 / 3.0, abs=TOLERANCE)
+
+
+def test_metrics_of_an_empty_map_are_nan():
+    robot_only = Belief.for_robot(np.zeros(3), np.eye(3))
+    assert math.isnan(map_rmse(robot_only, TRUTH))
+    assert math.isnan(landmark_nees(robot_only, TRUTH))
+
+
+def test_robot_rmse_and_path_length():
+    true = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.5], [3.0, 10.0, 1.0]])
+    est = true + np.array([[0.0, 0.0, 0.3], [3.0, 4.0, -2.0], [0.0, 0.0, 0.0]])
+    # position errors 0, 5, 0 (headings ignored): sqrt(25 / 3)
+    assert robot_rmse(est, true) == pytest.approx(math.sqrt(25.0 / 3.0), abs=TOLERANCE)
+    assert path_length(true) == pytest.approx(5.0 + 6.0, abs=TOLERANCE)
+
+
+def test_a_run_reports_its_world_metrics():
+    scenario = parse_scenario(GOOD + "\n[world]\nprior_std = 3.0\n")
+    run = simulate(scenario, get_planner("greedy"), steps=5, seed=1)
+    record = run.to_dict()
+    unmapped = scenario.num_landmarks - len(run.final_belief.landmark_ids)
+    assert record["mapped"] == len(run.final_belief.landmark_ids)
+    assert record["landmarks"] == 3
+    assert record["final_world_uncertainty"] == pytest.approx(
+        run.final_trace + 2 * 9.0 * unmapped, abs=TOLERANCE
+    )
+    steps = np.diff(run.true_poses[:, :2], axis=0)
+    assert record["path_length"] == pytest.approx(float(np.hypot(*steps.T).sum()), abs=TOLERANCE)
+    for name in ("map_rmse", "robot_rmse", "landmark_nees"):
+        assert record[name] is None or record[name] >= 0.0
+
+
+def test_prior_std_defaults_and_is_validated():
+    assert parse_scenario(GOOD).prior_std == DEFAULT_PRIOR_STD
+    for bad, why in [("-1.0", "at least 0"), ("nan", "finite"), ('"wide"', "a number")]:
+        with pytest.raises(ScenarioError, match=rf"^here: world\.prior_std must be.*{why}") as caught:
+            parse_scenario(GOOD + f"\n[world]\nprior_std = {bad}\n", source="here")
+        assert "\n" not in str(caught.value)
+    tables = tomllib.loads(GOOD) | {"world": {"spread": 1.0}}
+    with pytest.raises(ScenarioError, match=r"unknown field world\.spread"):
+        scenario_from_tables(tables)
