@@ -10,7 +10,7 @@ import pytest
 
 from activeslam import ScenarioError, get_planner, simulate
 from activeslam.belief import Belief
-from activeslam.scenario import parse_scenario, scenario_from_tables
+from activeslam.scenario import UNLIMITED_RANGE_MARGIN, parse_scenario, scenario_from_tables
 from activeslam.world import (
     DEFAULT_PRIOR_STD,
     landmark_nees,
@@ -94,3 +94,26 @@ def test_prior_std_defaults_and_is_validated():
     tables = tomllib.loads(GOOD) | {"world": {"spread": 1.0}}
     with pytest.raises(ScenarioError, match=r"unknown field world\.spread"):
         scenario_from_tables(tables)
+
+
+def test_bounds_default_to_the_landmarks_grown_by_the_sensor_range():
+    # GOOD: landmarks (5, 5), (7, 0), (0, 8), start (0, 0), max_range 30
+    scenario = parse_scenario(GOOD)
+    np.testing.assert_array_equal(scenario.bounds, [[-30.0, -30.0], [37.0, 38.0]])
+    unlimited = parse_scenario(GOOD.replace("max_range = 30.0\n", ""))
+    margin = UNLIMITED_RANGE_MARGIN
+    np.testing.assert_array_equal(unlimited.bounds, [[-margin, -margin], [7.0 + margin, 8.0 + margin]])
+
+
+def test_bounds_are_read_and_must_hold_the_landmarks():
+    given = parse_scenario(GOOD + "\n[world]\nbounds = [[-1.0, -2.0], [10.0, 9.0]]\n")
+    np.testing.assert_array_equal(given.bounds, [[-1.0, -2.0], [10.0, 9.0]])
+    for bad, why in [
+        ("[[0.0, 0.0], [6.0, 9.0]]", r"must contain the landmarks; landmarks\.positions\[1\] = \[7\.0, 0\.0\]"),
+        ("[[0.0, 0.0], [0.0, 9.0]]", r"is empty"),
+        ("[[0.0, 0.0, 0.0], [8.0, 9.0, 1.0]]", r"world\.bounds must have shape"),
+        ("[[0.0, 0.0], [8.0, inf]]", r"world\.bounds must be finite"),
+    ]:
+        with pytest.raises(ScenarioError, match=rf"^here: .*{why}") as caught:
+            parse_scenario(GOOD + f"\n[world]\nbounds = {bad}\n", source="here")
+        assert "\n" not in str(caught.value)

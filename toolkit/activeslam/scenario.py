@@ -33,7 +33,7 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "controls": (set(), {"set", "speed", "turn_rates", "lower", "upper"}),
     "run": (set(), {"steps", "truth_noise"}),
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
-    "world": (set(), {"prior_std"}),
+    "world": (set(), {"prior_std", "bounds"}),
 }
 MODEL_TABLES = {"motion", "sensor"}
 OPTIONAL_TABLES = {"run", "belief", "world"}
@@ -48,6 +48,9 @@ MAX_COVARIANCE = 1e12
 """Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
+UNLIMITED_RANGE_MARGIN = 10.0
+"""How far [m] the default world bounds reach beyond the landmarks for a sensor of
+unlimited range (otherwise they reach its ``max_range`` beyond them)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +70,9 @@ class Scenario:
     belief: Belief | None
     document: Mapping[str, Any]
     """The TOML tables as read, for records and stable keys."""
+    bounds: Array
+    """``[[x_min, y_min], [x_max, y_max]]`` of the world [m]: ``[world] bounds``, or
+    :func:`default_bounds`."""
     control_box: tuple[Array, Array] | None = None
     """``(lower, upper)`` from ``[controls] lower/upper``, around ``controls``; or ``None``."""
     prior_std: float = DEFAULT_PRIOR_STD
@@ -166,7 +172,8 @@ def scenario_from_tables(
         if "prior_std" in world
         else DEFAULT_PRIOR_STD
     )
-    for array in (pose, pose_std, landmarks, controls):
+    bounds = _read_bounds(world, landmarks, pose, sensor, source)
+    for array in (pose, pose_std, landmarks, controls, bounds):
         array.flags.writeable = False
     return Scenario(
         name=name,
@@ -181,6 +188,7 @@ def scenario_from_tables(
         truth_noise=truth_noise,
         belief=belief,
         document=MappingProxyType(dict(document)),
+        bounds=bounds,
         control_box=control_box,
         prior_std=prior_std,
     )
@@ -305,3 +313,40 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
         return Belief(mean, cov, tuple(ids))
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _read_bounds(
+    world: Mapping[str, Any], landmarks: Array, pose: Array, sensor: SensorModel, source: str
+) -> Array:
+    """``[[x_min, y_min], [x_max, y_max]]`` of ``[world] bounds``, holding every landmark;
+    without it, :func:`default_bounds`."""
+    if "bounds" not in world:
+        return default_bounds(landmarks, pose, sensor)
+    try:
+        bounds = real_array("world.bounds", world["bounds"], (2, 2), magnitude=MAX_COORDINATE)
+        (x_min, y_min), (x_max, y_max) = bounds
+        if not (x_min < x_max and y_min < y_max):
+            raise ConfigurationError(
+                f"world.bounds = {bounds.tolist()} is empty: it must be [[x_min, y_min], [x_max, y_max]] "
+                "with x_min < x_max and y_min < y_max"
+            )
+        outside = np.flatnonzero(np.any((landmarks < bounds[0]) | (landmarks > bounds[1]), axis=1))
+        if outside.size:
+            i = int(outside[0])
+            raise ConfigurationError(
+                f"world.bounds = {bounds.tolist()} must contain the landmarks; "
+                f"landmarks.positions[{i}] = {landmarks[i].tolist()} lies outside"
+            )
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return bounds
+
+
+def default_bounds(landmarks: Array, pose: Array, sensor: SensorModel) -> Array:
+    """The bounding box of the landmarks and the robot's start position, grown on every
+    side by the sensor's ``max_range`` (by :data:`UNLIMITED_RANGE_MARGIN` for a sensor
+    without one): the area from which a landmark can be seen."""
+    points = np.vstack([landmarks, pose[None, :2]])
+    reach = getattr(sensor, "max_range", None)
+    margin = UNLIMITED_RANGE_MARGIN if reach is None else float(reach)
+    return np.array([points.min(axis=0) - margin, points.max(axis=0) + margin])
