@@ -76,3 +76,67 @@ def test_bad_model_options_are_rejected_by_name(kind, options, message):
     factory = get_motion_model if kind == "unicycle" else get_sensor_model
     with pytest.raises(ConfigurationError, match=message.replace("(", r"\(").replace(")", r"\)")):
         factory(kind, **options)
+
+
+ODOMETRY = get_motion_model("odometry", noise_std=[0.03, 0.03, 0.02])
+
+
+def test_odometry_adds_the_increment_in_the_robot_frame():
+    pose = np.array([1.0, 2.0, math.pi / 2])  # facing +y: the robot's x is the world's y
+    step = ODOMETRY.step(pose, np.array([1.0, 0.5, 0.1]))
+    np.testing.assert_allclose(step, [1.0 - 0.5, 2.0 + 1.0, math.pi / 2 + 0.1], atol=1e-12)
+    noisy = ODOMETRY.step(pose, np.array([1.0, 0.5, 0.1]), np.array([0.1, 0.0, -0.1]))
+    np.testing.assert_allclose(noisy, [0.5, 3.1, math.pi / 2], atol=1e-12)
+    f1, f2 = ODOMETRY.jacobians(pose, np.array([1.0, 0.5, 0.1]))
+    # ∂x'/∂φ = −sin φ·Δx − cos φ·Δy = −1, ∂y'/∂φ = cos φ·Δx − sin φ·Δy = −0.5
+    np.testing.assert_allclose(f1, [[1.0, 0.0, -1.0], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(f2, [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_array_equal(ODOMETRY.noise_cov, np.diag([0.03, 0.03, 0.02]) ** 2)
+
+
+def test_odometry_options_are_checked_by_name():
+    with pytest.raises(ConfigurationError, match=r"noise_std must have shape \(3\)"):
+        get_motion_model("odometry", noise_std=[0.1, 0.1])
+    with pytest.raises(ConfigurationError, match="noise_std must be non-negative"):
+        get_motion_model("odometry", noise_std=[0.1, -0.1, 0.1])
+
+
+ODOMETRY_SCENARIO = """
+[motion]
+model = "odometry"
+noise_std = [0.03, 0.03, 0.02]
+
+[sensor]
+model = "range_bearing"
+noise_std = [0.04, 0.04]
+max_range = 6.0
+
+[robot]
+pose = [0.0, 0.0, 0.0]
+
+[landmarks]
+positions = [[3.0, 1.0], [5.0, -2.0], [1.0, 4.0], [8.0, 3.0]]
+
+[controls]
+set = [[1.0, 0.0, 0.0], [0.9, 0.3, 0.3], [0.9, -0.3, -0.3]]
+
+[run]
+steps = 8
+"""
+
+
+def test_odometry_runs_in_closed_loop_and_both_engine_backends_agree():
+    from activeslam import get_objective, get_planner, simulate
+    from activeslam.lookahead import LookaheadEngine
+    from activeslam.scenario import parse_scenario
+
+    scenario = parse_scenario(ODOMETRY_SCENARIO)
+    run = simulate(scenario, get_planner("hybrid", horizon=2), seed=3)
+    assert run.controls.shape == (8, 3)
+    assert run.mapped >= 1
+    searches = [
+        LookaheadEngine(scenario.problem, get_objective("trace"), backend=backend).search(run.final_belief, 3)
+        for backend in ("numpy", "numba")
+    ]
+    assert searches[0].indices == searches[1].indices
+    assert searches[0].objective == pytest.approx(searches[1].objective, rel=1e-9)

@@ -104,7 +104,10 @@ def edit(path: str, value=None, *, delete: bool = False):
 BAD = [
     (edit("motion.noise_std", [0.1, -0.2]), r"\[motion\].*noise_std must be non-negative"),
     (edit("sensor.noise_std", [0.2]), r"\[sensor\].*noise_std must have shape"),
-    (edit("motion.model", "bicycle"), r"motion.model: unknown motion model 'bicycle'; known: unicycle"),
+    (
+        edit("motion.model", "bicycle"),
+        r"motion.model: unknown motion model 'bicycle'; known: odometry, unicycle",
+    ),
     (edit("sensor.model", "lidar"), r"sensor.model: unknown sensor model 'lidar'; known: range_bearing"),
     (edit("motion.wheelbase", 2.0), r"\[motion\].*wheelbase.*it takes: dt, noise_std"),
     (edit("motion.name", 1.0), r"\[motion\].*argument 'name'; it takes: dt, noise_std"),

@@ -109,7 +109,10 @@ def test_bounds_are_read_and_must_hold_the_landmarks():
     given = parse_scenario(GOOD + "\n[world]\nbounds = [[-1.0, -2.0], [10.0, 9.0]]\n")
     np.testing.assert_array_equal(given.bounds, [[-1.0, -2.0], [10.0, 9.0]])
     for bad, why in [
-        ("[[0.0, 0.0], [6.0, 9.0]]", r"must contain the landmarks; landmarks\.positions\[1\] = \[7\.0, 0\.0\]"),
+        (
+            "[[0.0, 0.0], [6.0, 9.0]]",
+            r"must contain the landmarks; landmarks\.positions\[1\] = \[7\.0, 0\.0\]",
+        ),
         ("[[0.0, 0.0], [0.0, 9.0]]", r"is empty"),
         ("[[0.0, 0.0, 0.0], [8.0, 9.0, 1.0]]", r"world\.bounds must have shape"),
         ("[[0.0, 0.0], [8.0, inf]]", r"world\.bounds must be finite"),

@@ -1,4 +1,4 @@
-"""Built-in models: the unicycle of eq. (18) and the range-bearing sensor of eq. (20)."""
+"""Built-in models: the unicycle of eq. (18), odometry increments and the range-bearing sensor (20)."""
 
 from __future__ import annotations
 
@@ -94,6 +94,71 @@ class Unicycle:
         f2[..., 0, 1] = -distance * self.dt * sin
         f2[..., 1, 1] = distance * self.dt * cos
         f2[..., 2, 1] = self.dt
+        return f1, f2
+
+
+class Odometry:
+    """Pose increments in the robot frame: ``u = [Δx, Δy, Δθ]``, additive noise ``[δx, δy, δθ]``.
+
+    With ``d = u + δ``: ``x' = x + cos φ·d_x − sin φ·d_y``, ``y' = y + sin φ·d_x + cos φ·d_y``,
+    ``φ' = φ + d_θ``: the odometry motion model of the RIEKF active-SLAM setting, whose noise
+    is given per coordinate of the increment rather than on speed and turn rate.
+
+    Parameters
+    ----------
+    noise_std : triple of float
+        Standard deviations ``[σ_x, σ_y, σ_θ]`` of the increment's noise [m, m, rad], each
+        at most ``MAX_MOTION_NOISE_STD`` (1000).
+    """
+
+    name = "odometry"
+    control_dim = 3
+    noise_dim = 3
+
+    def __init__(self, noise_std: Any = (0.03, 0.03, 0.02)) -> None:
+        self.noise_std = real_array(
+            "noise_std", noise_std, (3,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD
+        )
+        self._noise_cov = np.diag(self.noise_std**2)
+        self._noise_cov.flags.writeable = False
+
+    @property
+    def noise_cov(self) -> Array:
+        """``Σ = diag(σ_x², σ_y², σ_θ²)``."""
+        return self._noise_cov
+
+    def step(self, pose: Array, control: Array, noise: Array | None = None) -> Array:
+        """Next pose, heading wrapped."""
+        d = np.asarray(control, dtype=float)
+        if noise is not None:
+            d = d + noise
+        pose = np.asarray(pose, dtype=float)
+        cos, sin = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+        return np.stack(
+            [
+                pose[..., 0] + cos * d[..., 0] - sin * d[..., 1],
+                pose[..., 1] + sin * d[..., 0] + cos * d[..., 1],
+                wrap_angle(pose[..., 2] + d[..., 2]),
+            ],
+            axis=-1,
+        )
+
+    def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
+        """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δx, δy, δθ]`` (the increment's rotation) at zero noise."""
+        pose = np.asarray(pose, dtype=float)
+        d = np.asarray(control, dtype=float)
+        shape = np.broadcast_shapes(pose.shape[:-1], d.shape[:-1])
+        cos = np.broadcast_to(np.cos(pose[..., 2]), shape)
+        sin = np.broadcast_to(np.sin(pose[..., 2]), shape)
+        f2 = np.zeros((*shape, 3, 3))
+        f2[..., 0, 0] = f2[..., 1, 1] = cos
+        f2[..., 0, 1] = -sin
+        f2[..., 1, 0] = sin
+        f2[..., 2, 2] = 1.0
+        f1 = np.zeros((*shape, 3, 3))
+        f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
+        f1[..., 0, 2] = -sin * d[..., 0] - cos * d[..., 1]
+        f1[..., 1, 2] = cos * d[..., 0] - sin * d[..., 1]
         return f1, f2
 
 
@@ -221,8 +286,13 @@ class RangeBearing:
 
 @hookimpl
 def activeslam_register_motion_models() -> list[MotionModelSpec]:
-    """The unicycle of eq. (18)."""
-    return [MotionModelSpec("unicycle", Unicycle, "unicycle of eq. (18): u = [v, γ], noise on v, γ")]
+    """The unicycle of eq. (18), and odometry increments in the robot frame."""
+    return [
+        MotionModelSpec("unicycle", Unicycle, "unicycle of eq. (18): u = [v, γ], noise on v, γ"),
+        MotionModelSpec(
+            "odometry", Odometry, "pose increments in the robot frame: u = [Δx, Δy, Δθ], additive noise"
+        ),
+    ]
 
 
 @hookimpl
