@@ -7,14 +7,25 @@ kit's checks, run on these models in ``tests/conformance``.
 from __future__ import annotations
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from activeslam import ConfigurationError, get_motion_model, get_sensor_model
+from activeslam import (
+    ConfigurationError,
+    get_motion_model,
+    get_objective,
+    get_planner,
+    get_sensor_model,
+    simulate,
+)
+from activeslam.lookahead import LookaheadEngine
 from activeslam.models import MotionModel, SensorModel, wrap_angle
+from activeslam.scenario import scenario_from_tables
+from test_scenario import GOOD
 
 UNICYCLE = get_motion_model("unicycle", dt=0.7, noise_std=[0.1, 0.05])
 SENSOR = get_sensor_model("range_bearing", noise_std=[0.5, 0.02])
@@ -101,36 +112,18 @@ def test_odometry_options_are_checked_by_name():
         get_motion_model("odometry", noise_std=[0.1, -0.1, 0.1])
 
 
-ODOMETRY_SCENARIO = """
-[motion]
-model = "odometry"
-noise_std = [0.03, 0.03, 0.02]
-
-[sensor]
-model = "range_bearing"
-noise_std = [0.04, 0.04]
-max_range = 6.0
-
-[robot]
-pose = [0.0, 0.0, 0.0]
-
-[landmarks]
-positions = [[3.0, 1.0], [5.0, -2.0], [1.0, 4.0], [8.0, 3.0]]
-
-[controls]
-set = [[1.0, 0.0, 0.0], [0.9, 0.3, 0.3], [0.9, -0.3, -0.3]]
-
-[run]
-steps = 8
-"""
+def odometry_scenario():
+    """test_scenario's world, driven by odometry increments."""
+    tables = tomllib.loads(GOOD)
+    tables["motion"] = {"model": "odometry", "noise_std": [0.03, 0.03, 0.02]}
+    tables["controls"] = {"set": [[1.0, 0.0, 0.0], [0.9, 0.3, 0.3], [0.9, -0.3, -0.3]]}
+    tables["sensor"]["max_range"] = 6.0
+    tables["run"] = {"steps": 8}
+    return scenario_from_tables(tables)
 
 
 def test_odometry_runs_in_closed_loop_and_both_engine_backends_agree():
-    from activeslam import get_objective, get_planner, simulate
-    from activeslam.lookahead import LookaheadEngine
-    from activeslam.scenario import parse_scenario
-
-    scenario = parse_scenario(ODOMETRY_SCENARIO)
+    scenario = odometry_scenario()
     run = simulate(scenario, get_planner("hybrid", horizon=2), seed=3)
     assert run.controls.shape == (8, 3)
     assert run.mapped >= 1

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import tomllib
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from activeslam import ScenarioError, get_planner, simulate
+from activeslam import ScenarioError, get_planner, load_scenario, simulate
 from activeslam.belief import Belief
 from activeslam.scenario import UNLIMITED_RANGE_MARGIN, parse_scenario, scenario_from_tables
 from activeslam.world import (
@@ -20,6 +23,8 @@ from activeslam.world import (
     world_uncertainty,
 )
 from test_scenario import GOOD
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 TOLERANCE = 1e-12
 """The hand-worked cases are exact up to rounding."""
@@ -120,3 +125,35 @@ def test_bounds_are_read_and_must_hold_the_landmarks():
         with pytest.raises(ScenarioError, match=rf"^here: .*{why}") as caught:
             parse_scenario(GOOD + f"\n[world]\nbounds = {bad}\n", source="here")
         assert "\n" not in str(caught.value)
+
+
+WORLDS = {
+    # name: (landmarks, range [m], motion model)
+    "world-35": (35, 20.0, "unicycle"),
+    "random-20m": (40, 20.0, "odometry"),
+    "grid-100": (100, 9.0, "unicycle"),
+}
+
+
+def test_the_benchmark_worlds_are_as_documented():
+    for name, (count, reach, motion) in WORLDS.items():
+        scenario = load_scenario(name)
+        assert scenario.num_landmarks == count
+        assert scenario.sensor.max_range == reach
+        assert scenario.motion.name == motion
+        assert (scenario.steps, scenario.belief) == (500, None)  # the robot starts knowing no landmark
+        run = simulate(scenario, get_planner("greedy"), steps=3, seed=0)
+        assert run.mapped < count  # some of the world is left to discover
+
+
+def test_the_benchmark_worlds_are_what_their_generator_writes(tmp_path):
+    """The coordinates come from the stated seeds: generating them again gives the same files."""
+    spec = importlib.util.spec_from_file_location("make_worlds", BENCHMARKS / "make_worlds.py")
+    assert spec is not None
+    assert spec.loader is not None
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    generator.write_worlds(tmp_path)
+    shipped = resources.files("activeslam") / "scenarios"
+    for name in WORLDS:
+        assert (tmp_path / f"{name}.toml").read_text() == (shipped / f"{name}.toml").read_text()

@@ -27,6 +27,15 @@ MAX_MOTION_NOISE_STD = 1e3
 solve ill-conditioned and 1e9 the compiled look-ahead divide by zero."""
 
 
+def independent_noise(noise_std: Any, dim: int) -> tuple[Array, Array]:
+    """The option ``noise_std`` checked (``dim`` entries, each from 0 to
+    ``MAX_MOTION_NOISE_STD``) and the diagonal covariance it gives, read-only."""
+    std = real_array("noise_std", noise_std, (dim,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD)
+    cov = np.diag(std**2)
+    std.flags.writeable = cov.flags.writeable = False
+    return std, cov
+
+
 class Unicycle:
     """Rotate-then-translate unicycle, eq. (18): ``u = [v, γ]``, noise ``[δv, δγ]``.
 
@@ -48,11 +57,7 @@ class Unicycle:
 
     def __init__(self, dt: Any = 1.0, noise_std: Any = (0.1, 0.05)) -> None:
         self.dt = real_number("dt", dt, maximum=MAX_DT, strictly_positive=True)
-        self.noise_std = real_array(
-            "noise_std", noise_std, (2,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD
-        )
-        self._noise_cov = np.diag(self.noise_std**2)
-        self._noise_cov.flags.writeable = False
+        self.noise_std, self._noise_cov = independent_noise(noise_std, self.noise_dim)
 
     @property
     def noise_cov(self) -> Array:
@@ -116,11 +121,7 @@ class Odometry:
     noise_dim = 3
 
     def __init__(self, noise_std: Any = (0.03, 0.03, 0.02)) -> None:
-        self.noise_std = real_array(
-            "noise_std", noise_std, (3,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD
-        )
-        self._noise_cov = np.diag(self.noise_std**2)
-        self._noise_cov.flags.writeable = False
+        self.noise_std, self._noise_cov = independent_noise(noise_std, self.noise_dim)
 
     @property
     def noise_cov(self) -> Array:
