@@ -7,14 +7,25 @@ kit's checks, run on these models in ``tests/conformance``.
 from __future__ import annotations
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from activeslam import ConfigurationError, get_motion_model, get_sensor_model
+from activeslam import (
+    ConfigurationError,
+    get_motion_model,
+    get_objective,
+    get_planner,
+    get_sensor_model,
+    simulate,
+)
+from activeslam.lookahead import LookaheadEngine
 from activeslam.models import MotionModel, SensorModel, wrap_angle
+from activeslam.scenario import scenario_from_tables
+from test_scenario import GOOD
 
 UNICYCLE = get_motion_model("unicycle", dt=0.7, noise_std=[0.1, 0.05])
 SENSOR = get_sensor_model("range_bearing", noise_std=[0.5, 0.02])
@@ -76,3 +87,49 @@ def test_bad_model_options_are_rejected_by_name(kind, options, message):
     factory = get_motion_model if kind == "unicycle" else get_sensor_model
     with pytest.raises(ConfigurationError, match=message.replace("(", r"\(").replace(")", r"\)")):
         factory(kind, **options)
+
+
+ODOMETRY = get_motion_model("odometry", noise_std=[0.03, 0.03, 0.02])
+
+
+def test_odometry_adds_the_increment_in_the_robot_frame():
+    pose = np.array([1.0, 2.0, math.pi / 2])  # facing +y: the robot's x is the world's y
+    step = ODOMETRY.step(pose, np.array([1.0, 0.5, 0.1]))
+    np.testing.assert_allclose(step, [1.0 - 0.5, 2.0 + 1.0, math.pi / 2 + 0.1], atol=1e-12)
+    noisy = ODOMETRY.step(pose, np.array([1.0, 0.5, 0.1]), np.array([0.1, 0.0, -0.1]))
+    np.testing.assert_allclose(noisy, [0.5, 3.1, math.pi / 2], atol=1e-12)
+    f1, f2 = ODOMETRY.jacobians(pose, np.array([1.0, 0.5, 0.1]))
+    # ∂x'/∂φ = −sin φ·Δx − cos φ·Δy = −1, ∂y'/∂φ = cos φ·Δx − sin φ·Δy = −0.5
+    np.testing.assert_allclose(f1, [[1.0, 0.0, -1.0], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(f2, [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], atol=1e-12)
+    np.testing.assert_array_equal(ODOMETRY.noise_cov, np.diag([0.03, 0.03, 0.02]) ** 2)
+
+
+def test_odometry_options_are_checked_by_name():
+    with pytest.raises(ConfigurationError, match=r"noise_std must have shape \(3\)"):
+        get_motion_model("odometry", noise_std=[0.1, 0.1])
+    with pytest.raises(ConfigurationError, match="noise_std must be non-negative"):
+        get_motion_model("odometry", noise_std=[0.1, -0.1, 0.1])
+
+
+def odometry_scenario():
+    """test_scenario's world, driven by odometry increments."""
+    tables = tomllib.loads(GOOD)
+    tables["motion"] = {"model": "odometry", "noise_std": [0.03, 0.03, 0.02]}
+    tables["controls"] = {"set": [[1.0, 0.0, 0.0], [0.9, 0.3, 0.3], [0.9, -0.3, -0.3]]}
+    tables["sensor"]["max_range"] = 6.0
+    tables["run"] = {"steps": 8}
+    return scenario_from_tables(tables)
+
+
+def test_odometry_runs_in_closed_loop_and_both_engine_backends_agree():
+    scenario = odometry_scenario()
+    run = simulate(scenario, get_planner("hybrid", horizon=2), seed=3)
+    assert run.controls.shape == (8, 3)
+    assert run.mapped >= 1
+    searches = [
+        LookaheadEngine(scenario.problem, get_objective("trace"), backend=backend).search(run.final_belief, 3)
+        for backend in ("numpy", "numba")
+    ]
+    assert searches[0].indices == searches[1].indices
+    assert searches[0].objective == pytest.approx(searches[1].objective, rel=1e-9)
