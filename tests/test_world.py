@@ -13,9 +13,10 @@ import pytest
 
 from activeslam import ScenarioError, get_planner, load_scenario, simulate
 from activeslam.belief import Belief
-from activeslam.scenario import UNLIMITED_RANGE_MARGIN, parse_scenario, scenario_from_tables
+from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.world import (
     DEFAULT_PRIOR_STD,
+    UNLIMITED_RANGE_MARGIN,
     landmark_nees,
     map_rmse,
     path_length,

@@ -33,11 +33,33 @@ def check_box(controls: Array, lower: Array, upper: Array) -> None:
         )
 
 
+def checked_bounds(bounds: Any) -> Array:
+    """``bounds`` as a read-only ``(2, 2)`` array ``[[x_min, y_min], [x_max, y_max]]``;
+    :class:`ConfigurationError` unless it has that shape, finite entries and
+    ``x_min < x_max``, ``y_min < y_max``."""
+    try:
+        array = np.array(bounds, dtype=float)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.shape != (2, 2) or not np.all(np.isfinite(array)):
+        raise ConfigurationError(
+            f"world.bounds must be [[x_min, y_min], [x_max, y_max]] of finite numbers, got {bounds!r}"
+        )
+    if not np.all(array[0] < array[1]):
+        raise ConfigurationError(
+            f"world.bounds = {array.tolist()} is empty: it must be [[x_min, y_min], [x_max, y_max]] "
+            "with x_min < x_max and y_min < y_max"
+        )
+    array.flags.writeable = False
+    return array
+
+
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
     """The models, the finite control set ``U`` (``(c, control_dim)``) a planner uses and,
     optionally, a box ``[lower, upper]`` of feasible controls around ``U`` for planners that
-    choose controls outside ``U`` (``continuous``)."""
+    choose controls outside ``U`` (``continuous``) and the world's bounds for planners that
+    explore (``explore``, ``lawnmower``)."""
 
     motion: MotionModel
     sensor: SensorModel
@@ -46,6 +68,9 @@ class PlanningProblem:
     """``(control_dim,)`` lower corner of the box of controls, or ``None`` (no box)."""
     upper: Array | None = None
     """``(control_dim,)`` upper corner, given with ``lower``."""
+    bounds: Array | None = None
+    """``[[x_min, y_min], [x_max, y_max]]`` of the world [m] (a scenario's ``[world]
+    bounds``), or ``None`` where unknown."""
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)
@@ -54,6 +79,8 @@ class PlanningProblem:
             raise ValueError(f"controls must have shape (c >= 1, {dim}), got {controls.shape}")
         controls.flags.writeable = False
         object.__setattr__(self, "controls", controls)
+        if self.bounds is not None:
+            object.__setattr__(self, "bounds", checked_bounds(self.bounds))
         if (self.lower is None) != (self.upper is None):
             raise ConfigurationError("controls: give both lower and upper for a box of controls, or neither")
         if self.lower is None or self.upper is None:
@@ -116,6 +143,7 @@ class PlanResult:
         objective: float | None,
         nodes: int,
         seconds: float,
+        details: Mapping[str, Any] | None = None,
     ) -> PlanResult:
         """A result whose sequence is the rows ``indices`` of the problem's ``U``.
 
@@ -131,9 +159,19 @@ class PlanResult:
             Predicted filter steps evaluated.
         seconds
             Wall-clock time of the decision.
+        details
+            Planner-specific figures of the decision (:attr:`details`).
         """
         sequence = problem.controls[list(indices)]
-        return cls(sequence[0].copy(), sequence, tuple(int(i) for i in indices), objective, nodes, seconds)
+        return cls(
+            sequence[0].copy(),
+            sequence,
+            tuple(int(i) for i in indices),
+            objective,
+            nodes,
+            seconds,
+            MappingProxyType(dict(details or {})),
+        )
 
 
 @runtime_checkable

@@ -20,9 +20,9 @@ from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import integer, real_array, real_number
-from .planning import PlanningProblem, check_box
+from .planning import PlanningProblem, check_box, checked_bounds
 from .registry import Registry, default_registry
-from .world import DEFAULT_PRIOR_STD
+from .world import DEFAULT_PRIOR_STD, default_bounds
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # table: (required keys, optional keys)
@@ -48,9 +48,6 @@ MAX_COVARIANCE = 1e12
 """Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
-UNLIMITED_RANGE_MARGIN = 10.0
-"""How far [m] the default world bounds reach beyond the landmarks for a sensor of
-unlimited range (otherwise they reach its ``max_range`` beyond them)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,7 +69,7 @@ class Scenario:
     """The TOML tables as read, for records and stable keys."""
     bounds: Array
     """``[[x_min, y_min], [x_max, y_max]]`` of the world [m]: ``[world] bounds``, or
-    :func:`default_bounds`."""
+    :func:`~activeslam.world.default_bounds`."""
     control_box: tuple[Array, Array] | None = None
     """``(lower, upper)`` from ``[controls] lower/upper``, around ``controls``; or ``None``."""
     prior_std: float = DEFAULT_PRIOR_STD
@@ -83,7 +80,7 @@ class Scenario:
     def problem(self) -> PlanningProblem:
         """The models, control set and box of controls a planner works with."""
         lower, upper = self.control_box or (None, None)
-        return PlanningProblem(self.motion, self.sensor, self.controls, lower, upper)
+        return PlanningProblem(self.motion, self.sensor, self.controls, lower, upper, self.bounds)
 
     @property
     def num_landmarks(self) -> int:
@@ -319,17 +316,11 @@ def _read_bounds(
     world: Mapping[str, Any], landmarks: Array, pose: Array, sensor: SensorModel, source: str
 ) -> Array:
     """``[[x_min, y_min], [x_max, y_max]]`` of ``[world] bounds``, holding every landmark;
-    without it, :func:`default_bounds`."""
+    without it, :func:`~activeslam.world.default_bounds`."""
     if "bounds" not in world:
         return default_bounds(landmarks, pose, sensor)
     try:
-        bounds = real_array("world.bounds", world["bounds"], (2, 2), magnitude=MAX_COORDINATE)
-        (x_min, y_min), (x_max, y_max) = bounds
-        if not (x_min < x_max and y_min < y_max):
-            raise ConfigurationError(
-                f"world.bounds = {bounds.tolist()} is empty: it must be [[x_min, y_min], [x_max, y_max]] "
-                "with x_min < x_max and y_min < y_max"
-            )
+        bounds = checked_bounds(real_array("world.bounds", world["bounds"], (2, 2), magnitude=MAX_COORDINATE))
         outside = np.flatnonzero(np.any((landmarks < bounds[0]) | (landmarks > bounds[1]), axis=1))
         if outside.size:
             i = int(outside[0])
@@ -340,13 +331,3 @@ def _read_bounds(
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     return bounds
-
-
-def default_bounds(landmarks: Array, pose: Array, sensor: SensorModel) -> Array:
-    """The bounding box of the landmarks and the robot's start position, grown on every
-    side by the sensor's ``max_range`` (by :data:`UNLIMITED_RANGE_MARGIN` for a sensor
-    without one): the area from which a landmark can be seen."""
-    points = np.vstack([landmarks, pose[None, :2]])
-    reach = getattr(sensor, "max_range", None)
-    margin = UNLIMITED_RANGE_MARGIN if reach is None else float(reach)
-    return np.array([points.min(axis=0) - margin, points.max(axis=0) + margin])

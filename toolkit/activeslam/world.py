@@ -13,11 +13,16 @@ import math
 import numpy as np
 
 from .belief import Belief
-from .models import LANDMARK_DIM, ROBOT_DIM, Array
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, SensorModel
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
 :func:`world_uncertainty` counts a landmark the belief does not hold."""
+
+
+UNLIMITED_RANGE_MARGIN = 10.0
+"""How far [m] the default world bounds reach beyond the landmarks for a sensor of
+unlimited range (otherwise they reach its ``max_range`` beyond them)."""
 
 
 COUNTS = ("mapped", "landmarks")
@@ -73,3 +78,49 @@ def robot_rmse(est_poses: Array, true_poses: Array) -> float:
 def path_length(poses: Array) -> float:
     """Length of the polyline through the positions (x, y) of ``poses`` [m]."""
     return float(np.sum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)))
+
+
+def default_bounds(landmarks: Array, pose: Array, sensor: SensorModel) -> Array:
+    """The bounding box of the landmarks and the robot's position, grown on every side by
+    the sensor's ``max_range`` (by :data:`UNLIMITED_RANGE_MARGIN` for a sensor without
+    one): the area from which a landmark can be seen."""
+    points = np.vstack([np.reshape(landmarks, (-1, 2)), pose[None, :2]])
+    reach = sensor_range(sensor)
+    margin = UNLIMITED_RANGE_MARGIN if reach is None else reach
+    return np.array([points.min(axis=0) - margin, points.max(axis=0) + margin])
+
+
+def sensor_range(sensor: SensorModel) -> float | None:
+    """The sensor's ``max_range`` [m], or ``None`` for a sensor that has none (unlimited)."""
+    reach = getattr(sensor, "max_range", None)
+    return None if reach is None else float(reach)
+
+
+def grid_points(bounds: Array, spacing: float) -> Array:
+    """``(k, 2)`` centres of the cells of a square grid of ``spacing`` [m] over ``bounds``
+    (``[[x_min, y_min], [x_max, y_max]]``), row by row; a side shorter than ``spacing``
+    gets one cell, at its middle."""
+    axes = []
+    for low, high in zip(bounds[0], bounds[1], strict=True):
+        cells = max(1, math.floor((high - low) / spacing))
+        margin = 0.5 * ((high - low) - (cells - 1) * spacing)
+        axes.append(low + margin + spacing * np.arange(cells))
+    xs, ys = np.meshgrid(*axes)
+    return np.column_stack([xs.ravel(), ys.ravel()])
+
+
+def with_virtual_landmarks(belief: Belief, points: Array, prior_std: float) -> Belief:
+    """``belief`` with a landmark added at each of ``points`` (``(k, 2)``), each with the
+    covariance ``prior_std² I``, uncorrelated with every other state: a map that expects
+    landmarks there. Their ids are below every id of ``belief`` (and below 0), so they
+    never name a real landmark."""
+    points = np.reshape(np.asarray(points, dtype=float), (-1, 2))
+    if points.shape[0] == 0:
+        return belief
+    n, k = belief.num_states, points.shape[0]
+    cov = np.zeros((n + LANDMARK_DIM * k, n + LANDMARK_DIM * k))
+    cov[:n, :n] = belief.cov
+    cov[n:, n:] = prior_std**2 * np.eye(LANDMARK_DIM * k)
+    first = min((0, *belief.landmark_ids)) - 1
+    ids = belief.landmark_ids + tuple(range(first, first - k, -1))
+    return Belief(np.concatenate([belief.mean, points.ravel()]), cov, ids)
