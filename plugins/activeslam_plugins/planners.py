@@ -11,6 +11,7 @@ planner               horizon searched with ``s`` steps left            paper
 ``hybrid``            ``N0`` while ``s > N0``, then ``s``                §V.D
 ``receding``          ``N0`` at every step                              §V.B
 ``continuous``        as ``hybrid``, then refined inside a box of controls
+``explore``           as ``hybrid``, over real plus virtual landmarks
 ====================  ===============================================  ==========
 """
 
@@ -20,15 +21,28 @@ import time
 from abc import ABC, abstractmethod
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
 from activeslam.lookahead_value import predictor as predictor_named
+from activeslam.models import Array
 from activeslam.options import integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
+from activeslam.world import (
+    DEFAULT_PRIOR_STD,
+    UNLIMITED_RANGE_MARGIN,
+    default_bounds,
+    grid_points,
+    sensor_range,
+    steer_towards,
+    with_virtual_landmarks,
+)
 
 from .objectives import TRACE
 
@@ -279,6 +293,154 @@ class Continuous(Hybrid):
         )
 
 
+VIRTUAL_MAPS = ("grid", "none")
+"""The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
+
+
+class Explore(Hybrid):
+    """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
+
+    A relaxation of the paper's Assumption II (no new landmark will be observed): the
+    planner expects a landmark at each point of a grid of ``spacing`` over the world's
+    bounds that the sensor has not yet covered, each with the covariance
+    ``prior_std² I``, uncorrelated with everything, and searches ``U^h`` (hybrid's rule)
+    over the real and virtual landmarks with the look-ahead engine. A sequence that brings
+    a virtual landmark into view shrinks its prior covariance, so seeing new ground counts
+    as information gained. Virtual landmarks never enter the filter.
+
+    The grid is laid over the problem's ``bounds`` (a scenario's ``[world] bounds``; without
+    them, :func:`~activeslam.world.default_bounds` of the first belief) at the first
+    decision; a point counts as seen once it is in the sensor's view from the estimated
+    pose of a decision, and the planner keeps that record between the decisions of one run
+    (:func:`~activeslam.simulate.simulate` runs a private copy). Only the unseen points in
+    view from some node of the search tree join the search: any other one is never
+    observed in it and adds the same ``2·prior_std²`` to the trace of every sequence, so
+    leaving it out changes no decision of an objective that adds over uncorrelated blocks
+    (``trace``, ``logdet`` and their landmark variants) and keeps the state small.
+
+    Where the search sees no unseen point at all but some remain (``frontier``), the robot
+    heads for one instead, one step at a time (:func:`~activeslam.world.steer_towards`):
+    the nearest, kept until it is seen. Without this a short horizon stalls once the
+    ground around the robot is covered.
+
+    ``objective`` of the result is the objective of the chosen sequence on the real
+    landmarks (the engine's rollout of the belief), comparable with ``hybrid``'s;
+    ``details`` gives ``virtual_landmarks`` (how many joined the search), ``frontier``
+    (whether the decision headed for an unseen point, then ``target``) and otherwise
+    ``objective_with_virtual`` (the searched objective). With ``virtual = "none"`` the
+    planner is ``hybrid``, decision for decision.
+
+    Parameters
+    ----------
+    horizon : int
+        ``N0``, the steps searched while more than ``N0`` are left.
+    virtual : str
+        ``grid`` (default) or ``none``.
+    spacing : float, optional
+        The grid's spacing [m]; default half the sensor's ``max_range`` (5 m for a sensor
+        without one).
+    prior_std : float
+        Standard deviation [m] per coordinate of a virtual landmark (default 10 m, as the
+        default ``[world] prior_std`` at which unmapped landmarks are counted).
+    frontier : bool
+        Head for the nearest unseen point where the search sees none (default true).
+    """
+
+    name = "explore"
+    _grid: Array | None = None
+    """The virtual grid's points ``(k, 2)`` (set on the instance at the first decision)."""
+    _unseen: NDArray[np.bool_] | None = None
+    """``(k,)`` whether each grid point is still unseen."""
+    _target: int | None = None
+    """The grid point the robot heads for while its search sees no unseen point."""
+
+    def __init__(
+        self,
+        horizon: Any = 3,
+        virtual: Any = "grid",
+        spacing: Any = None,
+        prior_std: Any = DEFAULT_PRIOR_STD,
+        frontier: Any = True,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        super().__init__(horizon, objective, max_memory_mb, max_nodes)
+        if virtual not in VIRTUAL_MAPS:
+            raise ConfigurationError(f"virtual must be one of {', '.join(VIRTUAL_MAPS)}, got {virtual!r}")
+        self.virtual = virtual
+        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
+        self.prior_std = real_number("prior_std", prior_std, strictly_positive=True, maximum=1e6)
+        if not isinstance(frontier, bool):
+            raise ConfigurationError(f"frontier must be true or false, got {frontier!r}")
+        self.frontier = frontier
+
+    def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
+        """``(k, 2)`` the grid points still unseen, after marking those in view from the
+        belief's pose as seen (the grid is laid at the first call)."""
+        if self.virtual == "none":
+            return np.empty((0, 2))
+        pose, sensor = belief.robot_mean, problem.sensor
+        if self._grid is None or self._unseen is None:
+            bounds = problem.bounds
+            if bounds is None:
+                bounds = default_bounds(belief.landmark_means, pose, sensor)
+            reach = sensor_range(sensor)
+            spacing = self.spacing or 0.5 * (UNLIMITED_RANGE_MARGIN if reach is None else reach)
+            self._grid = grid_points(bounds, spacing)
+            self._unseen = np.ones(self._grid.shape[0], dtype=bool)
+        self._unseen &= ~sensor.visible(pose, self._grid)
+        return self._grid[self._unseen]
+
+    def frontier_target(self, pose: Array) -> Array:
+        """The unseen grid point the robot heads for when its search sees none: the last
+        one while it is unseen (so that the robot does not dither between points at equal
+        distance), else the nearest to ``pose``."""
+        assert self._grid is not None
+        assert self._unseen is not None
+        if self._target is None or not self._unseen[self._target]:
+            unseen = np.flatnonzero(self._unseen)
+            self._target = int(unseen[np.argmin(np.hypot(*(self._grid[unseen] - pose[:2]).T))])
+        return self._grid[self._target]
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The first control of the best sequence over real plus virtual landmarks; towards
+        the nearest unseen point where the search can see none (``frontier``)."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        engine = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        horizon = self.horizon_for(steps_left)
+        unseen = self.virtual_landmarks(belief, problem)
+        in_view = np.zeros(len(unseen), dtype=bool)
+        if len(unseen):
+            poses = engine.tree_poses(belief.robot_mean, horizon)
+            in_view = np.any(problem.sensor.visible(poses, unseen), axis=0)
+        details: dict[str, Any] = {"virtual_landmarks": int(in_view.sum()), "frontier": False}
+        if self.frontier and len(unseen) and not in_view.any():
+            pose = belief.robot_mean
+            target = self.frontier_target(pose)
+            index = steer_towards(problem.motion, problem.controls, pose, target)
+            return PlanResult.from_indices(
+                problem,
+                (index,),
+                objective=engine.evaluate(belief, (index,)),
+                nodes=1,
+                seconds=time.perf_counter() - started,
+                details=details | {"frontier": True, "target": target.tolist()},
+            )
+        found = engine.search(with_virtual_landmarks(belief, unseen[in_view], self.prior_std), horizon)
+        return PlanResult.from_indices(
+            problem,
+            found.indices,
+            objective=engine.evaluate(belief, found.indices) if in_view.any() else found.objective,
+            nodes=found.nodes,
+            seconds=time.perf_counter() - started,
+            details=details | {"objective_with_virtual": found.objective},
+        )
+
+
 class Adaptive(LookaheadPlanner):
     """Looks one step ahead, and deeper only where a cheap predictor says the decision is
     contested (:mod:`activeslam.lookahead_value`).
@@ -394,6 +556,13 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             Continuous,
             "hybrid's discrete plan refined inside the box of controls by L-BFGS-B",
             PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True, discrete=False),
+        ),
+        PlannerSpec(
+            "explore",
+            Explore,
+            "hybrid over the belief's landmarks plus virtual ones on the unseen ground (options "
+            "virtual, spacing, prior_std)",
+            LOOKS_AHEAD,
         ),
         PlannerSpec(
             "adaptive",

@@ -467,6 +467,19 @@ class LookaheadEngine:
             return np.zeros((len(poses), 0), dtype=bool)
         return np.asarray(self.problem.sensor.visible(np.array(poses), landmarks), dtype=bool)
 
+    def tree_poses(self, pose: Array, horizon: int) -> Array:
+        """``(nodes, 3)`` the predicted pose of every node of a search of ``U^horizon`` from
+        ``pose``, level by level: the noise-free motion :meth:`search` predicts."""
+        controls = self.problem.controls
+        level, levels = np.asarray(pose, dtype=float)[None, :], []
+        for _ in range(integer("horizon", horizon, minimum=1)):
+            count = level.shape[0]
+            level = self.problem.motion.step(
+                np.repeat(level, controls.shape[0], axis=0), np.tile(controls, (count, 1))
+            )
+            levels.append(level)
+        return np.concatenate(levels)
+
     def step_objectives(self, belief: Belief) -> Array:
         """``(|U|,)`` objective after one step of each control, as a one-step search
         computes them (the values :meth:`search` with horizon 1 chooses among)."""
