@@ -293,6 +293,9 @@ class Continuous(Hybrid):
         )
 
 
+SAME_POINT = 1e-9
+"""Distance [m] within which a grid point counts as where the robot is, so as seen (a
+sensor sees nothing at distance 0)."""
 VIRTUAL_MAPS = ("grid", "none")
 """The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
@@ -389,7 +392,8 @@ class Explore(Hybrid):
             spacing = self.spacing or 0.5 * (UNLIMITED_RANGE_MARGIN if reach is None else reach)
             self._grid = grid_points(bounds, spacing)
             self._unseen = np.ones(self._grid.shape[0], dtype=bool)
-        self._unseen &= ~sensor.visible(pose, self._grid)
+        here = np.hypot(*(self._grid - pose[:2]).T) <= SAME_POINT
+        self._unseen &= ~(sensor.visible(pose, self._grid) | here)
         return self._grid[self._unseen]
 
     def frontier_target(self, pose: Array) -> Array:

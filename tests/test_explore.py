@@ -1,0 +1,223 @@
+"""The ``explore`` planner and the virtual map it plans over: each piece against a case
+worked by hand, ``virtual = "none"`` against ``hybrid`` decision for decision, and the
+pruning of virtual landmarks against the search over all of them."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from activeslam import (
+    ConfigurationError,
+    get_motion_model,
+    get_planner,
+    get_sensor_model,
+    load_scenario,
+    simulate,
+)
+from activeslam.belief import Belief
+from activeslam.cli import main
+from activeslam.lookahead import LookaheadEngine
+from activeslam.planning import PlanningProblem
+from activeslam.simulate import initial_belief
+from activeslam.world import default_bounds, grid_points, steer_towards, with_virtual_landmarks
+from tolerances import EXACT_TOLERANCE
+
+TOLERANCE = 1e-12
+"""The hand-worked cases are exact up to rounding."""
+
+TURNS = np.array([[1.0, -0.5], [1.0, 0.0], [1.0, 0.5]])
+"""A unicycle's right turn, straight on and left turn at 1 m/s."""
+
+
+def unicycle_problem(bounds=None, **sensor) -> PlanningProblem:
+    motion = get_motion_model("unicycle", dt=1.0, noise_std=[0.1, 0.01])
+    return PlanningProblem(motion, get_sensor_model("range_bearing", **sensor), TURNS, bounds=bounds)
+
+
+def test_grid_points_centre_the_cells_in_the_bounds():
+    # x: 10 m holds 2 cells of 4 m, centred: 3 and 7; y: 4 m holds 1 cell, at 2
+    assert grid_points(np.array([[0.0, 0.0], [10.0, 4.0]]), 4.0).tolist() == [[3.0, 2.0], [7.0, 2.0]]
+    # a side shorter than the spacing gets one cell at its middle
+    assert grid_points(np.array([[0.0, 0.0], [1.0, 1.0]]), 5.0).tolist() == [[0.5, 0.5]]
+    assert grid_points(np.array([[0.0, 0.0], [2.0, 2.0]]), 1.0).shape == (4, 2)
+
+
+def test_virtual_landmarks_join_uncorrelated_with_the_prior_and_ids_below_every_real_one():
+    belief = Belief(np.array([0.0, 0.0, 0.0, 8.0, 9.0]), np.diag([1.0, 2.0, 3.0, 4.0, 5.0]), (-5,))
+    expecting = with_virtual_landmarks(belief, np.array([[1.0, 2.0], [3.0, 4.0]]), 3.0)
+    assert expecting.landmark_ids == (-5, -6, -7)
+    assert expecting.mean.tolist() == [0.0, 0.0, 0.0, 8.0, 9.0, 1.0, 2.0, 3.0, 4.0]
+    expected = np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 9.0, 9.0, 9.0, 9.0])
+    assert np.array_equal(expecting.cov, expected)
+    assert with_virtual_landmarks(belief, np.empty((0, 2)), 3.0) is belief
+    assert with_virtual_landmarks(
+        Belief.for_robot(np.zeros(3), np.eye(3)), [[1.0, 1.0]], 1.0
+    ).landmark_ids == (-1,)
+
+
+def test_steering_turns_towards_the_target():
+    motion = get_motion_model("unicycle", dt=1.0, noise_std=[0.1, 0.01])
+    pose = np.zeros(3)
+    assert steer_towards(motion, TURNS, pose, np.array([0.0, 10.0])) == 2  # on the left: turn left
+    assert steer_towards(motion, TURNS, pose, np.array([0.0, -10.0])) == 0
+    assert steer_towards(motion, TURNS, pose, np.array([10.0, 0.0])) == 1  # ahead: straight on
+
+
+def test_steering_reads_the_heading_where_every_step_ends_at_one_point():
+    # odometry turns after the step: all three controls end at (1, 0), headed -0.4, 0, 0.4;
+    # the bearing from (1, 0) to (0, 10) is about 96°, so the left turn points nearest
+    motion = get_motion_model("odometry", noise_std=[0.03, 0.03, 0.02])
+    controls = np.array([[1.0, 0.0, -0.4], [1.0, 0.0, 0.0], [1.0, 0.0, 0.4]])
+    assert steer_towards(motion, controls, np.zeros(3), np.array([0.0, 10.0])) == 2
+    assert steer_towards(motion, controls, np.zeros(3), np.array([10.0, 0.0])) == 1
+    # two rows alike: the first
+    assert steer_towards(motion, controls[[1, 1, 2]], np.zeros(3), np.array([10.0, 0.0])) == 0
+
+
+def test_tree_poses_are_the_poses_the_search_rolls_out():
+    problem = unicycle_problem()
+    engine = LookaheadEngine(problem, get_planner("hybrid").objective)
+    belief = Belief.for_robot(np.array([1.0, 2.0, 0.3]), 0.01 * np.eye(3))
+    poses = engine.tree_poses(belief.robot_mean, 2)
+    assert poses.shape == (3 + 9, 3)
+    for i in range(3):
+        assert np.allclose(poses[i], engine.rollout(belief, (i,))[0][0], rtol=0, atol=TOLERANCE)
+        for j in range(3):
+            end = engine.rollout(belief, (i, j))[1][0]
+            assert np.allclose(poses[3 + 3 * i + j], end, rtol=0, atol=TOLERANCE)
+
+
+def test_seeing_a_virtual_landmark_counts_as_information():
+    # one grid point, at (5, 5); from (0, 0) heading 0 a 6.5 m, 60° sensor sees it only
+    # after the left turn (bearing 21° off the heading at 6.2 m; straight on: 51° off).
+    # With the robot alone every control predicts the same trace, so hybrid takes the first.
+    problem = unicycle_problem(np.array([[4.0, 4.0], [6.0, 6.0]]), max_range=6.5, field_of_view=math.pi / 3)
+    belief = Belief.for_robot(np.zeros(3), 0.01 * np.eye(3))
+    hybrid = get_planner("hybrid", horizon=1).plan(belief, 10, problem)
+    explore = get_planner("explore", horizon=1, spacing=10.0).plan(belief, 10, problem)
+    assert hybrid.sequence_indices == (0,)
+    assert explore.sequence_indices == (2,)
+    assert explore.details["virtual_landmarks"] == 1
+    assert explore.details["frontier"] is False
+    # the reported objective is the real belief's, the searched one adds the point's prior
+    engine = LookaheadEngine(problem, get_planner("hybrid").objective)
+    assert explore.objective == pytest.approx(engine.evaluate(belief, (2,)), rel=EXACT_TOLERANCE)
+    assert explore.details["objective_with_virtual"] > explore.objective
+
+
+def test_where_the_search_sees_no_unseen_point_it_heads_for_the_nearest_and_keeps_it():
+    # points (5, 5), (15, 5), (25, 5); the robot stands on the first (seen) and a 2 m
+    # sensor after three 1 m steps reaches 5 m: nothing unseen in view, so it heads for (15, 5)
+    problem = unicycle_problem(np.array([[0.0, 0.0], [30.0, 10.0]]), max_range=2.0)
+    planner = get_planner("explore", spacing=10.0)
+    result = planner.plan(Belief.for_robot(np.array([5.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem)
+    assert result.details["frontier"] is True
+    assert result.details["target"] == [15.0, 5.0]
+    assert result.sequence_indices == (1,)
+    assert result.nodes == 1
+    # nearer to (25, 5) now, but (15, 5) is still unseen: it stays the target
+    assert planner.frontier_target(np.array([21.0, 5.0, 0.0])).tolist() == [15.0, 5.0]
+    planner.virtual_landmarks(Belief.for_robot(np.array([14.0, 5.0, 0.0]), np.eye(3)), problem)
+    assert planner.frontier_target(np.array([14.0, 5.0, 0.0])).tolist() == [25.0, 5.0]
+    planner = get_planner("explore", spacing=10.0, frontier=False)
+    assert (
+        planner.plan(Belief.for_robot(np.array([5.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem).details[
+            "frontier"
+        ]
+        is False
+    )
+
+
+def test_without_bounds_the_grid_covers_the_default_bounds():
+    problem = unicycle_problem(max_range=4.0)
+    belief = Belief(np.array([0.0, 0.0, 0.0, 6.0, 2.0]), 0.1 * np.eye(5), (0,))
+    planner = get_planner("explore")
+    unseen = planner.virtual_landmarks(belief, problem)
+    bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
+    grid = grid_points(bounds, 2.0)  # half the 4 m range
+    assert planner._grid is not None
+    assert np.array_equal(planner._grid, grid)
+    assert 0 < len(unseen) < len(grid)
+
+
+@pytest.mark.parametrize(("world", "steps"), [("world-35", 120), ("random-20m", 60), ("paper-7", 30)])
+def test_without_virtual_landmarks_explore_is_hybrid_decision_for_decision(world, steps):
+    scenario = load_scenario(world)
+    hybrid = simulate(scenario, get_planner("hybrid", horizon=3), steps=steps, seed=2)
+    explore = simulate(scenario, get_planner("explore", horizon=3, virtual="none"), steps=steps, seed=2)
+    assert np.array_equal(explore.control_indices, hybrid.control_indices)
+    assert np.array_equal(explore.nodes, hybrid.nodes)
+    assert np.array_equal(explore.trace, hybrid.trace)
+    belief, problem = initial_belief(scenario, 2), scenario.problem
+    first = get_planner("hybrid", horizon=3).plan(belief, steps, problem)
+    same = get_planner("explore", horizon=3, virtual="none").plan(belief, steps, problem)
+    assert (same.sequence_indices, same.objective, same.nodes) == (
+        first.sequence_indices,
+        first.objective,
+        first.nodes,
+    )
+
+
+@pytest.mark.parametrize(
+    ("world", "steps"), [("world-35", 120), pytest.param("grid-100", 60, marks=pytest.mark.slow)]
+)
+def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world, steps):
+    """Replays a run's beliefs: explore's sequence is optimal over every unseen point too
+    (checked at every third decision: a search over every unseen point is slow)."""
+    scenario = load_scenario(world)
+    beliefs: list[Belief] = []
+    simulate(scenario, get_planner("explore"), steps=steps, seed=0, on_step=lambda k, b: beliefs.append(b))
+    planner, problem = get_planner("explore"), scenario.problem
+    engine = LookaheadEngine(problem, planner.objective)
+    searched = 0
+    for k, belief in enumerate(beliefs[:-1]):
+        result = planner.plan(belief, steps - k, problem)
+        if result.details["frontier"] or k % 3:
+            continue
+        everything = with_virtual_landmarks(belief, planner._grid[planner._unseen], planner.prior_std)
+        best = engine.search(everything, planner.horizon_for(steps - k))
+        chosen = engine.evaluate(everything, result.sequence_indices)
+        assert chosen <= best.objective * (1 + EXACT_TOLERANCE), k
+        searched += result.details["virtual_landmarks"] > 0
+    assert searched > 5  # the check saw decisions with virtual landmarks in the search
+
+
+def test_explore_maps_more_of_world_35_than_hybrid():
+    scenario = load_scenario("world-35")
+    hybrid = simulate(scenario, get_planner("hybrid"), steps=150, seed=0)
+    explore = simulate(scenario, get_planner("explore"), steps=150, seed=0)
+    assert explore.mapped > hybrid.mapped
+    assert explore.final_world_uncertainty < hybrid.final_world_uncertainty
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"virtual": "dense"}, "virtual must be one of grid, none, got 'dense'"),
+        ({"spacing": -1.0}, "spacing"),
+        ({"spacing": 0.0}, "spacing"),
+        ({"prior_std": 0.0}, "prior_std"),
+        ({"prior_std": -2.0}, "prior_std"),
+        ({"frontier": "yes"}, "frontier must be true or false"),
+        ({"horizon": 0}, "horizon"),
+    ],
+)
+def test_bad_options_are_one_line_errors(options, message):
+    with pytest.raises(ConfigurationError, match=message) as caught:
+        get_planner("explore", **options)
+    assert "\n" not in str(caught.value)
+
+
+def test_the_command_line_plans_with_explore(capsys):
+    assert main(["simulate", "world-35", "--planner", "explore", "--steps", "20", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["planner"] == "explore"
+    assert record["mapped"] >= 1
+    assert main(["simulate", "world-35", "--planner", "explore", "-o", "prior_std=-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "prior_std" in err
+    assert len(err.splitlines()) == 1
