@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from matplotlib.collections import PolyCollection
 from matplotlib.patches import Ellipse as EllipsePatch
-from matplotlib.patches import Wedge
+from matplotlib.patches import Rectangle, Wedge
 
 from activeslam import get_planner, get_sensor_model, load_scenario, plot, simulate
 from activeslam.cli import main
@@ -220,3 +220,14 @@ def test_simulate_plot_writes_a_png_with_the_sensor_footprint(capsys, tmp_path, 
     assert ax.get_title().startswith("circular on limited, seed 2, 5 steps")
     (wedge,) = wedges(ax)
     assert wedge.r == pytest.approx(8.0)
+
+
+def test_the_world_bounds_are_drawn_where_given(run):
+    def rectangles(figure):
+        return [p for p in figure.axes[0].patches if isinstance(p, Rectangle)]
+
+    assert rectangles(run_figure(run)) == []
+    (drawn,) = rectangles(run_figure(run, bounds=np.array([[-1.0, -2.0], [9.0, 6.0]])))
+    assert drawn.get_xy() == (-1.0, -2.0)
+    assert (drawn.get_width(), drawn.get_height()) == (10.0, 8.0)
+    assert drawn.get_label() == "world bounds"

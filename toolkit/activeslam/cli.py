@@ -175,7 +175,9 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         from .plot import run_figure, save_figure
 
         with _writing("--plot", Path(args.plot)):
-            save_figure(run_figure(run, sensor=scenario.sensor), args.plot)
+            given = "bounds" in scenario.document.get("world", {})
+            figure = run_figure(run, sensor=scenario.sensor, bounds=scenario.bounds if given else None)
+            save_figure(figure, args.plot)
     if args.json:
         print(_json(run.to_dict()))
         return 0

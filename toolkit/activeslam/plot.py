@@ -16,7 +16,7 @@ from matplotlib.axes import Axes
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
-from matplotlib.patches import Wedge
+from matplotlib.patches import Rectangle, Wedge
 from matplotlib.ticker import MaxNLocator
 
 from .belief import Belief, Ellipse
@@ -111,10 +111,12 @@ def draw_run(
     sensor: SensorModel | None = None,
     title: str | None = None,
     confidence: float = 0.95,
+    bounds: Array | None = None,
 ) -> None:
     """Draw one run on ``ax``: the true path (solid black) and the estimated path (dashed
     orange) with their start and end, the true and estimated landmarks, the final ellipses of
-    the robot and the landmarks, and the sensor's footprint at the final true pose.
+    the robot and the landmarks, the sensor's footprint at the final true pose and, if
+    given, the world's bounds.
 
     Parameters
     ----------
@@ -130,8 +132,19 @@ def draw_run(
         The axes' title; by default planner, scenario, seed, steps and final trace(P)/M.
     confidence
         The probability mass inside each ellipse.
+    bounds
+        ``[[x_min, y_min], [x_max, y_max]]`` of the world (a scenario's ``bounds``), drawn
+        as a dotted rectangle.
     """
     belief = run.final_belief
+    if bounds is not None:
+        (x_min, y_min), (x_max, y_max) = np.asarray(bounds, dtype=float)
+        ax.add_patch(
+            Rectangle(
+                (x_min, y_min), x_max - x_min, y_max - y_min, fill=False, ls=":", lw=0.9,
+                edgecolor=TRUTH_COLOR, label="world bounds",
+            )
+        )  # fmt: skip
     percent = f"{100 * confidence:g} %"
     ax.plot(*run.true_poses[:, :2].T, "-", color=TRUTH_COLOR, lw=1.3, label="true path")
     ax.plot(*run.est_poses[:, :2].T, "--", color=ROBOT_COLOR, lw=1.3, dashes=(4, 2), label="estimated path")
@@ -185,7 +198,12 @@ def _legend_entries(axes: Iterable[Axes]) -> tuple[list[Artist], list[str]]:
 
 
 def run_figure(
-    run: Run, *, sensor: SensorModel | None = None, confidence: float = 0.95, title: str | None = None
+    run: Run,
+    *,
+    sensor: SensorModel | None = None,
+    confidence: float = 0.95,
+    title: str | None = None,
+    bounds: Array | None = None,
 ) -> Figure:
     """The figure of one run (``activeslam simulate --plot``): :func:`draw_run` with its
     legend beside the map.
@@ -200,6 +218,8 @@ def run_figure(
         The probability mass inside each ellipse.
     title
         The axes' title; by default scenario, planner, seed, steps and final trace(P)/M.
+    bounds
+        The world's bounds, drawn as a dotted rectangle (see :func:`draw_run`).
 
     Returns
     -------
@@ -208,7 +228,7 @@ def run_figure(
     """
     figure = Figure(figsize=(8.6, 5.6), layout="constrained")
     ax = figure.add_subplot()
-    draw_run(ax, run, sensor=sensor, confidence=confidence, title=title)
+    draw_run(ax, run, sensor=sensor, confidence=confidence, title=title, bounds=bounds)
     figure.legend(*_legend_entries([ax]), loc="outside right upper", fontsize="small")
     return figure
 
