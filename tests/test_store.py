@@ -8,6 +8,7 @@ import json
 import re
 import sqlite3
 from dataclasses import replace
+from typing import Any
 
 import pytest
 
@@ -27,7 +28,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "5"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "6"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -84,7 +85,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 5"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 6"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -100,7 +101,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "5"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "6"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -119,20 +120,23 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
-WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS]
+COVERAGE_COLUMN = ["ALTER TABLE runs DROP COLUMN mapped_per_step"]
+WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS] + COVERAGE_COLUMN
 NEW_COLUMNS = ["ALTER TABLE runs DROP COLUMN nodes", "ALTER TABLE runs DROP COLUMN regret", *WORLD_COLUMNS]
 OLDER = {
     1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     2: ["DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     3: NEW_COLUMNS,
     4: WORLD_COLUMNS,
+    5: COVERAGE_COLUMN,
 }
 """What each older version lacked (version 1 is activeslam 0.1.0's)."""
 
 
 def _as_kept_by(outcome, version):
     """``outcome`` as a store of ``version`` gives it back: without what it did not keep."""
-    unkept = dict.fromkeys(METRICS) | ({"nodes": []} if version < 4 else {})
+    unkept: dict[str, Any] = {"mapped_per_step": []}
+    unkept |= (dict.fromkeys(METRICS) if version < 5 else {}) | ({"nodes": []} if version < 4 else {})
     return replace(outcome, **unkept)
 
 
@@ -152,11 +156,12 @@ def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
     path = tmp_path / "old.sqlite"
     _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "5"
+        assert store.meta()["schema_version"] == "6"
         assert store.outcomes() == [_as_kept_by(outcome, version)]
         store.put(newer := attempt(RunSpec("paper-3", "greedy", steps=4, seed=2).resolved()))
         assert store.outcomes()[1].nodes == newer.nodes == [3, 3, 3, 3]
         assert store.outcomes()[1].world_metrics() == newer.world_metrics()
+        assert store.outcomes()[1].mapped_per_step == newer.mapped_per_step == [3, 3, 3, 3, 3]
         assert newer.landmarks == 3
         assert store.paths(outcome.spec.key) is None
         assert store.claim([outcome.spec.key, "new"]).mine == ("new",)

@@ -477,8 +477,9 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
 
 TABLE1_FILES = ("table1.txt", "table1.json", "fig1.png", "trace.png")
 """What ``table1 --out DIR`` writes in DIR."""
-REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png")
-"""What ``report --out DIR`` writes in DIR."""
+REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png", "coverage.png")
+"""What ``report --out DIR`` writes in DIR (``coverage.png`` only for runs stored with their
+landmarks mapped per step)."""
 
 
 def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
@@ -571,14 +572,16 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
             out.mkdir(parents=True, exist_ok=True)
             (out / "report.txt").write_text(text + "\n", encoding="utf-8")
             (out / "report.json").write_text(_json(report.to_dict(), indent=2), encoding="utf-8")
-            for name, figure in report_figures(report).items():
+            figures = report_figures(report)
+            for name, figure in figures.items():
                 save_figure(figure, out / name)
     if args.json:
         print(_json(report.to_dict()))
         return 0
     print(text)
     if args.out:
-        print(f"\nreport.txt, report.json, distribution.png and trace.png written to {args.out}")
+        written = ["report.txt", "report.json", *figures]
+        print(f"\n{', '.join(written[:-1])} and {written[-1]} written to {args.out}")
     return 0
 
 

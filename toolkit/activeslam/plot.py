@@ -1,6 +1,6 @@
 """Figures of runs and studies: paths with 95 % uncertainty ellipses (one run, Fig. 1, and
-an animation of a run), trace(P)/M over time with 95 % bands, and the spread of a final
-metric per planner."""
+an animation of a run), trace(P)/M and the mapped fraction over time with 95 % bands, and
+the spread of a final metric per planner."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 from matplotlib.patches import Wedge
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, PercentFormatter
 
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
@@ -483,6 +483,24 @@ def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str]
     ax.grid(True, which="both", lw=0.3)
 
 
+def _band_figure(histories: Mapping[str, Mapping[str, Array]], ylabel: str) -> tuple[Figure, dict[str, str]]:
+    """One panel per key of ``histories`` with a band (:func:`_draw_bands`) per curve over
+    all the steps, its title saying over how many seeds, and one legend below the panels
+    (what :func:`trace_band_figure` and :func:`coverage_band_figure` share); and the colour
+    of each label."""
+    figure, axes, colors = _panels(histories, 6.0, 4.4)
+    for ax, (panel, curves) in zip(axes, histories.items(), strict=True):
+        _draw_bands(ax, curves, colors, 0)
+        ax.set_xlabel("step k")
+        ax.set_ylabel(ylabel)
+        seeds = _distinct(v.shape[0] for v in curves.values())
+        band = "one seed, no interval" if seeds == ["1"] else f"mean and 95 % CI over {'/'.join(seeds)} seeds"
+        ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
+    handles, labels = _legend_entries(axes)
+    figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
+    return figure, colors
+
+
 def trace_band_figure(histories: Mapping[str, Mapping[str, Array]]) -> Figure:
     """trace(P)/M against time: the mean and its 95 % t-interval over seeds, one panel per
     key of ``histories``, one curve per inner key, on a log scale with the second half of
@@ -501,23 +519,40 @@ def trace_band_figure(histories: Mapping[str, Mapping[str, Array]]) -> Figure:
     Figure
         One axes per panel.
     """
-    figure, axes, colors = _panels(histories, 6.0, 4.4)
-    for ax, (panel, curves) in zip(axes, histories.items(), strict=True):
-        _draw_bands(ax, curves, colors, 0)
+    figure, colors = _band_figure(histories, "trace(P)/M")
+    for ax, curves in zip(figure.axes, histories.values(), strict=True):
         ax.set_yscale("log")
-        ax.set_xlabel("step k")
-        ax.set_ylabel("trace(P)/M")
-        seeds = _distinct(v.shape[0] for v in curves.values())
-        band = "one seed, no interval" if seeds == ["1"] else f"mean and 95 % CI over {'/'.join(seeds)} seeds"
-        ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
         steps = max(v.shape[1] for v in curves.values()) - 1
         if steps >= 4:  # the inset sits top right, where a decaying curve leaves room
             inset = ax.inset_axes((0.42, 0.45, 0.55, 0.42))
             _draw_bands(inset, curves, colors, steps // 2)
             inset.set_title(f"k ≥ {steps // 2}, linear scale", fontsize="x-small")
             inset.tick_params(labelsize="x-small")
-    handles, labels = _legend_entries(axes)
-    figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
+    return figure
+
+
+def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
+    """The mapped fraction (landmarks mapped / landmarks in the world) against time: the
+    mean and its 95 % t-interval over seeds, one panel per key of ``coverage``, one curve
+    per inner key, on a linear scale from 0 to 100 %; one legend below the panels. It
+    shows what trace(P)/M hides: how much of the world each planner discovered, and when.
+
+    Parameters
+    ----------
+    coverage
+        Panel title → curve label → ``(seeds, steps + 1)`` mapped fractions in ``[0, 1]``,
+        one row per seed (no band for one seed). Panels and curves are drawn in the
+        mappings' order; a label has one colour in every panel.
+
+    Returns
+    -------
+    Figure
+        One axes per panel.
+    """
+    figure, _ = _band_figure(coverage, "mapped fraction")
+    for ax in figure.axes:
+        ax.set_ylim(-0.02, 1.02)
+        ax.yaxis.set_major_formatter(PercentFormatter(1.0))
     return figure
 
 

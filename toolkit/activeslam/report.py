@@ -172,6 +172,16 @@ class Group:
         ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
         return np.array([s.trace_per_state for s in ordered])
 
+    def coverage(self) -> np.ndarray | None:
+        """``(runs, steps + 1)`` mapped fraction (landmarks mapped / landmarks in the world)
+        over time, by seed, of the runs stored with their counts per step (``None`` if none
+        is: runs stored before schema version 6, or a world without landmarks)."""
+        ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
+        rows = [
+            np.divide(s.mapped_per_step, s.landmarks) for s in ordered if s.mapped_per_step and s.landmarks
+        ]
+        return np.array(rows) if rows else None
+
 
 def group_outcomes(outcomes: Iterable[Outcome]) -> list[Group]:
     """Outcomes grouped by scenario (its content, not its name: see :func:`scenario_labels`),
@@ -469,10 +479,12 @@ def report_figures(report: Report) -> dict[str, Any]:
     -------
     dict
         ``distribution.png``: the final metric per planner, a box and every run;
-        ``trace.png``: trace(P)/M over time per planner, mean and 95 % interval. Each a
-        matplotlib ``Figure``.
+        ``trace.png``: trace(P)/M over time per planner, mean and 95 % interval;
+        ``coverage.png``: the mapped fraction over time per planner, likewise, only when
+        some runs are stored with their landmarks mapped per step (:meth:`Group.coverage`;
+        a group without them is left out of it). Each a matplotlib ``Figure``.
     """
-    from .plot import distribution_figure, metric_label, trace_band_figure
+    from .plot import coverage_band_figure, distribution_figure, metric_label, trace_band_figure
 
     ran = [g for g in report.groups if g.summaries]
     baselines = {g.planner for g in ran if report.baseline in (g.planner, g.name)}
@@ -484,7 +496,7 @@ def report_figures(report: Report) -> dict[str, Any]:
         scenario, steps, objective = key
         return f"{scenario}, {steps} steps, objective {metric_label(objective)}"
 
-    return {
+    figures = {
         "distribution.png": distribution_figure(
             {
                 title(key): {label: list(g.values(report.metric).values()) for label, g in groups.items()}
@@ -499,3 +511,12 @@ def report_figures(report: Report) -> dict[str, Any]:
             }
         ),
     }
+    coverage: dict[str, dict[str, np.ndarray]] = {}
+    for key, groups in panels.items():
+        curves = {label: g.coverage() for label, g in groups.items()}
+        kept = {label: c for label, c in curves.items() if c is not None}
+        if kept:
+            coverage[title(key)] = kept
+    if coverage:
+        figures["coverage.png"] = coverage_band_figure(coverage)
+    return figures

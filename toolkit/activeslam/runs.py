@@ -218,6 +218,9 @@ class RunSummary:
     final_world_uncertainty: float | None = None
     """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped
     (:func:`~activeslam.world.world_uncertainty`)."""
+    mapped_per_step: list[int] = field(default_factory=list)
+    """Landmarks in the belief at each step ``k = 0 … N`` (empty when read back from a
+    store older than schema version 6, which did not keep them)."""
 
     @property
     def median_decision_seconds(self) -> float:
@@ -244,6 +247,7 @@ class RunSummary:
             "states": self.states,
             "nodes": self.nodes,
             "regret": self.regret,
+            "mapped_per_step": self.mapped_per_step,
         } | self.world_metrics()
 
 
@@ -321,6 +325,7 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         landmark_nees=world["landmark_nees"],
         path_length=world["path_length"],
         final_world_uncertainty=world["final_world_uncertainty"],
+        mapped_per_step=run.mapped_per_step.tolist(),
     )
 
 

@@ -25,7 +25,7 @@ from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
 from .lookahead import LookaheadEngine
 from .lookahead_value import DecisionRegret, decision_regret
-from .models import Array
+from .models import LANDMARK_DIM, ROBOT_DIM, Array
 from .options import integer
 from .planning import Objective, Planner, PlanningProblem, PlanResult, StochasticPlanner
 from .scenario import Scenario
@@ -81,6 +81,12 @@ class Run:
     def mapped(self) -> int:
         """Landmarks in the final belief."""
         return len(self.final_belief.landmark_ids)
+
+    @property
+    def mapped_per_step(self) -> Array:
+        """``(N+1,)`` landmarks in the belief at each step ``k = 0 … N`` (from :attr:`states`):
+        how the map grew, for coverage over time."""
+        return np.asarray((self.states - ROBOT_DIM) // LANDMARK_DIM, dtype=int)
 
     @property
     def num_landmarks(self) -> int:
@@ -139,6 +145,7 @@ class Run:
             "nodes": self.nodes.tolist(),
             "final_belief": self.final_belief.summary(),
             **self.world_metrics(),
+            "mapped_per_step": self.mapped_per_step.tolist(),
             "regret": None if self.regret is None else [r.to_dict() for r in self.regret],
         }
 

@@ -31,7 +31,7 @@ from .errors import StoreError
 from .runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 from .world import COUNTS, METRICS
 
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 """Version of the tables below; a store of another version is refused, not guessed at
 (except the older versions that :data:`MIGRATIONS` upgrades in place)."""
 
@@ -61,13 +61,23 @@ WORLD_COLUMNS = "; ".join(
     f"ALTER TABLE runs ADD COLUMN {name} {'INTEGER' if name in COUNTS else 'REAL'}" for name in METRICS
 )
 
-MIGRATIONS: dict[int, str] = {1: PATHS_TABLE, 2: CLAIMS_TABLES, 3: DECISION_COLUMNS, 4: WORLD_COLUMNS}
+COVERAGE_COLUMN = "ALTER TABLE runs ADD COLUMN mapped_per_step TEXT"
+
+MIGRATIONS: dict[int, str] = {
+    1: PATHS_TABLE,
+    2: CLAIMS_TABLES,
+    3: DECISION_COLUMNS,
+    4: WORLD_COLUMNS,
+    5: COVERAGE_COLUMN,
+}
 """The statements that upgrade a store of each older version to the next one: version 2
 adds the ``paths`` table (poses of the runs of sweeps that ``keep_paths``), version 3 the
 ``claimants`` and ``claims`` tables (the keys live sweeps are running), version 4 the
 ``runs.nodes`` and ``runs.regret`` columns (the nodes and greedy's regret at each decision;
 ``NULL`` for the runs stored before), version 5 the whole-world metrics' columns
-(:data:`activeslam.world.METRICS`; ``NULL`` for the runs stored before)."""
+(:data:`activeslam.world.METRICS`; ``NULL`` for the runs stored before), version 6 the
+``runs.mapped_per_step`` column (the landmarks mapped at each step; ``NULL`` for the runs
+stored before)."""
 
 TABLES: dict[int, frozenset[str]] = {
     1: frozenset({"meta", "runs", "sweeps"}),
@@ -75,6 +85,7 @@ TABLES: dict[int, frozenset[str]] = {
     3: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
     4: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
     5: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
+    6: frozenset({"meta", "runs", "sweeps", "paths", "claimants", "claims"}),
 }
 """The tables a store of each known version has (a store lacking one is refused)."""
 
@@ -111,6 +122,7 @@ CREATE TABLE runs (
     landmark_nees         REAL,
     path_length           REAL,
     final_world_uncertainty REAL,
+    mapped_per_step       TEXT,
     seconds               REAL NOT NULL,
     worker                TEXT NOT NULL,
     version               TEXT NOT NULL,
@@ -149,7 +161,7 @@ SCHEMA_COLUMNS = _schema_columns(SCHEMA)
 
 COLUMNS = SCHEMA_COLUMNS["runs"]
 
-ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret"), 5: METRICS}
+ADDED_COLUMNS: dict[int, tuple[str, ...]] = {4: ("nodes", "regret"), 5: METRICS, 6: ("mapped_per_step",)}
 """The ``runs`` columns that each version added (the older versions lack them)."""
 
 
@@ -506,6 +518,7 @@ class ResultStore:
                 decision_seconds=json.dumps(outcome.decision_seconds),
                 nodes=json.dumps(outcome.nodes),
                 regret=None if outcome.regret is None else json.dumps(outcome.regret),
+                mapped_per_step=json.dumps(outcome.mapped_per_step) if outcome.mapped_per_step else None,
                 **outcome.world_metrics(),
             )
         else:
@@ -754,7 +767,25 @@ def _outcome(row: Mapping[str, Any]) -> Outcome:
         landmark_nees=_optional(row, "landmark_nees", _is_number, "a number"),
         path_length=_optional(row, "path_length", _is_number, "a number"),
         final_world_uncertainty=_optional(row, "final_world_uncertainty", _is_number, "a number"),
+        mapped_per_step=_mapped_per_step(row, spec.steps),
     )
+
+
+def _mapped_per_step(row: Mapping[str, Any], steps: int) -> list[int]:
+    """The ``mapped_per_step`` cell: one count of at least 0 for each step ``0 … steps``, or
+    ``[]`` (``NULL``, or a store read without upgrading it that lacks the column)."""
+    if row.get("mapped_per_step") is None:
+        return []
+
+    def valid(value: object) -> bool:
+        return (
+            isinstance(value, list)
+            and len(value) == steps + 1
+            and all(_is_count(v) and v >= 0 for v in value)
+        )
+
+    what = f"a list of {steps + 1} counts of at least 0 (steps 0 … {steps})"
+    return list(_json_cell(row, "mapped_per_step", valid, what))
 
 
 def _optional(row: Mapping[str, Any], column: str, valid: Callable[[Any], bool], what: str) -> Any:
