@@ -15,6 +15,7 @@ from matplotlib.patches import Wedge
 from activeslam import get_planner, get_sensor_model, load_scenario, plot, simulate
 from activeslam.cli import main
 from activeslam.plot import (
+    coverage_band_figure,
     distribution_figure,
     metric_label,
     run_figure,
@@ -139,6 +140,31 @@ def test_trace_bands_show_with_an_enlarged_tail_and_one_colour_per_planner():
     assert legend_labels(figure) == ["greedy", "circular"]
 
 
+def test_coverage_bands_show_the_mapped_fraction_on_a_linear_scale_with_one_colour_per_planner():
+    coverage = {
+        "first": {
+            "greedy": np.array([[0.0, 0.5, 1.0], [0.0, 0.5, 0.5]]),
+            "circular": np.array([[0.0, 0.0, 0.5]]),
+        },
+        "second": {"circular": np.array([[0.5, 0.5, 0.5], [0.5, 1.0, 1.0]])},
+    }
+    figure = coverage_band_figure(coverage)
+    first, second = figure.axes
+    assert first.get_title() == "first: mean and 95 % CI over 1/2 seeds"
+    assert (len(fills(first)), len(fills(second))) == (1, 1)  # no band for circular's one seed
+    assert {ax.get_ylabel() for ax in figure.axes} == {"mapped fraction"}
+    assert (first.get_yscale(), first.get_ylim(), first.child_axes) == ("linear", (-0.02, 1.02), [])
+    assert first.yaxis.get_major_formatter()(0.5, 0) == "50%"
+
+    def line(ax, label):
+        return next(line for line in ax.lines if line.get_label() == label)
+
+    np.testing.assert_array_equal(line(first, "greedy").get_ydata(), [0.0, 0.5, 0.75])
+    np.testing.assert_array_equal(line(second, "circular").get_ydata(), [0.5, 0.75, 0.75])
+    assert line(first, "circular").get_color() == line(second, "circular").get_color()
+    assert legend_labels(figure) == ["greedy", "circular"]
+
+
 def test_a_distribution_keeps_the_given_order_and_drops_values_that_are_not_finite():
     figure = distribution_figure({"panel": {"b": [1.0, 2.0, math.nan], "a": [3.0, 4.0]}}, "trace(P)")
     (ax,) = figure.axes
@@ -171,6 +197,7 @@ def test_report_figures_order_panels_by_scenario_steps_objective_and_planners_al
     ]
     figures = report_figures(Report.of(outcomes, metric="trace_per_state", baseline="hybrid"))
     distribution, trace = figures["distribution.png"], figures["trace.png"]
+    assert "coverage.png" not in figures  # no run has its landmarks mapped per step
     titles = [
         f"{scenario}, {steps} steps, objective {label}"
         for scenario in ("s1", "s2")

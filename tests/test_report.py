@@ -11,10 +11,14 @@ from scipy import stats
 
 from activeslam import ConfigurationError
 from activeslam.cli import main
-from activeslam.report import Report, format_report, paired, tables_digest
+from activeslam.executors import run_sweep
+from activeslam.report import Report, format_report, paired, report_figures, tables_digest
 from activeslam.runs import RunFailure, RunSpec, RunSummary
 from activeslam.store import ResultStore
+from activeslam.sweepfile import sweep_from_tables
 from helpers import variant_scenario
+from test_simulate import DISCOVERING
+from tolerances import EXACT_TOLERANCE
 
 TABLES = '{"run":{"steps":3}}'
 
@@ -166,3 +170,33 @@ def test_a_world_metric_of_runs_stored_without_it_is_a_clear_error():
     stored_before = r"metric 'world_uncertainty' is not stored .*schema version 5"
     with pytest.raises(ConfigurationError, match=stored_before):
         Report.of([summary("greedy", 0, 1.0)], metric="world_uncertainty")
+
+
+def test_coverage_is_of_the_runs_stored_with_their_counts_per_step():
+    counted = replace(mapped_summary("greedy", 1, 2, 1.0), mapped_per_step=[0, 1, 2, 2])
+    empty_world = replace(summary("greedy", 2, 1.0), mapped_per_step=[0, 0, 0, 0], mapped=0, landmarks=0)
+    (group,) = Report.of([counted, mapped_summary("greedy", 0, 4, 1.0), empty_world]).groups
+    np.testing.assert_array_equal(group.coverage(), [[0.0, 0.25, 0.5, 0.5]])
+    (before,) = Report.of([mapped_summary("greedy", 0, 4, 1.0)]).groups
+    assert before.coverage() is None
+
+
+def test_report_out_draws_the_mapped_fraction_over_time_of_a_sweep(tmp_path, capsys):
+    scenario = tmp_path / "discovering.toml"
+    scenario.write_text(DISCOVERING, encoding="utf-8")
+    planners = ["greedy", {"name": "circular", "options": {"index": 0}}]
+    sweep = sweep_from_tables({"scenarios": [str(scenario)], "planners": planners, "steps": 5, "seeds": 2})
+    db = tmp_path / "r.sqlite"
+    with ResultStore(db) as store:
+        run_sweep(sweep, store, in_process=True)
+        outcomes = store.outcomes()
+    out = tmp_path / "out"
+    assert main(["report", str(db), "--out", str(out)]) == 0
+    assert "distribution.png, trace.png and coverage.png written to" in capsys.readouterr().out
+    assert (out / "coverage.png").read_bytes().startswith(b"\x89PNG")
+    report = Report.of(outcomes)
+    (ax,) = report_figures(report)["coverage.png"].axes
+    assert sorted(line.get_label() for line in ax.lines) == ["circular(index=0)", "greedy"]
+    for line in ax.lines:  # the hand-worked run of DISCOVERING, on every seed: no band
+        np.testing.assert_allclose(line.get_ydata(), np.array([1, 1, 1, 2, 2, 2]) / 3, atol=EXACT_TOLERANCE)
+    assert [row["mean_mapped_fraction"] for row in report.rows()] == pytest.approx([2 / 3, 2 / 3])

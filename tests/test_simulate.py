@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 
 from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
+from activeslam.cli import main
 from activeslam.consistency import nees_study
-from activeslam.scenario import scenario_from_tables
+from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.simulate import draw_noise
 from activeslam.testing.strategies import scenarios
 from helpers import is_psd
+from test_scenario import GOOD
 from tolerances import EXACT_TOLERANCE
 
 
@@ -113,6 +117,35 @@ def test_a_control_outside_u_is_a_clear_error():
 def test_bad_run_settings_are_rejected(keyword, value):
     with pytest.raises(ConfigurationError, match=keyword):
         simulate(load_scenario("paper-3"), get_planner("circular"), **{keyword: value})
+
+
+DISCOVERING = (
+    GOOD.replace("max_range = 30.0", "max_range = 2.0")
+    .replace("[[5.0, 5.0], [7.0, 0.0], [0.0, 8.0]]", "[[1.0, 0.0], [3.2, 0.0], [10.0, 0.0]]")
+    .replace("set = [[1.0, -0.5], [1.0, 0.0], [1.0, 0.5]]", "set = [[1.0, 0.0]]")
+)
+"""GOOD with a 2 m range and one control, straight east at 0.5 m a step from the origin
+(no truth noise): the robot is at x = 0.5·k, so it sees landmark (1, 0) from k = 0
+(range 1), landmark (3.2, 0) from k = 3 (ranges 3.2, 2.7, 2.2, then 1.7) and never
+landmark (10, 0) within 5 steps (range 7.5 at k = 5)."""
+
+
+def test_mapped_per_step_counts_the_landmarks_of_the_belief_at_each_step(tmp_path, capsys):
+    seen = []
+    run = simulate(
+        parse_scenario(DISCOVERING),
+        get_planner("greedy"),
+        steps=5,
+        on_step=lambda k, belief: seen.append(len(belief.landmark_ids)),
+    )
+    np.testing.assert_array_equal(run.true_poses[:, 0], 0.5 * np.arange(6))
+    assert run.mapped_per_step.tolist() == [1, 1, 1, 2, 2, 2] == seen
+    assert run.to_dict()["mapped_per_step"] == [1, 1, 1, 2, 2, 2]
+    assert (run.mapped, run.num_landmarks) == (2, 3)
+    path = tmp_path / "discovering.toml"
+    path.write_text(DISCOVERING, encoding="utf-8")
+    assert main(["simulate", str(path), "--planner", "greedy", "--steps", "5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mapped_per_step"] == [1, 1, 1, 2, 2, 2]
 
 
 def test_run_record_is_json_ready():

@@ -42,6 +42,7 @@ def test_an_outcome_round_trips_and_is_stored_once(tmp_path, outcome):
     with ResultStore(path, create=False) as store:  # committed: a new connection sees it
         (back,) = store.outcomes()
     assert back == outcome
+    assert back.mapped_per_step == [3, 3, 3, 3, 3]  # paper-3's three landmarks, seen from k = 0
     assert back.worker == outcome.worker
     assert back.final_objectives["trace"] == pytest.approx(outcome.final_trace)
     with sqlite3.connect(path) as db:
@@ -294,6 +295,30 @@ def test_a_version_1_store_is_reported_without_upgrading_it(tmp_path, capsys, ou
         assert store.paths(outcome.spec.key) is None
     assert main(["report", str(path)]) == 0
     assert _snapshot(path) == before
+
+
+def test_a_version_5_store_is_reported_without_upgrading_it_and_without_coverage(tmp_path, capsys, outcome):
+    path = tmp_path / "store" / "old.sqlite"
+    path.parent.mkdir()
+    _older(path, 5, outcome)
+    before = _snapshot(path)
+    with ResultStore(path, read_only=True) as store:
+        (back,) = store.outcomes()
+    assert (back.mapped_per_step, back.mapped) == ([], outcome.mapped)
+    out = tmp_path / "out"
+    assert main(["report", str(path), "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "report.txt, report.json, distribution.png and trace.png written to" in said
+    assert sorted(p.name for p in out.iterdir()) == [
+        "distribution.png",
+        "report.json",
+        "report.txt",
+        "trace.png",
+    ]
+    assert json.loads((out / "report.json").read_text())["rows"][0]["mean_mapped_fraction"] == 1.0
+    assert _snapshot(path) == before
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone() == ("5",)
 
 
 def test_a_store_read_for_a_report_is_opened_read_only(tmp_path, outcome):
