@@ -8,6 +8,7 @@ import json
 import re
 import sqlite3
 from dataclasses import replace
+from typing import Any
 
 import pytest
 
@@ -27,7 +28,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "5"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "6"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -41,6 +42,7 @@ def test_an_outcome_round_trips_and_is_stored_once(tmp_path, outcome):
     with ResultStore(path, create=False) as store:  # committed: a new connection sees it
         (back,) = store.outcomes()
     assert back == outcome
+    assert back.mapped_per_step == [3, 3, 3, 3, 3]  # paper-3's three landmarks, seen from k = 0
     assert back.worker == outcome.worker
     assert back.final_objectives["trace"] == pytest.approx(outcome.final_trace)
     with sqlite3.connect(path) as db:
@@ -84,7 +86,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 5"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 6"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -100,7 +102,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "5"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "6"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -119,20 +121,23 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
-WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS]
+COVERAGE_COLUMN = ["ALTER TABLE runs DROP COLUMN mapped_per_step"]
+WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS] + COVERAGE_COLUMN
 NEW_COLUMNS = ["ALTER TABLE runs DROP COLUMN nodes", "ALTER TABLE runs DROP COLUMN regret", *WORLD_COLUMNS]
 OLDER = {
     1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     2: ["DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     3: NEW_COLUMNS,
     4: WORLD_COLUMNS,
+    5: COVERAGE_COLUMN,
 }
 """What each older version lacked (version 1 is activeslam 0.1.0's)."""
 
 
 def _as_kept_by(outcome, version):
     """``outcome`` as a store of ``version`` gives it back: without what it did not keep."""
-    unkept = dict.fromkeys(METRICS) | ({"nodes": []} if version < 4 else {})
+    unkept: dict[str, Any] = {"mapped_per_step": []}
+    unkept |= (dict.fromkeys(METRICS) if version < 5 else {}) | ({"nodes": []} if version < 4 else {})
     return replace(outcome, **unkept)
 
 
@@ -152,11 +157,12 @@ def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
     path = tmp_path / "old.sqlite"
     _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "5"
+        assert store.meta()["schema_version"] == "6"
         assert store.outcomes() == [_as_kept_by(outcome, version)]
         store.put(newer := attempt(RunSpec("paper-3", "greedy", steps=4, seed=2).resolved()))
         assert store.outcomes()[1].nodes == newer.nodes == [3, 3, 3, 3]
         assert store.outcomes()[1].world_metrics() == newer.world_metrics()
+        assert store.outcomes()[1].mapped_per_step == newer.mapped_per_step == [3, 3, 3, 3, 3]
         assert newer.landmarks == 3
         assert store.paths(outcome.spec.key) is None
         assert store.claim([outcome.spec.key, "new"]).mine == ("new",)
@@ -289,6 +295,30 @@ def test_a_version_1_store_is_reported_without_upgrading_it(tmp_path, capsys, ou
         assert store.paths(outcome.spec.key) is None
     assert main(["report", str(path)]) == 0
     assert _snapshot(path) == before
+
+
+def test_a_version_5_store_is_reported_without_upgrading_it_and_without_coverage(tmp_path, capsys, outcome):
+    path = tmp_path / "store" / "old.sqlite"
+    path.parent.mkdir()
+    _older(path, 5, outcome)
+    before = _snapshot(path)
+    with ResultStore(path, read_only=True) as store:
+        (back,) = store.outcomes()
+    assert (back.mapped_per_step, back.mapped) == ([], outcome.mapped)
+    out = tmp_path / "out"
+    assert main(["report", str(path), "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "report.txt, report.json, distribution.png and trace.png written to" in said
+    assert sorted(p.name for p in out.iterdir()) == [
+        "distribution.png",
+        "report.json",
+        "report.txt",
+        "trace.png",
+    ]
+    assert json.loads((out / "report.json").read_text())["rows"][0]["mean_mapped_fraction"] == 1.0
+    assert _snapshot(path) == before
+    with sqlite3.connect(path) as db:
+        assert db.execute("SELECT value FROM meta WHERE name = 'schema_version'").fetchone() == ("5",)
 
 
 def test_a_store_read_for_a_report_is_opened_read_only(tmp_path, outcome):
