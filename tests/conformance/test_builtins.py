@@ -4,13 +4,16 @@ One test per (component, check): every component the registry holds, built with 
 defaults, and the configurations whose behaviour the defaults do not reach (a sensor
 with a limited range and field of view, so that visibility is exercised; the fixed-horizon
 planners with a horizon longer than the steps left; ``continuous`` with an objective
-that has no diagonal weights; ``adaptive`` where it always searches deeper).
+that has no diagonal weights; ``adaptive`` where it always searches deeper). A component
+with a required option (``waypoints``) has no defaults to build it with: it is checked
+only as configured here, and a test holds that each such component is.
 """
 
 from __future__ import annotations
 
 from activeslam import get_planner, get_sensor_model
 from activeslam.registry import Registry, get_plugin_manager
+from activeslam.specs import REQUIRED, ComponentSpec
 from activeslam.testing import parametrize_with_checks
 
 REGISTRY = Registry(get_plugin_manager(autoload=False))
@@ -21,7 +24,21 @@ CONFIGURED = [
     get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
     get_planner("continuous", horizon=2, objective="logdet"),
     get_planner("adaptive", predictor="margin", threshold=1e300, objective="logdet"),  # always deeper
+    # around the kit's beliefs (robot within a few metres of the origin), so that some are in reach
+    get_planner("waypoints", waypoints=[[2.0, 1.0], [-3.0, 4.0], [0.0, -5.0]], reach=3.0, loop=False),
 ]
+
+
+def needs_options(spec: ComponentSpec) -> bool:
+    """Whether the component cannot be built with its defaults alone."""
+    return any(option.default is REQUIRED for option in spec.options())
+
+
+def test_every_component_with_a_required_option_is_configured():
+    """Those left out of the built-with-defaults list below are checked as configured."""
+    required = {entry.spec.name for entry in REGISTRY.listing() if needs_options(entry.spec)}
+    assert required, "no component needs an option: the filter below is vacuous"
+    assert required <= {component.name for component in CONFIGURED}
 
 
 def test_every_registered_component_is_covered():
@@ -34,6 +51,8 @@ def test_every_registered_component_is_covered():
     }
 
 
-@parametrize_with_checks([entry.spec for entry in REGISTRY.listing()] + CONFIGURED)
+@parametrize_with_checks(
+    [entry.spec for entry in REGISTRY.listing() if not needs_options(entry.spec)] + CONFIGURED
+)
 def test_built_in_component_passes(component, check):
     check(component)

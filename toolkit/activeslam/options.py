@@ -46,6 +46,14 @@ def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int |
     return int(value)
 
 
+def boolean(name: str, value: Any) -> bool:
+    """``value`` if it is ``True`` or ``False``, else :class:`ConfigurationError` naming
+    ``name`` (neither ``0``/``1`` nor text is taken for one)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigurationError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 def real_array(
     name: str,
     value: Any,

@@ -27,6 +27,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.models",
     "activeslam_plugins.objectives",
     "activeslam_plugins.planners",
+    "activeslam_plugins.routes",
 )
 """Module paths of the built-in plugins."""
 

@@ -1,0 +1,208 @@
+"""Built-in exploration baselines: planners that follow a route instead of predicting covariances.
+
+``waypoints`` follows a given list of points; ``lawnmower`` covers the world's bounds with a
+boustrophedon (back-and-forth lanes) that it turns into waypoints at its first decision.
+Both steer as Bailey and Nieto's EKF-SLAM simulator does: at each decision, the row of
+``U`` whose noise-free one-step prediction of the estimated pose ends closest to the
+current waypoint. They look nothing ahead, so they map whatever the route passes, which
+is what a planner that expects landmarks (``explore``) is measured against.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from activeslam import hookimpl
+from activeslam.belief import Belief
+from activeslam.errors import ConfigurationError
+from activeslam.lookahead import LookaheadEngine
+from activeslam.models import Array
+from activeslam.options import boolean, integer, real_array, real_number
+from activeslam.planning import PlanningProblem, PlanResult
+from activeslam.specs import PlannerCapabilities, PlannerSpec
+from activeslam.world import default_bounds, sensor_range
+
+UNLIMITED_REACH = 1.0
+"""The default ``reach`` [m] for a sensor without a ``max_range`` (otherwise half of it)."""
+
+UNLIMITED_SPACING = 10.0
+"""The default lane ``spacing`` [m] of ``lawnmower`` for a sensor without a ``max_range``
+(otherwise the range itself)."""
+
+LANE_TOLERANCE = 1e-9
+"""Relative slack on whether the last lane fits inside the bounds, so that a height that
+is a whole number of spacings plus a half keeps its lane on the edge despite rounding."""
+
+
+class RouteFollower(ABC):
+    """Steers towards the current waypoint of a route, taking the next one within ``reach``.
+
+    The index of the current waypoint is kept between the decisions of one run;
+    :func:`~activeslam.simulate.simulate` runs a private copy of the planner, so it never
+    leaks into another run.
+
+    Parameters
+    ----------
+    reach : float or None
+        The robot takes the next waypoint when its estimated position is within this
+        distance [m] of the current one; ``None``: half the sensor's ``max_range``, 1 m for
+        a sensor without one.
+    loop : bool
+        After the last waypoint, start again from the first (``true``) or keep steering to
+        the last (``false``).
+    """
+
+    name = "route"
+    _current = 0
+    """Index of the current waypoint (set on the instance as the run goes)."""
+
+    def __init__(self, reach: Any = None, loop: Any = True) -> None:
+        self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)
+        self.loop = boolean("loop", loop)
+
+    @abstractmethod
+    def route(self, belief: Belief, problem: PlanningProblem) -> Array:
+        """The ``(k ≥ 1, 2)`` waypoints followed, in order."""
+
+    def reach_for(self, problem: PlanningProblem) -> float:
+        """``reach``, or its default for the problem's sensor."""
+        if self.reach is not None:
+            return self.reach
+        radius = sensor_range(problem.sensor)
+        return UNLIMITED_REACH if radius is None else 0.5 * radius
+
+    def advance(self, position: Array, points: Array, reach: float) -> int:
+        """The current waypoint after skipping, from the kept one, each within ``reach`` of
+        ``position``: at most one pass over the route, and never past the last without ``loop``."""
+        current, count = self._current, len(points)
+        for _ in range(count):
+            if np.linalg.norm(points[current] - position) > reach or (not self.loop and current == count - 1):
+                break
+            current = (current + 1) % count
+        return current
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The row of ``U`` whose noise-free step from the estimated pose ends closest to the
+        current waypoint (ties to the first row); ``details["waypoint"]`` is its index."""
+        started = time.perf_counter()
+        integer("steps_left", steps_left, minimum=1)
+        points = self.route(belief, problem)
+        pose = belief.robot_mean
+        self._current = self.advance(pose[:2], points, self.reach_for(problem))
+        predicted = problem.motion.step(pose, problem.controls)[:, :2]
+        best = LookaheadEngine.least(np.linalg.norm(predicted - points[self._current], axis=1))
+        return PlanResult.from_indices(
+            problem,
+            (best,),
+            objective=None,
+            nodes=0,
+            seconds=time.perf_counter() - started,
+            details={"waypoint": self._current},
+        )
+
+
+class Waypoints(RouteFollower):
+    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does.
+
+    Parameters
+    ----------
+    waypoints : list of [x, y]
+        The points [m] to visit, in order (at least one).
+    """
+
+    name = "waypoints"
+
+    def __init__(self, waypoints: Any, reach: Any = None, loop: Any = True) -> None:
+        super().__init__(reach, loop)
+        points = real_array("waypoints", waypoints, (None, 2))
+        if points.shape[0] == 0:
+            raise ConfigurationError("waypoints must hold at least one [x, y] point, got none")
+        points.flags.writeable = False
+        self.waypoints = points
+
+    def route(self, belief: Belief, problem: PlanningProblem) -> Array:
+        """The given waypoints."""
+        return self.waypoints
+
+
+def boustrophedon(bounds: Array, spacing: float, start: Array) -> Array:
+    """The ``(2·lanes, 2)`` waypoints of back-and-forth lanes along x over ``bounds``
+    (``[[x_min, y_min], [x_max, y_max]]``), both ends of each lane, from the corner of the
+    bounds nearest ``start`` (the first of equally near corners in the order
+    ``(x_min, y_min)``, ``(x_max, y_min)``, ``(x_min, y_max)``, ``(x_max, y_max)``).
+
+    The lanes lie ``spacing/2``, ``3·spacing/2``, … from the starting corner's side of the
+    bounds, as many as fit inside them; at least one, at the middle where none fits.
+    """
+    low, high = bounds[0], bounds[1]
+    corners = np.array([[x, y] for y in (low[1], high[1]) for x in (low[0], high[0])])
+    corner = corners[int(np.argmin(np.linalg.norm(corners - start[:2], axis=1)))]
+    height = high[1] - low[1]
+    lanes = math.floor(height / spacing + 0.5 + LANE_TOLERANCE)
+    offsets = spacing * (np.arange(lanes) + 0.5) if lanes else np.array([0.5 * height])
+    ys = low[1] + offsets if corner[1] == low[1] else high[1] - offsets
+    near, far = corner[0], low[0] + high[0] - corner[0]
+    ends = [(near, far) if lane % 2 == 0 else (far, near) for lane in range(len(ys))]
+    return np.array([[x, y] for (first, second), y in zip(ends, ys, strict=True) for x in (first, second)])
+
+
+class Lawnmower(RouteFollower):
+    """Covers the world's bounds with a boustrophedon, lanes along x, steering as ``waypoints``.
+
+    The lanes (:func:`boustrophedon`) are laid at the first decision over the problem's
+    ``bounds``, else over :func:`~activeslam.world.default_bounds` of the belief's
+    landmarks and robot, from the corner nearest the robot, and kept for the run.
+
+    Parameters
+    ----------
+    spacing : float or None
+        Distance [m] between lanes; ``None``: the sensor's ``max_range``, 10 m for a sensor
+        without one.
+    """
+
+    name = "lawnmower"
+    _route: Array | None = None
+    """The waypoints laid at the first decision (set on the instance)."""
+
+    def __init__(self, spacing: Any = None, reach: Any = None, loop: Any = True) -> None:
+        super().__init__(reach, loop)
+        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
+
+    def route(self, belief: Belief, problem: PlanningProblem) -> Array:
+        """The lanes' waypoints, laid at the first call."""
+        if self._route is None:
+            bounds = problem.bounds
+            if bounds is None:
+                bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
+            spacing, radius = self.spacing, sensor_range(problem.sensor)
+            if spacing is None:
+                spacing = UNLIMITED_SPACING if radius is None else radius
+            self._route = boustrophedon(bounds, spacing, belief.robot_mean)
+        return self._route
+
+
+ROUTE = PlannerCapabilities(looks_ahead=False, stochastic=False)
+
+
+@hookimpl
+def activeslam_register_planners() -> list[PlannerSpec]:
+    """The exploration baselines."""
+    return [
+        PlannerSpec(
+            "waypoints",
+            Waypoints,
+            "baseline: steers towards each of a list of waypoints in turn (options waypoints, reach, loop)",
+            ROUTE,
+        ),
+        PlannerSpec(
+            "lawnmower",
+            Lawnmower,
+            "baseline: a boustrophedon over the world's bounds (options spacing, reach, loop)",
+            ROUTE,
+        ),
+    ]
