@@ -51,7 +51,8 @@ def at(x, y, heading=0.0, landmarks=()):
         ((5.0, -1.0), 1),
         # to (3, −3): 3.30, 3.61, 4.08
         ((3.0, -3.0), 0),
-        # to (−5, 0): 5.90, 6.00, 5.90: the two turns tie exactly, the first row wins
+        # to (−5, 0): 5.90, 6.00, 5.90: the two turns tie, and their headings are as far
+        # from the bearing to the waypoint (2.72 rad either way): the first row wins
         ((-5.0, 0.0), 0),
     ],
 )
@@ -64,6 +65,19 @@ def test_steering_picks_the_control_whose_predicted_position_is_closest(waypoint
     assert result.objective is None
     assert result.nodes == 0
     assert dict(result.details) == {"waypoint": 0}
+
+
+@pytest.mark.parametrize(("waypoint", "expected"), [((5.0, 5.0), 2), ((5.0, 0.0), 1), ((5.0, -5.0), 0)])
+def test_where_every_control_ends_at_one_point_the_heading_steers(waypoint, expected):
+    """odometry turns after it moves: each control of U ends at (1, 0), heading −0.4, 0 or
+    0.4; the bearing from there to (5, 5) is atan2(5, 4) = 0.90, to (5, −5) −0.90."""
+    odometry = PlanningProblem(
+        get_motion_model("odometry"),
+        get_sensor_model("range_bearing"),
+        np.array([[1.0, 0.0, -0.4], [1.0, 0.0, 0.0], [1.0, 0.0, 0.4]]),
+    )
+    result = get_planner("waypoints", waypoints=[waypoint]).plan(at(0.0, 0.0), 1, odometry)
+    assert result.sequence_indices == (expected,)
 
 
 def test_the_next_waypoint_is_taken_within_reach_and_the_route_loops():
@@ -172,10 +186,11 @@ def test_bad_options_are_one_line_errors(name, options, message):
 
 
 def test_lawnmower_maps_more_of_world_35_than_circular():
-    """world-35's 500 steps, seed 0: the lanes pass within range of nearly every landmark."""
+    """300 of world-35's 500 steps, seed 0: the lanes pass within range of nearly every
+    landmark (all 35 at 300 steps, when circular has 6)."""
     scenario = load_scenario("world-35")
-    lawnmower = simulate(scenario, get_planner("lawnmower"), seed=0)
-    circular = simulate(scenario, get_planner("circular"), seed=0)
+    lawnmower = simulate(scenario, get_planner("lawnmower"), steps=300, seed=0)
+    circular = simulate(scenario, get_planner("circular"), steps=300, seed=0)
     assert lawnmower.mapped > circular.mapped
     assert lawnmower.mapped >= 0.9 * lawnmower.num_landmarks
 

@@ -20,8 +20,8 @@ import numpy as np
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.lookahead import LookaheadEngine
-from activeslam.models import Array
+from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
+from activeslam.models import Array, wrap_angle
 from activeslam.options import boolean, integer, real_array, real_number
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
@@ -37,6 +37,23 @@ UNLIMITED_SPACING = 10.0
 LANE_TOLERANCE = 1e-9
 """Relative slack on whether the last lane fits inside the bounds, so that a height that
 is a whole number of spacings plus a half keeps its lane on the edge despite rounding."""
+
+
+def steer(problem: PlanningProblem, pose: Array, target: Array) -> int:
+    """The row of ``U`` whose noise-free step from ``pose`` ends closest to ``target``.
+
+    Ties (within the look-ahead engine's :data:`~activeslam.lookahead.TIE_TOLERANCE`) go
+    to the control whose predicted heading points most nearly at ``target``, then to the
+    first row. The second rule matters where the turn does not move the next position (an
+    ``odometry`` increment turns after it moves): there every control of the same
+    translation ends at the same point, and only the heading steers.
+    """
+    predicted = problem.motion.step(pose, problem.controls)
+    offsets = target - predicted[:, :2]
+    distances = np.linalg.norm(offsets, axis=1)
+    nearest = distances <= distances.min() * (1.0 + TIE_TOLERANCE)
+    bearings = np.abs(wrap_angle(np.arctan2(offsets[:, 1], offsets[:, 0]) - predicted[:, 2]))
+    return LookaheadEngine.least(np.where(nearest, bearings, np.inf))
 
 
 class RouteFollower(ABC):
@@ -87,15 +104,14 @@ class RouteFollower(ABC):
         return current
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
-        """The row of ``U`` whose noise-free step from the estimated pose ends closest to the
-        current waypoint (ties to the first row); ``details["waypoint"]`` is its index."""
+        """:func:`steer` from the estimated pose towards the current waypoint;
+        ``details["waypoint"]`` is the waypoint's index."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
         points = self.route(belief, problem)
         pose = belief.robot_mean
         self._current = self.advance(pose[:2], points, self.reach_for(problem))
-        predicted = problem.motion.step(pose, problem.controls)[:, :2]
-        best = LookaheadEngine.least(np.linalg.norm(predicted - points[self._current], axis=1))
+        best = steer(problem, pose, points[self._current])
         return PlanResult.from_indices(
             problem,
             (best,),
