@@ -23,7 +23,7 @@ from activeslam.cli import main
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
-from activeslam.world import default_bounds, grid_points, steer_towards, with_virtual_landmarks
+from activeslam.world import default_bounds, grid_points, with_virtual_landmarks
 from tolerances import EXACT_TOLERANCE
 
 TOLERANCE = 1e-12
@@ -57,25 +57,6 @@ def test_virtual_landmarks_join_uncorrelated_with_the_prior_and_ids_below_every_
     assert with_virtual_landmarks(
         Belief.for_robot(np.zeros(3), np.eye(3)), [[1.0, 1.0]], 1.0
     ).landmark_ids == (-1,)
-
-
-def test_steering_turns_towards_the_target():
-    motion = get_motion_model("unicycle", dt=1.0, noise_std=[0.1, 0.01])
-    pose = np.zeros(3)
-    assert steer_towards(motion, TURNS, pose, np.array([0.0, 10.0])) == 2  # on the left: turn left
-    assert steer_towards(motion, TURNS, pose, np.array([0.0, -10.0])) == 0
-    assert steer_towards(motion, TURNS, pose, np.array([10.0, 0.0])) == 1  # ahead: straight on
-
-
-def test_steering_reads_the_heading_where_every_step_ends_at_one_point():
-    # odometry turns after the step: all three controls end at (1, 0), headed -0.4, 0, 0.4;
-    # the bearing from (1, 0) to (0, 10) is about 96°, so the left turn points nearest
-    motion = get_motion_model("odometry", noise_std=[0.03, 0.03, 0.02])
-    controls = np.array([[1.0, 0.0, -0.4], [1.0, 0.0, 0.0], [1.0, 0.0, 0.4]])
-    assert steer_towards(motion, controls, np.zeros(3), np.array([0.0, 10.0])) == 2
-    assert steer_towards(motion, controls, np.zeros(3), np.array([10.0, 0.0])) == 1
-    # two rows alike: the first
-    assert steer_towards(motion, controls[[1, 1, 2]], np.zeros(3), np.array([10.0, 0.0])) == 0
 
 
 def test_tree_poses_are_the_poses_the_search_rolls_out():

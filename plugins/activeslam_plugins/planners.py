@@ -30,7 +30,7 @@ from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
 from activeslam.lookahead_value import predictor as predictor_named
 from activeslam.models import Array
-from activeslam.options import integer, real_number
+from activeslam.options import boolean, integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
@@ -40,11 +40,11 @@ from activeslam.world import (
     default_bounds,
     grid_points,
     sensor_range,
-    steer_towards,
     with_virtual_landmarks,
 )
 
 from .objectives import TRACE
+from .routes import steer
 
 
 class Circular:
@@ -322,7 +322,7 @@ class Explore(Hybrid):
     (``trace``, ``logdet`` and their landmark variants) and keeps the state small.
 
     Where the search sees no unseen point at all but some remain (``frontier``), the robot
-    heads for one instead, one step at a time (:func:`~activeslam.world.steer_towards`):
+    heads for one instead, steering as ``waypoints`` does (``activeslam_plugins.routes.steer``):
     the nearest, kept until it is seen. Without this a short horizon stalls once the
     ground around the robot is covered.
 
@@ -374,9 +374,7 @@ class Explore(Hybrid):
         self.virtual = virtual
         self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
         self.prior_std = real_number("prior_std", prior_std, strictly_positive=True, maximum=1e6)
-        if not isinstance(frontier, bool):
-            raise ConfigurationError(f"frontier must be true or false, got {frontier!r}")
-        self.frontier = frontier
+        self.frontier = boolean("frontier", frontier)
 
     def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
         """``(k, 2)`` the grid points still unseen, after marking those in view from the
@@ -425,7 +423,7 @@ class Explore(Hybrid):
         if self.frontier and len(unseen) and not in_view.any():
             pose = belief.robot_mean
             target = self.frontier_target(pose)
-            index = steer_towards(problem.motion, problem.controls, pose, target)
+            index = steer(problem, pose, target)
             return PlanResult.from_indices(
                 problem,
                 (index,),
@@ -491,9 +489,7 @@ class Adaptive(LookaheadPlanner):
         keep_plan: Any = False,
     ) -> None:
         super().__init__(objective, max_memory_mb, max_nodes)
-        if not isinstance(keep_plan, bool):
-            raise ConfigurationError(f"keep_plan must be true or false, got {keep_plan!r}")
-        self.keep_plan = keep_plan
+        self.keep_plan = boolean("keep_plan", keep_plan)
         self.max_horizon = integer("max_horizon", max_horizon, minimum=1)
         self.predictor = predictor_named(predictor)
         self.threshold = real_number("threshold", threshold)

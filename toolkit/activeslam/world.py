@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .belief import Belief
-from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, SensorModel
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
@@ -124,15 +124,3 @@ def with_virtual_landmarks(belief: Belief, points: Array, prior_std: float) -> B
     first = min((0, *belief.landmark_ids)) - 1
     ids = belief.landmark_ids + tuple(range(first, first - k, -1))
     return Belief(np.concatenate([belief.mean, points.ravel()]), cov, ids)
-
-
-def steer_towards(motion: MotionModel, controls: Array, pose: Array, target: Array) -> int:
-    """The row of ``controls`` whose noise-free step from ``pose`` leaves the robot heading
-    most nearly at ``target`` (``(2,)``), the nearer end breaking ties, then the first row:
-    steering towards a point one step at a time, as Bailey and Nieto's simulator steers
-    towards its waypoints (a nearest-end rule alone is blind to heading under a motion
-    model whose turn takes effect after the step, such as ``odometry``)."""
-    reached = motion.step(np.asarray(pose, dtype=float)[None, :], controls)
-    offset = np.asarray(target, dtype=float) - reached[:, :2]
-    error = np.abs(wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - reached[:, 2]))
-    return int(np.lexsort((np.arange(len(error)), np.hypot(*offset.T), np.round(error, 12)))[0])
