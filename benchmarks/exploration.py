@@ -9,7 +9,10 @@ and by ``hybrid`` (N0 = 3), interleaved ``R`` times; each side's median is its t
 decision. The rows give the ratio of the summed medians (the run's planning time),
 the median and the largest per-decision ratio, and what ``explore`` adds: the virtual
 landmarks that joined its searches (on average and at most) beside the real ones, and the
-share of decisions that headed for the frontier (a cheap decision, no search).
+share of decisions that headed for the frontier (a cheap decision, no search). Beside
+them, the same search over *every* unseen grid point (what ``explore`` would cost without
+leaving out the points no node of its tree sees), timed once per repetition, as a
+multiple of hybrid's time: the cost of the state size that pruning avoids.
 
 ``--cold``: also the first decision of a fresh process of each planner on each world's
 initial belief, in subprocesses taking turns (the kernels are compiled at install, so this
@@ -34,8 +37,10 @@ from pathlib import Path
 from typing import Any
 
 from activeslam import get_planner, load_scenario, simulate
+from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import Planner
 from activeslam.simulate import initial_belief
+from activeslam.world import with_virtual_landmarks
 
 WORLDS = ("world-35", "random-20m", "grid-100")
 HORIZON = 3
@@ -61,7 +66,8 @@ class Recorder:
 
     def plan(self, belief, steps_left, problem):  # type: ignore[no-untyped-def]
         if self.decision % self.every == 0:
-            times: dict[str, list[float]] = {"explore": [], "hybrid": []}
+            times: dict[str, list[float]] = {"explore": [], "hybrid": [], "unpruned": []}
+            engine = LookaheadEngine(problem, self.explore.objective)
             for _ in range(self.repeats):
                 for name in ("explore", "hybrid"):
                     planner = copy.deepcopy(self.explore) if name == "explore" else self.hybrid
@@ -69,12 +75,19 @@ class Recorder:
                     result = planner.plan(belief, steps_left, problem)
                     times[name].append(time.perf_counter() - started)
                     if name == "explore":
-                        details = dict(result.details)
+                        details, seen_by = dict(result.details), planner
+                # the same search over every unseen point: what leaving out those out of view saves
+                unseen = seen_by.virtual_landmarks(belief, problem)
+                everything = with_virtual_landmarks(belief, unseen, seen_by.prior_std)
+                started = time.perf_counter()
+                engine.search(everything, seen_by.horizon_for(steps_left))
+                times["unpruned"].append(time.perf_counter() - started)
             self.rows.append(
                 {
                     "k": self.decision,
                     "landmarks": belief.num_landmarks,
                     "virtual_landmarks": details["virtual_landmarks"],
+                    "unseen_points": len(unseen),
                     "frontier": details["frontier"],
                     **{f"{name}_s": statistics.median(values) for name, values in times.items()},
                 }
@@ -101,6 +114,9 @@ def world_row(world: str, every: int, repeats: int, steps: int | None) -> dict[s
         "explore_ms_per_decision": 1e3 * statistics.mean(d["explore_s"] for d in decisions),
         "hybrid_ms_per_decision": 1e3 * statistics.mean(d["hybrid_s"] for d in decisions),
         "ratio_of_sums": sum(d["explore_s"] for d in decisions) / sum(d["hybrid_s"] for d in decisions),
+        "unpruned_ratio_of_sums": sum(d["unpruned_s"] for d in decisions)
+        / sum(d["hybrid_s"] for d in decisions),
+        "mean_unseen_points": statistics.mean(d["unseen_points"] for d in decisions),
         "median_ratio": statistics.median(ratios),
         "max_ratio": max(ratios),
         "mean_real_landmarks": statistics.mean(d["landmarks"] for d in decisions),
@@ -117,6 +133,7 @@ import time
 started = time.perf_counter()
 from activeslam import get_planner, load_scenario
 from activeslam.simulate import initial_belief
+from activeslam.world import with_virtual_landmarks
 scenario = load_scenario({world!r})
 belief = initial_belief(scenario, 0)
 planner = get_planner({planner!r}, horizon={horizon})
@@ -165,7 +182,9 @@ def main() -> int:
             f"{row['mean_virtual_landmarks']:.1f} virtual landmarks on average (at most "
             f"{row['max_virtual_landmarks']}) beside {row['mean_real_landmarks']:.1f} real; "
             f"{100 * row['frontier_share']:.0f} % frontier decisions; "
-            f"mapped {row['mapped']}/{row['landmarks']}"
+            f"mapped {row['mapped']}/{row['landmarks']}; a search over all "
+            f"{row['mean_unseen_points']:.0f} unseen points on average: "
+            f"{row['unpruned_ratio_of_sums']:.1f}× hybrid's time"
         )
     cold = [cold_row(world, args.repeats) for world in WORLDS] if args.cold else []
     for row in cold:

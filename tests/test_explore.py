@@ -38,12 +38,22 @@ def unicycle_problem(bounds=None, **sensor) -> PlanningProblem:
     return PlanningProblem(motion, get_sensor_model("range_bearing", **sensor), TURNS, bounds=bounds)
 
 
-def test_grid_points_centre_the_cells_in_the_bounds():
-    # x: 10 m holds 2 cells of 4 m, centred: 3 and 7; y: 4 m holds 1 cell, at 2
-    assert grid_points(np.array([[0.0, 0.0], [10.0, 4.0]]), 4.0).tolist() == [[3.0, 2.0], [7.0, 2.0]]
-    # a side shorter than the spacing gets one cell at its middle
-    assert grid_points(np.array([[0.0, 0.0], [1.0, 1.0]]), 5.0).tolist() == [[0.5, 0.5]]
-    assert grid_points(np.array([[0.0, 0.0], [2.0, 2.0]]), 1.0).shape == (4, 2)
+def test_grid_points_reach_both_edges_at_most_a_spacing_apart():
+    # x: 10 m in 3 gaps of 10/3 (4 m would need 2.5 gaps); y: 4 m in 1 gap
+    third = 10.0 / 3.0
+    expected = [[0.0, 0.0], [third, 0.0], [2 * third, 0.0], [10.0, 0.0], [0.0, 4.0], [third, 4.0]]
+    expected += [[2 * third, 4.0], [10.0, 4.0]]
+    assert np.allclose(
+        grid_points(np.array([[0.0, 0.0], [10.0, 4.0]]), 4.0), expected, rtol=0, atol=TOLERANCE
+    )
+    # a side that is a whole number of spacings gets no extra gap; a short one, its two ends
+    assert grid_points(np.array([[0.0, 0.0], [2.0, 2.0]]), 1.0).shape == (9, 2)
+    assert grid_points(np.array([[0.0, 0.0], [1.0, 1.0]]), 5.0).tolist() == [
+        [0.0, 0.0],
+        [1.0, 0.0],
+        [0.0, 1.0],
+        [1.0, 1.0],
+    ]
 
 
 def test_virtual_landmarks_join_uncorrelated_with_the_prior_and_ids_below_every_real_one():
@@ -73,16 +83,17 @@ def test_tree_poses_are_the_poses_the_search_rolls_out():
 
 
 def test_seeing_a_virtual_landmark_counts_as_information():
-    # one grid point, at (5, 5); from (0, 0) heading 0 a 6.5 m, 60° sensor sees it only
-    # after the left turn (bearing 21° off the heading at 6.2 m; straight on: 51° off).
-    # With the robot alone every control predicts the same trace, so hybrid takes the first.
-    problem = unicycle_problem(np.array([[4.0, 4.0], [6.0, 6.0]]), max_range=6.5, field_of_view=math.pi / 3)
+    # four grid points, the corners of a 0.2 m box around (5, 5); from (0, 0) heading 0 a
+    # 6.5 m, 60° sensor sees them only after the left turn (21° off the heading at 6.1 to
+    # 6.4 m; straight on: over 50° off). With the robot alone every control predicts the
+    # same trace, so hybrid takes the first.
+    problem = unicycle_problem(np.array([[4.9, 4.9], [5.1, 5.1]]), max_range=6.5, field_of_view=math.pi / 3)
     belief = Belief.for_robot(np.zeros(3), 0.01 * np.eye(3))
     hybrid = get_planner("hybrid", horizon=1).plan(belief, 10, problem)
     explore = get_planner("explore", horizon=1, spacing=10.0).plan(belief, 10, problem)
     assert hybrid.sequence_indices == (0,)
     assert explore.sequence_indices == (2,)
-    assert explore.details["virtual_landmarks"] == 1
+    assert explore.details["virtual_landmarks"] == 4
     assert explore.details["frontier"] is False
     # the reported objective is the real belief's, the searched one adds the point's prior
     engine = LookaheadEngine(problem, get_planner("hybrid").objective)
@@ -91,26 +102,23 @@ def test_seeing_a_virtual_landmark_counts_as_information():
 
 
 def test_where_the_search_sees_no_unseen_point_it_heads_for_the_nearest_and_keeps_it():
-    # points (5, 5), (15, 5), (25, 5); the robot stands on the first (seen) and a 2 m
-    # sensor after three 1 m steps reaches 5 m: nothing unseen in view, so it heads for (15, 5)
-    problem = unicycle_problem(np.array([[0.0, 0.0], [30.0, 10.0]]), max_range=2.0)
+    # points at x = 0, 10, 20, 30 and y = 4, 6; the robot at (0, 5) sees the two at x = 0
+    # with its 2 m sensor, and after three 1 m steps it reaches 5 m: nothing unseen in
+    # view, so it heads for the nearest, (10, 4) (the first of two at equal distance)
+    problem = unicycle_problem(np.array([[0.0, 4.0], [30.0, 6.0]]), max_range=2.0)
     planner = get_planner("explore", spacing=10.0)
-    result = planner.plan(Belief.for_robot(np.array([5.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem)
+    result = planner.plan(Belief.for_robot(np.array([0.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem)
     assert result.details["frontier"] is True
-    assert result.details["target"] == [15.0, 5.0]
-    assert result.sequence_indices == (1,)
+    assert result.details["target"] == [10.0, 4.0]
+    assert result.sequence_indices == (1,)  # straight on ends nearest
     assert result.nodes == 1
-    # nearer to (25, 5) now, but (15, 5) is still unseen: it stays the target
-    assert planner.frontier_target(np.array([21.0, 5.0, 0.0])).tolist() == [15.0, 5.0]
-    planner.virtual_landmarks(Belief.for_robot(np.array([14.0, 5.0, 0.0]), np.eye(3)), problem)
-    assert planner.frontier_target(np.array([14.0, 5.0, 0.0])).tolist() == [25.0, 5.0]
+    # nearer to (20, 4) now, but (10, 4) is still unseen: it stays the target
+    assert planner.frontier_target(np.array([19.0, 5.0, 0.0])).tolist() == [10.0, 4.0]
+    planner.virtual_landmarks(Belief.for_robot(np.array([10.0, 5.0, 0.0]), np.eye(3)), problem)
+    assert planner.frontier_target(np.array([10.0, 5.0, 0.0])).tolist() == [20.0, 4.0]
     planner = get_planner("explore", spacing=10.0, frontier=False)
-    assert (
-        planner.plan(Belief.for_robot(np.array([5.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem).details[
-            "frontier"
-        ]
-        is False
-    )
+    kept = planner.plan(Belief.for_robot(np.array([0.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem)
+    assert kept.details["frontier"] is False
 
 
 def test_without_bounds_the_grid_covers_the_default_bounds():

@@ -25,6 +25,11 @@ UNLIMITED_RANGE_MARGIN = 10.0
 unlimited range (otherwise they reach its ``max_range`` beyond them)."""
 
 
+GRID_SLACK = 1e-9
+"""Relative slack of :func:`grid_points` on a side that is a whole number of spacings, so
+that rounding does not add a gap."""
+
+
 COUNTS = ("mapped", "landmarks")
 """The whole-world metrics that are counts: landmarks mapped at the end, and in the world."""
 MEASURES = ("map_rmse", "robot_rmse", "landmark_nees", "path_length", "final_world_uncertainty")
@@ -97,14 +102,14 @@ def sensor_range(sensor: SensorModel) -> float | None:
 
 
 def grid_points(bounds: Array, spacing: float) -> Array:
-    """``(k, 2)`` centres of the cells of a square grid of ``spacing`` [m] over ``bounds``
-    (``[[x_min, y_min], [x_max, y_max]]``), row by row; a side shorter than ``spacing``
-    gets one cell, at its middle."""
+    """``(k, 2)`` the nodes of a grid over ``bounds`` (``[[x_min, y_min], [x_max, y_max]]``),
+    row by row: evenly spaced along each axis, at most ``spacing`` [m] apart, both edges
+    included, so that every point of the bounds is within ``spacing / √2`` of a node and a
+    landmark on an edge has a node beside it."""
     axes = []
     for low, high in zip(bounds[0], bounds[1], strict=True):
-        cells = max(1, math.floor((high - low) / spacing))
-        margin = 0.5 * ((high - low) - (cells - 1) * spacing)
-        axes.append(low + margin + spacing * np.arange(cells))
+        gaps = max(1, math.ceil((high - low) / spacing * (1 - GRID_SLACK)))
+        axes.append(np.linspace(low, high, gaps + 1))
     xs, ys = np.meshgrid(*axes)
     return np.column_stack([xs.ravel(), ys.ravel()])
 
