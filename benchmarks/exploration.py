@@ -6,10 +6,11 @@ One closed-loop run of ``explore`` (N0 = 3, its defaults) per world, seed 0. At 
 ``K``-th decision, the belief the run is at is planned for by a copy of the run's own
 ``explore`` (with its record of the ground seen so far, so the copy decides as the run did)
 and by ``hybrid`` (N0 = 3), interleaved ``R`` times; each side's median is its time at that
-decision. The rows give the ratio of the summed medians (the run's planning time),
-the median and the largest per-decision ratio, and what ``explore`` adds: the virtual
-landmarks that joined its searches (on average and at most) beside the real ones, and the
-share of decisions that headed for the frontier (a cheap decision, no search). Beside
+decision (each side first in turn). The rows give, over the decisions where ``explore``
+searched (not those that headed for the frontier, a step of steering and no search), the
+ratio of the summed medians, the median and the largest per-decision ratio; and what
+``explore`` adds: the virtual landmarks that joined its searches (on average and at most)
+beside the real ones, and the share of decisions that headed for the frontier. Beside
 them, the same search over *every* unseen grid point (what ``explore`` would cost without
 leaving out the points no node of its tree sees), timed once per repetition, as a
 multiple of hybrid's time: the cost of the state size that pruning avoids.
@@ -68,9 +69,11 @@ class Recorder:
         if self.decision % self.every == 0:
             times: dict[str, list[float]] = {"explore": [], "hybrid": [], "unpruned": []}
             engine = LookaheadEngine(problem, self.explore.objective)
-            for _ in range(self.repeats):
-                for name in ("explore", "hybrid"):
-                    planner = copy.deepcopy(self.explore) if name == "explore" else self.hybrid
+            for repeat in range(self.repeats):
+                for name in ("explore", "hybrid")[:: 1 if repeat % 2 else -1]:  # each first in turn
+                    # a copy that keeps the record of the ground seen, which belongs to the problem
+                    twin = copy.deepcopy(self.explore, {id(problem): problem})
+                    planner = twin if name == "explore" else self.hybrid
                     started = time.perf_counter()
                     result = planner.plan(belief, steps_left, problem)
                     times[name].append(time.perf_counter() - started)
@@ -78,7 +81,7 @@ class Recorder:
                         details, seen_by = dict(result.details), planner
                 # the same search over every unseen point: what leaving out those out of view saves
                 unseen = seen_by.virtual_landmarks(belief, problem)
-                everything = with_virtual_landmarks(belief, unseen, seen_by.prior_std)
+                everything = with_virtual_landmarks(belief, unseen, seen_by.prior_for(problem))
                 started = time.perf_counter()
                 engine.search(everything, seen_by.horizon_for(steps_left))
                 times["unpruned"].append(time.perf_counter() - started)
@@ -103,8 +106,8 @@ def world_row(world: str, every: int, repeats: int, steps: int | None) -> dict[s
     )
     run = simulate(scenario, recorder, steps=steps, seed=0)  # type: ignore[arg-type]
     decisions = recorder.rows
-    ratios = [d["explore_s"] / d["hybrid_s"] for d in decisions]
     searched = [d for d in decisions if not d["frontier"]]
+    ratios = [d["explore_s"] / d["hybrid_s"] for d in searched]
     return {
         "world": world,
         "steps": len(run.controls),
@@ -113,9 +116,9 @@ def world_row(world: str, every: int, repeats: int, steps: int | None) -> dict[s
         "landmarks": run.num_landmarks,
         "explore_ms_per_decision": 1e3 * statistics.mean(d["explore_s"] for d in decisions),
         "hybrid_ms_per_decision": 1e3 * statistics.mean(d["hybrid_s"] for d in decisions),
-        "ratio_of_sums": sum(d["explore_s"] for d in decisions) / sum(d["hybrid_s"] for d in decisions),
-        "unpruned_ratio_of_sums": sum(d["unpruned_s"] for d in decisions)
-        / sum(d["hybrid_s"] for d in decisions),
+        "ratio_of_sums": sum(d["explore_s"] for d in searched) / sum(d["hybrid_s"] for d in searched),
+        "unpruned_ratio_of_sums": sum(d["unpruned_s"] for d in searched)
+        / sum(d["hybrid_s"] for d in searched),
         "mean_unseen_points": statistics.mean(d["unseen_points"] for d in decisions),
         "median_ratio": statistics.median(ratios),
         "max_ratio": max(ratios),
@@ -161,12 +164,20 @@ def cold_row(world: str, repeats: int) -> dict[str, Any]:
     }
 
 
+def positive(text: str) -> int:
+    """A command-line integer of at least 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the rows to this file")
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--every", type=int, default=10, help="time every K-th decision")
-    parser.add_argument("--steps", type=int, help="run length (default: each world's 500)")
+    parser.add_argument("--repeats", type=positive, default=5)
+    parser.add_argument("--every", type=positive, default=10, help="time every K-th decision")
+    parser.add_argument("--steps", type=positive, help="run length (default: each world's 500)")
     parser.add_argument("--cold", action="store_true", help="also time each planner's first decision cold")
     args = parser.parse_args()
     initial_belief(load_scenario(WORLDS[0]), 0)  # warm the imports before the first timing

@@ -7,10 +7,10 @@ Three tables, as Markdown on stdout (``--json`` also writes the numbers):
 
 1. **Per world and planner**, means over the seeds with 95 % Student-t intervals: landmarks
    mapped at the end, the mapped fraction at steps 100 and 250 (where the store has the
-   per-step counts), ``world_uncertainty``, map RMSE, robot RMSE, the landmarks' NEES over
-   its degrees of freedom ``2·mapped`` (1 for a consistent filter) and the share of runs
-   whose NEES lies inside the two-sided 95 % χ² interval, path length, the median time
-   and nodes of a decision.
+   per-step counts), ``world_uncertainty``, Table I's ``trace(P)/M``, map RMSE, robot
+   RMSE, the landmarks' NEES over its degrees of freedom ``2·mapped`` (1 for a consistent
+   filter) and the share of runs whose NEES lies inside the two-sided 95 % χ² interval,
+   path length, the median time and nodes of a decision.
 2. **Paired against hybrid** on common seeds: the mean difference of ``world_uncertainty``
    and of landmarks mapped, with 95 % intervals, and how often the planner wins a seed.
 3. **The issue's test**, per world: whether ``explore`` maps at least as many landmarks
@@ -83,7 +83,8 @@ def world_table(groups: dict[tuple[str, str], list[RunSummary]]) -> list[dict[st
     for (world, planner), runs in groups.items():
         mean_nees, inside = nees_consistency(runs)
         row: dict[str, Any] = {"world": world, "planner": planner, "runs": len(runs)}
-        for name in ("mapped", "final_world_uncertainty", "map_rmse", "robot_rmse", "path_length"):
+        for name in ("mapped", "final_world_uncertainty", "final_trace_per_state", "map_rmse", "robot_rmse",
+                     "path_length"):  # fmt: skip
             row[name] = interval([getattr(s, name) for s in runs])
         for step in SNAPSHOTS:
             row[f"fraction_at_{step}"] = interval([fraction_at(s, step) for s in runs], ".2f")
@@ -125,7 +126,9 @@ def verdicts(world_rows: list[dict[str, Any]], paired_rows: list[dict[str, Any]]
             continue
         mapped = {p: means[p]["mapped"][1][0] for p in means}
         uncertainty = {p: means[p]["final_world_uncertainty"][1][0] for p in LOOKAHEAD if p in means}
-        versus = next(r for r in paired_rows if r["world"] == world and r["planner"] == EXPLORE)
+        versus = next((r for r in paired_rows if r["world"] == world and r["planner"] == EXPLORE), None)
+        if versus is None:  # fewer than two seeds in common with hybrid
+            continue
         low, high = versus["final_world_uncertainty"]["ci95"]
         out.append(
             {
@@ -155,12 +158,14 @@ def main() -> int:
     world_rows, paired_rows = world_table(groups), paired_table(groups)
     checks = verdicts(world_rows, paired_rows)
 
-    print("| world | planner | runs | mapped | at 100 | at 250 | world_uncertainty | map RMSE [m] "
-          "| robot RMSE [m] | NEES / dof | NEES in 95 % | path [m] | decision | nodes |")  # fmt: skip
-    print("|" + " --- |" * 14)
+    print("| world | planner | runs | mapped | at 100 | at 250 | world_uncertainty | trace(P)/M "
+          "| map RMSE [m] | robot RMSE [m] | NEES / dof | NEES in 95 % | path [m] | decision "
+          "| nodes |")  # fmt: skip
+    print("|" + " --- |" * 15)
     for r in world_rows:
         cells = [r["world"], f"`{r['planner']}`", str(r["runs"]), f"{r['mapped'][0]} / {r['landmarks']}",
                  r["fraction_at_100"][0], r["fraction_at_250"][0], r["final_world_uncertainty"][0],
+                 r["final_trace_per_state"][0],
                  r["map_rmse"][0], r["robot_rmse"][0], f"{r['nees_per_dof']:.3g}",
                  f"{100 * r['nees_inside_95']:.0f} %", r["path_length"][0], f"{r['decision_ms']:.3g} ms",
                  f"{r['nodes_per_decision']:.4g}"]  # fmt: skip

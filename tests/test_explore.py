@@ -4,6 +4,8 @@ pruning of virtual landmarks against the search over all of them."""
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
 import math
 
@@ -20,10 +22,12 @@ from activeslam import (
 )
 from activeslam.belief import Belief
 from activeslam.cli import main
+from activeslam.errors import SearchTooLargeError
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
 from activeslam.world import default_bounds, grid_points, with_virtual_landmarks
+from activeslam_plugins.routes import PATIENCE
 from tolerances import EXACT_TOLERANCE
 
 TOLERANCE = 1e-12
@@ -69,17 +73,24 @@ def test_virtual_landmarks_join_uncorrelated_with_the_prior_and_ids_below_every_
     ).landmark_ids == (-1,)
 
 
-def test_tree_poses_are_the_poses_the_search_rolls_out():
-    problem = unicycle_problem()
+def test_the_points_seen_in_the_tree_are_those_some_rollout_sees():
+    problem = unicycle_problem(max_range=3.0, field_of_view=math.pi / 2)
     engine = LookaheadEngine(problem, get_planner("hybrid").objective)
     belief = Belief.for_robot(np.array([1.0, 2.0, 0.3]), 0.01 * np.eye(3))
-    poses = engine.tree_poses(belief.robot_mean, 2)
-    assert poses.shape == (3 + 9, 3)
-    for i in range(3):
-        assert np.allclose(poses[i], engine.rollout(belief, (i,))[0][0], rtol=0, atol=TOLERANCE)
-        for j in range(3):
-            end = engine.rollout(belief, (i, j))[1][0]
-            assert np.allclose(poses[3 + 3 * i + j], end, rtol=0, atol=TOLERANCE)
+    points = grid_points(np.array([[-4.0, -3.0], [8.0, 9.0]]), 1.5)
+    expected = np.zeros(len(points), dtype=bool)
+    for sequence in itertools.product(range(3), repeat=2):
+        for pose, _ in engine.rollout(belief, sequence):
+            expected |= problem.sensor.visible(pose, points)
+    assert 0 < expected.sum() < len(points)
+    assert np.array_equal(engine.seen_in_tree(belief.robot_mean, 2, points), expected)
+    assert engine.seen_in_tree(belief.robot_mean, 2, np.empty((0, 2))).shape == (0,)
+
+
+def test_a_search_too_large_is_refused_before_the_tree_is_walked():
+    problem = load_scenario("world-35").problem
+    with pytest.raises(SearchTooLargeError, match=r"5\^11 control sequences"):
+        get_planner("explore", horizon=11).plan(initial_belief(load_scenario("world-35")), 50, problem)
 
 
 def test_seeing_a_virtual_landmark_counts_as_information():
@@ -167,7 +178,9 @@ def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world
         result = planner.plan(belief, steps - k, problem)
         if result.details["frontier"] or k % 3:
             continue
-        everything = with_virtual_landmarks(belief, planner._grid[planner._unseen], planner.prior_std)
+        everything = with_virtual_landmarks(
+            belief, planner._grid[planner._unseen], planner.prior_for(problem)
+        )
         best = engine.search(everything, planner.horizon_for(steps - k))
         chosen = engine.evaluate(everything, result.sequence_indices)
         assert chosen <= best.objective * (1 + EXACT_TOLERANCE), k
@@ -210,3 +223,62 @@ def test_the_command_line_plans_with_explore(capsys):
     err = capsys.readouterr().err.strip()
     assert "prior_std" in err
     assert len(err.splitlines()) == 1
+
+
+def test_a_grid_too_fine_for_the_bounds_is_a_one_line_error(capsys):
+    problem = load_scenario("world-35").problem
+    with pytest.raises(ConfigurationError, match=r"^spacing 1e-06 m lays more than 1,000,000 grid points"):
+        get_planner("explore", spacing=1e-6).plan(initial_belief(load_scenario("world-35")), 5, problem)
+    assert main(["simulate", "world-35", "--planner", "explore", "-o", "spacing=1e-6", "--steps", "2"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_at_most_max_virtual_landmarks_join_a_search_the_nearest():
+    scenario = load_scenario("world-35")
+    belief, problem = initial_belief(scenario), scenario.problem
+    every = get_planner("explore").plan(belief, 50, problem).details["virtual_landmarks"]
+    assert every > 2
+    capped = get_planner("explore", max_virtual=2)
+    assert capped.plan(belief, 50, problem).details["virtual_landmarks"] == 2
+
+
+def test_the_virtual_prior_defaults_to_the_problems():
+    def searched(prior_std_of_problem, **options):
+        problem = unicycle_problem(
+            np.array([[4.9, 4.9], [5.1, 5.1]]), max_range=6.5, field_of_view=math.pi / 3
+        )
+        problem = dataclasses.replace(problem, prior_std=prior_std_of_problem)
+        belief = Belief.for_robot(np.zeros(3), 0.01 * np.eye(3))
+        return get_planner("explore", horizon=1, **options).plan(belief, 10, problem).details
+
+    assert searched(3.0)["objective_with_virtual"] == searched(10.0, prior_std=3.0)["objective_with_virtual"]
+    assert searched(3.0)["objective_with_virtual"] < searched(10.0)["objective_with_virtual"]
+
+
+def test_the_record_of_seen_ground_belongs_to_one_problem():
+    planner = get_planner("explore", spacing=10.0)
+    first = unicycle_problem(np.array([[0.0, 0.0], [20.0, 20.0]]), max_range=2.0)
+    planner.plan(Belief.for_robot(np.array([0.0, 0.0, 0.0]), np.eye(3)), 5, first)
+    assert len(planner.virtual_landmarks(Belief.for_robot(np.zeros(3), np.eye(3)), first)) == 8
+    elsewhere = unicycle_problem(np.array([[500.0, 500.0], [520.0, 520.0]]), max_range=2.0)
+    result = planner.plan(Belief.for_robot(np.array([510.0, 510.0, 0.0]), np.eye(3)), 5, elsewhere)
+    assert result.details["target"][0] >= 500.0  # laid anew over the new bounds
+
+
+def test_a_frontier_point_the_robot_cannot_approach_is_given_up():
+    # U turns on a 1 m circle only: the robot never gets nearer to (10, 4) than the circle allows
+    motion = get_motion_model("unicycle", dt=1.0, noise_std=[0.1, 0.01])
+    problem = PlanningProblem(
+        motion,
+        get_sensor_model("range_bearing", max_range=2.0),
+        [[1.0, 1.0]],
+        bounds=[[0.0, 4.0], [30.0, 6.0]],
+    )
+    planner, pose = get_planner("explore", spacing=10.0, horizon=1), np.array([0.0, 5.0, 0.0])
+    targets = []
+    for _ in range(3 * PATIENCE):
+        targets.append(planner.plan(Belief.for_robot(pose, np.eye(3)), 100, problem).details["target"])
+        pose = motion.step(pose, problem.controls[0])
+    assert targets[0] == [10.0, 4.0]
+    assert targets[-1] != [10.0, 4.0]
+    assert [10.0, 4.0] not in planner.virtual_landmarks(Belief.for_robot(pose, np.eye(3)), problem).tolist()

@@ -20,6 +20,7 @@ from activeslam import (
     simulate,
 )
 from activeslam.cli import main
+from activeslam_plugins.routes import PATIENCE
 
 TURNS = (-0.5, 0.0, 0.5)
 """Turn rates [rad/s] of the hand-checked ``U``, at 1 m/s for 1 s."""
@@ -82,16 +83,18 @@ def test_where_every_control_ends_at_one_point_the_heading_steers(waypoint, expe
 
 def test_the_next_waypoint_is_taken_within_reach_and_the_route_loops():
     planner = get_planner("waypoints", waypoints=[[10.0, 0.0], [10.0, 10.0]], reach=2.0)
-    assert planner.plan(at(0.0, 0.0), 5, problem()).details["waypoint"] == 0
-    assert planner.plan(at(8.5, 0.5), 4, problem()).details["waypoint"] == 1
-    assert planner.plan(at(9.0, 5.0), 3, problem()).details["waypoint"] == 1
-    assert planner.plan(at(10.0, 9.0), 2, problem()).details["waypoint"] == 0
+    run = problem()  # the route's progress belongs to one problem object: one run
+    assert planner.plan(at(0.0, 0.0), 5, run).details["waypoint"] == 0
+    assert planner.plan(at(8.5, 0.5), 4, run).details["waypoint"] == 1
+    assert planner.plan(at(9.0, 5.0), 3, run).details["waypoint"] == 1
+    assert planner.plan(at(10.0, 9.0), 2, run).details["waypoint"] == 0
 
 
 def test_without_loop_the_last_waypoint_is_kept():
     planner = get_planner("waypoints", waypoints=[[10.0, 0.0], [10.0, 10.0]], reach=2.0, loop=False)
-    planner.plan(at(9.0, 0.0), 3, problem())
-    result = planner.plan(at(10.0, 9.5), 2, problem())
+    run = problem()
+    planner.plan(at(9.0, 0.0), 3, run)
+    result = planner.plan(at(10.0, 9.5), 2, run)
     assert result.details["waypoint"] == 1
     # still steering at the last waypoint, (10, 10), to the left of the robot heading along +x
     assert result.sequence_indices == (2,)
@@ -133,8 +136,9 @@ BOUNDS = [[0.0, 0.0], [100.0, 50.0]]
 )
 def test_lawnmower_lanes_over_given_bounds(spacing, start, expected):
     planner = get_planner("lawnmower", spacing=spacing)
+    assert planner.route(at(*start), problem(bounds=BOUNDS)).tolist() == expected
     planner.plan(at(*start), 1, problem(bounds=BOUNDS))
-    assert planner.route(at(0.0, 0.0), problem()).tolist() == expected
+    assert planner._route.tolist() == expected  # the route the planner follows
 
 
 def test_lawnmower_defaults_to_the_range_as_spacing_and_the_default_bounds():
@@ -143,17 +147,35 @@ def test_lawnmower_defaults_to_the_range_as_spacing_and_the_default_bounds():
     result = planner.plan(at(0.0, 0.0, landmarks=[(10.0, 10.0)]), 1, problem(max_range=5.0))
     ys = [-2.5, 2.5, 7.5, 12.5]
     expected = [[x, y] for lane, y in enumerate(ys) for x in ((-5, 15) if lane % 2 == 0 else (15, -5))]
-    assert planner.route(at(0.0, 0.0), problem()).tolist() == expected
+    assert planner._route.tolist() == expected
     # the first waypoint (−5, −2.5) is 5.6 m away, beyond the reach of 2.5 m: steer to it
     assert result.details["waypoint"] == 0
     assert result.sequence_indices == (0,)  # it lies behind and to the right
 
 
 def test_lawnmower_lays_its_lanes_once_per_run():
-    planner = get_planner("lawnmower", spacing=20.0)
-    planner.plan(at(3.0, 2.0), 2, problem(bounds=BOUNDS))
-    planner.plan(at(95.0, 48.0), 1, problem(bounds=BOUNDS))
-    assert planner.route(at(0.0, 0.0), problem()).tolist()[0] == [0, 10]
+    planner, run = get_planner("lawnmower", spacing=20.0), problem(bounds=BOUNDS)
+    planner.plan(at(3.0, 2.0), 2, run)
+    lanes = planner._route.copy()
+    planner.plan(at(95.0, 48.0), 1, run)
+    assert np.array_equal(planner._route, lanes)
+    planner.plan(at(95.0, 48.0), 1, problem(bounds=BOUNDS))  # another run: laid anew, from its corner
+    assert planner._route[0].tolist() != lanes[0].tolist()
+
+
+def test_a_waypoint_the_robot_comes_no_nearer_to_is_passed_over():
+    # U turns on a 1 m circle only: (10, 0) stays out of reach, and after PATIENCE
+    # decisions that bring it no nearer the planner takes the next waypoint
+    motion = get_motion_model("unicycle", dt=1.0)
+    circling = PlanningProblem(motion, get_sensor_model("range_bearing"), np.array([[1.0, 1.0]]))
+    planner, pose = get_planner("waypoints", waypoints=[[10.0, 0.0], [0.0, 10.0]], reach=1.0), np.zeros(3)
+    chosen = []
+    for _ in range(3 * PATIENCE):
+        chosen.append(planner.plan(at(*pose), 100, circling).details["waypoint"])
+        pose = motion.step(pose, circling.controls[0])
+    assert chosen[0] == 0
+    assert 1 in chosen
+    assert chosen.index(1) > PATIENCE
 
 
 def test_simulate_keeps_the_route_state_within_one_run():

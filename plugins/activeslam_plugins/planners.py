@@ -34,17 +34,10 @@ from activeslam.options import boolean, integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import (
-    DEFAULT_PRIOR_STD,
-    UNLIMITED_RANGE_MARGIN,
-    default_bounds,
-    grid_points,
-    sensor_range,
-    with_virtual_landmarks,
-)
+from activeslam.world import MAX_PRIOR_STD, bounds_of, grid_points, sensor_range, with_virtual_landmarks
 
 from .objectives import TRACE
-from .routes import steer
+from .routes import Approach, steer
 
 
 class Circular:
@@ -296,6 +289,9 @@ class Continuous(Hybrid):
 SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
+SPACING_WITHOUT_RANGE = 5.0
+"""The default ``spacing`` [m] of ``explore`` for a sensor without a ``max_range``
+(otherwise half of it)."""
 VIRTUAL_MAPS = ("grid", "none")
 """The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
@@ -304,34 +300,42 @@ class Explore(Hybrid):
     """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
 
     A relaxation of the paper's Assumption II (no new landmark will be observed): the
-    planner expects a landmark at each point of a grid of ``spacing`` over the world's
-    bounds that the sensor has not yet covered, each with the covariance
-    ``prior_std² I``, uncorrelated with everything, and searches ``U^h`` (hybrid's rule)
-    over the real and virtual landmarks with the look-ahead engine. A sequence that brings
-    a virtual landmark into view shrinks its prior covariance, so seeing new ground counts
-    as information gained. Virtual landmarks never enter the filter.
+    planner expects a landmark at each node of a grid (:func:`~activeslam.world.grid_points`,
+    at most ``spacing`` apart) over the world's bounds that the sensor has not yet
+    covered, each with the covariance ``prior_std² I``, uncorrelated with everything, and
+    searches ``U^h`` (hybrid's rule) over the real and virtual landmarks with the
+    look-ahead engine. A sequence that brings a virtual landmark into view shrinks its
+    prior covariance, so seeing new ground counts as information gained. Virtual
+    landmarks never enter the filter.
 
-    The grid is laid over the problem's ``bounds`` (a scenario's ``[world] bounds``; without
-    them, :func:`~activeslam.world.default_bounds` of the first belief) at the first
-    decision; a point counts as seen once it is in the sensor's view from the estimated
-    pose of a decision, and the planner keeps that record between the decisions of one run
-    (:func:`~activeslam.simulate.simulate` runs a private copy). Only the unseen points in
-    view from some node of the search tree join the search: any other one is never
-    observed in it and adds the same ``2·prior_std²`` to the trace of every sequence, so
-    leaving it out changes no decision of an objective that adds over uncorrelated blocks
-    (``trace``, ``logdet`` and their landmark variants) and keeps the state small.
+    The grid is laid at the first decision for a problem, over its ``bounds`` (a
+    scenario's ``[world] bounds`` or their default; for a problem without bounds,
+    :func:`~activeslam.world.default_bounds` of the belief's landmarks and robot); a point
+    counts as seen once it is in the sensor's view from the estimated pose of a decision.
+    The planner keeps that record between the decisions made for one problem object (one
+    run: :func:`~activeslam.simulate.simulate` builds the run's problem once and plans
+    with a private copy of the planner) and lays the grid anew for another.
+
+    Only the unseen points in view from some node of the search tree
+    (:meth:`~activeslam.lookahead.LookaheadEngine.seen_in_tree`) join the search, the
+    ``max_virtual`` nearest of them if more: any other one is never observed in it and
+    adds the same ``2·prior_std²`` to the trace of every sequence, so for an objective that
+    adds over uncorrelated blocks (``trace``, ``logdet`` and their landmark variants)
+    leaving it out changes no decision (up to the relative tie tolerance, which the
+    constant would widen); for others (``max_eig``) the pruned search is the one made.
 
     Where the search sees no unseen point at all but some remain (``frontier``), the robot
     heads for one instead, steering as ``waypoints`` does (``activeslam_plugins.routes.steer``):
-    the nearest, kept until it is seen. Without this a short horizon stalls once the
+    the nearest, kept until it is seen, or given up after ``routes.PATIENCE`` decisions
+    that bring it no nearer. Without this a short horizon stalls once the
     ground around the robot is covered.
 
     ``objective`` of the result is the objective of the chosen sequence on the real
-    landmarks (the engine's rollout of the belief), comparable with ``hybrid``'s;
-    ``details`` gives ``virtual_landmarks`` (how many joined the search), ``frontier``
-    (whether the decision headed for an unseen point, then ``target``) and otherwise
-    ``objective_with_virtual`` (the searched objective). With ``virtual = "none"`` the
-    planner is ``hybrid``, decision for decision.
+    landmarks (the engine's rollout of the belief; for a frontier decision, of its one
+    step); ``details`` gives ``virtual_landmarks`` (how many joined the search),
+    ``frontier`` (whether the decision headed for an unseen point, then ``target``) and
+    otherwise ``objective_with_virtual`` (the searched objective). With ``virtual =
+    "none"`` the planner is ``hybrid``, decision for decision.
 
     Parameters
     ----------
@@ -340,30 +344,38 @@ class Explore(Hybrid):
     virtual : str
         ``grid`` (default) or ``none``.
     spacing : float, optional
-        The grid's spacing [m]; default half the sensor's ``max_range`` (5 m for a sensor
-        without one).
-    prior_std : float
-        Standard deviation [m] per coordinate of a virtual landmark (default 10 m, as the
-        default ``[world] prior_std`` at which unmapped landmarks are counted).
+        The grid's largest spacing [m]; default half the sensor's ``max_range`` (5 m for a
+        sensor without one).
+    prior_std : float, optional
+        Standard deviation [m] per coordinate of a virtual landmark; default the problem's
+        ``prior_std`` (a scenario's ``[world] prior_std``, at which ``world_uncertainty``
+        counts the landmarks not mapped).
     frontier : bool
         Head for the nearest unseen point where the search sees none (default true).
+    max_virtual : int
+        Most virtual landmarks in one search (the state grows by two per landmark).
     """
 
     name = "explore"
-    _grid: Array | None = None
-    """The virtual grid's points ``(k, 2)`` (set on the instance at the first decision)."""
-    _unseen: NDArray[np.bool_] | None = None
+    _laid_for: PlanningProblem | None = None
+    """The problem the grid was laid for (set on the instance at its first decision)."""
+    _grid: Array = np.empty((0, 2))
+    """The virtual grid's points ``(k, 2)``."""
+    _unseen: NDArray[np.bool_] = np.empty(0, dtype=bool)
     """``(k,)`` whether each grid point is still unseen."""
     _target: int | None = None
     """The grid point the robot heads for while its search sees no unseen point."""
+    _approach = Approach()
+    """How the approach to ``_target`` goes (replaced on the instance)."""
 
     def __init__(
         self,
         horizon: Any = 3,
         virtual: Any = "grid",
         spacing: Any = None,
-        prior_std: Any = DEFAULT_PRIOR_STD,
+        prior_std: Any = None,
         frontier: Any = True,
+        max_virtual: Any = 200,
         objective: Objective | None = None,
         max_memory_mb: Any = DEFAULT_MEMORY_MB,
         max_nodes: Any = DEFAULT_MAX_NODES,
@@ -373,36 +385,47 @@ class Explore(Hybrid):
             raise ConfigurationError(f"virtual must be one of {', '.join(VIRTUAL_MAPS)}, got {virtual!r}")
         self.virtual = virtual
         self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
-        self.prior_std = real_number("prior_std", prior_std, strictly_positive=True, maximum=1e6)
+        self.prior_std = (
+            None
+            if prior_std is None
+            else real_number("prior_std", prior_std, strictly_positive=True, maximum=MAX_PRIOR_STD)
+        )
         self.frontier = boolean("frontier", frontier)
+        self.max_virtual = integer("max_virtual", max_virtual, minimum=1)
 
     def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
         """``(k, 2)`` the grid points still unseen, after marking those in view from the
-        belief's pose as seen (the grid is laid at the first call)."""
+        belief's pose as seen (the grid is laid at the first call for ``problem``)."""
         if self.virtual == "none":
             return np.empty((0, 2))
         pose, sensor = belief.robot_mean, problem.sensor
-        if self._grid is None or self._unseen is None:
-            bounds = problem.bounds
-            if bounds is None:
-                bounds = default_bounds(belief.landmark_means, pose, sensor)
+        if self._laid_for is not problem:
             reach = sensor_range(sensor)
-            spacing = self.spacing or 0.5 * (UNLIMITED_RANGE_MARGIN if reach is None else reach)
-            self._grid = grid_points(bounds, spacing)
+            spacing = self.spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
+            self._grid = grid_points(bounds_of(problem, belief), spacing)
             self._unseen = np.ones(self._grid.shape[0], dtype=bool)
+            self._laid_for, self._target = problem, None
         here = np.hypot(*(self._grid - pose[:2]).T) <= SAME_POINT
         self._unseen &= ~(sensor.visible(pose, self._grid) | here)
         return self._grid[self._unseen]
 
+    def prior_for(self, problem: PlanningProblem) -> float:
+        """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
+        return problem.prior_std if self.prior_std is None else self.prior_std
+
     def frontier_target(self, pose: Array) -> Array:
         """The unseen grid point the robot heads for when its search sees none: the last
-        one while it is unseen (so that the robot does not dither between points at equal
-        distance), else the nearest to ``pose``."""
-        assert self._grid is not None
-        assert self._unseen is not None
+        one while it is unseen and the robot keeps coming nearer to it (so that the robot
+        does not dither between points at equal distance, nor circle one for ever), else
+        the nearest to ``pose``."""
+        if self._target is not None and self._approach.stalls(
+            float(np.hypot(*(self._grid[self._target] - pose[:2])))
+        ):
+            self._unseen[self._target] = False  # given up: out of the steering's reach
         if self._target is None or not self._unseen[self._target]:
             unseen = np.flatnonzero(self._unseen)
             self._target = int(unseen[np.argmin(np.hypot(*(self._grid[unseen] - pose[:2]).T))])
+            self._approach = Approach()
         return self._grid[self._target]
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
@@ -413,15 +436,15 @@ class Explore(Hybrid):
         engine = LookaheadEngine(
             problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
         )
-        horizon = self.horizon_for(steps_left)
+        horizon, pose = self.horizon_for(steps_left), belief.robot_mean
         unseen = self.virtual_landmarks(belief, problem)
-        in_view = np.zeros(len(unseen), dtype=bool)
-        if len(unseen):
-            poses = engine.tree_poses(belief.robot_mean, horizon)
-            in_view = np.any(problem.sensor.visible(poses, unseen), axis=0)
-        details: dict[str, Any] = {"virtual_landmarks": int(in_view.sum()), "frontier": False}
-        if self.frontier and len(unseen) and not in_view.any():
-            pose = belief.robot_mean
+        in_view = unseen[engine.seen_in_tree(pose, horizon, unseen)]
+        if len(in_view) > self.max_virtual:
+            in_view = in_view[
+                np.argsort(np.hypot(*(in_view - pose[:2]).T), kind="stable")[: self.max_virtual]
+            ]
+        details: dict[str, Any] = {"virtual_landmarks": len(in_view), "frontier": False}
+        if self.frontier and len(unseen) and not len(in_view):
             target = self.frontier_target(pose)
             index = steer(problem, pose, target)
             return PlanResult.from_indices(
@@ -432,11 +455,11 @@ class Explore(Hybrid):
                 seconds=time.perf_counter() - started,
                 details=details | {"frontier": True, "target": target.tolist()},
             )
-        found = engine.search(with_virtual_landmarks(belief, unseen[in_view], self.prior_std), horizon)
+        found = engine.search(with_virtual_landmarks(belief, in_view, self.prior_for(problem)), horizon)
         return PlanResult.from_indices(
             problem,
             found.indices,
-            objective=engine.evaluate(belief, found.indices) if in_view.any() else found.objective,
+            objective=engine.evaluate(belief, found.indices) if len(in_view) else found.objective,
             nodes=found.nodes,
             seconds=time.perf_counter() - started,
             details=details | {"objective_with_virtual": found.objective},

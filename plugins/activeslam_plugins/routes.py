@@ -25,7 +25,7 @@ from activeslam.models import Array, wrap_angle
 from activeslam.options import boolean, integer, real_array, real_number
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import default_bounds, sensor_range
+from activeslam.world import bounds_of, sensor_range
 
 UNLIMITED_REACH = 1.0
 """The default ``reach`` [m] for a sensor without a ``max_range`` (otherwise half of it)."""
@@ -56,12 +56,39 @@ def steer(problem: PlanningProblem, pose: Array, target: Array) -> int:
     return LookaheadEngine.least(np.where(nearest, bearings, np.inf))
 
 
+PATIENCE = 20
+"""Decisions a robot steering one step at a time towards a point may go without getting
+nearer to it before the point is given up: such steering can circle a point it cannot
+reach (one inside its turning circle, say) for ever."""
+MAX_LANES = 100_000
+"""Most lanes of a :func:`boustrophedon`."""
+
+
+class Approach:
+    """How steering towards one point goes: the nearest the robot has come to it, and the
+    decisions since it last came nearer."""
+
+    def __init__(self) -> None:
+        self.nearest, self.stalled = math.inf, 0
+
+    def stalls(self, distance: float) -> bool:
+        """Record a decision at ``distance`` from the point; whether :data:`PATIENCE`
+        decisions have now passed without coming nearer (the point is then to be given up)."""
+        if distance < self.nearest:
+            self.nearest, self.stalled = distance, 0
+        else:
+            self.stalled += 1
+        return self.stalled > PATIENCE
+
+
 class RouteFollower(ABC):
     """Steers towards the current waypoint of a route, taking the next one within ``reach``.
 
-    The index of the current waypoint is kept between the decisions of one run;
-    :func:`~activeslam.simulate.simulate` runs a private copy of the planner, so it never
-    leaks into another run.
+    The route is laid at the first decision for a problem object and, with the index of
+    the current waypoint, kept between the decisions made for it (one run:
+    :func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
+    private copy of the planner); another problem starts the route again. A waypoint the
+    robot comes no nearer to in :data:`PATIENCE` decisions is passed over, as if reached.
 
     Parameters
     ----------
@@ -75,8 +102,14 @@ class RouteFollower(ABC):
     """
 
     name = "route"
+    _laid_for: PlanningProblem | None = None
+    """The problem the route was laid for (set on the instance at its first decision)."""
+    _route: Array = np.empty((0, 2))
+    """The waypoints followed."""
     _current = 0
-    """Index of the current waypoint (set on the instance as the run goes)."""
+    """Index of the current waypoint."""
+    _approach = Approach()
+    """How the approach to the current waypoint goes (replaced on the instance)."""
 
     def __init__(self, reach: Any = None, loop: Any = True) -> None:
         self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)
@@ -108,9 +141,18 @@ class RouteFollower(ABC):
         ``details["waypoint"]`` is the waypoint's index."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
-        points = self.route(belief, problem)
         pose = belief.robot_mean
+        if self._laid_for is not problem:
+            self._route, self._current, self._laid_for = self.route(belief, problem), 0, problem
+            self._approach = Approach()
+        points, current = self._route, self._current
         self._current = self.advance(pose[:2], points, self.reach_for(problem))
+        if self._current != current:
+            self._approach = Approach()
+        if self._approach.stalls(float(np.linalg.norm(points[self._current] - pose[:2]))):
+            self._current = self._current + 1 if self._current + 1 < len(points) or not self.loop else 0
+            self._current = min(self._current, len(points) - 1)
+            self._approach = Approach()
         best = steer(problem, pose, points[self._current])
         return PlanResult.from_indices(
             problem,
@@ -160,6 +202,11 @@ def boustrophedon(bounds: Array, spacing: float, start: Array) -> Array:
     corner = corners[int(np.argmin(np.linalg.norm(corners - start[:2], axis=1)))]
     height = high[1] - low[1]
     lanes = math.floor(height / spacing + 0.5 + LANE_TOLERANCE)
+    if lanes > MAX_LANES:
+        raise ConfigurationError(
+            f"spacing {spacing:g} m lays more than {MAX_LANES:,} lanes over the bounds {bounds.tolist()}; "
+            "give a larger spacing"
+        )
     offsets = spacing * (np.arange(lanes) + 0.5) if lanes else np.array([0.5 * height])
     ys = low[1] + offsets if corner[1] == low[1] else high[1] - offsets
     near, far = corner[0], low[0] + high[0] - corner[0]
@@ -182,24 +229,17 @@ class Lawnmower(RouteFollower):
     """
 
     name = "lawnmower"
-    _route: Array | None = None
-    """The waypoints laid at the first decision (set on the instance)."""
 
     def __init__(self, spacing: Any = None, reach: Any = None, loop: Any = True) -> None:
         super().__init__(reach, loop)
         self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
-        """The lanes' waypoints, laid at the first call."""
-        if self._route is None:
-            bounds = problem.bounds
-            if bounds is None:
-                bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
-            spacing, radius = self.spacing, sensor_range(problem.sensor)
-            if spacing is None:
-                spacing = UNLIMITED_SPACING if radius is None else radius
-            self._route = boustrophedon(bounds, spacing, belief.robot_mean)
-        return self._route
+        """The lanes' waypoints over the problem's bounds, from the corner nearest the robot."""
+        spacing, radius = self.spacing, sensor_range(problem.sensor)
+        if spacing is None:
+            spacing = UNLIMITED_SPACING if radius is None else radius
+        return boustrophedon(bounds_of(problem, belief), spacing, belief.robot_mean)
 
 
 ROUTE = PlannerCapabilities(looks_ahead=False, stochastic=False)

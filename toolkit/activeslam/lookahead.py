@@ -52,6 +52,10 @@ sequence in lexicographic order of control indices wins a tie."""
 DEFAULT_MEMORY_MB = 512.0
 """Default bound on the working memory of one search."""
 
+VISIBILITY_ARRAYS = 8
+"""Arrays of one number per (pose, point) pair a sensor's ``visible`` may build at once
+(offsets, distances, angles, masks): what :meth:`LookaheadEngine.seen_in_tree` budgets for."""
+
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
 m = 7, ``|U| = 7`` on one core); a larger search is refused before it starts."""
@@ -467,18 +471,41 @@ class LookaheadEngine:
             return np.zeros((len(poses), 0), dtype=bool)
         return np.asarray(self.problem.sensor.visible(np.array(poses), landmarks), dtype=bool)
 
-    def tree_poses(self, pose: Array, horizon: int) -> Array:
-        """``(nodes, 3)`` the predicted pose of every node of a search of ``U^horizon`` from
-        ``pose``, level by level: the noise-free motion :meth:`search` predicts."""
-        controls = self.problem.controls
-        level, levels = np.asarray(pose, dtype=float)[None, :], []
-        for _ in range(integer("horizon", horizon, minimum=1)):
-            count = level.shape[0]
-            level = self.problem.motion.step(
-                np.repeat(level, controls.shape[0], axis=0), np.tile(controls, (count, 1))
+    def checked_node_count(self, horizon: int) -> int:
+        """:meth:`node_count` of a search of ``U^horizon``;
+        :class:`~activeslam.errors.SearchTooLargeError` above the engine's ``max_nodes``."""
+        horizon = integer("horizon", horizon, minimum=1)
+        nodes = self.node_count(horizon)
+        if nodes > self.max_nodes:
+            raise SearchTooLargeError(nodes, self.max_nodes, self.problem.controls.shape[0], horizon)
+        return nodes
+
+    def seen_in_tree(self, pose: Array, horizon: int, points: Array) -> Mask:
+        """``(k,)`` which of ``points`` (``(k, 2)``) the sensor sees from the predicted pose
+        of some node of a search of ``U^horizon`` from ``pose``: the poses :meth:`search`
+        predicts (noise-free motion), level by level, in batches within the engine's
+        memory bound.
+
+        Raises
+        ------
+        SearchTooLargeError
+            If the tree has more nodes than the engine's ``max_nodes``, before any work.
+        """
+        self.checked_node_count(horizon)
+        points = np.reshape(np.asarray(points, dtype=float), (-1, 2))
+        seen = np.zeros(points.shape[0], dtype=bool)
+        if points.shape[0] == 0:
+            return seen
+        controls, motion, sensor = self.problem.controls, self.problem.motion, self.problem.sensor
+        batch = max(int(self.max_bytes // (8 * VISIBILITY_ARRAYS * points.shape[0])), 1)
+        level = np.asarray(pose, dtype=float)[None, :]
+        for _ in range(horizon):
+            level = motion.step(
+                np.repeat(level, controls.shape[0], axis=0), np.tile(controls, (len(level), 1))
             )
-            levels.append(level)
-        return np.concatenate(levels)
+            for start in range(0, len(level), batch):
+                seen |= np.any(sensor.visible(level[start : start + batch], points), axis=0)
+        return seen
 
     def step_objectives(self, belief: Belief) -> Array:
         """``(|U|,)`` objective after one step of each control, as a one-step search
@@ -530,9 +557,7 @@ class LookaheadEngine:
         """
         horizon = integer("horizon", horizon, minimum=1)
         count = self.problem.controls.shape[0]
-        nodes = self.node_count(horizon)
-        if nodes > self.max_nodes:
-            raise SearchTooLargeError(nodes, self.max_nodes, count, horizon)
+        self.checked_node_count(horizon)
         n, m = belief.num_states, belief.num_landmarks
         child_bytes = 8 * (2 * n * n + 6 * m * n + 4 * m * m + 64)
         chunk = max(int(self.max_bytes // (child_bytes * horizon * count)), 1)

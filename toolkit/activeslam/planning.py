@@ -12,6 +12,8 @@ import numpy as np
 from .belief import Belief
 from .errors import ConfigurationError
 from .models import Array, MotionModel, SensorModel
+from .options import real_number
+from .world import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 
 
 def check_box(controls: Array, lower: Array, upper: Array) -> None:
@@ -70,7 +72,10 @@ class PlanningProblem:
     """``(control_dim,)`` upper corner, given with ``lower``."""
     bounds: Array | None = None
     """``[[x_min, y_min], [x_max, y_max]]`` of the world [m] (a scenario's ``[world]
-    bounds``), or ``None`` where unknown."""
+    bounds`` or their default), or ``None`` where unknown."""
+    prior_std: float = DEFAULT_PRIOR_STD
+    """How uncertain [m, per coordinate] a landmark not yet mapped is taken to be (a
+    scenario's ``[world] prior_std``), for planners that expect landmarks (``explore``)."""
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)
@@ -81,6 +86,8 @@ class PlanningProblem:
         object.__setattr__(self, "controls", controls)
         if self.bounds is not None:
             object.__setattr__(self, "bounds", checked_bounds(self.bounds))
+        prior_std = real_number("world.prior_std", self.prior_std, minimum=0.0, maximum=MAX_PRIOR_STD)
+        object.__setattr__(self, "prior_std", prior_std)
         if (self.lower is None) != (self.upper is None):
             raise ConfigurationError("controls: give both lower and upper for a box of controls, or neither")
         if self.lower is None or self.upper is None:

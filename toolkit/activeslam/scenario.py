@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeVar
@@ -76,11 +77,15 @@ class Scenario:
     """``[world] prior_std`` [m]: how uncertain a landmark not yet mapped counts in
     :func:`~activeslam.world.world_uncertainty`."""
 
-    @property
+    @cached_property
     def problem(self) -> PlanningProblem:
-        """The models, control set and box of controls a planner works with."""
+        """The models, control set, box of controls and world a planner works with: one
+        object per scenario (planners that keep a record through a run, such as
+        ``explore``, key it on the problem object)."""
         lower, upper = self.control_box or (None, None)
-        return PlanningProblem(self.motion, self.sensor, self.controls, lower, upper, self.bounds)
+        return PlanningProblem(
+            self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std
+        )
 
     @property
     def num_landmarks(self) -> int:

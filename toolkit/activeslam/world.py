@@ -9,15 +9,25 @@ that mapped different numbers of landmarks compare on one scale.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .belief import Belief
+from .errors import ConfigurationError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, SensorModel
+
+if TYPE_CHECKING:
+    from .planning import PlanningProblem
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
 :func:`world_uncertainty` counts a landmark the belief does not hold."""
+MAX_PRIOR_STD = 1e6
+"""Largest ``prior_std`` [m] (a coordinate's magnitude bound)."""
+MAX_GRID_POINTS = 1_000_000
+"""Most nodes of a :func:`grid_points` grid (8 bytes · 2 each, and a state of 2 each for
+the points a search takes)."""
 
 
 UNLIMITED_RANGE_MARGIN = 10.0
@@ -105,13 +115,28 @@ def grid_points(bounds: Array, spacing: float) -> Array:
     """``(k, 2)`` the nodes of a grid over ``bounds`` (``[[x_min, y_min], [x_max, y_max]]``),
     row by row: evenly spaced along each axis, at most ``spacing`` [m] apart, both edges
     included, so that every point of the bounds is within ``spacing / √2`` of a node and a
-    landmark on an edge has a node beside it."""
-    axes = []
-    for low, high in zip(bounds[0], bounds[1], strict=True):
-        gaps = max(1, math.ceil((high - low) / spacing * (1 - GRID_SLACK)))
-        axes.append(np.linspace(low, high, gaps + 1))
+    landmark on an edge has a node beside it. :class:`ConfigurationError` naming the
+    spacing where the grid would have more than :data:`MAX_GRID_POINTS` nodes."""
+    bounds = np.asarray(bounds, dtype=float)
+    gaps = [max(1, math.ceil(float(side) / spacing * (1 - GRID_SLACK))) for side in bounds[1] - bounds[0]]
+    if (gaps[0] + 1) * (gaps[1] + 1) > MAX_GRID_POINTS:
+        raise ConfigurationError(
+            f"spacing {spacing:g} m lays more than {MAX_GRID_POINTS:,} grid points over the bounds "
+            f"{bounds.tolist()}; give a larger spacing"
+        )
+    axes = [
+        np.linspace(low, high, count + 1) for low, high, count in zip(bounds[0], bounds[1], gaps, strict=True)
+    ]
     xs, ys = np.meshgrid(*axes)
     return np.column_stack([xs.ravel(), ys.ravel()])
+
+
+def bounds_of(problem: PlanningProblem, belief: Belief) -> Array:
+    """The problem's ``bounds``, or for a problem without them :func:`default_bounds` of
+    the belief's landmarks and robot: the area a planner that covers the world works in."""
+    if problem.bounds is not None:
+        return problem.bounds
+    return default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
 
 
 def with_virtual_landmarks(belief: Belief, points: Array, prior_std: float) -> Belief:

@@ -546,9 +546,8 @@ def _planner_edge_cases(registry: Registry, max_landmarks: int, with_steps_left:
             fields: dict[str, Any] = {"belief": belief}
             if with_steps_left:
                 fields["steps_left"] = steps_left
-            fields["problem"] = PlanningProblem(
-                motion, sensor, np.array(EDGE_CONTROLS), *map(np.array, EDGE_BOX)
-            )
+            lower, upper = map(np.array, EDGE_BOX)
+            fields["problem"] = PlanningProblem(motion, sensor, np.array(EDGE_CONTROLS), lower, upper)
             cases.append(_Case(**fields))
     return cases
 
