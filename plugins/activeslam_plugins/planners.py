@@ -366,7 +366,8 @@ class Explore(Hybrid):
     _target: int | None = None
     """The grid point the robot heads for while its search sees no unseen point."""
     _approach = Approach()
-    """How the approach to ``_target`` goes (replaced on the instance)."""
+    """How the approach to ``_target`` goes (a new one on the instance with each target;
+    this class-level one is never updated, since a target is set before it is read)."""
 
     def __init__(
         self,

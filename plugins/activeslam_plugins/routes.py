@@ -2,9 +2,11 @@
 
 ``waypoints`` follows a given list of points; ``lawnmower`` covers the world's bounds with a
 boustrophedon (back-and-forth lanes) that it turns into waypoints at its first decision.
-Both steer as Bailey and Nieto's EKF-SLAM simulator does: at each decision, the row of
-``U`` whose noise-free one-step prediction of the estimated pose ends closest to the
-current waypoint. They look nothing ahead, so they map whatever the route passes, which
+Both steer towards their waypoints one step at a time, in the spirit of Bailey and Nieto's
+EKF-SLAM simulator (which turns the heading towards the waypoint at a limited rate): at
+each decision, the row of ``U`` whose noise-free one-step prediction of the estimated pose
+ends closest to the current waypoint, the heading breaking ties (:func:`steer`). They
+look nothing ahead, so they map whatever the route passes, which
 is what a planner that expects landmarks (``explore``) is measured against.
 """
 
@@ -109,7 +111,8 @@ class RouteFollower(ABC):
     _current = 0
     """Index of the current waypoint."""
     _approach = Approach()
-    """How the approach to the current waypoint goes (replaced on the instance)."""
+    """How the approach to the current waypoint goes (a new one on the instance with each
+    waypoint; this class-level one is never updated, since the first decision replaces it)."""
 
     def __init__(self, reach: Any = None, loop: Any = True) -> None:
         self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)

@@ -26,6 +26,7 @@ from .options import integer
 from .registry import Registry, default_registry, get_objective
 from .runs import OWN_METRIC
 from .simulate import Run
+from .world import sensor_range
 
 TRUTH_COLOR = "black"
 ROBOT_COLOR = "tab:orange"
@@ -80,7 +81,7 @@ def _draw_footprint(ax: Axes, sensor: SensorModel, pose: Array, reach: float) ->
     """The region ``sensor`` sees from ``pose``: its ``max_range`` and ``field_of_view``
     (read with ``getattr``, as any sensor may have them), out to ``reach`` when the range is
     unlimited; nothing when it has neither."""
-    max_range = getattr(sensor, "max_range", None)
+    max_range = sensor_range(sensor)
     field_of_view = getattr(sensor, "field_of_view", None)
     if max_range is None and field_of_view is None:
         return
