@@ -26,6 +26,7 @@ from activeslam.errors import SearchTooLargeError
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
+from activeslam.sweepfile import load_sweep
 from activeslam.world import default_bounds, grid_points, with_virtual_landmarks
 from activeslam_plugins.routes import PATIENCE
 from tolerances import EXACT_TOLERANCE
@@ -282,3 +283,13 @@ def test_a_frontier_point_the_robot_cannot_approach_is_given_up():
     assert targets[0] == [10.0, 4.0]
     assert targets[-1] != [10.0, 4.0]
     assert [10.0, 4.0] not in planner.virtual_landmarks(Belief.for_robot(pose, np.eye(3)), problem).tolist()
+
+
+def test_the_built_in_exploration_sweep():
+    sweep = load_sweep("exploration")
+    assert len(sweep.runs) == 3 * 5 * 20
+    assert {s.scenario for s in sweep.runs} == {"world-35", "random-20m", "grid-100"}
+    assert {s.planner for s in sweep.runs} == {"circular", "lawnmower", "greedy", "hybrid", "explore"}
+    assert {s.steps for s in sweep.runs} == {500}
+    assert {s.seed for s in sweep.runs} == set(range(20))
+    assert (sweep.baseline, sweep.metric) == ("hybrid", "world_uncertainty")

@@ -223,9 +223,18 @@ def changes(before: dict[str, bytes], after: dict[str, bytes]) -> list[str]:
 
 SCENARIOS = {name: dict(load_scenario(name).document) for name in builtin_scenarios()}
 SCENARIO_COMMANDS = [("simulate", "--steps", "3"), ("plan", "--steps-left", "2")]
-PLANNERS = [("greedy",), ("circular",), ("hybrid", "-o", "horizon=2"), ("greedy", "--objective", "logdet")]
+PLANNERS = [
+    ("greedy",),
+    ("circular",),
+    ("hybrid", "-o", "horizon=2"),
+    ("greedy", "--objective", "logdet"),
+    ("explore", "-o", "horizon=2"),
+    ("lawnmower",),
+]
 """Planners a fuzzed scenario is run with: the one-step search, a fixed path, a two-step
-look-ahead, and the log-det objective (``-Infinity`` for a singular covariance)."""
+look-ahead, the log-det objective (``-Infinity`` for a singular covariance), and the two
+that read the world's ``[world]`` table (its bounds and prior): a two-step ``explore`` and
+``lawnmower``."""
 
 
 @st.composite
