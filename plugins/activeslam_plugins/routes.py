@@ -129,14 +129,20 @@ class RouteFollower(ABC):
         radius = sensor_range(problem.sensor)
         return UNLIMITED_REACH if radius is None else 0.5 * radius
 
+    def following(self, index: int, count: int) -> int:
+        """The waypoint after ``index`` of ``count``: the first again after the last with
+        ``loop``, else the last kept."""
+        return (index + 1) % count if self.loop else min(index + 1, count - 1)
+
     def advance(self, position: Array, points: Array, reach: float) -> int:
         """The current waypoint after skipping, from the kept one, each within ``reach`` of
         ``position``: at most one pass over the route, and never past the last without ``loop``."""
         current, count = self._current, len(points)
         for _ in range(count):
-            if np.linalg.norm(points[current] - position) > reach or (not self.loop and current == count - 1):
+            after = self.following(current, count)
+            if np.linalg.norm(points[current] - position) > reach or after == current:
                 break
-            current = (current + 1) % count
+            current = after
         return current
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
@@ -153,9 +159,7 @@ class RouteFollower(ABC):
         if self._current != current:
             self._approach = Approach()
         if self._approach.stalls(float(np.linalg.norm(points[self._current] - pose[:2]))):
-            self._current = self._current + 1 if self._current + 1 < len(points) or not self.loop else 0
-            self._current = min(self._current, len(points) - 1)
-            self._approach = Approach()
+            self._current, self._approach = self.following(self._current, len(points)), Approach()
         best = steer(problem, pose, points[self._current])
         return PlanResult.from_indices(
             problem,

@@ -23,7 +23,7 @@ from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import integer, real_array, real_number
 from .planning import PlanningProblem, check_box, checked_bounds
 from .registry import Registry, default_registry
-from .world import DEFAULT_PRIOR_STD, default_bounds
+from .world import DEFAULT_PRIOR_STD, MAX_PRIOR_STD, default_bounds
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # table: (required keys, optional keys)
@@ -170,7 +170,7 @@ def scenario_from_tables(
     belief = _read_belief(document["belief"], landmarks.shape[0], source) if "belief" in document else None
     world = document.get("world", {})
     prior_std = (
-        field("world", "prior_std", lambda k, v: real_number(k, v, minimum=0.0, maximum=MAX_COORDINATE))
+        field("world", "prior_std", lambda k, v: real_number(k, v, minimum=0.0, maximum=MAX_PRIOR_STD))
         if "prior_std" in world
         else DEFAULT_PRIOR_STD
     )
