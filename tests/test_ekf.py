@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from activeslam import (
     Belief,
+    ConfigurationError,
     ControlError,
     FilterError,
     ObservationError,
@@ -23,6 +24,7 @@ from activeslam import (
     load_scenario,
 )
 from activeslam.belief import landmark_slice
+from activeslam.ekf import UPDATES, FilterSettings, invariant_frame, invariant_retraction
 from activeslam.testing.strategies import beliefs, control_sets, landmark_layouts
 from helpers import is_psd
 from tolerances import EXACT_TOLERANCE
@@ -245,11 +247,12 @@ def test_no_private_attribute_of_filterpy_is_written(monkeypatch):
     assert not [name for name in written if name.startswith("_")], f"written: {sorted(written)}"
 
 
-def paper3_filter() -> SlamEKF:
+def paper3_filter(update: str = "standard") -> SlamEKF:
     """The paper-3 scenario's filter at its initial pose, no landmarks yet."""
     scenario = load_scenario("paper-3")
     pose_cov = np.diag(np.square(scenario.pose_std))
-    return SlamEKF(Belief.for_robot(scenario.pose, pose_cov), scenario.motion, scenario.sensor)
+    belief = Belief.for_robot(scenario.pose, pose_cov)
+    return SlamEKF(belief, scenario.motion, scenario.sensor, FilterSettings(update))
 
 
 @pytest.mark.parametrize(
@@ -273,8 +276,9 @@ def paper3_filter() -> SlamEKF:
         ),
     ],
 )
-def test_a_step_that_would_break_the_estimate_is_refused_and_changes_nothing(seen, step, message):
-    ekf = paper3_filter()
+@pytest.mark.parametrize("update", UPDATES)
+def test_a_step_that_would_break_the_estimate_is_refused_and_changes_nothing(seen, step, message, update):
+    ekf = paper3_filter(update)
     ekf.update(seen)
     before = snapshot(ekf)
     with pytest.raises(FilterError, match=message):
@@ -286,3 +290,85 @@ def test_a_step_that_would_break_the_estimate_is_refused_and_changes_nothing(see
     ekf.predict([1.0, 0.1])  # and the filter keeps working
     ekf.update({3: [3.5, 0.6]})
     assert is_psd(ekf.belief.cov)
+
+
+# --- the iterated and invariant updates ([filter] update) -------------------------------------
+
+ITERATED = [FilterSettings("iterated"), FilterSettings("invariant")]
+
+
+def relative_difference(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1.0))
+
+
+@pytest.mark.parametrize("settings", ITERATED, ids=lambda s: s.update)
+@given(belief=beliefs(min_landmarks=1))
+def test_an_iterated_update_of_zero_innovation_is_the_standard_update(settings, belief):
+    """With z = h(x̂⁻) every iterate is the prediction and the covariance the standard
+    update's: what the look-ahead engine predicts with, whichever update the filter runs."""
+    standard, other = SlamEKF(belief, MOTION, SENSOR), SlamEKF(belief, MOTION, SENSOR, settings)
+    standard.update(observed(belief))
+    other.update(observed(belief))
+    assert relative_difference(other.belief.mean, standard.belief.mean) <= EXACT_TOLERANCE
+    assert relative_difference(other.belief.cov, standard.belief.cov) <= EXACT_TOLERANCE
+
+
+@given(belief=beliefs(min_landmarks=1), noise=st.lists(st.floats(-0.5, 0.5), min_size=8, max_size=8))
+def test_one_iteration_of_the_iterated_update_is_the_standard_update(belief, noise):
+    """The iterated EKF's first Gauss–Newton step is the EKF update, innovation or not."""
+    z = observed(belief, np.array(noise).reshape(4, 2))
+    standard, once = (
+        SlamEKF(belief, MOTION, SENSOR),
+        SlamEKF(belief, MOTION, SENSOR, FilterSettings("iterated", 1)),
+    )
+    standard.update(z)
+    once.update(z)
+    assert relative_difference(once.belief.mean, standard.belief.mean) <= EXACT_TOLERANCE
+    assert relative_difference(once.belief.cov, standard.belief.cov) <= EXACT_TOLERANCE
+
+
+def test_the_iterated_update_converges_where_one_linearisation_does_not():
+    """A landmark seen far off its estimate: the iterates approach the least-squares fit, so
+    the predicted measurement at the iterated estimate is closer to z than the EKF's."""
+    belief = Belief(np.array([0.0, 0.0, 0.0, 6.0, 0.0]), np.diag([0.01, 0.01, 0.01, 9.0, 9.0]), (0,))
+    z = {0: np.array([5.0, 0.8])}
+    residuals = {}
+    for settings in (FilterSettings(), FilterSettings("iterated", 10)):
+        ekf = SlamEKF(belief, MOTION, SENSOR, settings)
+        ekf.update(z)
+        after = ekf.belief
+        residuals[settings.update] = np.abs(SENSOR.observe(after.robot_mean, after.landmark_means)[0] - z[0])
+    assert residuals["iterated"][1] < residuals["standard"][1]
+
+
+def test_the_invariant_frame_and_its_retraction():
+    mean = np.array([1.0, -2.0, 0.3, 4.0, 5.0, -3.0, 0.5])
+    frame = invariant_frame(mean)
+    np.testing.assert_allclose(frame @ invariant_frame(-mean), np.eye(7), rtol=0, atol=EXACT_TOLERANCE)
+    np.testing.assert_array_equal(invariant_retraction(mean, np.zeros(7)), mean)
+    # to first order the retraction moves the state by T ξ; the remainder shrinks as ε²
+    xi = np.array([0.3, -0.2, 0.5, 0.1, 0.4, -0.6, 0.2])
+    remainders = [
+        np.abs(invariant_retraction(mean, e * xi) - mean - e * frame @ xi).max() for e in (1e-2, 1e-3)
+    ]
+    assert remainders[1] < remainders[0] / 50
+    # a pure turn rotates every position about the origin, the distances between them kept
+    turned = invariant_retraction(mean, np.array([0.0, 0.0, 0.7, 0.0, 0.0, 0.0, 0.0]))
+    points, moved = mean[[0, 1, 3, 4, 5, 6]].reshape(3, 2), turned[[0, 1, 3, 4, 5, 6]].reshape(3, 2)
+    np.testing.assert_allclose(
+        np.linalg.norm(moved, axis=1), np.linalg.norm(points, axis=1), atol=EXACT_TOLERANCE
+    )
+    assert turned[2] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"update": "fej"}, r"update must be one of 'standard', 'iterated', 'invariant', got 'fej'"),
+        ({"iterations": 0}, r"iterations must be at least 1"),
+        ({"iterations": True}, r"iterations must be an integer"),
+    ],
+)
+def test_bad_filter_settings_name_the_field(fields, message):
+    with pytest.raises(ConfigurationError, match=message):
+        FilterSettings(**fields)

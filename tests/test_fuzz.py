@@ -31,6 +31,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from activeslam.cli import main
+from activeslam.ekf import UPDATES
 from activeslam.scenario import builtin_scenarios, load_scenario
 from activeslam.sweepfile import builtin_sweep_tables
 from helpers import hypothesis_profile
@@ -240,6 +241,9 @@ that read the world's ``[world]`` table (its bounds and prior): a two-step ``exp
 @st.composite
 def scenario_case(draw: st.DrawFn) -> tuple[bytes, tuple[str, ...], bool]:
     document = SCENARIOS[draw(st.sampled_from(sorted(SCENARIOS)))]
+    if draw(st.booleans()):  # the filter's settings too, for the mutations to reach them
+        settings = {"update": draw(st.sampled_from(UPDATES)), "iterations": draw(st.integers(1, 5))}
+        document = {**document, "filter": settings}
     command, *steps = draw(st.sampled_from(SCENARIO_COMMANDS))
     planner, *options = draw(st.sampled_from(PLANNERS))
     return draw(file_bytes(document)), (command, "--planner", planner, *options, *steps), draw(st.booleans())
@@ -259,7 +263,9 @@ def test_mutated_scenario_files_give_a_result_or_one_line(case):
 
 
 def shrunk_sweep() -> dict[str, Any]:
-    return {**builtin_sweep_tables("table1"), **SHRUNK_SWEEP}
+    """The shrunk ``table1`` sweep, its filter named (the default: the same runs), so that
+    mutations reach ``filter_update`` too."""
+    return {**builtin_sweep_tables("table1"), **SHRUNK_SWEEP, "filter_update": "standard"}
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,7 @@ from activeslam import (
     get_objective,
     get_sensor_model,
 )
+from activeslam.ekf import UPDATES, FilterSettings
 from activeslam.lookahead import (
     TIE_TOLERANCE,
     LookaheadEngine,
@@ -52,14 +53,19 @@ def relative_error(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
 
 
+@pytest.mark.parametrize("update", UPDATES)
 @settings(max_examples=40)
 @given(scenario=scenarios(limited_range=None, max_controls=3), data=st.data())
-def test_engine_equals_the_filter_fed_zero_innovations(scenario, data):
+def test_engine_equals_the_filter_fed_zero_innovations(update, scenario, data):
+    """Whichever update the filter runs (``[filter] update``): with zero innovation the
+    iterated and invariant updates are the standard one, so the engine, which predicts
+    with the standard EKF's Jacobians at the predicted poses and the landmark means,
+    predicts the filter's covariance."""
     belief = initial_belief(scenario, seed=0)
     count = scenario.controls.shape[0]
     indices = data.draw(st.lists(st.integers(0, count - 1), min_size=1, max_size=6))
     engine = LookaheadEngine(scenario.problem, TRACE)
-    ekf = SlamEKF(belief, scenario.motion, scenario.sensor)
+    ekf = SlamEKF(belief, scenario.motion, scenario.sensor, FilterSettings(update))
     for (pose, cov), index in zip(engine.rollout(belief, indices), indices, strict=True):
         ekf.predict(scenario.controls[index])
         ekf.update(zero_innovation_observations(ekf))

@@ -9,8 +9,9 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from activeslam import ScenarioError, load_scenario
-from activeslam.scenario import builtin_scenarios, parse_scenario, scenario_from_tables
+from activeslam import ConfigurationError, ScenarioError, load_scenario
+from activeslam.ekf import DEFAULT_ITERATIONS, FilterSettings
+from activeslam.scenario import builtin_scenarios, parse_scenario, scenario_from_tables, with_filter_update
 
 GOOD = """
 [motion]
@@ -75,6 +76,33 @@ def test_speed_and_turn_rates_build_the_control_set():
     document["controls"] = {"speed": 2.0, "turn_rates": [-0.1, 0.1]}
     scenario = scenario_from_tables(document)
     np.testing.assert_array_equal(scenario.controls, [[2.0, -0.1], [2.0, 0.1]])
+
+
+def test_the_filter_table_sets_the_update_and_its_iterations():
+    assert scenario_from_tables(tables()).filter == FilterSettings("standard", DEFAULT_ITERATIONS)
+    document = tables()
+    document["filter"] = {"update": "invariant", "iterations": 3}
+    assert scenario_from_tables(document).filter == FilterSettings("invariant", 3)
+    document["filter"] = {"update": "iterated"}
+    assert scenario_from_tables(document).filter == FilterSettings("iterated", DEFAULT_ITERATIONS)
+
+
+def test_with_filter_update_sets_the_table_names_the_variant_and_leaves_the_default_alone():
+    scenario = scenario_from_tables(tables(), name="good")
+    assert with_filter_update(scenario, "standard") is scenario  # already so: the same runs and keys
+    invariant = with_filter_update(scenario, "invariant")
+    assert invariant.name == "good [invariant]"
+    assert invariant.filter.update == "invariant"
+    assert invariant.document["filter"] == {"update": "invariant"}
+    back = with_filter_update(invariant, "standard")
+    assert back.filter.update == "standard"
+    assert "filter" not in back.document  # the default leaves no [filter] table
+    document = tables()
+    document["filter"] = {"update": "iterated", "iterations": 2}
+    kept = with_filter_update(scenario_from_tables(document), "standard")
+    assert kept.document["filter"] == {"iterations": 2}
+    with pytest.raises(ConfigurationError, match=r"--filter-update must be one of .*got 'fej'"):
+        with_filter_update(scenario, "fej", field="--filter-update")
 
 
 def test_belief_section_gives_the_initial_estimate():
@@ -152,6 +180,12 @@ BAD = [
     (edit("run.steps", 2.5), r"run.steps must be an integer"),
     (edit("run.truth_noise", "yes"), r"run.truth_noise must be true or false"),
     (edit("extra.key", 1), r"unknown table \[extra\]"),
+    (edit("filter.update", "kalman"), r"filter.update must be one of 'standard', 'iterated', 'invariant'"),
+    (edit("filter.update", 1), r"filter.update must be one of .*got 1"),
+    (edit("filter.iterations", 0), r"filter.iterations must be at least 1"),
+    (edit("filter.iterations", 1000), r"filter.iterations must be at most 100"),
+    (edit("filter.iterations", 2.5), r"filter.iterations must be an integer"),
+    (edit("filter.jacobians", "first"), r"unknown field filter.jacobians; expected: iterations, update"),
     (
         edit("belief", {"mean": [0.0, 0.0, 0.0, 5.0], "cov": np.eye(4).tolist()}),
         r"belief.mean must have 3 entries",

@@ -22,7 +22,7 @@ from .errors import ActiveSlamError, ConfigurationError
 from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
-from .scenario import Scenario, builtin_scenarios, load_scenario
+from .scenario import Scenario, builtin_scenarios, load_scenario, with_filter_update
 from .simulate import Run, simulate
 from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 from .sweepfile import MAX_SEED
@@ -152,10 +152,18 @@ def _planner(args: argparse.Namespace, registry: Registry) -> Any:
     return registry.create("planner", args.planner, **options)
 
 
+def _scenario(args: argparse.Namespace, registry: Registry) -> Scenario:
+    """The scenario ``SCENARIO`` of ``args``, its filter's update set by ``--filter-update`` if given."""
+    scenario = load_scenario(args.scenario, registry=registry)
+    if args.filter_update is None:
+        return scenario
+    return with_filter_update(scenario, args.filter_update, field="--filter-update", registry=registry)
+
+
 def _simulated(args: argparse.Namespace, registry: Registry, **settings: Any) -> tuple[Scenario, Run]:
     """The scenario of ``args`` and one closed-loop run of its planner on it (``settings``:
     further keywords of :func:`~activeslam.simulate.simulate`)."""
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     run = simulate(
         scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args), **settings
@@ -248,7 +256,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         if args.steps_left is not None:
             raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
     _check_seeds(args)
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     given = args.steps_left if args.steps_left is not None else args.horizon
     steps_left = scenario.steps if given is None else given
@@ -290,7 +298,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     from .consistency import nees_study
 
     _check_seeds(args, args.runs)
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     summary = nees_study(
         scenario, planner, runs=args.runs, steps=args.steps, seed=args.seed, progress=_progress_wanted(args)
@@ -638,6 +646,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "--objective",
         default=None,
         help="what the planner minimises, an objective's name (default: trace; see 'activeslam plugins')",
+    )
+    parser.add_argument(
+        "--filter-update",
+        default=None,
+        metavar="UPDATE",
+        help="the filter's measurement update: standard (the EKF's), iterated or invariant (consistent "
+        "on long runs; see docs/consistency.md); default: the scenario's [filter] update",
     )
 
 

@@ -3,11 +3,17 @@
 filterpy keeps column vectors and a fixed ``dim_x``; :class:`SlamEKF` keeps the estimate
 itself and runs every step on a fresh ``ExtendedKalmanFilter`` of the current size, through
 filterpy's public interface only. Its public face is the frozen :class:`Belief`.
+
+The measurement update is one of :data:`UPDATES` (``[filter] update`` of a scenario): the
+standard EKF's by default, or an iterated one, in the state's own coordinates or in the
+right-invariant error coordinates of the invariant EKF, which stays consistent on long runs
+(``docs/consistency.md``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,9 +24,45 @@ from .belief import Belief, landmark_slice
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
-from .options import real_array
+from .options import integer, real_array
 
 ROBOT = slice(0, ROBOT_DIM)
+
+UPDATES = ("standard", "iterated", "invariant")
+"""The measurement updates of :class:`SlamEKF`:
+
+- ``standard``: filterpy's EKF update, linearised once at the prediction (the default);
+- ``iterated``: the iterated EKF (Gauss–Newton on the update, as Bailey's
+  ``KF_IEKF_update.m``), re-linearised at each iterate;
+- ``invariant``: the same iterations on the right-invariant error of the invariant EKF
+  (Barrau and Bonnabel): the pose and the landmarks as one element of ``SE_{1+m}(2)``, the
+  correction applied by its exponential and the covariance carried to the new estimate.
+"""
+DEFAULT_UPDATE = "standard"
+DEFAULT_ITERATIONS = 5
+"""Linearisations of an iterated update (``[filter] iterations``)."""
+MAX_ITERATIONS = 100
+
+
+def checked_update(field: str, value: Any) -> str:
+    """``value`` if it is one of :data:`UPDATES`, else a :class:`ConfigurationError` naming ``field``."""
+    if not isinstance(value, str) or value not in UPDATES:
+        raise ConfigurationError(f"{field} must be one of {', '.join(map(repr, UPDATES))}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """How :class:`SlamEKF` updates: ``update`` (:data:`UPDATES`) and, for an iterated one,
+    its ``iterations`` (1 to :data:`MAX_ITERATIONS`); :class:`ConfigurationError` naming
+    the field otherwise."""
+
+    update: str = DEFAULT_UPDATE
+    iterations: int = DEFAULT_ITERATIONS
+
+    def __post_init__(self) -> None:
+        checked_update("update", self.update)
+        integer("iterations", self.iterations, minimum=1, maximum=MAX_ITERATIONS)
 
 
 def symmetrised(matrix: Array) -> Array:
@@ -82,6 +124,61 @@ def augmented(mean: Array, cov: Array, sensor: SensorModel, z: Array) -> tuple[A
     return np.concatenate([mean, position]), new_cov
 
 
+def invariant_frame(mean: Array) -> Array:
+    """``T`` (``M × M``) with ``e ≈ T ξ``: the standard error ``e = x̂ − x`` of the
+    right-invariant error ``ξ`` of ``SE_{1+m}(2)`` at the estimate ``mean``, to first order.
+
+    ``ξ`` has the heading error and, for the robot's and every landmark's position ``p``,
+    ``e_p − J p̂ e_φ`` (``J`` the rotation by 90°), so ``T`` is the identity plus ``J p̂`` in
+    the heading column; its inverse is ``invariant_frame(-mean)``.
+    """
+    n = mean.shape[0]
+    frame = np.eye(n)
+    xs = np.r_[0, np.arange(ROBOT_DIM, n, LANDMARK_DIM)]
+    frame[xs, 2] = -mean[xs + 1]
+    frame[xs + 1, 2] = mean[xs]
+    return frame
+
+
+def invariant_retraction(mean: Array, xi: Array) -> Array:
+    """``exp(ξ) · x̂`` in ``SE_{1+m}(2)``: the heading moved by ``ξ_φ``, every position
+    ``p`` to ``R(ξ_φ) p + V(ξ_φ) ξ_p`` (``V`` the left Jacobian of ``SO(2)``)."""
+    n = mean.shape[0]
+    xs = np.r_[0, np.arange(ROBOT_DIM, n, LANDMARK_DIM)]
+    angle = float(xi[2])
+    cos, sin = np.cos(angle), np.sin(angle)
+    # V(θ) = [[a, −b], [b, a]] with a = sin θ / θ, b = (1 − cos θ) / θ; their limits at θ = 0.
+    a, b = (sin / angle, (1.0 - cos) / angle) if abs(angle) > SMALL_ANGLE else (1.0, angle / 2.0)
+    px, py, dx, dy = mean[xs], mean[xs + 1], xi[xs], xi[xs + 1]
+    moved = mean.copy()
+    moved[xs] = cos * px - sin * py + a * dx - b * dy
+    moved[xs + 1] = sin * px + cos * py + b * dx + a * dy
+    moved[2] = mean[2] + angle
+    return moved
+
+
+SMALL_ANGLE = 1e-9
+"""Below this heading correction [rad], :func:`invariant_retraction` uses ``V``'s limit."""
+
+
+def additive_frame(mean: Array) -> Array:
+    """The identity: the iterated EKF's error is the standard one."""
+    return np.eye(mean.shape[0])
+
+
+def additive_retraction(mean: Array, xi: Array) -> Array:
+    """``x̂ + ξ``."""
+    return mean + xi
+
+
+COORDINATES: dict[str, tuple[Callable[[Array], Array], Callable[[Array, Array], Array]]] = {
+    "iterated": (additive_frame, additive_retraction),
+    "invariant": (invariant_frame, invariant_retraction),
+}
+"""The error coordinates of each iterated update: the frame ``T`` at an estimate and the
+retraction that applies a correction."""
+
+
 class _MotionModelEKF(ExtendedKalmanFilter):
     """filterpy's EKF holding ``mean`` and ``cov``, its state prediction the motion model's.
 
@@ -111,11 +208,23 @@ class SlamEKF:
     from their observation at the updated pose, in ascending id order. Each runs on a fresh
     filterpy filter of the current size and only its finished result replaces the
     estimate, so a step that fails changes nothing.
+
+    ``settings`` chooses the measurement update (:class:`FilterSettings`; by default the
+    standard EKF's). The prediction is the standard EKF's in every case: for motion that is
+    a displacement in the robot's frame (the unicycle, odometry) it is also the invariant
+    EKF's, whose propagation Jacobian in its own coordinates is the identity.
     """
 
-    def __init__(self, belief: Belief, motion: MotionModel, sensor: SensorModel) -> None:
+    def __init__(
+        self,
+        belief: Belief,
+        motion: MotionModel,
+        sensor: SensorModel,
+        settings: FilterSettings | None = None,
+    ) -> None:
         self.motion = motion
         self.sensor = sensor
+        self.settings = FilterSettings() if settings is None else settings
         self._mean = np.array(belief.mean, dtype=float)
         self._cov = np.array(belief.cov, dtype=float)
         self._landmark_ids = list(belief.landmark_ids)
@@ -257,14 +366,51 @@ class SlamEKF:
         def residual(z_column: Array, z_predicted: Array) -> Array:
             return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(-1, 1)
 
-        kf = _MotionModelEKF(self.motion, self._mean, self._cov, dim_z=k * len(slots))
-        noise = np.kron(np.eye(len(slots)), sensor.noise_cov)
+        noise = np.asarray(np.kron(np.eye(len(slots)), sensor.noise_cov), dtype=float)
         try:
-            kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
+            if self.settings.update == "standard":
+                kf = _MotionModelEKF(self.motion, self._mean, self._cov, dim_z=k * len(slots))
+                kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
+                mean, cov = kf.x[:, 0], kf.P
+            else:
+                mean, cov = self._iterated(z.reshape(-1, 1), jacobian, predicted, residual, noise)
         except np.linalg.LinAlgError as exc:
             raise FilterError(
                 f"update: the innovation covariance cannot be inverted ({exc}); the filter is unchanged"
             ) from None
-        mean = kf.x[:, 0]
         mean[2] = wrap_angle(mean[2])
-        return mean, symmetrised(kf.P)
+        return mean, symmetrised(cov)
+
+    def _iterated(
+        self,
+        z: Array,
+        jacobian: Callable[[Array], Array],
+        predicted: Callable[[Array], Array],
+        residual: Callable[[Array, Array], Array],
+        noise: Array,
+    ) -> tuple[Array, Array]:
+        """Mean and covariance after ``iterations`` Gauss–Newton steps of the update in the
+        error coordinates of :data:`COORDINATES` (``e ≈ T ξ``, ``x = retract(x̂⁻, ξ)``).
+
+        Each step is one filterpy EKF update of the error ``ξ`` (prior 0, covariance
+        ``T⁻¹ P⁻ T⁻ᵀ`` at the prediction) linearised at the current iterate ``x_i``:
+        ``H_i = H(x_i) T(x_i)`` and the predicted measurement ``h(x_i) − H_i ξ_i``, so that
+        ``ξ_{i+1} = K_i (z − h(x_i) + H_i ξ_i)``. The covariance of the last step is carried
+        back to the state's coordinates at the new estimate, ``T(x⁺) P_ξ T(x⁺)ᵀ``. With a
+        zero innovation every iterate is the prediction and the result is the standard
+        update's (what the look-ahead engine predicts with).
+        """
+        frame, retract = COORDINATES[self.settings.update]
+        prior = self._mean
+        down = np.linalg.solve(frame(prior), np.eye(prior.shape[0]))
+        error_cov = symmetrised(down @ self._cov @ down.T)
+        xi, at = np.zeros(prior.shape[0]), prior.copy()
+        for _ in range(self.settings.iterations):
+            kf = _MotionModelEKF(self.motion, np.zeros_like(prior), error_cov, dim_z=z.shape[0])
+            h_at = jacobian(at[:, None]) @ frame(at)
+            z_at = predicted(at[:, None]) - h_at @ xi[:, None]
+            kf.update(z, lambda _x, h=h_at: h, lambda _x, zp=z_at: zp, R=noise, residual=residual)
+            xi = kf.x[:, 0]
+            at = retract(prior, xi)
+        lift = frame(at)
+        return at, lift @ kf.P @ lift.T

@@ -16,6 +16,7 @@ from typing import Any, TypeVar
 import numpy as np
 
 from .belief import Belief
+from .ekf import DEFAULT_ITERATIONS, DEFAULT_UPDATE, MAX_ITERATIONS, FilterSettings, checked_update
 from .errors import ConfigurationError, ScenarioError, UnknownComponentError
 from .files import builtin_names, parse_toml, read_toml
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
@@ -35,9 +36,10 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "run": (set(), {"steps", "truth_noise"}),
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
     "world": (set(), {"prior_std", "bounds"}),
+    "filter": (set(), {"update", "iterations"}),
 }
 MODEL_TABLES = {"motion", "sensor"}
-OPTIONAL_TABLES = {"run", "belief", "world"}
+OPTIONAL_TABLES = {"run", "belief", "world", "filter"}
 
 T = TypeVar("T")
 
@@ -47,6 +49,8 @@ MAX_CONTROL = 1e3
 """Largest magnitude of a control entry (for the unicycle: m/s and rad/s)."""
 MAX_COVARIANCE = 1e12
 """Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
+DEFAULT_FILTER = FilterSettings()
+"""The filter of a scenario without a ``[filter]`` table: the standard EKF."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
 
@@ -76,6 +80,9 @@ class Scenario:
     prior_std: float = DEFAULT_PRIOR_STD
     """``[world] prior_std`` [m]: how uncertain a landmark not yet mapped counts in
     :func:`~activeslam.world.world_uncertainty`."""
+    filter: FilterSettings = DEFAULT_FILTER
+    """``[filter] update`` and ``iterations``: the filter's measurement update
+    (:data:`~activeslam.ekf.UPDATES`; the standard EKF's by default)."""
 
     @cached_property
     def problem(self) -> PlanningProblem:
@@ -175,6 +182,13 @@ def scenario_from_tables(
         else DEFAULT_PRIOR_STD
     )
     bounds = _read_bounds(world, landmarks, pose, sensor, source)
+    filter_table = document.get("filter", {})
+    update = field("filter", "update", checked_update) if "update" in filter_table else DEFAULT_UPDATE
+    iterations = (
+        field("filter", "iterations", lambda k, v: integer(k, v, minimum=1, maximum=MAX_ITERATIONS))
+        if "iterations" in filter_table
+        else DEFAULT_ITERATIONS
+    )
     for array in (pose, pose_std, landmarks, controls, bounds):
         array.flags.writeable = False
     return Scenario(
@@ -193,6 +207,33 @@ def scenario_from_tables(
         bounds=bounds,
         control_box=control_box,
         prior_std=prior_std,
+        filter=FilterSettings(update, iterations),
+    )
+
+
+def with_filter_update(
+    scenario: Scenario, update: str, *, field: str = "update", registry: Registry | None = None
+) -> Scenario:
+    """``scenario`` with its filter's ``[filter] update`` set to ``update`` (a
+    :class:`ConfigurationError` naming ``field`` if it is none of
+    :data:`~activeslam.ekf.UPDATES`).
+
+    ``scenario`` itself where it already updates so; else the scenario rebuilt from its
+    tables with the setting (the default leaves no ``update`` entry, so that its runs keep
+    their records and keys) and named ``name [update]``, so that reports tell the filters
+    apart.
+    """
+    update = checked_update(field, update)
+    if update == scenario.filter.update:
+        return scenario
+    tables = dict(scenario.document)
+    settings = {k: v for k, v in tables.pop("filter", {}).items() if k != "update"}
+    if update != DEFAULT_UPDATE:
+        settings["update"] = update
+    if settings:
+        tables["filter"] = settings
+    return scenario_from_tables(
+        tables, source=scenario.source, name=f"{scenario.name} [{update}]", registry=registry
     )
 
 

@@ -191,9 +191,12 @@ def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> 
     """The filter at ``k = 0``: the scenario's ``[belief]`` exactly, or else the true pose
     with ``pose_std`` and the landmarks of ``first_observations`` added."""
     if scenario.belief is not None:
-        return SlamEKF(scenario.belief, scenario.motion, scenario.sensor)
+        return SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
     ekf = SlamEKF(
-        Belief.for_robot(scenario.pose, np.diag(scenario.pose_std**2)), scenario.motion, scenario.sensor
+        Belief.for_robot(scenario.pose, np.diag(scenario.pose_std**2)),
+        scenario.motion,
+        scenario.sensor,
+        scenario.filter,
     )
     ekf.update(first_observations)
     return ekf

@@ -19,10 +19,10 @@ from .options import integer, real_number
 from .planning import Planner, ProblemCheckingPlanner
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
-from .scenario import MAX_STEPS, Scenario, load_scenario
+from .scenario import MAX_STEPS, Scenario, load_scenario, with_filter_update
 from .specs import DEFAULT_OBJECTIVE
 
-GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon"}
+GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon", "filter_update"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths", "timeout"}
 REPORT_KEYS = {"baseline", "metric"}
 PLANNER_KEYS = {"name", "options", "label"}
@@ -175,6 +175,13 @@ class _Reader:
         scenarios = [
             self.scenario(f"{where}[{i}]", s) for i, s in enumerate(self.strings(where, scenarios_value))
         ]
+        where_update, update_value = self.value(prefix, grid, "filter_update")
+        if where_update:
+            scenarios = [
+                self.with_filter_update(f"{where_update}[{i}]", scenario, update)
+                for scenario in scenarios
+                for i, update in enumerate(self.strings(where_update, update_value))
+            ]
         where, planners_value = self.value(prefix, grid, "planners")
         if where == "":
             raise self.fail("", f"missing field {prefix}planners")
@@ -248,6 +255,13 @@ class _Reader:
             except ScenarioError as exc:
                 raise self.fail(where, str(exc)) from None
         return self.scenarios[value]
+
+    def with_filter_update(self, where: str, scenario: Scenario, update: str) -> Scenario:
+        """``scenario`` with its filter's ``[filter] update`` set (``filter_update = …``)."""
+        try:
+            return with_filter_update(scenario, update, field="filter_update", registry=self.registry)
+        except ConfigurationError as exc:
+            raise self.fail(where, str(exc)) from None
 
     def objective(self, where: str, value: str) -> str:
         known = self.registry.components("objective")
