@@ -41,6 +41,26 @@ def test_bad_planner_settings_are_one_line(capsys, argv, message):
     assert len(err.strip().splitlines()) == 1
 
 
+def test_filter_update_sets_the_filter_and_a_bad_one_is_one_line(capsys):
+    argv = ["simulate", "paper-3", "--planner", "greedy", "--steps", "30", "--json"]
+    code, standard, _ = run(capsys, *argv)
+    assert code == 0
+    code, default, _ = run(capsys, *argv, "--filter-update", "standard")
+    assert code == 0
+    untimed = [
+        {k: v for k, v in json.loads(out).items() if k != "planning_seconds"} for out in (default, standard)
+    ]
+    assert untimed[0] == untimed[1]
+    code, invariant, _ = run(capsys, *argv, "--filter-update", "invariant")
+    assert code == 0
+    assert json.loads(invariant)["scenario"] == "paper-3 [invariant]"
+    assert json.loads(invariant)["est_poses"] != json.loads(standard)["est_poses"]
+    code, _, err = run(capsys, "simulate", "paper-3", "--planner", "greedy", "--filter-update", "fej")
+    assert code == 2
+    assert "--filter-update must be one of 'standard', 'iterated', 'invariant', got 'fej'" in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_plan_takes_steps_left_and_says_what_the_default_means(capsys):
     code, out, _ = run(capsys, "plan", "paper-3", "--planner", "greedy")
     assert code == 0

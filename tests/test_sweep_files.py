@@ -101,6 +101,22 @@ def test_keys_are_stable_and_depend_on_every_parameter():
     assert RunSpec.from_params(spec.params()) == spec
 
 
+def test_filter_update_runs_each_scenario_with_each_filter_and_keeps_the_default_keys():
+    plain = sweep_from_tables({"scenarios": ["paper-3"], "planners": ["greedy"], "seeds": 2})
+    both = sweep_from_tables(
+        {
+            "scenarios": ["paper-3"],
+            "planners": ["greedy"],
+            "seeds": 2,
+            "filter_update": ["standard", "invariant"],
+        }
+    )
+    assert [r.scenario for r in both.runs] == ["paper-3"] * 2 + ["paper-3 [invariant]"] * 2
+    assert [r.key for r in both.runs[:2]] == [r.key for r in plain.runs]  # the default changes no key
+    assert '"filter":{"update":"invariant"}' in both.runs[2].tables
+    assert len({r.key for r in both.runs}) == 4
+
+
 def test_a_spec_cannot_take_its_objective_as_an_option():
     with pytest.raises(ConfigurationError, match="objective"):
         RunSpec("paper-3", "greedy", (("objective", "logdet"),))
@@ -208,6 +224,11 @@ BAD = [
     (ONE + 'planners = ["greedy"]\ntimeout = "1 h"\n', "timeout must be a number, got '1 h'"),
     (ONE + 'planners = ["greedy"]\ntimeout = true\n', "timeout must be a number, got True"),
     (ONE + 'planners = ["greedy"]\ntimeout = inf\n', "timeout must be finite, got inf"),
+    (
+        ONE + 'planners = ["greedy"]\nfilter_update = ["standard", "fej"]\n',
+        "filter_update[1]: filter_update must be one of 'standard', 'iterated', 'invariant', got 'fej'",
+    ),
+    (ONE + 'planners = ["greedy"]\nfilter_update = 1\n', "filter_update: must be a name or a non-empty list"),
 ]
 
 
