@@ -389,6 +389,22 @@ def test_every_check_has_a_broken_component():
     assert set(BROKEN) == {check.name for check in registered_checks()}
 
 
+def test_each_check_and_runner_is_in_the_module_of_its_kind():
+    """The kit is one module per kind: a planner check is defined in ``conformance.planners``
+    beside :func:`check_planner`, and so on; each public name is importable from the package."""
+    runners = {
+        "planner": check_planner,
+        "motion_model": check_motion_model,
+        "sensor_model": check_sensor_model,
+        "objective": check_objective,
+    }
+    for check in registered_checks():
+        module = f"activeslam.testing.conformance.{check.kind}s"
+        assert check.function.__module__ == module, check.name
+        assert runners[check.kind].__module__ == module
+        assert getattr(kit, check.name) is check.function
+
+
 @pytest.mark.parametrize(("check_name", "broken"), BROKEN.items(), ids=list(BROKEN))
 def test_each_check_catches_its_broken_component(check_name, broken):
     check = next(c for c in registered_checks() if c.name == check_name)
