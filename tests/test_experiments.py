@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from activeslam import ActiveSlamError, ConfigurationError
+from activeslam import ActiveSlamError, ConfigurationError, executors
 from activeslam.cli import main
 from activeslam.experiments import mean_ci, paired, table1
 
@@ -104,6 +108,51 @@ def test_table1_is_a_built_in_sweep_kept_in_a_store_and_reported(capsys, tmp_pat
 def test_bad_executor_arguments(capsys, argv, message):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def flags_named(message: str) -> list[str]:
+    """The command-line flags (``--name``) a message names."""
+    return re.findall(r"(?<![\w-])--[a-z][a-z-]*", message)
+
+
+def test_the_executors_errors_name_no_command_line_flag():
+    """Library errors are in the library's terms: no string an executors module raises names a flag."""
+    package = Path(executors.__file__).parent
+    for path in sorted(package.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Raise):
+                texts = [
+                    c.value
+                    for c in ast.walk(node)
+                    if isinstance(c, ast.Constant) and isinstance(c.value, str)
+                ]
+                assert not flags_named(" ".join(texts)), f"{path.name}:{node.lineno} names a flag"
+
+
+def test_a_dask_error_names_the_parameter_and_the_command_line_adds_its_flags(capsys):
+    from activeslam.executors import dask_executor
+
+    with pytest.raises(ConfigurationError, match="an existing Dask cluster has its own workers") as caught:
+        dask_executor("tcp://127.0.0.1:9", workers=2).__enter__()
+    assert "workers" in str(caught.value)
+    assert not flags_named(str(caught.value))
+    assert main(["table1", "--dask", "tcp://127.0.0.1:9", "--workers", "2"]) == 2
+    error = capsys.readouterr().err
+    assert "--dask tcp://127.0.0.1:9 --workers 2: " in error
+    assert str(caught.value) in error
+
+
+def test_a_missing_tls_package_is_named_with_the_flags_given(capsys, monkeypatch):
+    """``--dask local`` without ``cryptography``: one line naming the flags and the package,
+    before any cluster starts."""
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "cryptography" else find_spec(name, *a)
+    )
+    assert main(["table1", "--seeds", "2", "--steps", "3", "--dask", "local", "--workers", "1"]) == 2
+    error = capsys.readouterr().err
+    assert "--dask local --workers 1: a local Dask cluster needs the 'cryptography' package" in error
+    assert len(error.strip().splitlines()) == 1
 
 
 def test_an_unreachable_dask_scheduler_is_a_clear_error():

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from activeslam.cli import main
-from activeslam.executors import CHUNK_SECONDS, _RunQueue, dask_executor, run_sweep
+from activeslam.executors import CHUNK_SECONDS, dask_executor, run_sweep
+from activeslam.executors.pool import _RunQueue
 from activeslam.registry import DISABLE_AUTOLOAD_ENV, default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
@@ -216,7 +217,7 @@ def test_a_death_in_a_chunk_is_charged_to_the_run_that_caused_it(plugin_environm
         return chunk
 
     monkeypatch.setattr(_RunQueue, "next", recorded)
-    monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # once timed, the rest in one chunk
+    monkeypatch.setattr("activeslam.executors.pool.CHUNK_SECONDS", 1e6)  # once timed, the rest in one chunk
     store = ResultStore(":memory:")
     run_sweep(sweep, store, workers=2)
     assert any(killer in chunk and len(chunk) > 1 for chunk in chunks)

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 from activeslam.cli import main
-from activeslam.executors import _RunQueue, run_sweep
+from activeslam.executors import run_sweep
+from activeslam.executors.pool import _RunQueue
 from activeslam.registry import default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
@@ -99,7 +100,7 @@ def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, 
     every run sleeps 0.4 s, under the limit of 1.5 s, while a chunk of them, and the wait
     of the runs behind it, are longer; no run is stopped."""
     run_seconds, limit = 0.4, 1.5
-    monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
+    monkeypatch.setattr("activeslam.executors.pool.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
     chunks = []
     take = _RunQueue.next
 

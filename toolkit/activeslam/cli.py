@@ -11,7 +11,7 @@ import sys
 import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -369,7 +369,12 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
         return
     from .executors import dask_executor
 
-    with dask_executor(args.dask, workers=args.workers) as executor:
+    flags = f"--dask {args.dask}" + ("" if args.workers is None else f" --workers {args.workers}")
+    with ExitStack() as stack:
+        try:  # the cluster's errors name dask_executor's parameters; the user gave these flags
+            executor = stack.enter_context(dask_executor(args.dask, workers=args.workers))
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{flags}: {exc}") from None
         yield executor, None
 
 
