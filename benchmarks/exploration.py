@@ -38,10 +38,10 @@ from pathlib import Path
 from typing import Any
 
 from activeslam import get_planner, load_scenario, simulate
+from activeslam.geometry import with_virtual_landmarks
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import Planner
 from activeslam.simulate import initial_belief
-from activeslam.world import with_virtual_landmarks
 
 WORLDS = ("world-35", "random-20m", "grid-100")
 HORIZON = 3
@@ -136,7 +136,7 @@ import time
 started = time.perf_counter()
 from activeslam import get_planner, load_scenario
 from activeslam.simulate import initial_belief
-from activeslam.world import with_virtual_landmarks
+from activeslam.geometry import with_virtual_landmarks
 scenario = load_scenario({world!r})
 belief = initial_belief(scenario, 0)
 planner = get_planner({planner!r}, horizon={horizon})

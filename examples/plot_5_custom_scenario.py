@@ -13,6 +13,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 import activeslam as slam
+from activeslam.observers import OnStep
 from activeslam.plot import draw_run, run_until
 
 SCENARIO = """
@@ -48,7 +49,7 @@ with tempfile.TemporaryDirectory() as folder:
 
 beliefs = []
 run = slam.simulate(
-    scenario, slam.get_planner("greedy"), seed=3, on_step=lambda k, belief: beliefs.append(belief)
+    scenario, slam.get_planner("greedy"), seed=3, observers=[OnStep(lambda k, belief: beliefs.append(belief))]
 )
 figure, axes = plt.subplots(1, 3, figsize=(12, 5.2), layout="constrained")
 for ax, k in zip(axes, [8, 20, 40], strict=True):

@@ -12,6 +12,7 @@ from PIL import Image
 from activeslam import get_planner, load_scenario, simulate
 from activeslam.cli import main
 from activeslam.errors import ConfigurationError
+from activeslam.observers import OnStep
 from activeslam.plot import animate, animation_title, metric_label, run_figure, run_until
 
 STEPS = 4
@@ -28,7 +29,11 @@ def recorded():
     scenario = load_scenario("paper-3")
     beliefs = []
     run = simulate(
-        scenario, get_planner("greedy"), steps=STEPS, seed=2, on_step=lambda k, b: beliefs.append(b)
+        scenario,
+        get_planner("greedy"),
+        steps=STEPS,
+        seed=2,
+        observers=[OnStep(lambda k, b: beliefs.append(b))],
     )
     return scenario, run, beliefs
 

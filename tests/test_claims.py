@@ -108,7 +108,7 @@ def test_the_claims_of_a_dead_claimant_are_taken_over(tmp_path, host, pid, age, 
 
 
 def test_a_claimant_keeps_its_heartbeat_fresh_until_it_releases(tmp_path, monkeypatch):
-    monkeypatch.setattr("activeslam.store.HEARTBEAT_SECONDS", 0.05)
+    monkeypatch.setattr("activeslam.store.claims.HEARTBEAT_SECONDS", 0.05)
     path = tmp_path / "r.sqlite"
 
     def heartbeats():

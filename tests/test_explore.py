@@ -23,11 +23,12 @@ from activeslam import (
 from activeslam.belief import Belief
 from activeslam.cli import main
 from activeslam.errors import SearchTooLargeError
+from activeslam.geometry import default_bounds, grid_points, with_virtual_landmarks
 from activeslam.lookahead import LookaheadEngine
+from activeslam.observers import OnStep
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
 from activeslam.sweepfile import load_sweep
-from activeslam.world import default_bounds, grid_points, with_virtual_landmarks
 from activeslam_plugins.routes import PATIENCE
 from tolerances import EXACT_TOLERANCE
 
@@ -171,7 +172,13 @@ def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world
     (checked at every third decision: a search over every unseen point is slow)."""
     scenario = load_scenario(world)
     beliefs: list[Belief] = []
-    simulate(scenario, get_planner("explore"), steps=steps, seed=0, on_step=lambda k, b: beliefs.append(b))
+    simulate(
+        scenario,
+        get_planner("explore"),
+        steps=steps,
+        seed=0,
+        observers=[OnStep(lambda k, b: beliefs.append(b))],
+    )
     planner, problem = get_planner("explore"), scenario.problem
     engine = LookaheadEngine(problem, planner.objective)
     searched = 0

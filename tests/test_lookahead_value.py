@@ -11,7 +11,8 @@ from activeslam.cli import main
 from activeslam.errors import SweepError
 from activeslam.executors import run_sweep
 from activeslam.lookahead import LookaheadEngine
-from activeslam.lookahead_value import PREDICTORS, DecisionRegret, predicted_belief
+from activeslam.lookahead_value import PREDICTORS, DecisionRegret, RegretRecorder, predicted_belief
+from activeslam.observers import OnStep
 from activeslam.report import Report, format_report
 from activeslam.store import ResultStore
 from activeslam.sweepfile import load_sweep, sweep_from_tables
@@ -55,7 +56,7 @@ def test_the_store_keeps_nodes_and_the_report_gives_their_mean_per_decision(tmp_
 
 def test_regret_compares_greedys_own_rollout_with_the_exhaustive_optimum():
     scenario = load_scenario("paper-3")
-    run = simulate(scenario, get_planner("circular"), steps=6, seed=1, regret_horizon=3)
+    run = simulate(scenario, get_planner("circular"), steps=6, seed=1, observers=[RegretRecorder(3)])
     engine = LookaheadEngine(scenario.problem, get_objective("trace"))
     assert [r.horizon for r in run.regret] == [3, 3, 3, 3, 2, 1]
     assert any(r.regret > 0 for r in run.regret)
@@ -72,7 +73,8 @@ def test_regret_compares_greedys_own_rollout_with_the_exhaustive_optimum():
         assert (record.greedy_first, record.optimal_first) == (greedy[0], optimum.indices[0])
         assert record.regret >= -EXACT_TOLERANCE * record.optimal_objective
     assert [
-        r.horizon for r in simulate(scenario, get_planner("greedy"), steps=3, regret_horizon=5).regret
+        r.horizon
+        for r in simulate(scenario, get_planner("greedy"), steps=3, observers=[RegretRecorder(5)]).regret
     ] == [
         3,
         2,
@@ -82,7 +84,13 @@ def test_regret_compares_greedys_own_rollout_with_the_exhaustive_optimum():
 
 def beliefs_of(scenario, planner, steps, seed):
     seen = []
-    simulate(scenario, get_planner(planner), steps=steps, seed=seed, on_step=lambda k, b: seen.append(b))
+    simulate(
+        scenario,
+        get_planner(planner),
+        steps=steps,
+        seed=seed,
+        observers=[OnStep(lambda k, b: seen.append(b))],
+    )
     return seen
 
 
@@ -91,7 +99,7 @@ def test_without_the_option_no_regret_is_recorded_and_a_bad_horizon_is_refused(c
     assert run.regret is None
     assert run.to_dict()["regret"] is None
     with pytest.raises(ConfigurationError, match="regret_horizon"):
-        simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2, regret_horizon=0)
+        simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2, observers=[RegretRecorder(0)])
     assert main(["simulate", "paper-3", "--planner", "greedy", "--steps", "2", "--regret-horizon", "0"]) == 2
     assert "--regret-horizon must be at least 1" in capsys.readouterr().err
 
@@ -115,7 +123,9 @@ def test_a_sweep_with_regret_horizon_stores_it_and_the_report_summarises_it(tmp_
         run_sweep(sweep, store, workers=1)
         outcomes = store.outcomes()
     assert all(len(o.regret) == 6 for o in outcomes)
-    direct = simulate(load_scenario("paper-3"), get_planner("greedy"), steps=6, seed=0, regret_horizon=3)
+    direct = simulate(
+        load_scenario("paper-3"), get_planner("greedy"), steps=6, seed=0, observers=[RegretRecorder(3)]
+    )
     stored = next(o for o in outcomes if o.spec.seed == 0)
     assert [r["regret"] for r in stored.regret] == [r.regret for r in direct.regret]
     (row,) = Report.of(outcomes).regret_rows()

@@ -173,8 +173,10 @@ def test_a_world_metric_of_runs_stored_without_it_is_a_clear_error():
 
 
 def test_coverage_is_of_the_runs_stored_with_their_counts_per_step():
-    counted = replace(mapped_summary("greedy", 1, 2, 1.0), mapped_per_step=[0, 1, 2, 2])
-    empty_world = replace(summary("greedy", 2, 1.0), mapped_per_step=[0, 0, 0, 0], mapped=0, landmarks=0)
+    counted = replace(mapped_summary("greedy", 1, 2, 1.0), series={"mapped_per_step": [0, 1, 2, 2]})
+    empty_world = replace(
+        summary("greedy", 2, 1.0), series={"mapped_per_step": [0, 0, 0, 0]}, mapped=0, landmarks=0
+    )
     (group,) = Report.of([counted, mapped_summary("greedy", 0, 4, 1.0), empty_world]).groups
     np.testing.assert_array_equal(group.coverage(), [[0.0, 0.25, 0.5, 0.5]])
     (before,) = Report.of([mapped_summary("greedy", 0, 4, 1.0)]).groups

@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
 from activeslam.cli import main
 from activeslam.consistency import nees_study
+from activeslam.observers import OnStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.simulate import draw_noise
 from activeslam.testing.strategies import scenarios
@@ -50,7 +51,7 @@ def test_covariance_stays_symmetric_positive_definite_over_500_steps():
         np.testing.assert_array_equal(cov, cov.T)
         smallest.append(np.linalg.eigvalsh(cov)[0])
 
-    run = simulate(scenario, get_planner("circular", index=2), steps=500, seed=0, on_step=check)
+    run = simulate(scenario, get_planner("circular", index=2), steps=500, seed=0, observers=[OnStep(check)])
     assert len(smallest) == 501
     assert min(smallest) > 0.0
     assert run.states[-1] == 3 + 2 * scenario.num_landmarks
@@ -136,7 +137,7 @@ def test_mapped_per_step_counts_the_landmarks_of_the_belief_at_each_step(tmp_pat
         parse_scenario(DISCOVERING),
         get_planner("greedy"),
         steps=5,
-        on_step=lambda k, belief: seen.append(len(belief.landmark_ids)),
+        observers=[OnStep(lambda k, belief: seen.append(len(belief.landmark_ids)))],
     )
     np.testing.assert_array_equal(run.true_poses[:, 0], 0.5 * np.arange(6))
     assert run.mapped_per_step.tolist() == [1, 1, 1, 2, 2, 2] == seen

@@ -14,9 +14,9 @@ import pytest
 
 from activeslam.cli import main
 from activeslam.errors import StoreError
+from activeslam.metrics import METRICS
 from activeslam.runs import RunFailure, RunSpec, attempt
-from activeslam.store import SCHEMA_VERSION, ResultStore
-from activeslam.world import METRICS
+from activeslam.store import SCHEMA_VERSION, ResultStore, schema
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "6"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "7"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -86,7 +86,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 6"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 7"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -102,7 +102,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "6"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "7"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -121,22 +121,28 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
-COVERAGE_COLUMN = ["ALTER TABLE runs DROP COLUMN mapped_per_step"]
-WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS] + COVERAGE_COLUMN
+SERIES_COLUMN = ["ALTER TABLE runs DROP COLUMN series"]
+COVERAGE_COLUMN = [  # version 6 kept its one series in a column of its own
+    "ALTER TABLE runs ADD COLUMN mapped_per_step TEXT",
+    "UPDATE runs SET mapped_per_step = json_extract(series, '$.mapped_per_step')",
+    *SERIES_COLUMN,
+]
+WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS] + SERIES_COLUMN
 NEW_COLUMNS = ["ALTER TABLE runs DROP COLUMN nodes", "ALTER TABLE runs DROP COLUMN regret", *WORLD_COLUMNS]
 OLDER = {
     1: ["DROP TABLE paths", "DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     2: ["DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     3: NEW_COLUMNS,
     4: WORLD_COLUMNS,
-    5: COVERAGE_COLUMN,
+    5: SERIES_COLUMN,
+    6: COVERAGE_COLUMN,
 }
-"""What each older version lacked (version 1 is activeslam 0.1.0's)."""
+"""What each older version lacked, or had instead (version 1 is activeslam 0.1.0's)."""
 
 
 def _as_kept_by(outcome, version):
     """``outcome`` as a store of ``version`` gives it back: without what it did not keep."""
-    unkept: dict[str, Any] = {"mapped_per_step": []}
+    unkept: dict[str, Any] = {"series": {}} if version < 6 else {}
     unkept |= (dict.fromkeys(METRICS) if version < 5 else {}) | ({"nodes": []} if version < 4 else {})
     return replace(outcome, **unkept)
 
@@ -157,7 +163,7 @@ def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
     path = tmp_path / "old.sqlite"
     _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "6"
+        assert store.meta()["schema_version"] == "7"
         assert store.outcomes() == [_as_kept_by(outcome, version)]
         store.put(newer := attempt(RunSpec("paper-3", "greedy", steps=4, seed=2).resolved()))
         assert store.outcomes()[1].nodes == newer.nodes == [3, 3, 3, 3]
@@ -413,3 +419,50 @@ def test_a_sweep_on_a_store_whose_sweep_ids_are_used_up_is_refused_unchanged(tmp
     assert err.count("\n") == 1
     assert _snapshot(path) == before
     assert main(["report", str(path)]) == 0  # what it holds is still read
+
+
+def test_a_version_6_store_read_without_upgrading_gives_its_coverage_as_a_series(tmp_path, outcome):
+    path = tmp_path / "old.sqlite"
+    _older(path, 6, outcome)
+    before = _snapshot(path)
+    with ResultStore(path, read_only=True) as store:
+        (back,) = store.outcomes()
+    assert back == outcome
+    assert back.series == {"mapped_per_step": [3, 3, 3, 3, 3]}
+    assert _snapshot(path) == before
+
+
+def test_a_series_a_later_observer_records_is_stored_without_a_schema_change(tmp_path, outcome):
+    """The ``series`` column holds every kept per-step series by name: one more (issue 26's
+    world error, say, ``null`` where not finite) round-trips as it is."""
+    more = replace(outcome, series={**outcome.series, "world_error": [None, 0.5, 0.25, 0.125, 0.0625]})
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        store.put(more)
+        (back,) = store.outcomes()
+        assert store.meta()["schema_version"] == str(SCHEMA_VERSION)
+    assert back == more
+    assert back.series["world_error"] == [None, 0.5, 0.25, 0.125, 0.0625]
+
+
+@pytest.mark.parametrize("version", range(1, SCHEMA_VERSION))
+def test_an_upgraded_store_has_the_tables_and_columns_of_a_new_one(version):
+    """The migrations and the tables of a new store come from one versioned list of columns:
+    laid out at any older version and upgraded, a store has what a new one has."""
+
+    def layout(statements):
+        with contextlib.closing(sqlite3.connect(":memory:")) as db:
+            for statement in statements:
+                db.execute(statement)
+            listed = db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'"
+            )
+            names = [row[0] for row in listed]
+            return {n: sorted(row[1:3] for row in db.execute(f"PRAGMA table_info({n})")) for n in names}
+
+    upgraded = [*schema.create_script(version)]
+    for older in range(version, SCHEMA_VERSION):
+        upgraded += schema.migration(older)
+    assert layout(upgraded) == layout(schema.create_script())
+    assert {n: sorted(c for c, _ in pairs) for n, pairs in layout(schema.create_script(version)).items()} == {
+        n: sorted(schema.columns_of(n, version)) for n in schema.tables_at(version)
+    }

@@ -13,16 +13,16 @@ import pytest
 
 from activeslam import ScenarioError, get_planner, load_scenario, simulate
 from activeslam.belief import Belief
-from activeslam.scenario import parse_scenario, scenario_from_tables
-from activeslam.world import (
+from activeslam.geometry import NOMINAL_RANGE
+from activeslam.metrics import (
     DEFAULT_PRIOR_STD,
-    UNLIMITED_RANGE_MARGIN,
     landmark_nees,
     map_rmse,
     path_length,
     robot_rmse,
     world_uncertainty,
 )
+from activeslam.scenario import parse_scenario, scenario_from_tables
 from test_scenario import GOOD
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
@@ -107,7 +107,7 @@ def test_bounds_default_to_the_landmarks_grown_by_the_sensor_range():
     scenario = parse_scenario(GOOD)
     np.testing.assert_array_equal(scenario.bounds, [[-30.0, -30.0], [37.0, 38.0]])
     unlimited = parse_scenario(GOOD.replace("max_range = 30.0\n", ""))
-    margin = UNLIMITED_RANGE_MARGIN
+    margin = NOMINAL_RANGE
     np.testing.assert_array_equal(unlimited.bounds, [[-margin, -margin], [7.0 + margin, 8.0 + margin]])
 
 

@@ -27,14 +27,15 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
+from activeslam.geometry import bounds_of, grid_points, range_or_nominal, with_virtual_landmarks
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
 from activeslam.lookahead_value import predictor as predictor_named
+from activeslam.metrics import MAX_PRIOR_STD
 from activeslam.models import Array
 from activeslam.options import boolean, integer, real_number
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import MAX_PRIOR_STD, bounds_of, grid_points, sensor_range, with_virtual_landmarks
 
 from .objectives import TRACE
 from .routes import Approach, steer
@@ -289,9 +290,6 @@ class Continuous(Hybrid):
 SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
-SPACING_WITHOUT_RANGE = 5.0
-"""The default ``spacing`` [m] of ``explore`` for a sensor without a ``max_range``
-(otherwise half of it)."""
 VIRTUAL_MAPS = ("grid", "none")
 """The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
@@ -300,7 +298,7 @@ class Explore(Hybrid):
     """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
 
     A relaxation of the paper's Assumption II (no new landmark will be observed): the
-    planner expects a landmark at each node of a grid (:func:`~activeslam.world.grid_points`,
+    planner expects a landmark at each node of a grid (:func:`~activeslam.geometry.grid_points`,
     at most ``spacing`` apart) over the world's bounds that the sensor has not yet
     covered, each with the covariance ``prior_std² I``, uncorrelated with everything, and
     searches ``U^h`` (hybrid's rule) over the real and virtual landmarks with the
@@ -310,7 +308,7 @@ class Explore(Hybrid):
 
     The grid is laid at the first decision for a problem, over its ``bounds`` (a
     scenario's ``[world] bounds`` or their default; for a problem without bounds,
-    :func:`~activeslam.world.default_bounds` of the belief's landmarks and robot); a point
+    :func:`~activeslam.geometry.default_bounds` of the belief's landmarks and robot); a point
     counts as seen once it is in the sensor's view from the estimated pose of a decision.
     The planner keeps that record between the decisions made for one problem object (one
     run: :func:`~activeslam.simulate.simulate` builds the run's problem once and plans
@@ -344,8 +342,8 @@ class Explore(Hybrid):
     virtual : str
         ``grid`` (default) or ``none``.
     spacing : float, optional
-        The grid's largest spacing [m]; default half the sensor's ``max_range`` (5 m for a
-        sensor without one).
+        The grid's largest spacing [m]; default half the sensor's ``max_range`` (of
+        :data:`~activeslam.geometry.NOMINAL_RANGE` for a sensor without one: 5 m).
     prior_std : float, optional
         Standard deviation [m] per coordinate of a virtual landmark; default the problem's
         ``prior_std`` (a scenario's ``[world] prior_std``, at which ``world_uncertainty``
@@ -401,8 +399,7 @@ class Explore(Hybrid):
             return np.empty((0, 2))
         pose, sensor = belief.robot_mean, problem.sensor
         if self._laid_for is not problem:
-            reach = sensor_range(sensor)
-            spacing = self.spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
+            spacing = self.spacing or 0.5 * range_or_nominal(sensor)
             self._grid = grid_points(bounds_of(problem, belief), spacing)
             self._unseen = np.ones(self._grid.shape[0], dtype=bool)
             self._laid_for, self._target = problem, None

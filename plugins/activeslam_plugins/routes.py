@@ -22,19 +22,12 @@ import numpy as np
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
+from activeslam.geometry import arrival_distance, bounds_of, range_or_nominal
 from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
 from activeslam.models import Array, wrap_angle
 from activeslam.options import boolean, integer, real_array, real_number
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import bounds_of, sensor_range
-
-UNLIMITED_REACH = 1.0
-"""The default ``reach`` [m] for a sensor without a ``max_range`` (otherwise half of it)."""
-
-UNLIMITED_SPACING = 10.0
-"""The default lane ``spacing`` [m] of ``lawnmower`` for a sensor without a ``max_range``
-(otherwise the range itself)."""
 
 LANE_TOLERANCE = 1e-9
 """Relative slack on whether the last lane fits inside the bounds, so that a height that
@@ -96,8 +89,8 @@ class RouteFollower(ABC):
     ----------
     reach : float or None
         The robot takes the next waypoint when its estimated position is within this
-        distance [m] of the current one; ``None``: half the sensor's ``max_range``, 1 m for
-        a sensor without one.
+        distance [m] of the current one; ``None``: :func:`~activeslam.geometry.arrival_distance`,
+        half the sensor's ``max_range`` (1 m for a sensor without one).
     loop : bool
         After the last waypoint, start again from the first (``true``) or keep steering to
         the last (``false``).
@@ -124,10 +117,7 @@ class RouteFollower(ABC):
 
     def reach_for(self, problem: PlanningProblem) -> float:
         """``reach``, or its default for the problem's sensor."""
-        if self.reach is not None:
-            return self.reach
-        radius = sensor_range(problem.sensor)
-        return UNLIMITED_REACH if radius is None else 0.5 * radius
+        return arrival_distance(problem.sensor) if self.reach is None else self.reach
 
     def following(self, index: int, count: int) -> int:
         """The waypoint after ``index`` of ``count``: the first again after the last with
@@ -225,14 +215,14 @@ class Lawnmower(RouteFollower):
     """Covers the world's bounds with a boustrophedon, lanes along x, steering as ``waypoints``.
 
     The lanes (:func:`boustrophedon`) are laid at the first decision over the problem's
-    ``bounds``, else over :func:`~activeslam.world.default_bounds` of the belief's
+    ``bounds``, else over :func:`~activeslam.geometry.default_bounds` of the belief's
     landmarks and robot, from the corner nearest the robot, and kept for the run.
 
     Parameters
     ----------
     spacing : float or None
-        Distance [m] between lanes; ``None``: the sensor's ``max_range``, 10 m for a sensor
-        without one.
+        Distance [m] between lanes; ``None``: the sensor's ``max_range``
+        (:data:`~activeslam.geometry.NOMINAL_RANGE`, 10 m, for a sensor without one).
     """
 
     name = "lawnmower"
@@ -243,9 +233,7 @@ class Lawnmower(RouteFollower):
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The lanes' waypoints over the problem's bounds, from the corner nearest the robot."""
-        spacing, radius = self.spacing, sensor_range(problem.sensor)
-        if spacing is None:
-            spacing = UNLIMITED_SPACING if radius is None else radius
+        spacing = range_or_nominal(problem.sensor) if self.spacing is None else self.spacing
         return boustrophedon(bounds_of(problem, belief), spacing, belief.robot_mean)
 
 

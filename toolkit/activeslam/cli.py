@@ -19,6 +19,8 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
+from .lookahead_value import RegretRecorder
+from .observers import Observer, OnStep
 from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
@@ -168,9 +170,10 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     _check_seeds(args)
     if args.plot:
         _check_writable("--plot", Path(args.plot))
+    observers: list[Observer] = []
     if args.regret_horizon is not None:
-        integer("--regret-horizon", args.regret_horizon, minimum=1)
-    scenario, run = _simulated(args, registry, regret_horizon=args.regret_horizon)
+        observers.append(RegretRecorder(integer("--regret-horizon", args.regret_horizon, minimum=1)))
+    scenario, run = _simulated(args, registry, observers=observers)
     if args.plot:
         from .plot import run_figure, save_figure
 
@@ -211,7 +214,7 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
     check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
     _check_seeds(args)
     beliefs: list[Any] = []
-    scenario, run = _simulated(args, registry, on_step=lambda k, belief: beliefs.append(belief))
+    scenario, run = _simulated(args, registry, observers=[OnStep(lambda k, belief: beliefs.append(belief))])
     frames = animate(
         run,
         beliefs,

@@ -8,6 +8,9 @@ and III): the regret is never negative, and zero where greedy's sequence is opti
 
 The *predictors* are what a planner has at hand before it looks further than one step;
 :data:`PREDICTORS` lists them, each with the direction in which a decision is contested.
+
+A run records the regret at every decision when a :class:`RegretRecorder` observes it
+(``simulate(..., observers=[RegretRecorder(N)])``; a sweep's ``regret_horizon``).
 """
 
 from __future__ import annotations
@@ -23,6 +26,9 @@ from .belief import Belief
 from .errors import ConfigurationError
 from .lookahead import LookaheadEngine
 from .models import ROBOT_DIM, Array
+from .observers import RunStart, Step
+from .options import integer
+from .planning import Objective, Planner
 
 RANGE_BEARING_DIM = 2
 """Observation size of a range–bearing sensor (the bearing-only ratio needs one)."""
@@ -192,3 +198,48 @@ def predictor(name: Any) -> Predictor:
     if not isinstance(name, str) or name not in PREDICTORS:
         raise ConfigurationError(f"predictor must be one of {', '.join(PREDICTORS)}, got {name!r}")
     return PREDICTORS[name]
+
+
+def objective_of(planner: Planner) -> Objective:
+    """What ``planner`` minimises (its ``objective``), else the default objective."""
+    own = getattr(planner, "objective", None)
+    if isinstance(own, Objective):
+        return own
+    from .registry import default_registry
+    from .specs import DEFAULT_OBJECTIVE
+
+    made: Objective = default_registry().create("objective", DEFAULT_OBJECTIVE)
+    return made
+
+
+class RegretRecorder:
+    """An observer of a run (:mod:`activeslam.observers`) that records, at every decision,
+    greedy's regret at ``horizon`` (fewer where fewer steps are left) for the planner's
+    objective (:func:`objective_of`): the series ``regret``, one :class:`DecisionRegret`
+    per decision.
+
+    Parameters
+    ----------
+    horizon : int
+        ``N``, the steps greedy and the exhaustive search look ahead (at least 1).
+    """
+
+    def __init__(self, horizon: Any) -> None:
+        self.horizon = integer("regret_horizon", horizon, minimum=1)
+        self._engine: LookaheadEngine | None = None
+        self._records: list[DecisionRegret] = []
+
+    def start(self, run: RunStart) -> None:
+        """The engine that judges this run's decisions, on its problem and objective."""
+        self._engine, self._records = LookaheadEngine(run.problem, objective_of(run.planner)), []
+
+    def observe(self, step: Step) -> None:
+        """The regret of the decision at ``step`` (none at the last step)."""
+        if step.steps_left > 0 and self._engine is not None:
+            self._records.append(
+                decision_regret(self._engine, step.belief, min(self.horizon, step.steps_left))
+            )
+
+    def results(self) -> dict[str, tuple[DecisionRegret, ...]]:
+        """``{"regret": records}``, decision by decision."""
+        return {"regret": tuple(self._records)}

@@ -140,3 +140,36 @@ class SensorModel(Protocol):
     def inverse_jacobians(self, pose: Array, z: Array) -> tuple[Array, Array]:
         """``(G_robot[..., m, 2, 3], G_z[..., m, 2, obs_dim])`` of :meth:`inverse`."""
         ...
+
+
+@runtime_checkable
+class RangeLimitedSensor(Protocol):
+    """Optional capability of a :class:`SensorModel`: it sees no landmark farther than
+    ``max_range`` [m] (``None``: unlimited). Planners that scale a length by the range and
+    figures that draw the sensor's footprint read it through :func:`max_range_of`."""
+
+    max_range: float | None
+
+
+@runtime_checkable
+class FieldOfViewSensor(Protocol):
+    """Optional capability of a :class:`SensorModel`: it sees only within ``field_of_view``
+    [rad] centred on the heading (``None``: all around); read through :func:`field_of_view_of`."""
+
+    field_of_view: float | None
+
+
+def max_range_of(sensor: SensorModel) -> float | None:
+    """The sensor's ``max_range`` [m] (:class:`RangeLimitedSensor`), or ``None`` for a
+    sensor that has none (unlimited)."""
+    if isinstance(sensor, RangeLimitedSensor) and sensor.max_range is not None:
+        return float(sensor.max_range)
+    return None
+
+
+def field_of_view_of(sensor: SensorModel) -> float | None:
+    """The sensor's ``field_of_view`` [rad] (:class:`FieldOfViewSensor`), or ``None`` for a
+    sensor that sees all around."""
+    if isinstance(sensor, FieldOfViewSensor) and sensor.field_of_view is not None:
+        return float(sensor.field_of_view)
+    return None

@@ -11,9 +11,9 @@ import numpy as np
 
 from .belief import Belief
 from .errors import ConfigurationError
+from .metrics import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 from .models import Array, MotionModel, SensorModel
 from .options import real_number
-from .world import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 
 
 def check_box(controls: Array, lower: Array, upper: Array) -> None:
@@ -60,8 +60,8 @@ def checked_bounds(bounds: Any) -> Array:
 class PlanningProblem:
     """The models, the finite control set ``U`` (``(c, control_dim)``) a planner uses and,
     optionally, a box ``[lower, upper]`` of feasible controls around ``U`` for planners that
-    choose controls outside ``U`` (``continuous``) and the world's bounds for planners that
-    explore (``explore``, ``lawnmower``)."""
+    choose controls outside ``U`` and the world's bounds for planners that cover or
+    explore the world."""
 
     motion: MotionModel
     sensor: SensorModel
@@ -75,7 +75,8 @@ class PlanningProblem:
     bounds`` or their default), or ``None`` where unknown."""
     prior_std: float = DEFAULT_PRIOR_STD
     """How uncertain [m, per coordinate] a landmark not yet mapped is taken to be (a
-    scenario's ``[world] prior_std``), for planners that expect landmarks (``explore``)."""
+    scenario's ``[world] prior_std``), for planners that expect landmarks where none has
+    been seen yet."""
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)
@@ -130,7 +131,7 @@ class PlanResult:
     """The planned controls ``(L, control_dim)``, ``sequence[0] == control``."""
     sequence_indices: tuple[int, ...] | None
     """Row indices of ``sequence`` in ``U``; ``None`` when the sequence is not made of rows
-    of ``U`` (a continuous planner's)."""
+    of ``U`` (a planner's that chooses inside the box)."""
     objective: float | None
     """Predicted objective after the last planned step, or ``None`` if not predicted."""
     nodes: int
@@ -138,8 +139,8 @@ class PlanResult:
     seconds: float
     """Wall-clock time of the decision."""
     details: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
-    """Planner-specific figures of the decision (``continuous``: ``discrete_objective``,
-    ``iterations``), JSON-ready; ``activeslam plan --json`` adds them to its record."""
+    """Planner-specific figures of the decision (the search's own counts, say), JSON-ready;
+    ``activeslam plan --json`` adds them to its record."""
 
     @classmethod
     def from_indices(
@@ -270,7 +271,7 @@ class StochasticPlanner(Planner, Protocol):
 
 @runtime_checkable
 class ProblemCheckingPlanner(Planner, Protocol):
-    """A planner whose options depend on the problem (``circular``'s row of ``U``, say).
+    """A planner whose options depend on the problem (a row of ``U`` it is told to apply, say).
 
     Optional part of the protocol: a sweep file is checked whole before anything runs, and
     :meth:`check_problem` lets it refuse, with one line naming the planner and scenario,

@@ -21,12 +21,11 @@ from matplotlib.ticker import MaxNLocator, PercentFormatter
 
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
-from .models import Array, SensorModel
+from .models import Array, SensorModel, field_of_view_of, max_range_of
 from .options import integer
 from .registry import Registry, default_registry, get_objective
 from .runs import OWN_METRIC
 from .simulate import Run
-from .world import sensor_range
 
 TRUTH_COLOR = "black"
 ROBOT_COLOR = "tab:orange"
@@ -79,22 +78,22 @@ def _legend_marker(ax: Axes, label: str, **style: Any) -> None:
 
 def _draw_footprint(ax: Axes, sensor: SensorModel, pose: Array, reach: float) -> None:
     """The region ``sensor`` sees from ``pose``: its ``max_range`` and ``field_of_view``
-    (read with ``getattr``, as any sensor may have them), out to ``reach`` when the range is
+    (the optional capabilities :class:`~activeslam.models.RangeLimitedSensor` and
+    :class:`~activeslam.models.FieldOfViewSensor`), out to ``reach`` when the range is
     unlimited; nothing when it has neither."""
-    max_range = sensor_range(sensor)
-    field_of_view = getattr(sensor, "field_of_view", None)
+    max_range, field_of_view = max_range_of(sensor), field_of_view_of(sensor)
     if max_range is None and field_of_view is None:
         return
-    half_angle = 180.0 if field_of_view is None else min(math.degrees(float(field_of_view)) / 2, 180.0)
+    half_angle = 180.0 if field_of_view is None else min(math.degrees(field_of_view) / 2, 180.0)
     heading = math.degrees(float(pose[2]))
     parts = [
-        "unlimited range" if max_range is None else f"range {float(max_range):g} m",
+        "unlimited range" if max_range is None else f"range {max_range:g} m",
         *([] if field_of_view is None else [f"field of view {2 * half_angle:.0f}°"]),
     ]
     ax.add_patch(
         Wedge(
             (float(pose[0]), float(pose[1])),
-            reach if max_range is None else float(max_range),
+            reach if max_range is None else max_range,
             heading - half_angle,
             heading + half_angle,
             facecolor=to_rgba(SENSOR_COLOR, 0.1),
@@ -127,8 +126,9 @@ def draw_run(
     run
         The run.
     sensor
-        The run's sensor; its range and field of view (attributes ``max_range`` and
-        ``field_of_view``, ``None`` for unlimited) are drawn when it has either.
+        The run's sensor; its range and field of view
+        (:func:`~activeslam.models.max_range_of`, :func:`~activeslam.models.field_of_view_of`)
+        are drawn when it has either.
     title
         The axes' title; by default planner, scenario, seed, steps and final trace(P)/M.
     confidence
@@ -244,8 +244,8 @@ def run_until(run: Run, k: int, belief: Belief) -> Run:
     k
         The last step kept, ``0 … N``.
     belief
-        The belief at step ``k``, as :func:`~activeslam.simulate.simulate` hands it to
-        ``on_step``.
+        The belief at step ``k``, as :func:`~activeslam.simulate.simulate` shows it to
+        its observers (:class:`~activeslam.observers.OnStep`).
 
     Returns
     -------
@@ -265,11 +265,9 @@ def run_until(run: Run, k: int, belief: Belief) -> Run:
         run,
         controls=run.controls[:k],
         control_indices=run.control_indices[:k],
-        true_poses=run.true_poses[: k + 1],
-        est_poses=run.est_poses[: k + 1],
-        robot_covs=run.robot_covs[: k + 1],
-        trace=run.trace[: k + 1],
-        states=run.states[: k + 1],
+        series={
+            name: values[: k + 1 if len(values) == steps + 1 else k] for name, values in run.series.items()
+        },
         planning_seconds=run.planning_seconds[:k],
         final_belief=belief,
     )
@@ -354,7 +352,8 @@ def animate(
         The run, of ``N`` steps.
     beliefs
         The ``N + 1`` beliefs of the run, ``k = 0 … N``; collect them with
-        ``simulate(…, on_step=lambda k, belief: beliefs.append(belief))``.
+        ``simulate(…, observers=[OnStep(lambda k, belief: beliefs.append(belief))])``
+        (:class:`~activeslam.observers.OnStep`).
     path
         The file: ``.gif`` (Pillow) or ``.mp4`` (needs ``ffmpeg`` on the ``PATH``).
     sensor

@@ -1,4 +1,5 @@
-"""Refine a control sequence inside a box of controls: the second stage of ``continuous``.
+"""Refine a control sequence inside a box of controls: the second stage of a
+planner that searches ``U`` first.
 
 The objective is the look-ahead engine's zero-innovation rollout of the whole sequence
 (:meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls`), minimised over the

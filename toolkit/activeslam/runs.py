@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigurationError
+from .lookahead_value import RegretRecorder
+from .metrics import METRICS
 from .registry import Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
 from .specs import DEFAULT_OBJECTIVE, REQUIRED, PlannerSpec
-from .world import METRICS
 
 OWN_METRIC = "objective"
 """The report metric meaning "each run's own objective at the end"."""
@@ -217,10 +218,18 @@ class RunSummary:
     """Length of the true path [m]."""
     final_world_uncertainty: float | None = None
     """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped
-    (:func:`~activeslam.world.world_uncertainty`)."""
-    mapped_per_step: list[int] = field(default_factory=list)
-    """Landmarks in the belief at each step ``k = 0 … N`` (empty when read back from a
-    store older than schema version 6, which did not keep them)."""
+    (:func:`~activeslam.metrics.world_uncertainty`)."""
+    series: dict[str, list[Any]] = field(default_factory=dict)
+    """The per-step series that studies keep (:data:`~activeslam.observers.KEPT_SERIES`),
+    by name: each a list of one number (``None`` where not finite) per step ``k = 0 … N``.
+    A series is missing when read back from a store that did not keep it."""
+
+    @property
+    def mapped_per_step(self) -> list[int]:
+        """Landmarks in the belief at each step ``k = 0 … N`` (empty when read back from a
+        store older than schema version 6, which did not keep them)."""
+        counts: list[int] = self.series.get("mapped_per_step", [])
+        return counts
 
     @property
     def median_decision_seconds(self) -> float:
@@ -233,7 +242,7 @@ class RunSummary:
         return self.final_objectives.get(self.spec.objective)
 
     def world_metrics(self) -> dict[str, float | int | None]:
-        """The whole-world metrics by name (:data:`activeslam.world.METRICS`)."""
+        """The whole-world metrics by name (:data:`activeslam.metrics.METRICS`)."""
         return {name: getattr(self, name) for name in METRICS}
 
     def result(self) -> dict[str, Any]:
@@ -247,7 +256,7 @@ class RunSummary:
             "states": self.states,
             "nodes": self.nodes,
             "regret": self.regret,
-            "mapped_per_step": self.mapped_per_step,
+            "series": self.series,
         } | self.world_metrics()
 
 
@@ -289,9 +298,8 @@ def full_run(spec: RunSpec, registry: Registry | None = None) -> Run:
     planner = (registry or default_registry()).create(
         "planner", spec.planner, **spec.planner_options(registry)
     )
-    return simulate(
-        scenario, planner, steps=spec.steps, seed=spec.seed, regret_horizon=spec.regret_horizon or None
-    )
+    observers = [RegretRecorder(spec.regret_horizon)] if spec.regret_horizon else []
+    return simulate(scenario, planner, steps=spec.steps, seed=spec.seed, observers=observers)
 
 
 def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
@@ -325,7 +333,7 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         landmark_nees=world["landmark_nees"],
         path_length=world["path_length"],
         final_world_uncertainty=world["final_world_uncertainty"],
-        mapped_per_step=run.mapped_per_step.tolist(),
+        series=run.kept_series(),
     )
 
 

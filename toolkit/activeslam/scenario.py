@@ -18,12 +18,13 @@ import numpy as np
 from .belief import Belief
 from .errors import ConfigurationError, ScenarioError, UnknownComponentError
 from .files import builtin_names, parse_toml, read_toml
+from .geometry import default_bounds
+from .metrics import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import integer, real_array, real_number
 from .planning import PlanningProblem, check_box, checked_bounds
 from .registry import Registry, default_registry
-from .world import DEFAULT_PRIOR_STD, MAX_PRIOR_STD, default_bounds
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     # table: (required keys, optional keys)
@@ -70,18 +71,18 @@ class Scenario:
     """The TOML tables as read, for records and stable keys."""
     bounds: Array
     """``[[x_min, y_min], [x_max, y_max]]`` of the world [m]: ``[world] bounds``, or
-    :func:`~activeslam.world.default_bounds`."""
+    :func:`~activeslam.geometry.default_bounds`."""
     control_box: tuple[Array, Array] | None = None
     """``(lower, upper)`` from ``[controls] lower/upper``, around ``controls``; or ``None``."""
     prior_std: float = DEFAULT_PRIOR_STD
     """``[world] prior_std`` [m]: how uncertain a landmark not yet mapped counts in
-    :func:`~activeslam.world.world_uncertainty`."""
+    :func:`~activeslam.metrics.world_uncertainty`."""
 
     @cached_property
     def problem(self) -> PlanningProblem:
         """The models, control set, box of controls and world a planner works with: one
-        object per scenario (planners that keep a record through a run, such as
-        ``explore``, key it on the problem object)."""
+        object per scenario (planners that keep a record through a run may key
+        it on the problem object)."""
         lower, upper = self.control_box or (None, None)
         return PlanningProblem(
             self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std
@@ -321,7 +322,7 @@ def _read_bounds(
     world: Mapping[str, Any], landmarks: Array, pose: Array, sensor: SensorModel, source: str
 ) -> Array:
     """``[[x_min, y_min], [x_max, y_max]]`` of ``[world] bounds``, holding every landmark;
-    without it, :func:`~activeslam.world.default_bounds`."""
+    without it, :func:`~activeslam.geometry.default_bounds`."""
     if "bounds" not in world:
         return default_bounds(landmarks, pose, sensor)
     try:

@@ -4,6 +4,9 @@ One step: the planner picks ``u_k`` from the belief at ``k``; the truth moves wi
 ``u_k``; the sensor observes from the new true pose; the filter predicts with ``u_k`` and
 updates. Noise is drawn from the seed before the loop, the same whatever the planner
 does (common random numbers), so planners compare pair by pair on one seed.
+
+What a run records of each step is up to its observers (:mod:`activeslam.observers`):
+the standard series of every run, and any the caller adds.
 """
 
 from __future__ import annotations
@@ -11,24 +14,26 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from . import world
+from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
-from .lookahead import LookaheadEngine
-from .lookahead_value import DecisionRegret, decision_regret
-from .models import LANDMARK_DIM, ROBOT_DIM, Array
-from .options import integer
-from .planning import Objective, Planner, PlanningProblem, PlanResult, StochasticPlanner
+from .models import Array
+from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
+from .planning import Planner, PlanningProblem, PlanResult, StochasticPlanner
 from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from .lookahead_value import DecisionRegret
 
 PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
 """The independent random streams of a run, each derived from its seed alone."""
@@ -45,16 +50,6 @@ class Run:
     """``(N, control_dim)`` controls applied."""
     control_indices: Array
     """``(N,)`` their rows in ``U``; ``-1`` for a control of the box that is no row of ``U``."""
-    true_poses: Array
-    """``(N+1, 3)``."""
-    est_poses: Array
-    """``(N+1, 3)``."""
-    robot_covs: Array
-    """``(N+1, 3, 3)`` pose covariance blocks."""
-    trace: Array
-    """``(N+1,)`` ``trace(P_k|k)``."""
-    states: Array
-    """``(N+1,)`` number of states ``M`` at each step."""
     planning_seconds: Array
     """``(N,)`` time of each decision."""
     nodes: Array
@@ -62,10 +57,55 @@ class Run:
     landmarks: Array
     """``(m, 2)`` true landmark positions."""
     final_belief: Belief
-    regret: tuple[DecisionRegret, ...] | None = None
-    """Greedy's regret at each decision (``simulate(..., regret_horizon=N)``), else ``None``."""
-    prior_std: float = world.DEFAULT_PRIOR_STD
+    series: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    """What the run's observers recorded, by name (:mod:`activeslam.observers`): the
+    standard per-step series (:data:`~activeslam.observers.STANDARD_SERIES`), read also
+    as the attributes below, and those of the observers passed to :func:`simulate`."""
+    prior_std: float = metrics.DEFAULT_PRIOR_STD
     """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty`."""
+
+    @property
+    def true_poses(self) -> Array:
+        """``(N+1, 3)`` true poses."""
+        return np.asarray(self.series["true_poses"])
+
+    @property
+    def est_poses(self) -> Array:
+        """``(N+1, 3)`` estimated poses."""
+        return np.asarray(self.series["est_poses"])
+
+    @property
+    def robot_covs(self) -> Array:
+        """``(N+1, 3, 3)`` pose covariance blocks."""
+        return np.asarray(self.series["robot_covs"])
+
+    @property
+    def trace(self) -> Array:
+        """``(N+1,)`` ``trace(P_k|k)``."""
+        return np.asarray(self.series["trace"])
+
+    @property
+    def states(self) -> Array:
+        """``(N+1,)`` number of states ``M`` at each step."""
+        return np.asarray(self.series["states"])
+
+    @property
+    def mapped_per_step(self) -> Array:
+        """``(N+1,)`` landmarks in the belief at each step ``k = 0 … N``: how the map grew,
+        for coverage over time."""
+        return np.asarray(self.series["mapped_per_step"])
+
+    @property
+    def regret(self) -> tuple[DecisionRegret, ...] | None:
+        """Greedy's regret at each decision, for a run observed by a
+        :class:`~activeslam.lookahead_value.RegretRecorder`, else ``None``."""
+        found: tuple[DecisionRegret, ...] | None = self.series.get("regret")
+        return found
+
+    def kept_series(self) -> dict[str, list[Any]]:
+        """The standard series that studies keep
+        (:data:`~activeslam.observers.KEPT_SERIES`), JSON-ready."""
+        return {kind.name: json_series(self.series[kind.name]) for kind in STANDARD_SERIES if kind.kept}
 
     @property
     def final_trace(self) -> float:
@@ -83,45 +123,39 @@ class Run:
         return len(self.final_belief.landmark_ids)
 
     @property
-    def mapped_per_step(self) -> Array:
-        """``(N+1,)`` landmarks in the belief at each step ``k = 0 … N`` (from :attr:`states`):
-        how the map grew, for coverage over time."""
-        return np.asarray((self.states - ROBOT_DIM) // LANDMARK_DIM, dtype=int)
-
-    @property
     def num_landmarks(self) -> int:
-        """Landmarks in the world."""
+        """Landmarks in the metrics."""
         return int(self.landmarks.shape[0])
 
     @property
     def map_rmse(self) -> float:
         """RMSE of the mapped landmarks' final positions [m] (NaN when none is mapped)."""
-        return world.map_rmse(self.final_belief, self.landmarks)
+        return metrics.map_rmse(self.final_belief, self.landmarks)
 
     @property
     def robot_rmse(self) -> float:
         """RMSE of the estimated robot position over ``k = 0 … N`` [m]."""
-        return world.robot_rmse(self.est_poses, self.true_poses)
+        return metrics.robot_rmse(self.est_poses, self.true_poses)
 
     @property
     def landmark_nees(self) -> float:
         """Final NEES of the mapped landmarks jointly (χ² with ``2·mapped`` degrees of freedom)."""
-        return world.landmark_nees(self.final_belief, self.landmarks)
+        return metrics.landmark_nees(self.final_belief, self.landmarks)
 
     @property
     def path_length(self) -> float:
         """Length of the true path [m]."""
-        return world.path_length(self.true_poses)
+        return metrics.path_length(self.true_poses)
 
     @property
     def final_world_uncertainty(self) -> float:
         """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped."""
-        return world.world_uncertainty(self.final_belief, self.num_landmarks, self.prior_std)
+        return metrics.world_uncertainty(self.final_belief, self.num_landmarks, self.prior_std)
 
     def world_metrics(self) -> dict[str, float | int | None]:
         """The whole-world metrics by name (``None`` where not finite), as JSON and stores keep them."""
         values: dict[str, float | int | None] = {"mapped": self.mapped, "landmarks": self.num_landmarks}
-        for name in world.MEASURES:
+        for name in metrics.MEASURES:
             value = float(getattr(self, name))
             values[name] = value if math.isfinite(value) else None
         return values
@@ -145,7 +179,7 @@ class Run:
             "nodes": self.nodes.tolist(),
             "final_belief": self.final_belief.summary(),
             **self.world_metrics(),
-            "mapped_per_step": self.mapped_per_step.tolist(),
+            **self.kept_series(),
             "regret": None if self.regret is None else [r.to_dict() for r in self.regret],
         }
 
@@ -236,8 +270,7 @@ def simulate(
     steps: int | None = None,
     seed: int = 0,
     progress: bool = False,
-    on_step: Callable[[int, Belief], None] | None = None,
-    regret_horizon: int | None = None,
+    observers: Sequence[Observer] = (),
 ) -> Run:
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
@@ -258,12 +291,11 @@ def simulate(
         stochastic planner's stream.
     progress
         Show a progress bar (tqdm) over the steps.
-    on_step
-        Called as ``on_step(k, belief)`` with the belief at every ``k = 0 … N``, e.g. to
-        keep them for :func:`activeslam.plot.animate`.
-    regret_horizon
-        Also record, at every decision, greedy's regret at this horizon (fewer where fewer
-        steps are left) for the planner's objective (:mod:`activeslam.lookahead_value`).
+    observers
+        Watch the run besides the standard series (:mod:`activeslam.observers`): e.g.
+        ``OnStep(callback)``, called with the belief at every ``k = 0 … N``, or
+        :class:`~activeslam.lookahead_value.RegretRecorder`, greedy's regret at every
+        decision. What they record is in :attr:`Run.series` by name.
 
     Returns
     -------
@@ -273,8 +305,10 @@ def simulate(
     Raises
     ------
     ConfigurationError
-        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps``,
-        ``seed`` or ``regret_horizon`` is not a valid integer, or the planner returns a control not in ``U``.
+        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps`` or
+        ``seed`` is not a valid integer, an observer is no
+        :class:`~activeslam.observers.Observer`, two observers record a series of one name,
+        or the planner returns a control not in ``U``.
     FilterError
         If a filter step would leave an invalid estimate; the message names the step ``k``
         it would have produced.
@@ -288,8 +322,7 @@ def simulate(
         raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    if regret_horizon is not None:
-        regret_horizon = integer("regret_horizon", regret_horizon, minimum=1)
+    watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
     chooser = copy.deepcopy(planner)
     if isinstance(chooser, StochasticPlanner):
         chooser.use_rng(run_stream(seed, PLANNER_STREAM))
@@ -299,28 +332,21 @@ def simulate(
     truth = scenario.pose.copy()
     with at_step(0):
         ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
-    true_poses, est_poses, robot_covs, traces, states = [], [], [], [], []
     controls, indices, seconds, nodes = [], [], [], []
-    regrets: list[DecisionRegret] = []
-    judge = None if regret_horizon is None else LookaheadEngine(problem, objective_of(chooser))
+    started_run = RunStart(scenario, problem, chooser, horizon, seed)
+    for observer in watching:
+        observer.start(started_run)
 
     def record(k: int) -> None:
-        belief = ekf.belief
-        true_poses.append(truth)
-        est_poses.append(belief.robot_mean)
-        robot_covs.append(belief.robot_cov)
-        traces.append(float(np.trace(belief.cov)))
-        states.append(belief.num_states)
-        if on_step is not None:
-            on_step(k, belief)
+        step = Step(k, horizon - k, ekf.belief, truth)
+        for observer in watching:
+            observer.observe(step)
 
     record(0)
     name = getattr(chooser, "name", type(chooser).__name__)
     for k in tqdm(
         range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
     ):
-        if judge is not None and regret_horizon is not None:
-            regrets.append(decision_regret(judge, ekf.belief, min(regret_horizon, horizon - k)))
         started = time.perf_counter()
         result = chooser.plan(ekf.belief, horizon - k, problem)
         seconds.append(time.perf_counter() - started)
@@ -341,27 +367,10 @@ def simulate(
         seed=seed,
         controls=np.array(controls),
         control_indices=np.array(indices, dtype=int),
-        true_poses=np.array(true_poses),
-        est_poses=np.array(est_poses),
-        robot_covs=np.array(robot_covs),
-        trace=np.array(traces),
-        states=np.array(states, dtype=int),
         planning_seconds=np.array(seconds),
         nodes=np.array(nodes, dtype=np.int64),
         landmarks=scenario.landmarks.copy(),
         final_belief=ekf.belief,
-        regret=None if judge is None else tuple(regrets),
+        series=MappingProxyType(collected(watching)),
         prior_std=scenario.prior_std,
     )
-
-
-def objective_of(planner: Planner) -> Objective:
-    """What ``planner`` minimises (its ``objective``), else the default objective."""
-    own = getattr(planner, "objective", None)
-    if isinstance(own, Objective):
-        return own
-    from .registry import default_registry
-    from .specs import DEFAULT_OBJECTIVE
-
-    made: Objective = default_registry().create("objective", DEFAULT_OBJECTIVE)
-    return made

@@ -86,7 +86,7 @@ class PlannerCapabilities:
     given as that option, and runs and sweeps pass the run's objective through it."""
     discrete: bool = True
     """Whether its controls are rows of ``U`` (with ``sequence_indices``); a planner with
-    ``discrete=False`` chooses controls inside the problem's box (``continuous``), and the
+    ``discrete=False`` chooses controls inside the problem's box, and the
     conformance kit checks that instead."""
 
 

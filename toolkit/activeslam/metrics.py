@@ -1,0 +1,77 @@
+"""Whole-world metrics of a run: how much of the world was mapped, how well, at what cost.
+
+``trace(P)`` and ``trace(P)/M`` count only the states in the belief, so a robot that maps
+fewer landmarks looks better on them. :func:`world_uncertainty` counts every landmark of
+the world instead, an unmapped one at a stated prior variance per coordinate, so runs
+that mapped different numbers of landmarks compare on one scale.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .belief import Belief
+from .models import LANDMARK_DIM, ROBOT_DIM, Array
+
+DEFAULT_PRIOR_STD = 10.0
+"""Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
+:func:`world_uncertainty` counts a landmark the belief does not hold."""
+MAX_PRIOR_STD = 1e6
+"""Largest ``prior_std`` [m] (a coordinate's magnitude bound)."""
+
+
+COUNTS = ("mapped", "landmarks")
+"""The whole-world metrics that are counts: landmarks mapped at the end, and in the world."""
+MEASURES = ("map_rmse", "robot_rmse", "landmark_nees", "path_length", "final_world_uncertainty")
+"""The whole-world metrics that are real numbers (``None`` where not finite, e.g. the
+map RMSE of a run that mapped nothing)."""
+METRICS = COUNTS + MEASURES
+"""Every whole-world metric by the name ``simulate --json``, the store and
+:class:`~activeslam.runs.RunSummary` give it."""
+
+
+def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float:
+    """``trace(P)`` plus ``2 · prior_std²`` for each of the world's ``landmarks`` that
+    ``belief`` has not mapped: the trace over the robot and every landmark of the world."""
+    unmapped = landmarks - len(belief.landmark_ids)
+    return float(np.trace(belief.cov)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+def landmark_errors(belief: Belief, truth: Array) -> Array:
+    """``(n, 2)`` estimate minus truth of each mapped landmark, in slot order
+    (``truth`` is ``(m, 2)``, indexed by landmark id)."""
+    return belief.landmark_means - truth[list(belief.landmark_ids)]
+
+
+def map_rmse(belief: Belief, truth: Array) -> float:
+    """``sqrt(mean ‖m̂ᵢ − mᵢ‖²)`` over the mapped landmarks [m]; NaN when none is mapped."""
+    errors = landmark_errors(belief, truth)
+    if errors.shape[0] == 0:
+        return math.nan
+    return float(np.sqrt(np.mean(np.sum(errors**2, axis=1))))
+
+
+def landmark_nees(belief: Belief, truth: Array) -> float:
+    """``eᵀ P_LL⁻¹ e`` of the stacked errors ``e`` of the mapped landmarks with their joint
+    covariance ``P_LL``: χ² with ``2·n`` degrees of freedom for a consistent filter. NaN
+    when none is mapped or ``P_LL`` is singular."""
+    errors = landmark_errors(belief, truth).ravel()
+    if errors.size == 0:
+        return math.nan
+    cov = belief.cov[ROBOT_DIM:, ROBOT_DIM:]
+    if np.linalg.matrix_rank(cov) < errors.size:
+        return math.nan
+    return float(errors @ np.linalg.solve(cov, errors))
+
+
+def robot_rmse(est_poses: Array, true_poses: Array) -> float:
+    """``sqrt(mean_k ‖p̂_k − p_k‖²)`` of the position (x, y) over every step ``k = 0 … N`` [m]."""
+    errors = est_poses[:, :2] - true_poses[:, :2]
+    return float(np.sqrt(np.mean(np.sum(errors**2, axis=1))))
+
+
+def path_length(poses: Array) -> float:
+    """Length of the polyline through the positions (x, y) of ``poses`` [m]."""
+    return float(np.sum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)))
