@@ -22,8 +22,17 @@ from activeslam import (
     get_sensor_model,
     simulate,
 )
+from activeslam.geometry import ARRIVAL_WITHOUT_RANGE, NOMINAL_RANGE, arrival_distance, range_or_nominal
 from activeslam.lookahead import LookaheadEngine
-from activeslam.models import MotionModel, SensorModel, wrap_angle
+from activeslam.models import (
+    FieldOfViewSensor,
+    MotionModel,
+    RangeLimitedSensor,
+    SensorModel,
+    field_of_view_of,
+    max_range_of,
+    wrap_angle,
+)
 from activeslam.scenario import scenario_from_tables
 from test_scenario import GOOD
 
@@ -133,3 +142,26 @@ def test_odometry_runs_in_closed_loop_and_both_engine_backends_agree():
     ]
     assert searches[0].indices == searches[1].indices
     assert searches[0].objective == pytest.approx(searches[1].objective, rel=1e-9)
+
+
+def test_the_optional_sensor_capabilities_are_read_through_their_protocols():
+    limited = get_sensor_model(
+        "range_bearing", noise_std=[0.5, 0.02], max_range=5.0, field_of_view=math.pi / 2
+    )
+    unlimited = get_sensor_model("range_bearing", noise_std=[0.5, 0.02])
+    assert isinstance(limited, RangeLimitedSensor)
+    assert isinstance(limited, FieldOfViewSensor)
+    assert (max_range_of(limited), field_of_view_of(limited)) == (5.0, math.pi / 2)
+    assert (max_range_of(unlimited), field_of_view_of(unlimited)) == (None, None)
+    assert (range_or_nominal(limited), range_or_nominal(unlimited)) == (5.0, NOMINAL_RANGE)
+    assert (arrival_distance(limited), arrival_distance(unlimited)) == (2.5, ARRIVAL_WITHOUT_RANGE)
+
+    class Bare:  # a plugin's sensor that has neither attribute: unlimited, all around
+        pass
+
+    assert not isinstance(Bare(), RangeLimitedSensor)
+    assert (max_range_of(Bare()), field_of_view_of(Bare()), range_or_nominal(Bare())) == (
+        None,
+        None,
+        NOMINAL_RANGE,
+    )

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
 from activeslam.cli import main
 from activeslam.consistency import nees_study
-from activeslam.observers import OnStep
+from activeslam.observers import STANDARD_SERIES, OnStep, PerStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.simulate import draw_noise
 from activeslam.testing.strategies import scenarios
@@ -156,3 +156,59 @@ def test_run_record_is_json_ready():
     assert record["final_trace"] == pytest.approx(record["trace"][-1])
     assert record["final_trace_per_state"] == pytest.approx(record["trace"][-1] / record["states"])
     assert is_psd(run.final_belief.cov)
+
+
+class DistanceTravelled(PerStep):
+    """A per-step series as a later issue adds one: the true distance travelled so far."""
+
+    name = "distance_travelled"
+    kept = True
+
+    def value(self, step):
+        if step.k == 0:
+            self._last, self._total = step.true_pose, 0.0
+        self._total += float(np.hypot(*(step.true_pose - self._last)[:2]))
+        self._last = step.true_pose
+        return self._total
+
+
+def test_an_observer_records_a_series_of_its_own_and_starts_afresh_each_run():
+    scenario, observer = load_scenario("paper-3"), DistanceTravelled()
+    first = simulate(scenario, get_planner("greedy"), steps=6, seed=1, observers=[observer])
+    again = simulate(scenario, get_planner("greedy"), steps=6, seed=1, observers=[observer])
+    travelled = first.series["distance_travelled"]
+    assert travelled.shape == (7,)
+    assert travelled[0] == 0.0
+    assert travelled[-1] == pytest.approx(first.path_length, rel=EXACT_TOLERANCE)
+    np.testing.assert_array_equal(again.series["distance_travelled"], travelled)
+    assert "distance_travelled" not in first.to_dict()  # kept only once it is a standard series
+
+
+def test_the_standard_series_are_what_the_run_saw_at_each_step():
+    seen = []
+    run = simulate(
+        load_scenario("paper-7"),
+        get_planner("greedy"),
+        steps=5,
+        seed=2,
+        observers=[OnStep(lambda k, b: seen.append(b))],
+    )
+    assert sorted(run.series) == sorted(kind.name for kind in STANDARD_SERIES)
+    np.testing.assert_array_equal(run.states, [b.num_states for b in seen])
+    np.testing.assert_array_equal(run.mapped_per_step, (run.states - 3) // 2)
+    np.testing.assert_array_equal(run.est_poses, [b.robot_mean for b in seen])
+    np.testing.assert_array_equal(run.trace, [np.trace(b.cov) for b in seen])
+    assert run.regret is None
+    assert run.kept_series() == {"mapped_per_step": run.mapped_per_step.tolist()}
+
+
+def test_observers_that_are_none_or_record_one_name_twice_are_refused():
+    scenario = load_scenario("paper-3")
+    with pytest.raises(ConfigurationError, match=r"^observers\[1\] must be an Observer"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=[OnStep(print), print])
+
+    class Again(DistanceTravelled):
+        name = "trace"
+
+    with pytest.raises(ConfigurationError, match="two observers of the run record a series named 'trace'"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=[Again()])
