@@ -204,6 +204,8 @@ def test_the_standard_series_are_what_the_run_saw_at_each_step():
 
 def test_observers_that_are_none_or_record_one_name_twice_are_refused():
     scenario = load_scenario("paper-3")
+    with pytest.raises(ConfigurationError, match=r"^observers must be a list of Observers"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=OnStep(print))
     with pytest.raises(ConfigurationError, match=r"^observers\[1\] must be an Observer"):
         simulate(scenario, get_planner("greedy"), steps=2, observers=[OnStep(print), print])
 

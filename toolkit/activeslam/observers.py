@@ -204,8 +204,10 @@ class OnStep:
 
 
 def checked_observers(observers: Sequence[Any]) -> tuple[Observer, ...]:
-    """``observers`` as a tuple; :class:`ConfigurationError` naming the first that is no
-    :class:`Observer`."""
+    """``observers`` as a tuple; :class:`ConfigurationError` unless it is a list or tuple,
+    naming the first that is no :class:`Observer`."""
+    if not isinstance(observers, list | tuple):
+        raise ConfigurationError(f"observers must be a list of Observers, got {observers!r}")
     for i, observer in enumerate(observers):
         if not isinstance(observer, Observer):
             raise ConfigurationError(
