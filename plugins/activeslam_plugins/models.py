@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from activeslam import hookimpl
-from activeslam.errors import ConfigurationError
 from activeslam.models import Array, wrap_angle
-from activeslam.options import real_array, real_number
+from activeslam.options import Configurable, Option
 from activeslam.specs import MotionModelSpec, SensorModelSpec
 
 MAX_DT = 1e3
@@ -27,37 +25,38 @@ MAX_MOTION_NOISE_STD = 1e3
 solve ill-conditioned and 1e9 the compiled look-ahead divide by zero."""
 
 
-def independent_noise(noise_std: Any, dim: int) -> tuple[Array, Array]:
-    """The option ``noise_std`` checked (``dim`` entries, each from 0 to
-    ``MAX_MOTION_NOISE_STD``) and the diagonal covariance it gives, read-only."""
-    std = real_array("noise_std", noise_std, (dim,), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD)
+def independent_noise(default: tuple[float, ...], doc: str) -> Option:
+    """The declaration of a motion model's ``noise_std``: one standard deviation per noise
+    coordinate (as many as ``default`` has), each from 0 to ``MAX_MOTION_NOISE_STD``."""
+    return Option(
+        "array", default, doc, shape=(len(default),), nonnegative=True, magnitude=MAX_MOTION_NOISE_STD
+    )
+
+
+def diagonal_covariance(std: Array) -> Array:
+    """``diag(std²)``, read-only."""
     cov = np.diag(std**2)
-    std.flags.writeable = cov.flags.writeable = False
-    return std, cov
+    cov.flags.writeable = False
+    return cov
 
 
-class Unicycle:
+class Unicycle(Configurable):
     """Rotate-then-translate unicycle, eq. (18): ``u = [v, γ]``, noise ``[δv, δγ]``.
 
     ``x' = x + (v+δv) T cos(φ + (γ+δγ) T)``, likewise ``y'`` with ``sin``, and
     ``φ' = φ + (γ+δγ) T``.
-
-    Parameters
-    ----------
-    dt : float
-        Sampling time ``T`` [s], at most ``MAX_DT`` (1000 s).
-    noise_std : pair of float
-        Standard deviations ``[σ_v, σ_γ]`` of the speed [m/s] and turn-rate [rad/s] noise,
-        each at most ``MAX_MOTION_NOISE_STD`` (1000).
     """
 
     name = "unicycle"
     control_dim = 2
     noise_dim = 2
+    dt = Option("number", 1.0, "Sampling time T [s].", positive=True, maximum=MAX_DT)
+    noise_std = independent_noise(
+        (0.1, 0.05), "Standard deviations [σ_v, σ_γ] of the speed [m/s] and turn-rate [rad/s] noise."
+    )
 
-    def __init__(self, dt: Any = 1.0, noise_std: Any = (0.1, 0.05)) -> None:
-        self.dt = real_number("dt", dt, maximum=MAX_DT, strictly_positive=True)
-        self.noise_std, self._noise_cov = independent_noise(noise_std, self.noise_dim)
+    def __post_init__(self) -> None:
+        self._noise_cov = diagonal_covariance(self.noise_std)
 
     @property
     def noise_cov(self) -> Array:
@@ -102,26 +101,23 @@ class Unicycle:
         return f1, f2
 
 
-class Odometry:
+class Odometry(Configurable):
     """Pose increments in the robot frame: ``u = [Δx, Δy, Δθ]``, additive noise ``[δx, δy, δθ]``.
 
     With ``d = u + δ``: ``x' = x + cos φ·d_x − sin φ·d_y``, ``y' = y + sin φ·d_x + cos φ·d_y``,
     ``φ' = φ + d_θ``: the odometry motion model of the RIEKF active-SLAM setting, whose noise
     is given per coordinate of the increment rather than on speed and turn rate.
-
-    Parameters
-    ----------
-    noise_std : triple of float
-        Standard deviations ``[σ_x, σ_y, σ_θ]`` of the increment's noise [m, m, rad], each
-        at most ``MAX_MOTION_NOISE_STD`` (1000).
     """
 
     name = "odometry"
     control_dim = 3
     noise_dim = 3
+    noise_std = independent_noise(
+        (0.03, 0.03, 0.02), "Standard deviations [σ_x, σ_y, σ_θ] of the increment's noise [m, m, rad]."
+    )
 
-    def __init__(self, noise_std: Any = (0.03, 0.03, 0.02)) -> None:
-        self.noise_std, self._noise_cov = independent_noise(noise_std, self.noise_dim)
+    def __post_init__(self) -> None:
+        self._noise_cov = diagonal_covariance(self.noise_std)
 
     @property
     def noise_cov(self) -> Array:
@@ -163,47 +159,36 @@ class Odometry:
         return f1, f2
 
 
-class RangeBearing:
+class RangeBearing(Configurable):
     """Range and bearing to each landmark, eq. (20), with optional range and field of view.
 
     Bearing is ``atan2(dy, dx) − φ`` wrapped to (−π, π]; ``R = diag(σ_r², σ_θ²)``.
-
-    Parameters
-    ----------
-    noise_std : pair of float
-        Standard deviations ``[σ_r, σ_θ]`` of range [m] and bearing [rad], each at least
-        ``MIN_NOISE_STD`` (1e-6) and at most ``MAX_SENSOR_NOISE_STD`` (1e6).
-    max_range : float, optional
-        Landmarks farther than this [m] are not seen (default: no limit).
-    field_of_view : float, optional
-        Full angle [rad] of the sensor's view, centred on the heading, at most 2π
-        (default: all around).
     """
 
     name = "range_bearing"
     obs_dim = 2
+    noise_std = Option(
+        "array",
+        (0.2, 0.02),
+        "Standard deviations [σ_r, σ_θ] of range [m] and bearing [rad].",
+        shape=(2,),
+        positive=True,
+        magnitude=MAX_SENSOR_NOISE_STD,
+        minimum=MIN_NOISE_STD,
+    )
+    max_range = Option(
+        "number", None, "Landmarks farther than this [m] are not seen; unset: no limit.", positive=True
+    )
+    field_of_view = Option(
+        "number",
+        None,
+        "Full angle [rad] of the sensor's view, centred on the heading; unset: all around.",
+        positive=True,
+        maximum=2.0 * math.pi,
+    )
 
-    def __init__(
-        self,
-        noise_std: Any = (0.2, 0.02),
-        max_range: Any = None,
-        field_of_view: Any = None,
-    ) -> None:
-        self.noise_std = real_array(
-            "noise_std", noise_std, (2,), positive=True, magnitude=MAX_SENSOR_NOISE_STD
-        )
-        if np.any(self.noise_std < MIN_NOISE_STD):
-            raise ConfigurationError(f"noise_std must be at least {MIN_NOISE_STD:g}, got {noise_std!r}")
-        self.max_range = (
-            None if max_range is None else real_number("max_range", max_range, strictly_positive=True)
-        )
-        self.field_of_view = (
-            None
-            if field_of_view is None
-            else real_number("field_of_view", field_of_view, maximum=2.0 * math.pi, strictly_positive=True)
-        )
-        self._noise_cov = np.diag(self.noise_std**2)
-        self._noise_cov.flags.writeable = False
+    def __post_init__(self) -> None:
+        self._noise_cov = diagonal_covariance(self.noise_std)
 
     @property
     def noise_cov(self) -> Array:

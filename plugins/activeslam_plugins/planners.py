@@ -27,32 +27,23 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
-from activeslam.lookahead_value import predictor as predictor_named
+from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
+from activeslam.lookahead_value import PREDICTORS
 from activeslam.models import Array
-from activeslam.options import boolean, integer, real_number
-from activeslam.planning import Objective, PlanningProblem, PlanResult
+from activeslam.options import Configurable, Option, integer
+from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 from activeslam.world import MAX_PRIOR_STD, bounds_of, grid_points, sensor_range, with_virtual_landmarks
 
-from .objectives import TRACE
 from .routes import Approach, steer
 
 
-class Circular:
-    """The baseline path: the same control from ``U`` at every step (a circle for a unicycle).
-
-    Parameters
-    ----------
-    index : int
-        Row of ``U`` driven at every step (negative counts from the end).
-    """
+class Circular(Configurable):
+    """The baseline path: the same control from ``U`` at every step (a circle for a unicycle)."""
 
     name = "circular"
-
-    def __init__(self, index: Any = 0) -> None:
-        self.index = integer("index", index)
+    index = Option("integer", 0, "Row of U driven at every step (negative counts from the end).")
 
     def check_problem(self, problem: PlanningProblem) -> None:
         """:class:`ConfigurationError` unless ``index`` is a row of the problem's ``U``
@@ -75,37 +66,18 @@ class Circular:
         )
 
 
-class LookaheadPlanner(ABC):
+class LookaheadPlanner(Configurable, ABC):
     """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
 
-    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`).
-
-    Parameters
-    ----------
-    objective : Objective
-        What the search minimises at the end of its horizon (default trace(P)).
-    max_memory_mb : float
-        Bound on the working memory of one search, in MiB.
-    max_nodes : int
-        Largest search tree (predicted filter steps) allowed; a larger one is refused at once.
+    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`). The
+    objective is an object; the registry that builds the planner by name resolves it, and
+    fills in its default objective when none is given.
     """
 
     name = "lookahead"
-
-    def __init__(
-        self,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        if objective is not None and not isinstance(objective, Objective):
-            raise ConfigurationError(
-                f"objective must be an Objective (resolve a name with activeslam.get_objective), "
-                f"got {objective!r}"
-            )
-        self.objective: Objective = TRACE if objective is None else objective
-        self.max_memory_mb = real_number("max_memory_mb", max_memory_mb, strictly_positive=True)
-        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
+    objective = Option("objective", doc="What the search minimises at the end of its horizon.")
+    max_memory_mb = MAX_MEMORY_MB
+    max_nodes = MAX_NODES
 
     @abstractmethod
     def horizon_for(self, steps_left: int) -> int:
@@ -181,25 +153,10 @@ class NStep(LookaheadPlanner):
 
 
 class Hybrid(LookaheadPlanner):
-    """§V.D: receding horizon ``N0`` while more than ``N0`` steps are left, then shrinking.
-
-    Parameters
-    ----------
-    horizon : int
-        ``N0``, the steps searched while more than ``N0`` are left.
-    """
+    """§V.D: receding horizon ``N0`` while more than ``N0`` steps are left, then shrinking."""
 
     name = "hybrid"
-
-    def __init__(
-        self,
-        horizon: Any = 3,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        super().__init__(objective, max_memory_mb, max_nodes)
-        self.horizon = integer("horizon", horizon, minimum=1)
+    horizon = Option("integer", 3, "N0, the steps searched while more than N0 are left.", minimum=1)
 
     def horizon_for(self, steps_left: int) -> int:
         """``N0`` while ``steps_left > N0``, then ``steps_left``."""
@@ -224,31 +181,19 @@ class Continuous(Hybrid):
     objective (:func:`activeslam.refine.refine`); the first control is applied. The plan
     is never worse than the discrete optimum, and its controls need not be rows of ``U``
     (``sequence_indices`` is ``None``).
-
-    Parameters
-    ----------
-    horizon : int
-        ``N0``, the steps searched and refined while more than ``N0`` are left.
-    iterations : int
-        Most L-BFGS-B iterations of one refinement.
-    tolerance : float
-        L-BFGS-B's ftol and gtol: the refinement stops below this relative decrease or gradient.
     """
 
     name = "continuous"
-
-    def __init__(
-        self,
-        horizon: Any = 3,
-        objective: Objective | None = None,
-        iterations: Any = 50,
-        tolerance: Any = 1e-8,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        super().__init__(horizon, objective, max_memory_mb, max_nodes)
-        self.iterations = integer("iterations", iterations, minimum=1)
-        self.tolerance = real_number("tolerance", tolerance, strictly_positive=True)
+    horizon = Option(
+        "integer", 3, "N0, the steps searched and refined while more than N0 are left.", minimum=1
+    )
+    iterations = Option("integer", 50, "Most L-BFGS-B iterations of one refinement.", minimum=1)
+    tolerance = Option(
+        "number",
+        1e-8,
+        "L-BFGS-B's ftol and gtol: the refinement stops below this relative decrease or gradient.",
+        positive=True,
+    )
 
     def check_problem(self, problem: PlanningProblem) -> None:
         """:class:`ConfigurationError` unless the problem has a box of controls."""
@@ -292,8 +237,6 @@ sensor sees nothing at distance 0)."""
 SPACING_WITHOUT_RANGE = 5.0
 """The default ``spacing`` [m] of ``explore`` for a sensor without a ``max_range``
 (otherwise half of it)."""
-VIRTUAL_MAPS = ("grid", "none")
-"""The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
 
 class Explore(Hybrid):
@@ -335,28 +278,39 @@ class Explore(Hybrid):
     step); ``details`` gives ``virtual_landmarks`` (how many joined the search),
     ``frontier`` (whether the decision headed for an unseen point, then ``target``) and
     otherwise ``objective_with_virtual`` (the searched objective). With ``virtual =
-    "none"`` the planner is ``hybrid``, decision for decision.
-
-    Parameters
-    ----------
-    horizon : int
-        ``N0``, the steps searched while more than ``N0`` are left.
-    virtual : str
-        ``grid`` (default) or ``none``.
-    spacing : float, optional
-        The grid's largest spacing [m]; default half the sensor's ``max_range`` (5 m for a
-        sensor without one).
-    prior_std : float, optional
-        Standard deviation [m] per coordinate of a virtual landmark; default the problem's
-        ``prior_std`` (a scenario's ``[world] prior_std``, at which ``world_uncertainty``
-        counts the landmarks not mapped).
-    frontier : bool
-        Head for the nearest unseen point where the search sees none (default true).
-    max_virtual : int
-        Most virtual landmarks in one search (the state grows by two per landmark).
+    "none"`` the planner is ``hybrid``, decision for decision. An unset ``prior_std`` is
+    the problem's (a scenario's ``[world] prior_std``, at which ``world_uncertainty``
+    counts the landmarks not mapped).
     """
 
     name = "explore"
+    virtual = Option(
+        "choice",
+        "grid",
+        "The virtual map: a grid over the unseen ground, or none (hybrid).",
+        choices=("grid", "none"),
+    )
+    spacing = Option(
+        "number",
+        None,
+        "The grid's largest spacing [m]; unset: half the sensor's max_range "
+        f"({SPACING_WITHOUT_RANGE:g} m without one).",
+        positive=True,
+    )
+    prior_std = Option(
+        "number",
+        None,
+        "Standard deviation [m] per coordinate of a virtual landmark; unset: the problem's prior_std.",
+        positive=True,
+        maximum=MAX_PRIOR_STD,
+    )
+    frontier = Option("boolean", True, "Head for the nearest unseen point where the search sees none.")
+    max_virtual = Option(
+        "integer",
+        200,
+        "Most virtual landmarks in one search (the state grows by two per landmark).",
+        minimum=1,
+    )
     _laid_for: PlanningProblem | None = None
     """The problem the grid was laid for (set on the instance at its first decision)."""
     _grid: Array = np.empty((0, 2))
@@ -368,31 +322,6 @@ class Explore(Hybrid):
     _approach = Approach()
     """How the approach to ``_target`` goes (a new one on the instance with each target;
     this class-level one is never updated, since a target is set before it is read)."""
-
-    def __init__(
-        self,
-        horizon: Any = 3,
-        virtual: Any = "grid",
-        spacing: Any = None,
-        prior_std: Any = None,
-        frontier: Any = True,
-        max_virtual: Any = 200,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        super().__init__(horizon, objective, max_memory_mb, max_nodes)
-        if virtual not in VIRTUAL_MAPS:
-            raise ConfigurationError(f"virtual must be one of {', '.join(VIRTUAL_MAPS)}, got {virtual!r}")
-        self.virtual = virtual
-        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
-        self.prior_std = (
-            None
-            if prior_std is None
-            else real_number("prior_std", prior_std, strictly_positive=True, maximum=MAX_PRIOR_STD)
-        )
-        self.frontier = boolean("frontier", frontier)
-        self.max_virtual = integer("max_virtual", max_virtual, minimum=1)
 
     def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
         """``(k, 2)`` the grid points still unseen, after marking those in view from the
@@ -479,44 +408,32 @@ class Adaptive(LookaheadPlanner):
     The deep search starts again from the root: the engine keeps no tree between searches,
     and the first level is at most ``1/h`` of its nodes.
 
-    Parameters
-    ----------
-    max_horizon : int
-        The deepest search.
-    predictor : str
-        One of :data:`~activeslam.lookahead_value.PREDICTORS`; the default, ``agreement``,
-        ranked decisions by greedy's regret best in ``docs/lookahead-value.md``.
-    threshold : float
-        Contested where the predictor is below it (``margin``, ``spread``, ``agreement``) or
-        above it (the others): with ``agreement`` (0 or 1) the default 0.5 deepens where the
-        two-step search disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens
-        and a huge value always does.
-    keep_plan : bool
-        Where a decision is not contested and the last deep search's plan has controls
-        left, apply its next one instead of greedy's (the plan is kept within one run:
-        :func:`~activeslam.simulate.simulate` runs a private copy of the planner).
+    The predictor is one of :data:`~activeslam.lookahead_value.PREDICTORS`; the default,
+    ``agreement``, ranked decisions by greedy's regret best in ``docs/lookahead-value.md``.
+    With ``agreement`` (0 or 1) the default threshold 0.5 deepens where the two-step search
+    disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens and a huge value
+    always does. With ``keep_plan`` the plan is kept within one run
+    (:func:`~activeslam.simulate.simulate` runs a private copy of the planner).
     """
 
     name = "adaptive"
+    max_horizon = Option("integer", 3, "The deepest search.", minimum=1)
+    predictor = Option(
+        "choice", "agreement", "What says whether a decision is contested.", choices=PREDICTORS
+    )
+    threshold = Option(
+        "number",
+        0.5,
+        "Contested where the predictor is below it (margin, spread, agreement) or above it (the others).",
+    )
+    keep_plan = Option(
+        "boolean",
+        False,
+        "Where a decision is not contested, apply the next control left of the last deep search's plan.",
+    )
     _kept: tuple[int, ...] = ()
     """The controls left of the last deep search's plan (set on the instance)."""
     _kept_objective: float | None = None
-
-    def __init__(
-        self,
-        max_horizon: Any = 3,
-        predictor: Any = "agreement",
-        threshold: Any = 0.5,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-        keep_plan: Any = False,
-    ) -> None:
-        super().__init__(objective, max_memory_mb, max_nodes)
-        self.keep_plan = boolean("keep_plan", keep_plan)
-        self.max_horizon = integer("max_horizon", max_horizon, minimum=1)
-        self.predictor = predictor_named(predictor)
-        self.threshold = real_number("threshold", threshold)
 
     def horizon_for(self, steps_left: int) -> int:
         """The deepest search: ``max_horizon`` while more steps are left, then the steps left."""

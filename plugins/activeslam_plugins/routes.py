@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 import time
 from abc import ABC, abstractmethod
-from typing import Any
 
 import numpy as np
 
@@ -24,7 +23,7 @@ from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
 from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
 from activeslam.models import Array, wrap_angle
-from activeslam.options import boolean, integer, real_array, real_number
+from activeslam.options import Configurable, Option, integer
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 from activeslam.world import bounds_of, sensor_range
@@ -83,7 +82,7 @@ class Approach:
         return self.stalled > PATIENCE
 
 
-class RouteFollower(ABC):
+class RouteFollower(Configurable, ABC):
     """Steers towards the current waypoint of a route, taking the next one within ``reach``.
 
     The route is laid at the first decision for a problem object and, with the index of
@@ -91,19 +90,19 @@ class RouteFollower(ABC):
     :func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
     private copy of the planner); another problem starts the route again. A waypoint the
     robot comes no nearer to in :data:`PATIENCE` decisions is passed over, as if reached.
-
-    Parameters
-    ----------
-    reach : float or None
-        The robot takes the next waypoint when its estimated position is within this
-        distance [m] of the current one; ``None``: half the sensor's ``max_range``, 1 m for
-        a sensor without one.
-    loop : bool
-        After the last waypoint, start again from the first (``true``) or keep steering to
-        the last (``false``).
     """
 
     name = "route"
+    reach = Option(
+        "number",
+        None,
+        "Take the next waypoint within this distance [m] of the current one; unset: half the "
+        f"sensor's max_range ({UNLIMITED_REACH:g} m without one).",
+        positive=True,
+    )
+    loop = Option(
+        "boolean", True, "After the last waypoint, start again from the first (else keep to the last)."
+    )
     _laid_for: PlanningProblem | None = None
     """The problem the route was laid for (set on the instance at its first decision)."""
     _route: Array = np.empty((0, 2))
@@ -113,10 +112,6 @@ class RouteFollower(ABC):
     _approach = Approach()
     """How the approach to the current waypoint goes (a new one on the instance with each
     waypoint; this class-level one is never updated, since the first decision replaces it)."""
-
-    def __init__(self, reach: Any = None, loop: Any = True) -> None:
-        self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)
-        self.loop = boolean("loop", loop)
 
     @abstractmethod
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
@@ -172,23 +167,16 @@ class RouteFollower(ABC):
 
 
 class Waypoints(RouteFollower):
-    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does.
-
-    Parameters
-    ----------
-    waypoints : list of [x, y]
-        The points [m] to visit, in order (at least one).
-    """
+    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does."""
 
     name = "waypoints"
+    waypoints = Option(
+        "array", doc="The [x, y] points [m] to visit, in order (at least one).", shape=(None, 2)
+    )
 
-    def __init__(self, waypoints: Any, reach: Any = None, loop: Any = True) -> None:
-        super().__init__(reach, loop)
-        points = real_array("waypoints", waypoints, (None, 2))
-        if points.shape[0] == 0:
+    def __post_init__(self) -> None:
+        if self.waypoints.shape[0] == 0:
             raise ConfigurationError("waypoints must hold at least one [x, y] point, got none")
-        points.flags.writeable = False
-        self.waypoints = points
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The given waypoints."""
@@ -227,19 +215,15 @@ class Lawnmower(RouteFollower):
     The lanes (:func:`boustrophedon`) are laid at the first decision over the problem's
     ``bounds``, else over :func:`~activeslam.world.default_bounds` of the belief's
     landmarks and robot, from the corner nearest the robot, and kept for the run.
-
-    Parameters
-    ----------
-    spacing : float or None
-        Distance [m] between lanes; ``None``: the sensor's ``max_range``, 10 m for a sensor
-        without one.
     """
 
     name = "lawnmower"
-
-    def __init__(self, spacing: Any = None, reach: Any = None, loop: Any = True) -> None:
-        super().__init__(reach, loop)
-        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
+    spacing = Option(
+        "number",
+        None,
+        f"Distance [m] between lanes; unset: the sensor's max_range ({UNLIMITED_SPACING:g} m without one).",
+        positive=True,
+    )
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The lanes' waypoints over the problem's bounds, from the corner nearest the robot."""

@@ -19,12 +19,11 @@ import numpy as np
 
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
-from .options import integer, parse_option, real_number
+from .options import Option, integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
 from .scenario import Scenario, builtin_scenarios, load_scenario
 from .simulate import Run, simulate
-from .specs import DEFAULT_OBJECTIVE, REQUIRED, OptionDoc
 from .sweepfile import MAX_SEED
 
 
@@ -85,13 +84,19 @@ def _progress_wanted(args: argparse.Namespace) -> bool:
     return not args.json and sys.stderr.isatty()
 
 
-def _option_record(option: OptionDoc) -> dict[str, Any]:
-    """An option as JSON: a default only where it has one (``required`` says which)."""
-    record: dict[str, Any] = {"name": option.name, "required": option.default is REQUIRED}
-    if option.default is not REQUIRED:
+def _option_record(option: Option) -> dict[str, Any]:
+    """An option as JSON, from its declaration: a default only where it has one
+    (``required`` says which), its type and bounds or choices, and its one-line doc."""
+    record: dict[str, Any] = {"name": option.name, "required": option.required}
+    if not option.required:
         record["default"] = _jsonable(option.default)
-    record["description"] = option.description
-    return record
+    return record | _jsonable(option.constraints()) | {"description": option.doc}
+
+
+def _option_text(option: Option) -> str:
+    """An option's line in the listing for people: its doc, then what it takes."""
+    takes = option.describe()
+    return f"{option.doc} [{takes}]" if takes and option.doc else option.doc or takes
 
 
 def _jsonable(value: Any) -> Any:
@@ -123,19 +128,24 @@ def command_plugins(args: argparse.Namespace, registry: Registry) -> int:
             "name": e.spec.name,
             "origin": e.origin,
             "description": e.spec.description,
-            "options": [_option_record(o) for o in e.spec.options()],
+            "options": registry.options(e.spec),
         }
         for e in registry.listing()
     ]
     if args.json:
-        print(_json(entries, indent=2))
+        print(_json([e | {"options": [_option_record(o) for o in e["options"]]} for e in entries], indent=2))
         return 0
     rows = []
     for e in entries:
         rows.append([e["kind"], e["name"], e["origin"], e["description"]])
         for option in e["options"]:
-            default = "(required)" if option["required"] else f"= {json.dumps(option['default'])}"
-            rows.append(["", f"  {option['name']} {default}", "", option["description"]])
+            if option.required:
+                default = "(required)"
+            elif option.default is None:
+                default = "(unset)"
+            else:
+                default = f"= {json.dumps(_jsonable(option.default))}"
+            rows.append(["", f"  {option.name} {default}", "", _option_text(option)])
     _print_table(rows, ["kind", "name / option", "origin", "description"])
     return 0
 
@@ -217,7 +227,7 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
         beliefs,
         args.out,
         sensor=scenario.sensor,
-        objective=args.objective or _options(args.option).get("objective", DEFAULT_OBJECTIVE),
+        objective=args.objective or _options(args.option).get("objective"),
         registry=registry,
         fps=args.fps,
         dpi=args.dpi,

@@ -42,7 +42,7 @@ from ._compiled import ahead_of_time_kernels
 from .belief import Belief
 from .errors import ConfigurationError, SearchTooLargeError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
-from .options import integer, real_number
+from .options import Option, integer, one_of
 from .planning import DiagonalObjective, Objective, PlanningProblem
 
 TIE_TOLERANCE = 1e-12
@@ -59,6 +59,24 @@ VISIBILITY_ARRAYS = 8
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
 m = 7, ``|U| = 7`` on one core); a larger search is refused before it starts."""
+
+MAX_MEMORY_MB = Option(
+    "number",
+    DEFAULT_MEMORY_MB,
+    "Bound on the working memory of one search, in MiB.",
+    positive=True,
+    name="max_memory_mb",
+)
+"""The engine's ``max_memory_mb``, declared once: the engine checks it, and a planner that
+passes it on declares this as its option."""
+MAX_NODES = Option(
+    "integer",
+    DEFAULT_MAX_NODES,
+    "Largest search tree (predicted filter steps) allowed; a larger one is refused at once.",
+    minimum=1,
+    name="max_nodes",
+)
+"""The engine's ``max_nodes``, declared once, as :data:`MAX_MEMORY_MB` is."""
 
 BACKENDS = ("numpy", "numba")
 
@@ -297,11 +315,9 @@ class NumbaAlgebra:
 
 def algebra(problem: PlanningProblem, backend: str) -> Algebra:
     """The covariance algebra of ``backend`` (``numpy`` or ``numba``)."""
-    if backend == "numpy":
+    if one_of("backend", backend, BACKENDS) == "numpy":
         return NumpyAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
-    if backend == "numba":
-        return NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
-    raise ConfigurationError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov)
 
 
 @dataclass(frozen=True)
@@ -350,8 +366,8 @@ class LookaheadEngine:
     ) -> None:
         self.problem = problem
         self.objective = objective
-        self.max_bytes = real_number("max_memory_mb", max_memory_mb, strictly_positive=True) * 2**20
-        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
+        self.max_bytes = MAX_MEMORY_MB.check(max_memory_mb) * 2**20
+        self.max_nodes: int = MAX_NODES.check(max_nodes)
         self.backend = backend
         self.algebra = algebra(problem, backend)
 

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from .belief import Belief
-from .errors import ConfigurationError
 from .lookahead import LookaheadEngine
 from .models import ROBOT_DIM, Array
+from .options import one_of
 
 RANGE_BEARING_DIM = 2
 """Observation size of a range–bearing sensor (the bearing-only ratio needs one)."""
@@ -189,6 +189,5 @@ def measure_all(engine: LookaheadEngine, belief: Belief) -> dict[str, float]:
 
 def predictor(name: Any) -> Predictor:
     """The predictor called ``name``; a :class:`ConfigurationError` naming the known ones."""
-    if not isinstance(name, str) or name not in PREDICTORS:
-        raise ConfigurationError(f"predictor must be one of {', '.join(PREDICTORS)}, got {name!r}")
-    return PREDICTORS[name]
+    found: Predictor = one_of("predictor", name, PREDICTORS)
+    return found

@@ -1,10 +1,16 @@
-"""Checks for the keyword options of components; each error names the option."""
+"""The keyword options of components: their declarations (:class:`Option`, on a
+:class:`Configurable`) and the checks they run, each error naming the option."""
 
 from __future__ import annotations
 
+import inspect
 import math
+import re
 import tomllib
-from typing import Any
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,9 +68,10 @@ def real_array(
     nonnegative: bool = False,
     positive: bool = False,
     magnitude: float | None = None,
+    minimum: float | None = None,
 ) -> NDArray[np.float64]:
     """``value`` as a finite float array of ``shape`` (``None`` matches any length), each
-    entry within ±``magnitude`` if given."""
+    entry within ±``magnitude`` and at least ``minimum`` if given."""
     try:
         if not _all_numbers(value):
             raise ValueError("text and booleans are not numbers")
@@ -86,6 +93,8 @@ def real_array(
         raise ConfigurationError(f"{name} must be positive, got {value!r}")
     if magnitude is not None and np.any(np.abs(array) > magnitude):
         raise ConfigurationError(f"{name} must lie within ±{magnitude:g}, got {value!r}")
+    if minimum is not None and np.any(array < minimum):
+        raise ConfigurationError(f"{name} must be at least {minimum:g}, got {value!r}")
     return array
 
 
@@ -110,3 +119,246 @@ def parse_option(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw
     return key, value
+
+
+def one_of(name: str, value: Any, choices: Collection[str] | Mapping[str, Any]) -> Any:
+    """``value`` if it is one of ``choices`` (for a mapping, what it maps ``value`` to), else
+    :class:`ConfigurationError` naming ``name`` and listing the choices."""
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigurationError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+    return choices[value] if isinstance(choices, Mapping) else value
+
+
+REQUIRED: Any = inspect.Parameter.empty
+"""The :attr:`Option.default` of an option that must be given."""
+
+OPTION_KINDS = ("integer", "number", "boolean", "choice", "array", "objective", "any")
+"""What an option holds; ``any`` is an option a factory takes without declaring it."""
+
+_MARKUP = re.compile(r"``|:[a-z]+:`|\n")
+
+
+@dataclass(frozen=True)
+class Option:
+    """One keyword option of a component, declared once: its kind, default, bounds or
+    choices and one line of plain-text doc.
+
+    The component's constructor checks the value with :meth:`check` (each error one line
+    naming the option); ``activeslam plugins`` and its ``--json``, the docs' option tables
+    and the registry's messages read the same declaration. Declared as a class attribute
+    of a :class:`Configurable`, it takes the attribute's name, and the instance's
+    attribute holds the checked value.
+
+    A default of ``None`` means "unset": ``None`` is then accepted, and the doc says what
+    the component does without a value.
+    """
+
+    kind: str
+    """One of :data:`OPTION_KINDS`."""
+    default: Any = REQUIRED
+    """The value used when the option is not given; :data:`REQUIRED` when it must be."""
+    doc: str = ""
+    """One line of plain text (no reST markup)."""
+    minimum: float | None = None
+    """Smallest value (``integer``, ``number``; each entry of an ``array``)."""
+    maximum: float | None = None
+    """Largest value (``integer``, ``number``)."""
+    positive: bool = False
+    """Strictly above zero (``number``; each entry of an ``array``)."""
+    nonnegative: bool = False
+    """Each entry at least zero (``array``)."""
+    magnitude: float | None = None
+    """Each entry within ± this (``array``)."""
+    shape: tuple[int | None, ...] | None = None
+    """The shape of an ``array`` (``None`` for an axis of any length)."""
+    choices: tuple[str, ...] | Mapping[str, Any] = ()
+    """The names a ``choice`` takes; for a mapping, the component gets what a name maps to."""
+    name: str = ""
+    """The option's keyword (given, or taken from the attribute it is declared as)."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in OPTION_KINDS:
+            raise ValueError(f"option kind must be one of {', '.join(OPTION_KINDS)}, got {self.kind!r}")
+        if _MARKUP.search(self.doc) or (self.kind != "any" and not self.doc.strip()):
+            raise ValueError(
+                f"option {self.name or '?'}: doc must be one line of plain text, got {self.doc!r}"
+            )
+        if (self.kind == "choice") != bool(self.choices):
+            raise ValueError(f"option {self.name or '?'}: choices are for (and needed by) a choice")
+        if (self.kind == "array") != (self.shape is not None):
+            raise ValueError(f"option {self.name or '?'}: a shape is for (and needed by) an array")
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        if self.name and self.name != name:
+            raise ValueError(f"option {self.name!r} is declared as {owner.__name__}.{name}")
+        object.__setattr__(self, "name", name)
+
+    @overload
+    def __get__(self, instance: None, owner: type) -> Option: ...
+    @overload
+    def __get__(self, instance: object, owner: type) -> Any: ...
+
+    def __get__(self, instance: object | None, owner: type) -> Any:
+        """The declaration, read from the class; an instance holds the value instead (set
+        by :class:`Configurable`), so this is reached from one only if it was never set."""
+        if instance is None:
+            return self
+        raise AttributeError(f"option {self.name!r} of {owner.__name__} was never set")
+
+    @property
+    def required(self) -> bool:
+        """Whether the option has no default."""
+        return self.default is REQUIRED
+
+    def check(self, value: Any) -> Any:
+        """``value`` checked and converted (an ``array`` as a read-only float array, a
+        mapped ``choice`` as what it maps to), or :class:`ConfigurationError` naming the option."""
+        name = self.name
+        if value is None and self.default is None:
+            return None
+        if self.kind == "integer":
+            bounds = {"minimum": _whole(self.minimum), "maximum": _whole(self.maximum)}
+            return integer(name, value, **bounds)
+        if self.kind == "number":
+            return real_number(
+                name, value, minimum=self.minimum, maximum=self.maximum, strictly_positive=self.positive
+            )
+        if self.kind == "boolean":
+            return boolean(name, value)
+        if self.kind == "choice":
+            return one_of(name, value, self.choices)
+        if self.kind == "array":
+            assert self.shape is not None
+            array = real_array(
+                name,
+                value,
+                self.shape,
+                nonnegative=self.nonnegative,
+                positive=self.positive,
+                magnitude=self.magnitude,
+                minimum=self.minimum,
+            )
+            array.flags.writeable = False
+            return array
+        if self.kind == "objective":
+            from .planning import Objective
+
+            if not isinstance(value, Objective):
+                raise ConfigurationError(
+                    f"{name} must be an Objective (resolve a name with activeslam.get_objective), "
+                    f"got {value!r}"
+                )
+        return value
+
+    def describe(self) -> str:
+        """What the option takes, in a few words: ``integer ≥ 1``, ``one of grid, none``,
+        ``2 numbers, each from 0 to 1000``."""
+        if self.kind in ("choice", "boolean", "objective", "any"):
+            text = {
+                "choice": f"one of {', '.join(self.choices)}",
+                "boolean": "true or false",
+                "objective": "an objective's name",
+                "any": "",
+            }[self.kind]
+        elif self.kind == "array":
+            assert self.shape is not None
+            if len(self.shape) == 1 and self.shape[0] is not None:
+                what = f"{self.shape[0]} numbers"
+            else:
+                what = (
+                    "array of numbers, shape ("
+                    + ", ".join("any" if n is None else str(n) for n in self.shape)
+                    + ")"
+                )
+            bounds = self._bounds()
+            text = f"{what}, each {bounds}" if bounds else what
+        else:
+            text = " ".join([self.kind, self._bounds()]).strip()
+        return text + (", or unset" if self.default is None and text else "")
+
+    def _bounds(self) -> str:
+        """The bounds in words: ``> 0``, ``≥ 1``, ``from 0 to 1000``, ``> 0, ≤ 6.28319``."""
+        low = ""
+        if self.minimum is not None and (self.minimum > 0 or not self.positive):
+            low = f"≥ {self.minimum:g}"
+        elif self.positive:
+            low = "> 0"
+        elif self.nonnegative:
+            low = "≥ 0"
+        high = ""
+        if self.maximum is not None:
+            high = f"≤ {self.maximum:g}"
+        elif self.magnitude is not None:
+            high = f"≤ {self.magnitude:g}" if low else f"within ±{self.magnitude:g}"
+        if low.startswith("≥") and high.startswith("≤"):
+            return f"from {low[2:]} to {high[2:]}"
+        return ", ".join(part for part in (low, high) if part)
+
+    def constraints(self) -> dict[str, Any]:
+        """The declaration's kind and bounds or choices, for machines (``plugins --json``)."""
+        found: dict[str, Any] = {"type": self.kind}
+        for key in ("minimum", "maximum", "magnitude"):
+            if getattr(self, key) is not None:
+                found[key] = getattr(self, key)
+        for key in ("positive", "nonnegative"):
+            if getattr(self, key):
+                found[key] = True
+        if self.shape is not None:
+            found["shape"] = list(self.shape)
+        if self.choices:
+            found["choices"] = list(self.choices)
+        if self.default is None:
+            found["nullable"] = True
+        return found
+
+
+def _whole(bound: float | None) -> int | None:
+    return None if bound is None else int(bound)
+
+
+class Configurable:
+    """A component whose keyword options are :class:`Option` attributes of its class.
+
+    The constructor takes exactly the declared options, as keywords, checks each with its
+    declaration and sets it on the instance, then calls :meth:`__post_init__` for what the
+    options imply. ``declared_options`` holds the declarations (a subclass's own first,
+    then its bases'), and the class's signature is generated from them, so the registry's
+    "it takes: …" messages and ``help()`` name them.
+    """
+
+    declared_options: ClassVar[Mapping[str, Option]] = MappingProxyType({})
+    __signature__: ClassVar[inspect.Signature | None]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        found: dict[str, Option] = {}
+        for owner in cls.__mro__:
+            for name, value in vars(owner).items():
+                if isinstance(value, Option):
+                    found.setdefault(name, value)
+        cls.declared_options = MappingProxyType(found)
+        # a subclass with a constructor of its own is described by that constructor
+        cls.__signature__ = (
+            inspect.Signature(
+                [
+                    inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY, default=o.default)
+                    for o in found.values()
+                ]
+            )
+            if cls.__init__ is Configurable.__init__
+            else None
+        )
+
+    def __init__(self, **options: Any) -> None:
+        declared = self.declared_options
+        unknown = [name for name in options if name not in declared]
+        if unknown:
+            raise TypeError(f"{type(self).__name__}() got an unexpected keyword argument {unknown[0]!r}")
+        for name, option in declared.items():
+            if option.required and name not in options:
+                raise TypeError(f"missing a required argument: {name!r}")
+            setattr(self, name, option.check(options.get(name, option.default)))
+        self.__post_init__()
+
+    def __post_init__(self) -> None:
+        """What the options imply, once they are set (nothing, unless a subclass says)."""

@@ -23,7 +23,7 @@ from .belief import Belief, Ellipse
 from .errors import ConfigurationError
 from .models import Array, SensorModel
 from .options import integer
-from .registry import Registry, default_registry, get_objective
+from .registry import Registry, default_registry
 from .runs import OWN_METRIC
 from .simulate import Run
 from .world import sensor_range
@@ -330,7 +330,7 @@ def animate(
     path: str | Path,
     *,
     sensor: SensorModel | None = None,
-    objective: str = "trace",
+    objective: str | None = None,
     registry: Registry | None = None,
     confidence: float = 0.95,
     fps: int = 8,
@@ -360,7 +360,8 @@ def animate(
     sensor
         The run's sensor, for its footprint; ``None`` draws none.
     objective
-        A registered objective's name, evaluated on each belief for the title.
+        A registered objective's name, evaluated on each belief for the title (default:
+        the registry's default objective).
     registry
         Where the objective is registered (default: the default registry).
     confidence
@@ -397,8 +398,8 @@ def animate(
     if len(beliefs) != steps + 1:
         raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
     shown_steps = sorted({*range(0, steps, every), steps})
-    cost = get_objective(objective, registry=registry)
-    label = metric_label(objective, registry)
+    cost = (registry or default_registry()).objective(objective)
+    label = metric_label(cost.name, registry)
 
     def frame(k: int) -> tuple[Run, str]:
         return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))

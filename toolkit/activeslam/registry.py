@@ -11,7 +11,7 @@ import importlib
 import inspect
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from typing import Any, Literal, overload
 
@@ -20,8 +20,9 @@ import pluggy
 from . import hookspecs
 from .errors import ConfigurationError, UnknownComponentError
 from .models import MotionModel, SensorModel
+from .options import Option
 from .planning import Objective, Planner
-from .specs import DEFAULT_OBJECTIVE, SPEC_TYPES, ComponentSpec, PlannerSpec
+from .specs import SPEC_TYPES, ComponentSpec, PlannerSpec
 
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.models",
@@ -30,6 +31,12 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.routes",
 )
 """Module paths of the built-in plugins."""
+
+DEFAULT_OBJECTIVE = "trace"
+"""The name of the objective planners minimise unless told otherwise: ``trace(P_N|N)``,
+the paper's. Decided here alone: :meth:`Registry.objective` resolves it, and whatever
+needs an objective and was given none (a planner built by name, a run, a sweep, the
+conformance kit) asks the registry."""
 
 ENTRY_POINT_GROUP = "activeslam"
 DISABLE_AUTOLOAD_ENV = "ACTIVESLAM_DISABLE_PLUGIN_AUTOLOAD"
@@ -132,6 +139,20 @@ class Registry:
         """Every component, grouped by kind, sorted by name within a kind."""
         return [entry for kind in HOOK_OF_KIND for _, entry in sorted(self._by_kind[kind].items())]
 
+    def options(self, spec: ComponentSpec) -> list[Option]:
+        """The options of ``spec`` as this registry builds it: its declarations, with the
+        default of a planner's ``objective`` (its capabilities say ``uses_objective``) that
+        :meth:`build` fills in."""
+        found = spec.options()
+        if not (isinstance(spec, PlannerSpec) and spec.capabilities.uses_objective):
+            return found
+        return [replace(o, default=DEFAULT_OBJECTIVE) if o.name == "objective" else o for o in found]
+
+    def objective(self, name: str | None = None) -> Objective:
+        """A new objective ``name`` (built without options); without a name, the default
+        objective (:data:`DEFAULT_OBJECTIVE`)."""
+        return self.create("objective", DEFAULT_OBJECTIVE if name is None else name)
+
     def spec(self, kind: str, name: str) -> ComponentSpec:
         """The spec of component ``name``; :class:`UnknownComponentError` lists the known."""
         found = self.components(kind)
@@ -184,7 +205,7 @@ class Registry:
 
         For a planner whose capabilities say ``uses_objective``, an ``objective`` option given
         by name is resolved in this registry, and a missing one is
-        :data:`~activeslam.specs.DEFAULT_OBJECTIVE`; the factory gets an
+        :data:`DEFAULT_OBJECTIVE`; the factory gets an
         :class:`~activeslam.planning.Objective`. The built component must be of the kind's
         protocol (a planner factory returns a :class:`~activeslam.planning.Planner`).
 
@@ -232,11 +253,9 @@ class Registry:
 
     def _objective(self, label: str, value: Any) -> Objective:
         """The objective option of a planner: built by name in this registry, or as given."""
-        if value is None:
-            value = DEFAULT_OBJECTIVE
-        if isinstance(value, str):
+        if value is None or isinstance(value, str):
             try:
-                return self.create("objective", value)
+                return self.objective(value)
             except ConfigurationError as exc:
                 raise ConfigurationError(f"{label}: option objective: {exc}") from None
         if not isinstance(value, Objective):

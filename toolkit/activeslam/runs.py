@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 
 from .errors import ConfigurationError
-from .registry import Registry, default_registry
+from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
-from .specs import DEFAULT_OBJECTIVE, REQUIRED, PlannerSpec
+from .specs import PlannerSpec
 from .world import METRICS
 
 OWN_METRIC = "objective"
@@ -279,7 +279,7 @@ def _plain_objectives(registry: Registry) -> list[str]:
     return [
         name
         for name, entry in sorted(registry.components("objective").items())
-        if all(option.default is not REQUIRED for option in entry.spec.options())
+        if not any(option.required for option in entry.spec.options())
     ]
 
 

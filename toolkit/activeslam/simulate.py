@@ -361,7 +361,5 @@ def objective_of(planner: Planner) -> Objective:
     if isinstance(own, Objective):
         return own
     from .registry import default_registry
-    from .specs import DEFAULT_OBJECTIVE
 
-    made: Objective = default_registry().create("objective", DEFAULT_OBJECTIVE)
-    return made
+    return default_registry().objective()

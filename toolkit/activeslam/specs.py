@@ -4,71 +4,46 @@ from __future__ import annotations
 
 import inspect
 import re
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
+
+from .options import REQUIRED, Option
+
+__all__ = [
+    "REQUIRED",
+    "SPEC_TYPES",
+    "ComponentSpec",
+    "MotionModelSpec",
+    "ObjectiveSpec",
+    "PlannerCapabilities",
+    "PlannerSpec",
+    "SensorModelSpec",
+    "factory_options",
+]
 
 _NAME = re.compile(r"^[a-z][a-z0-9_\-]*$")
 
 
-DEFAULT_OBJECTIVE = "trace"
-"""The name of the objective planners minimise unless told otherwise: ``trace(P_N|N)``,
-the paper's. Runs, sweeps and the registry resolve it like any other name."""
-
-_SECTION = re.compile(r"^(\s*)Parameters\s*\n\s*-{3,}\s*\n", re.MULTILINE)
-_ENTRY = re.compile(r"^(?P<names>\*{0,2}[A-Za-z_][\w, ]*?)\s*(?::.*)?$")
-
-
-@dataclass(frozen=True)
-class OptionDoc:
-    """One keyword option of a component's factory, for listings."""
-
-    name: str
-    default: Any
-    """The default value, or :data:`REQUIRED` when the option must be given."""
-    description: str
-    """The first line of its entry in the factory's docstring, without reST literals
-    (``""`` if undocumented)."""
-
-
-REQUIRED: Any = inspect.Parameter.empty
-"""The :attr:`OptionDoc.default` of an option without a default."""
-
-
-def _parameter_lines(factory: Callable[..., Any]) -> dict[str, str]:
-    """The first description line of each entry of the numpy-style ``Parameters`` section
-    of the factory's docstring (for a class: its own, its ``__init__``'s, then its bases')."""
-    owners = factory.__mro__ if inspect.isclass(factory) else (factory,)
-    texts = [doc for owner in owners for doc in (owner.__doc__, getattr(owner, "__init__", owner).__doc__)]
-    found: dict[str, str] = {}
-    for text in (inspect.cleandoc(doc) for doc in texts if doc):
-        match = _SECTION.search(text)
-        if match is None:
+def factory_options(factory: Callable[..., Any]) -> list[Option]:
+    """The keyword options a factory takes, in its signature's order: each as declared
+    (:class:`~activeslam.options.Option` attributes of a
+    :class:`~activeslam.options.Configurable`), else, for a factory that declares nothing,
+    as its signature gives it (kind ``any``: a default, no bounds, no doc; the factory
+    checks the value itself)."""
+    declared: Mapping[str, Option] = getattr(factory, "declared_options", {})
+    found = []
+    for name, parameter in inspect.signature(factory).parameters.items():
+        if parameter.kind not in (parameter.POSITIONAL_OR_KEYWORD, parameter.KEYWORD_ONLY):
             continue
-        names: list[str] = []
-        for line in text[match.end() :].splitlines():
-            if not line.strip():
-                continue
-            if not line.startswith((" ", "\t")):
-                entry = _ENTRY.match(line)
-                if entry is None or line.rstrip().endswith("-" * 3):
-                    break
-                names = [n.strip().lstrip("*") for n in entry["names"].split(",")]
-                continue
-            for name in names:
-                found.setdefault(name, line.strip().replace("``", ""))
-            names = []
+        option = declared.get(name)
+        if option is None:
+            found.append(Option("any", parameter.default, name=name))
+        elif parameter.default is option.default:
+            found.append(option)
+        else:  # a subclass's own constructor gives the declared option another default
+            found.append(replace(option, default=parameter.default))
     return found
-
-
-def factory_options(factory: Callable[..., Any]) -> list[OptionDoc]:
-    """The keyword options a factory takes, with defaults and one-line descriptions."""
-    described = _parameter_lines(factory)
-    return [
-        OptionDoc(name, parameter.default, described.get(name, ""))
-        for name, parameter in inspect.signature(factory).parameters.items()
-        if parameter.kind in (parameter.POSITIONAL_OR_KEYWORD, parameter.KEYWORD_ONLY)
-    ]
 
 
 @dataclass(frozen=True)
@@ -114,9 +89,8 @@ class ComponentSpec:
         ):
             raise ValueError(f"{self.kind} {self.name!r}: description must be one line of text")
 
-    def options(self) -> list[OptionDoc]:
-        """The options its factory takes: defaults from the signature, one line each from the
-        ``Parameters`` section of the factory's docstring (numpy style)."""
+    def options(self) -> list[Option]:
+        """The options its factory takes, as declared (see :func:`factory_options`)."""
         return factory_options(self.factory)
 
 
@@ -141,16 +115,6 @@ class PlannerSpec(ComponentSpec):
     kind: ClassVar[str] = "planner"
 
     capabilities: PlannerCapabilities = field(default_factory=PlannerCapabilities)
-
-    def options(self) -> list[OptionDoc]:
-        """As :meth:`ComponentSpec.options`; an ``objective`` the registry fills in when it
-        is not given shows :data:`DEFAULT_OBJECTIVE` as its default."""
-        found = super().options()
-        if not self.capabilities.uses_objective:
-            return found
-        return [
-            OptionDoc(o.name, DEFAULT_OBJECTIVE, o.description) if o.name == "objective" else o for o in found
-        ]
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,9 @@ from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
 from .options import integer, real_number
 from .planning import Planner, ProblemCheckingPlanner
-from .registry import Registry, default_registry
+from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
 from .scenario import MAX_STEPS, Scenario, load_scenario
-from .specs import DEFAULT_OBJECTIVE
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths", "timeout"}

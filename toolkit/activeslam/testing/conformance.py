@@ -113,10 +113,6 @@ MAX_STEPS_LEFT = 4
 INVALID_STEPS_LEFT: tuple[Any, ...] = (0, -1, 1.5, "2")
 """Values of ``steps_left`` a planner must refuse with an error naming ``steps_left``."""
 
-DEFAULT_OBJECTIVE = "trace"
-"""Objective assumed for a look-ahead planner that does not expose its own ``objective``."""
-
-
 # --------------------------------------------------------------------------------------
 # Errors and outcomes
 
@@ -902,14 +898,12 @@ def _objective_of(planner: Any, registry: Registry) -> tuple[Objective, str]:
     """The objective a look-ahead planner minimises, and where it came from, in words.
 
     Its ``objective`` attribute: an objective (or any function of covariances), or a name
-    registered in ``registry``; :data:`DEFAULT_OBJECTIVE` when it has none.
+    registered in ``registry``; the registry's default objective when it has none.
     """
     objective = getattr(planner, "objective", None)
     if objective is None:
-        return (
-            registry.create("objective", DEFAULT_OBJECTIVE),
-            f"{DEFAULT_OBJECTIVE!r}, assumed because the planner has no objective attribute",
-        )
+        assumed = registry.objective()
+        return assumed, f"{assumed.name!r}, assumed because the planner has no objective attribute"
     if isinstance(objective, str):
         return registry.create("objective", objective), f"{objective!r}, the planner's objective"
     if callable(objective):
