@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from activeslam.cli import main
+from activeslam.lookahead_value import PREDICTORS
 from helpers import variant_scenario
 
 KINDS = {"planner", "motion_model", "sensor_model", "objective"}
@@ -36,8 +37,12 @@ def test_plugins_table_for_people(capsys):
     assert code == 0
     assert out.splitlines()[0].split() == ["kind", "name", "/", "option", "origin", "description"]
     assert "circular" in out
-    assert "index = 0" in out  # each option with its default and its docstring line
+    assert "index = 0" in out  # each option with its default and its declared doc
     assert "Row of U driven at every step" in out
+    predictor = next(line for line in out.splitlines() if line.split()[:1] == ["predictor"])
+    assert "one of margin, spread, agreement, robot_share, bearing_ratio, edge" in predictor
+    assert "``" not in out
+    assert ":data:" not in out
 
 
 def test_plugins_json_lists_options_with_defaults(capsys):
@@ -49,7 +54,23 @@ def test_plugins_json_lists_options_with_defaults(capsys):
         "name": "horizon",
         "required": False,
         "default": 3,
+        "type": "integer",
+        "minimum": 1,
         "description": "N0, the steps searched while more than N0 are left.",
+    }
+    adaptive = {o["name"]: o for o in entries[("planner", "adaptive")]["options"]}
+    assert adaptive["predictor"]["choices"] == list(PREDICTORS)
+    waypoints = {o["name"]: o for o in entries[("planner", "waypoints")]["options"]}
+    assert waypoints["waypoints"]["required"]
+    assert "default" not in waypoints["waypoints"]
+    assert waypoints["reach"] == {
+        "name": "reach",
+        "required": False,
+        "default": None,
+        "type": "number",
+        "positive": True,
+        "nullable": True,
+        "description": waypoints["reach"]["description"],
     }
     assert hybrid["objective"]["default"] == "trace"
     unicycle = {o["name"]: o for o in entries[("motion_model", "unicycle")]["options"]}

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from activeslam import get_planner, get_sensor_model
 from activeslam.registry import Registry, get_plugin_manager
-from activeslam.specs import REQUIRED, ComponentSpec
+from activeslam.specs import ComponentSpec
 from activeslam.testing import parametrize_with_checks
 
 REGISTRY = Registry(get_plugin_manager(autoload=False))
@@ -30,8 +30,9 @@ CONFIGURED = [
 
 
 def needs_options(spec: ComponentSpec) -> bool:
-    """Whether the component cannot be built with its defaults alone."""
-    return any(option.default is REQUIRED for option in spec.options())
+    """Whether the component cannot be built with its defaults alone (a planner's objective
+    the registry fills in)."""
+    return any(option.required for option in REGISTRY.options(spec))
 
 
 def test_every_component_with_a_required_option_is_configured():
