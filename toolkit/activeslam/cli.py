@@ -94,7 +94,10 @@ def _option_record(option: Option) -> dict[str, Any]:
 
 
 def _option_text(option: Option) -> str:
-    """An option's line in the listing for people: its doc, then what it takes."""
+    """An option's line in the listing for people: its doc, then what it takes (a factory
+    that declares nothing has only names and defaults)."""
+    if option.kind == "any":
+        return "(not declared: see the component's own documentation)"
     takes = option.describe()
     return f"{option.doc} [{takes}]" if takes and option.doc else option.doc or takes
 
