@@ -199,11 +199,17 @@ class Option:
     def __get__(self, instance: object, owner: type) -> Any: ...
 
     def __get__(self, instance: object | None, owner: type) -> Any:
-        """The declaration, read from the class; an instance holds the value instead (set
-        by :class:`Configurable`), so this is reached from one only if it was never set."""
+        """The declaration, read from the class; the checked value, read from an instance."""
         if instance is None:
             return self
-        raise AttributeError(f"option {self.name!r} of {owner.__name__} was never set")
+        try:
+            return vars(instance)[self.name]
+        except KeyError:
+            raise AttributeError(f"option {self.name!r} of {owner.__name__} was never set") from None
+
+    def __set__(self, instance: object, value: Any) -> None:
+        """Keep ``value`` on ``instance`` (:class:`Configurable` sets it checked)."""
+        vars(instance)[self.name] = value
 
     @property
     def required(self) -> bool:
