@@ -1,11 +1,12 @@
-"""The docs' option tables are generated from the components' declarations, and the page's
-example of declaring options runs and is listed as it says.
+"""The docs' option tables are generated from the components' declarations, and the
+example plugin that docs/plugins.md walks through declares its options.
 
 Run ``python tests/test_docs_options.py`` to print the generated tables for pasting.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 from pathlib import Path
@@ -60,14 +61,16 @@ def test_the_option_table_is_generated_from_the_declarations(page):
     assert generated(page) == expected, f"regenerate the option table of {page}:\n\n{expected}"
 
 
-def test_the_example_of_declaring_options_runs_as_the_page_says():
-    """The ``declared-options`` listing of docs/plugins.md builds, checks and lists its options."""
-    text = (ROOT / "docs" / "plugins.md").read_text("utf-8")
-    found = re.search(r"<!-- example: declared-options -->\n```python\n(.*?)```", text, re.S)
-    assert found, "docs/plugins.md has no declared-options example"
-    namespace: dict = {}
-    exec(compile(found.group(1), "docs/plugins.md", "exec"), namespace)
-    spec = namespace["activeslam_register_planners"]()[0]
+def test_the_example_plugin_declares_its_options():
+    """docs/plugins.md lists the example plugin's module (a test holds it equal to the
+    file); loaded from its file, its planner's options are declared and checked."""
+    path = ROOT / "examples" / "plugin-example" / "src" / "activeslam_plugin_example" / "beam.py"
+    loader = importlib.util.spec_from_file_location("declared_beam_search", path)
+    assert loader is not None
+    assert loader.loader is not None
+    module = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(module)
+    spec = module.activeslam_register_planners()[0]
     options = {o.name: o for o in REGISTRY.options(spec)}
     assert options["width"].describe() == "integer ≥ 1"
     assert options["objective"].default == "trace"

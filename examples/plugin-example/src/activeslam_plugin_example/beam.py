@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import time
-from typing import Any
 
 from activeslam import (
     Belief,
-    Objective,
     PlannerCapabilities,
     PlannerSpec,
     PlanningProblem,
@@ -15,32 +13,21 @@ from activeslam import (
     hookimpl,
 )
 from activeslam.lookahead import LookaheadEngine
-from activeslam.options import integer
+from activeslam.options import Configurable, Option, integer
 
 
-class BeamSearch:
+class BeamSearch(Configurable):
     """Keeps the ``width`` best control sequences at each depth, up to ``horizon`` steps.
 
     A sequence is scored by the objective of its predicted covariance (the engine's
     rollout); ties go to the lexicographically first sequence. With a width of
     ``len(U) ** (horizon - 1)`` or more it is an exhaustive search.
-
-    Parameters
-    ----------
-    width : int
-        Sequences kept at each depth.
-    horizon : int
-        Steps searched (fewer near the end of the run).
-    objective : Objective
-        What a sequence is scored by; through the registry, a name, by default trace(P).
     """
 
     name = "beam_search"
-
-    def __init__(self, width: Any = 3, horizon: Any = 3, *, objective: Objective) -> None:
-        self.width = integer("width", width, minimum=1)
-        self.horizon = integer("horizon", horizon, minimum=1)
-        self.objective = objective
+    width = Option("integer", 3, "Sequences kept at each depth.", minimum=1)
+    horizon = Option("integer", 3, "Steps searched (fewer near the end of the run).", minimum=1)
+    objective = Option("objective", doc="What a sequence is scored by (by name through the registry).")
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The best sequence the beam finds over ``min(horizon, steps_left)`` steps."""
