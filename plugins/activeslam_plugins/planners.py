@@ -27,14 +27,21 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
+from activeslam.geometry import (
+    NOMINAL_RANGE,
+    bounds_of,
+    grid_points,
+    range_or_nominal,
+    with_virtual_landmarks,
+)
 from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
 from activeslam.lookahead_value import PREDICTORS
+from activeslam.metrics import MAX_PRIOR_STD
 from activeslam.models import Array
 from activeslam.options import Configurable, Option, integer
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import MAX_PRIOR_STD, bounds_of, grid_points, sensor_range, with_virtual_landmarks
 
 from .routes import Approach, steer
 
@@ -234,16 +241,13 @@ class Continuous(Hybrid):
 SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
-SPACING_WITHOUT_RANGE = 5.0
-"""The default ``spacing`` [m] of ``explore`` for a sensor without a ``max_range``
-(otherwise half of it)."""
 
 
 class Explore(Hybrid):
     """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
 
     A relaxation of the paper's Assumption II (no new landmark will be observed): the
-    planner expects a landmark at each node of a grid (:func:`~activeslam.world.grid_points`,
+    planner expects a landmark at each node of a grid (:func:`~activeslam.geometry.grid_points`,
     at most ``spacing`` apart) over the world's bounds that the sensor has not yet
     covered, each with the covariance ``prior_std² I``, uncorrelated with everything, and
     searches ``U^h`` (hybrid's rule) over the real and virtual landmarks with the
@@ -253,7 +257,7 @@ class Explore(Hybrid):
 
     The grid is laid at the first decision for a problem, over its ``bounds`` (a
     scenario's ``[world] bounds`` or their default; for a problem without bounds,
-    :func:`~activeslam.world.default_bounds` of the belief's landmarks and robot); a point
+    :func:`~activeslam.geometry.default_bounds` of the belief's landmarks and robot); a point
     counts as seen once it is in the sensor's view from the estimated pose of a decision.
     The planner keeps that record between the decisions made for one problem object (one
     run: :func:`~activeslam.simulate.simulate` builds the run's problem once and plans
@@ -294,7 +298,7 @@ class Explore(Hybrid):
         "number",
         None,
         "The grid's largest spacing [m]; unset: half the sensor's max_range "
-        f"({SPACING_WITHOUT_RANGE:g} m without one).",
+        f"({0.5 * NOMINAL_RANGE:g} m without one).",
         positive=True,
     )
     prior_std = Option(
@@ -330,8 +334,7 @@ class Explore(Hybrid):
             return np.empty((0, 2))
         pose, sensor = belief.robot_mean, problem.sensor
         if self._laid_for is not problem:
-            reach = sensor_range(sensor)
-            spacing = self.spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
+            spacing = self.spacing or 0.5 * range_or_nominal(sensor)
             self._grid = grid_points(bounds_of(problem, belief), spacing)
             self._unseen = np.ones(self._grid.shape[0], dtype=bool)
             self._laid_for, self._target = problem, None
