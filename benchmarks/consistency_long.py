@@ -6,7 +6,7 @@
 For each planner and each filter (``[filter] update`` = ``standard``, the default EKF, and
 ``invariant``, the iterated invariant EKF) it runs the same seeds (common random numbers)
 as one sweep, with the sweep file's ``filter_update`` key, and prints one row: the share
-of runs whose landmark NEES (:func:`activeslam.world.landmark_nees`, χ² with ``2·mapped``
+of runs whose landmark NEES (:func:`activeslam.metrics.landmark_nees`, χ² with ``2·mapped``
 degrees of freedom for a consistent filter) lies inside its two-sided 95 % interval, the
 mean NEES per degree of freedom, and the means of the map RMSE and the robot RMSE [m]. The consistency bar it
 checks (``meets_bar``): at least 80 % of the runs inside and a mean NEES/dof of at most 2.

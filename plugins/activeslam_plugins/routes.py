@@ -15,26 +15,24 @@ from __future__ import annotations
 import math
 import time
 from abc import ABC, abstractmethod
-from typing import Any
 
 import numpy as np
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
+from activeslam.geometry import (
+    ARRIVAL_WITHOUT_RANGE,
+    NOMINAL_RANGE,
+    arrival_distance,
+    bounds_of,
+    range_or_nominal,
+)
 from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
 from activeslam.models import Array, wrap_angle
-from activeslam.options import boolean, integer, real_array, real_number
+from activeslam.options import Configurable, Option, integer
 from activeslam.planning import PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import bounds_of, sensor_range
-
-UNLIMITED_REACH = 1.0
-"""The default ``reach`` [m] for a sensor without a ``max_range`` (otherwise half of it)."""
-
-UNLIMITED_SPACING = 10.0
-"""The default lane ``spacing`` [m] of ``lawnmower`` for a sensor without a ``max_range``
-(otherwise the range itself)."""
 
 LANE_TOLERANCE = 1e-9
 """Relative slack on whether the last lane fits inside the bounds, so that a height that
@@ -83,7 +81,7 @@ class Approach:
         return self.stalled > PATIENCE
 
 
-class RouteFollower(ABC):
+class RouteFollower(Configurable, ABC):
     """Steers towards the current waypoint of a route, taking the next one within ``reach``.
 
     The route is laid at the first decision for a problem object and, with the index of
@@ -91,19 +89,19 @@ class RouteFollower(ABC):
     :func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
     private copy of the planner); another problem starts the route again. A waypoint the
     robot comes no nearer to in :data:`PATIENCE` decisions is passed over, as if reached.
-
-    Parameters
-    ----------
-    reach : float or None
-        The robot takes the next waypoint when its estimated position is within this
-        distance [m] of the current one; ``None``: half the sensor's ``max_range``, 1 m for
-        a sensor without one.
-    loop : bool
-        After the last waypoint, start again from the first (``true``) or keep steering to
-        the last (``false``).
     """
 
     name = "route"
+    reach = Option(
+        "number",
+        None,
+        "Take the next waypoint within this distance [m] of the current one; unset: half the "
+        f"sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
+        positive=True,
+    )
+    loop = Option(
+        "boolean", True, "After the last waypoint, start again from the first (else keep to the last)."
+    )
     _laid_for: PlanningProblem | None = None
     """The problem the route was laid for (set on the instance at its first decision)."""
     _route: Array = np.empty((0, 2))
@@ -114,20 +112,13 @@ class RouteFollower(ABC):
     """How the approach to the current waypoint goes (a new one on the instance with each
     waypoint; this class-level one is never updated, since the first decision replaces it)."""
 
-    def __init__(self, reach: Any = None, loop: Any = True) -> None:
-        self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)
-        self.loop = boolean("loop", loop)
-
     @abstractmethod
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The ``(k ≥ 1, 2)`` waypoints followed, in order."""
 
     def reach_for(self, problem: PlanningProblem) -> float:
         """``reach``, or its default for the problem's sensor."""
-        if self.reach is not None:
-            return self.reach
-        radius = sensor_range(problem.sensor)
-        return UNLIMITED_REACH if radius is None else 0.5 * radius
+        return arrival_distance(problem.sensor) if self.reach is None else self.reach
 
     def following(self, index: int, count: int) -> int:
         """The waypoint after ``index`` of ``count``: the first again after the last with
@@ -172,23 +163,16 @@ class RouteFollower(ABC):
 
 
 class Waypoints(RouteFollower):
-    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does.
-
-    Parameters
-    ----------
-    waypoints : list of [x, y]
-        The points [m] to visit, in order (at least one).
-    """
+    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does."""
 
     name = "waypoints"
+    waypoints = Option(
+        "array", doc="The [x, y] points [m] to visit, in order (at least one).", shape=(None, 2)
+    )
 
-    def __init__(self, waypoints: Any, reach: Any = None, loop: Any = True) -> None:
-        super().__init__(reach, loop)
-        points = real_array("waypoints", waypoints, (None, 2))
-        if points.shape[0] == 0:
+    def __post_init__(self) -> None:
+        if self.waypoints.shape[0] == 0:
             raise ConfigurationError("waypoints must hold at least one [x, y] point, got none")
-        points.flags.writeable = False
-        self.waypoints = points
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The given waypoints."""
@@ -225,27 +209,21 @@ class Lawnmower(RouteFollower):
     """Covers the world's bounds with a boustrophedon, lanes along x, steering as ``waypoints``.
 
     The lanes (:func:`boustrophedon`) are laid at the first decision over the problem's
-    ``bounds``, else over :func:`~activeslam.world.default_bounds` of the belief's
+    ``bounds``, else over :func:`~activeslam.geometry.default_bounds` of the belief's
     landmarks and robot, from the corner nearest the robot, and kept for the run.
-
-    Parameters
-    ----------
-    spacing : float or None
-        Distance [m] between lanes; ``None``: the sensor's ``max_range``, 10 m for a sensor
-        without one.
     """
 
     name = "lawnmower"
-
-    def __init__(self, spacing: Any = None, reach: Any = None, loop: Any = True) -> None:
-        super().__init__(reach, loop)
-        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
+    spacing = Option(
+        "number",
+        None,
+        f"Distance [m] between lanes; unset: the sensor's max_range ({NOMINAL_RANGE:g} m without one).",
+        positive=True,
+    )
 
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The lanes' waypoints over the problem's bounds, from the corner nearest the robot."""
-        spacing, radius = self.spacing, sensor_range(problem.sensor)
-        if spacing is None:
-            spacing = UNLIMITED_SPACING if radius is None else radius
+        spacing = range_or_nominal(problem.sensor) if self.spacing is None else self.spacing
         return boustrophedon(bounds_of(problem, belief), spacing, belief.robot_mean)
 
 
