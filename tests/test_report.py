@@ -12,7 +12,8 @@ from scipy import stats
 from activeslam import ConfigurationError
 from activeslam.cli import main
 from activeslam.executors import run_sweep
-from activeslam.report import Report, format_report, paired, report_figures, tables_digest
+from activeslam.metrics import DEFAULT_PRIOR_STD
+from activeslam.report import Report, format_report, mean_ci, paired, report_figures, tables_digest
 from activeslam.runs import RunFailure, RunSpec, RunSummary
 from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
@@ -194,7 +195,7 @@ def test_report_out_draws_the_mapped_fraction_over_time_of_a_sweep(tmp_path, cap
         outcomes = store.outcomes()
     out = tmp_path / "out"
     assert main(["report", str(db), "--out", str(out)]) == 0
-    assert "distribution.png, trace.png and coverage.png written to" in capsys.readouterr().out
+    assert "distribution.png, trace.png, coverage.png and distance.png written to" in capsys.readouterr().out
     assert (out / "coverage.png").read_bytes().startswith(b"\x89PNG")
     report = Report.of(outcomes)
     (ax,) = report_figures(report)["coverage.png"].axes
@@ -202,3 +203,68 @@ def test_report_out_draws_the_mapped_fraction_over_time_of_a_sweep(tmp_path, cap
     for line in ax.lines:  # the hand-worked run of DISCOVERING, on every seed: no band
         np.testing.assert_allclose(line.get_ydata(), np.array([1, 1, 1, 2, 2, 2]) / 3, atol=EXACT_TOLERANCE)
     assert [row["mean_mapped_fraction"] for row in report.rows()] == pytest.approx([2 / 3, 2 / 3])
+
+
+def test_report_out_draws_the_mapped_fraction_and_the_world_error_against_the_distance_travelled(tmp_path):
+    """DISCOVERING's robot travels 0.5 m a step on every seed and planner (one control): at a
+    distance d each run is at step ⌈d / 0.5⌉, with the hand-worked counts and, its truth
+    exact, the world error of its one or two unmapped landmarks at 2·prior_std² each."""
+    scenario = tmp_path / "discovering.toml"
+    scenario.write_text(DISCOVERING, encoding="utf-8")
+    planners = ["greedy", {"name": "circular", "options": {"index": 0}}]
+    sweep = sweep_from_tables({"scenarios": [str(scenario)], "planners": planners, "steps": 5, "seeds": 2})
+    with ResultStore(tmp_path / "r.sqlite") as store:
+        run_sweep(sweep, store, in_process=True)
+        report = Report.of(store.outcomes())
+    mapped, uncertainty, error = report_figures(report)["distance.png"].axes
+    assert [ax.get_ylabel() for ax in (mapped, uncertainty, error)] == [
+        "mapped fraction",
+        "world uncertainty [m²]",
+        "world error [m²]",
+    ]
+    unmapped = 2 * DEFAULT_PRIOR_STD**2
+    for ax, per_step in [
+        (mapped, np.array([1, 1, 1, 2, 2, 2]) / 3),
+        (error, np.array([2, 2, 2, 1, 1, 1]) * unmapped),
+    ]:
+        assert sorted(line.get_label() for line in ax.lines) == ["circular(index=0)", "greedy"]
+        for line in ax.lines:
+            distances = line.get_xdata()
+            assert (distances[0], distances[-1]) == pytest.approx((0.0, 2.5), abs=EXACT_TOLERANCE)
+            steps = distances / 0.5
+            between = np.abs(steps - np.round(steps)) > 1e-6  # clear of a step's end
+            np.testing.assert_allclose(
+                line.get_ydata()[between], per_step[np.ceil(steps[between]).astype(int)], atol=EXACT_TOLERANCE
+            )
+    assert uncertainty.get_yscale() == error.get_yscale() == "log"
+
+
+def test_the_truth_metrics_are_report_metrics_with_the_same_statistics():
+    def scored(planner, seed, error, steps_to_90):
+        return replace(
+            mapped_summary(planner, seed, 4, 1.0),
+            world_error=error,
+            steps_to_90=steps_to_90,
+            distance_to_90=None if steps_to_90 is None else 0.5 * steps_to_90,
+        )
+
+    runs = [scored("greedy", 0, 2.0, 1), scored("greedy", 1, 4.0, 3)]
+    runs += [scored("circular", 0, 5.0, 2), scored("circular", 1, 9.0, None)]
+    report = Report.of(runs, metric="world_error", baseline="circular")
+    rows = {r["planner"]: r for r in report.rows()}
+    mean, low, high = mean_ci([2.0, 4.0])
+    assert (rows["greedy"]["mean"], rows["greedy"]["ci95"]) == (
+        pytest.approx(mean),
+        pytest.approx([low, high]),
+    )
+    (row,) = report.comparisons()
+    assert row["mean_difference"] == pytest.approx(np.mean([2.0 - 5.0, 4.0 - 9.0]))
+    by_distance = {r["planner"]: r for r in Report.of(runs, metric="distance_to_90").rows()}
+    assert by_distance["greedy"]["mean"] == pytest.approx(1.0)
+    assert by_distance["circular"]["mean"] is None  # a run that never mapped 90 %: no mean
+    assert {r["planner"]: r["mean"] for r in Report.of(runs, metric="steps_to_90").rows()}["greedy"] == 2.0
+
+
+def test_a_truth_metric_of_runs_stored_before_version_8_is_a_clear_error():
+    with pytest.raises(ConfigurationError, match=r"metric 'world_error' is not stored .*schema version 8"):
+        Report.of([mapped_summary("greedy", 0, 4, 1.0)], metric="world_error")

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 
 from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
+from activeslam.belief import Belief
 from activeslam.cli import main
 from activeslam.consistency import nees_study
-from activeslam.observers import STANDARD_SERIES, OnStep, PerStep
+from activeslam.metrics import nees_interval, world_error
+from activeslam.observers import KEPT_SERIES, STANDARD_SERIES, OnStep, PerStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.simulate import draw_noise
 from activeslam.testing.strategies import scenarios
@@ -149,6 +152,57 @@ def test_mapped_per_step_counts_the_landmarks_of_the_belief_at_each_step(tmp_pat
     assert json.loads(capsys.readouterr().out)["mapped_per_step"] == [1, 1, 1, 2, 2, 2]
 
 
+def test_the_truth_metrics_and_their_series_of_a_hand_worked_run(tmp_path, capsys):
+    """DISCOVERING's truth is exact, so its map is: the world error is the third landmark,
+    never mapped, at 2·prior_std²; the robot travels 0.5 m a step and never maps 90 %."""
+    run = simulate(parse_scenario(DISCOVERING), get_planner("greedy"), steps=5)
+    unmapped = 2 * run.prior_std**2
+    assert run.world_error == pytest.approx(unmapped, abs=EXACT_TOLERANCE)
+    np.testing.assert_allclose(run.travelled, 0.5 * np.arange(6), atol=EXACT_TOLERANCE)
+    np.testing.assert_allclose(
+        run.world_error_per_step, [2 * unmapped] * 3 + [unmapped] * 3, atol=EXACT_TOLERANCE
+    )
+    assert run.world_uncertainty_per_step[-1] == run.final_world_uncertainty
+    assert (run.steps_to_90, run.distance_to_90) == (None, None)  # 2 of 3 is not 90 %
+    record = run.to_dict()
+    assert (record["steps_to_90"], record["distance_to_90"]) == (None, None)
+    assert record["world_error"] == pytest.approx(unmapped, abs=EXACT_TOLERANCE)
+    assert record["world_error_per_step"][0] == pytest.approx(2 * unmapped, abs=EXACT_TOLERANCE)
+    assert run.landmark_nees_dof == 4
+    path = tmp_path / "discovering.toml"
+    path.write_text(DISCOVERING, encoding="utf-8")
+    assert main(["simulate", str(path), "--planner", "greedy", "--steps", "5"]) == 0
+    said = capsys.readouterr().out
+    assert "2 of 3 landmarks; never 90 % mapped" in said
+    assert f"world error         {run.world_error:.6g} m²" in said
+    assert "with 4 dof" in said
+
+
+def test_the_steps_and_distance_to_90_percent_of_a_run_that_maps_its_world():
+    run = simulate(load_scenario("paper-3"), get_planner("greedy"), steps=4, seed=1)
+    assert run.mapped_per_step[0] == run.num_landmarks  # all seen from the start
+    assert (run.steps_to_90, run.distance_to_90) == (0, 0.0)
+    assert run.travelled[-1] == pytest.approx(run.path_length, rel=EXACT_TOLERANCE)
+
+
+def test_simulate_warns_when_the_final_landmark_nees_is_outside_its_99_percent_interval():
+    """The same run, its final map moved 5 m east: errors far beyond what ``P`` says."""
+    import activeslam.cli as cli
+
+    honest = simulate(load_scenario("paper-3"), get_planner("greedy"), steps=4, seed=1)
+    belief = honest.final_belief
+    mean = belief.mean.copy()
+    mean[3::2] += 5.0
+    moved = replace(honest, final_belief=Belief(mean, belief.cov, belief.landmark_ids))
+    lines = cli._world_lines(moved)
+    _, high = nees_interval(moved.landmark_nees_dof)
+    assert moved.landmark_nees > high
+    assert lines[-1].startswith(
+        f"warning: landmark NEES {moved.landmark_nees:.4g} is outside its 99 % χ² interval"
+    )
+    assert "overconfident" in lines[-1]
+
+
 def test_run_record_is_json_ready():
     run = simulate(load_scenario("paper-3"), get_planner("circular"), steps=4, seed=0)
     record = run.to_dict()
@@ -199,7 +253,11 @@ def test_the_standard_series_are_what_the_run_saw_at_each_step():
     np.testing.assert_array_equal(run.est_poses, [b.robot_mean for b in seen])
     np.testing.assert_array_equal(run.trace, [np.trace(b.cov) for b in seen])
     assert run.regret is None
-    assert run.kept_series() == {"mapped_per_step": run.mapped_per_step.tolist()}
+    assert sorted(run.kept_series()) == sorted(KEPT_SERIES)
+    assert run.kept_series()["mapped_per_step"] == run.mapped_per_step.tolist()
+    np.testing.assert_array_equal(
+        run.world_error_per_step, [world_error(b, run.landmarks, run.prior_std) for b in seen]
+    )
 
 
 def test_observers_that_are_none_or_record_one_name_twice_are_refused():

@@ -28,7 +28,7 @@ def test_a_new_store_is_versioned_and_in_wal_mode(tmp_path):
     with ResultStore(tmp_path / "r.sqlite") as store:
         assert store.journal_mode == "wal"
         meta = store.meta()
-        assert meta["schema_version"] == str(SCHEMA_VERSION) == "7"
+        assert meta["schema_version"] == str(SCHEMA_VERSION) == "8"
         assert meta["created_by"].startswith("activeslam ")
         assert len(store) == 0
 
@@ -86,7 +86,7 @@ def test_stores_that_cannot_be_used_are_refused(tmp_path, capsys):
     ResultStore(newer).close()
     with sqlite3.connect(newer) as db:
         db.execute("UPDATE meta SET value = '99' WHERE name = 'schema_version'")
-    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 7"):
+    with pytest.raises(StoreError, match="schema version 99; this activeslam reads version 8"):
         ResultStore(newer)
     missing = tmp_path / "missing.sqlite"
     assert main(["report", str(missing)]) == 2
@@ -102,7 +102,7 @@ def test_the_sweeps_started_on_a_store_give_the_report_defaults(tmp_path):
         store.record_sweep("a", "a.toml", {"report": {"baseline": "greedy"}}, 3)
         store.record_sweep("b", "b.toml", {"report": {"metric": "logdet"}}, 3)
         assert store.report_defaults() == {"metric": "logdet"}
-        assert json.loads(json.dumps(store.meta()))["schema_version"] == "7"
+        assert json.loads(json.dumps(store.meta()))["schema_version"] == "8"
 
 
 def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
@@ -121,11 +121,13 @@ def test_a_sweep_that_keeps_paths_stores_the_poses(tmp_path):
         assert all(store.paths(o.spec.key) is None for o in store.outcomes())
 
 
+TRUTH_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in schema.METRICS_SINCE]
 SERIES_COLUMN = ["ALTER TABLE runs DROP COLUMN series"]
 COVERAGE_COLUMN = [  # version 6 kept its one series in a column of its own
     "ALTER TABLE runs ADD COLUMN mapped_per_step TEXT",
     "UPDATE runs SET mapped_per_step = json_extract(series, '$.mapped_per_step')",
     *SERIES_COLUMN,
+    *TRUTH_COLUMNS,
 ]
 WORLD_COLUMNS = [f"ALTER TABLE runs DROP COLUMN {name}" for name in METRICS] + SERIES_COLUMN
 NEW_COLUMNS = ["ALTER TABLE runs DROP COLUMN nodes", "ALTER TABLE runs DROP COLUMN regret", *WORLD_COLUMNS]
@@ -134,8 +136,9 @@ OLDER = {
     2: ["DROP TABLE claims", "DROP TABLE claimants", *NEW_COLUMNS],
     3: NEW_COLUMNS,
     4: WORLD_COLUMNS,
-    5: SERIES_COLUMN,
+    5: SERIES_COLUMN + TRUTH_COLUMNS,
     6: COVERAGE_COLUMN,
+    7: TRUTH_COLUMNS,
 }
 """What each older version lacked, or had instead (version 1 is activeslam 0.1.0's)."""
 
@@ -143,6 +146,9 @@ OLDER = {
 def _as_kept_by(outcome, version):
     """``outcome`` as a store of ``version`` gives it back: without what it did not keep."""
     unkept: dict[str, Any] = {"series": {}} if version < 6 else {}
+    if version == 6:  # its one series
+        unkept["series"] = {"mapped_per_step": outcome.series["mapped_per_step"]}
+    unkept |= dict.fromkeys(schema.METRICS_SINCE) if version < 8 else {}
     unkept |= (dict.fromkeys(METRICS) if version < 5 else {}) | ({"nodes": []} if version < 4 else {})
     return replace(outcome, **unkept)
 
@@ -163,7 +169,7 @@ def test_an_older_store_is_upgraded_in_place(tmp_path, outcome, version):
     path = tmp_path / "old.sqlite"
     _older(path, version, outcome)
     with ResultStore(path, create=False) as store:
-        assert store.meta()["schema_version"] == "7"
+        assert store.meta()["schema_version"] == "8"
         assert store.outcomes() == [_as_kept_by(outcome, version)]
         store.put(newer := attempt(RunSpec("paper-3", "greedy", steps=4, seed=2).resolved()))
         assert store.outcomes()[1].nodes == newer.nodes == [3, 3, 3, 3]
@@ -427,7 +433,7 @@ def test_a_version_6_store_read_without_upgrading_gives_its_coverage_as_a_series
     before = _snapshot(path)
     with ResultStore(path, read_only=True) as store:
         (back,) = store.outcomes()
-    assert back == outcome
+    assert back == _as_kept_by(outcome, 6)
     assert back.series == {"mapped_per_step": [3, 3, 3, 3, 3]}
     assert _snapshot(path) == before
 

@@ -20,6 +20,7 @@ import numpy as np
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
 from .lookahead_value import RegretRecorder
+from .metrics import nees_interval
 from .observers import Observer, OnStep
 from .options import integer, parse_option, real_number
 from .registry import Registry, default_registry
@@ -191,10 +192,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final trace(P)      {run.final_trace:.6g}")
     print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
     print(f"final pose error    {_pose_error(run)}")
-    print(
-        f"mapped              {run.mapped} of {run.num_landmarks} landmarks; world uncertainty "
-        f"{run.final_world_uncertainty:.6g} (prior std {run.prior_std:g} m)"
-    )
+    for line in _world_lines(run):
+        print(line)
     if run.regret is not None:
         regret = [r.regret for r in run.regret]
         differ = sum(r.differs for r in run.regret)
@@ -614,6 +613,48 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
         help="seconds one run may take, from its own start; a run over it is stored as failed "
         "(RunTimeout) and its worker replaced (default: the sweep file's timeout, else no limit)",
     )
+
+
+def _world_lines(run: Run) -> list[str]:
+    """``simulate``'s lines on the whole-world metrics, and a warning when the final landmark
+    NEES lies outside its two-sided 99 % χ² interval."""
+    to_90 = (
+        "never 90 % mapped"
+        if run.steps_to_90 is None
+        else f"90 % mapped at step {run.steps_to_90}, {run.distance_to_90:.4g} m travelled"
+    )
+    lines = [
+        f"mapped              {run.mapped} of {run.num_landmarks} landmarks; {to_90}",
+        f"world uncertainty   {run.final_world_uncertainty:.6g} m²  (trace(P), each unmapped "
+        f"landmark at prior std {run.prior_std:g} m)",
+        f"world error         {run.world_error:.6g} m²  (the same against the truth: squared errors)",
+        f"map RMSE            {_metre(run.map_rmse)}  (mapped landmarks, at the end)",
+        f"robot RMSE          {_metre(run.robot_rmse)}  (position, over every step)",
+        f"path length         {_metre(run.path_length)}",
+    ]
+    dof, nees = run.landmark_nees_dof, run.landmark_nees
+    if not math.isfinite(nees):
+        lines.append("landmark NEES       —  (no landmark mapped)")
+        return lines
+    lines.append(
+        f"landmark NEES       {nees:.4g} with {dof} dof  (NEES/dof {nees / dof:.3g}; 1 if consistent)"
+    )
+    low, high = nees_interval(dof)
+    if not low <= nees <= high:
+        side = (
+            "overconfident: errors larger than P says"
+            if nees > high
+            else "too cautious: errors smaller than P says"
+        )
+        lines.append(
+            f"warning: landmark NEES {nees:.4g} is outside its 99 % χ² interval "
+            f"[{low:.4g}, {high:.4g}] for {dof} dof; the map is {side}"
+        )
+    return lines
+
+
+def _metre(value: float) -> str:
+    return f"{value:.4g} m" if math.isfinite(value) else "—"
 
 
 def _pose_error(run: Any) -> str:

@@ -3,7 +3,10 @@
 ``trace(P)`` and ``trace(P)/M`` count only the states in the belief, so a robot that maps
 fewer landmarks looks better on them. :func:`world_uncertainty` counts every landmark of
 the world instead, an unmapped one at a stated prior variance per coordinate, so runs
-that mapped different numbers of landmarks compare on one scale.
+that mapped different numbers of landmarks compare on one scale. :func:`world_error` is
+its counterpart scored against the truth: the squared errors the filter actually made
+where ``world_uncertainty`` has the variances it believes it made, equal to them in
+expectation when the filter is consistent (and larger when it is overconfident).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 from .belief import Belief
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
@@ -22,11 +26,20 @@ MAX_PRIOR_STD = 1e6
 """Largest ``prior_std`` [m] (a coordinate's magnitude bound)."""
 
 
-COUNTS = ("mapped", "landmarks")
-"""The whole-world metrics that are counts: landmarks mapped at the end, and in the world."""
-MEASURES = ("map_rmse", "robot_rmse", "landmark_nees", "path_length", "final_world_uncertainty")
+COUNTS = ("mapped", "landmarks", "steps_to_90")
+"""The whole-world metrics that are counts: landmarks mapped at the end, and in the world;
+the steps until 90 % of them were mapped (``None`` if never)."""
+MEASURES = (
+    "map_rmse",
+    "robot_rmse",
+    "landmark_nees",
+    "path_length",
+    "final_world_uncertainty",
+    "world_error",
+    "distance_to_90",
+)
 """The whole-world metrics that are real numbers (``None`` where not finite, e.g. the
-map RMSE of a run that mapped nothing)."""
+map RMSE of a run that mapped nothing, or where never reached: ``distance_to_90``)."""
 METRICS = COUNTS + MEASURES
 """Every whole-world metric by the name ``simulate --json``, the store and
 :class:`~activeslam.runs.RunSummary` give it."""
@@ -101,6 +114,14 @@ def landmark_nees(belief: Belief, truth: Array) -> float:
     if np.linalg.matrix_rank(cov) < errors.size:
         return math.nan
     return float(errors @ np.linalg.solve(cov, errors))
+
+
+def nees_interval(dof: int, probability: float = 0.99) -> tuple[float, float]:
+    """The two-sided interval that a χ² variable with ``dof`` degrees of freedom falls in
+    with ``probability``: where a consistent filter's NEES lies but for ``1 − probability``
+    of its runs (below it the filter is too cautious, above it overconfident)."""
+    low, high = chi2.ppf([(1 - probability) / 2, (1 + probability) / 2], df=dof)
+    return float(low), float(high)
 
 
 def robot_rmse(est_poses: Array, true_poses: Array) -> float:

@@ -27,6 +27,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from . import metrics
 from .belief import Belief
 from .errors import ConfigurationError
 from .models import Array
@@ -169,6 +170,45 @@ class MappedPerStep(PerStep):
         return len(step.belief.landmark_ids)
 
 
+class Travelled(PerStep):
+    """``(N+1,)`` the distance [m] travelled along the true path by each step
+    (:func:`~activeslam.metrics.travelled`): the x axis on which exploration is compared
+    at equal distance, as EM-exploration (Wang and Englot, ISRR 2017) plots it."""
+
+    name = "travelled"
+    kept = True
+
+    def value(self, step: Step) -> Array:
+        return step.true_pose
+
+    def results(self) -> dict[str, Array]:
+        """``{name: distances}``, from the true poses of every step."""
+        return {self.name: metrics.travelled(np.array(self._values))}
+
+
+class WorldUncertaintyPerStep(PerStep):
+    """``(N+1,)`` :func:`~activeslam.metrics.world_uncertainty` of the belief at each step."""
+
+    name = "world_uncertainty_per_step"
+    kept = True
+
+    def value(self, step: Step) -> float:
+        scenario = self.run.scenario
+        return metrics.world_uncertainty(step.belief, scenario.num_landmarks, scenario.prior_std)
+
+
+class WorldErrorPerStep(PerStep):
+    """``(N+1,)`` :func:`~activeslam.metrics.world_error` of the belief at each step, against
+    the truth: what :class:`WorldUncertaintyPerStep` believes, as it is."""
+
+    name = "world_error_per_step"
+    kept = True
+
+    def value(self, step: Step) -> float:
+        scenario = self.run.scenario
+        return metrics.world_error(step.belief, scenario.landmarks, scenario.prior_std)
+
+
 STANDARD_SERIES: tuple[type[PerStep], ...] = (
     TruePoses,
     EstimatedPoses,
@@ -176,6 +216,9 @@ STANDARD_SERIES: tuple[type[PerStep], ...] = (
     Traces,
     StateCounts,
     MappedPerStep,
+    Travelled,
+    WorldUncertaintyPerStep,
+    WorldErrorPerStep,
 )
 """The per-step series every run records (:attr:`Run.series
 <activeslam.simulate.Run.series>`): add a :class:`PerStep` here to record a new one."""

@@ -484,23 +484,39 @@ def _panels(data: PanelData, width: float, height: float) -> tuple[Figure, list[
     return figure, axes[: len(data)], {label: f"C{index % 10}" for index, label in enumerate(labels)}
 
 
-def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str], first: int) -> None:
-    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``."""
+def _draw_band(ax: Axes, x: Array, values: Array, color: str, label: str) -> None:
+    """The mean over the rows of ``values`` (``(runs, len(x))``) against ``x``, and its 95 %
+    t-interval (none for one row)."""
     from scipy import stats
 
+    mean = values.mean(axis=0)
+    ax.plot(x, mean, color=color, lw=1.3, label=label)
+    if values.shape[0] > 1:
+        half = stats.t.ppf(0.975, values.shape[0] - 1) * values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
+        ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.3, lw=0)
+
+
+def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str], first: int) -> None:
+    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``."""
     for label, values in curves.items():
-        steps = np.arange(first, values.shape[1])
-        mean = values[:, first:].mean(axis=0)
-        ax.plot(steps, mean, color=colors[label], lw=1.3, label=label)
-        if values.shape[0] > 1:
-            half = (
-                stats.t.ppf(0.975, values.shape[0] - 1)
-                * values[:, first:].std(axis=0, ddof=1)
-                / np.sqrt(values.shape[0])
-            )
-            ax.fill_between(steps, mean - half, mean + half, color=colors[label], alpha=0.3, lw=0)
+        _draw_band(
+            ax, np.arange(first, values.shape[1], dtype=float), values[:, first:], colors[label], label
+        )
     ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.grid(True, which="both", lw=0.3)
+
+
+def _band_title(ax: Axes, panel: str, runs: Iterable[int]) -> None:
+    """The panel's title, saying over how many seeds its bands are."""
+    seeds = _distinct(runs)
+    band = "one seed, no interval" if seeds == ["1"] else f"mean and 95 % CI over {'/'.join(seeds)} seeds"
+    ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
+
+
+def _legend_below(figure: Figure, axes: Iterable[Axes]) -> None:
+    """One legend below the panels, each label once."""
+    handles, labels = _legend_entries(axes)
+    figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
 
 
 def _band_figure(histories: Mapping[str, Mapping[str, Array]], ylabel: str) -> tuple[Figure, dict[str, str]]:
@@ -513,11 +529,8 @@ def _band_figure(histories: Mapping[str, Mapping[str, Array]], ylabel: str) -> t
         _draw_bands(ax, curves, colors, 0)
         ax.set_xlabel("step k")
         ax.set_ylabel(ylabel)
-        seeds = _distinct(v.shape[0] for v in curves.values())
-        band = "one seed, no interval" if seeds == ["1"] else f"mean and 95 % CI over {'/'.join(seeds)} seeds"
-        ax.set_title(f"{panel}: {band}" if len(panel) <= 16 else f"{panel}\n{band}", fontsize="medium")
-    handles, labels = _legend_entries(axes)
-    figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
+        _band_title(ax, panel, (v.shape[0] for v in curves.values()))
+    _legend_below(figure, axes)
     return figure, colors
 
 
@@ -573,6 +586,63 @@ def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
     for ax in figure.axes:
         ax.set_ylim(-0.02, 1.02)
         ax.yaxis.set_major_formatter(PercentFormatter(1.0))
+    return figure
+
+
+MAPPED_FRACTION = "mapped fraction"
+"""The name of the quantity :func:`distance_band_figure` draws as a share, 0 to 100 %."""
+
+DistanceBands = Mapping[str, Mapping[str, tuple[Array, Array]]]
+"""Panel title → curve label → ``(distances, values)``: ``(points,)`` distances travelled
+[m] and ``(seeds, points)`` a quantity at each, one row per seed."""
+
+
+def distance_band_figure(panels: Mapping[str, DistanceBands]) -> Figure:
+    """Quantities against the distance travelled, as EM-exploration (Wang and Englot, ISRR
+    2017) compares exploration: the mean and its 95 % t-interval over seeds, one row of
+    panels per key of ``panels`` (a scenario, say), one panel per quantity, one curve per
+    label; one legend below the panels. The quantity :data:`MAPPED_FRACTION` is drawn from
+    0 to 100 %, any other on a log scale shared by the panels of its row (so that the world
+    uncertainty and the world error, the filter's belief and the truth, read on one scale).
+
+    Parameters
+    ----------
+    panels
+        Row title → quantity (the y label) → label → ``(distances, values)``
+        (:data:`DistanceBands`). Rows, panels and curves are drawn in the mappings' order;
+        a label has one colour in every panel.
+
+    Returns
+    -------
+    Figure
+        One axes per panel.
+    """
+    flat = {
+        f"{row} · {quantity}": curves
+        for row, quantities in panels.items()
+        for quantity, curves in quantities.items()
+    }
+    figure, axes, colors = _panels(flat, 6.0, 4.4)
+    places = iter(axes)
+    for row, quantities in panels.items():
+        logged: list[Axes] = []
+        for quantity, curves in quantities.items():
+            ax = next(places)
+            for label, (distances, values) in curves.items():
+                _draw_band(ax, distances, values, colors[label], label)
+            ax.grid(True, which="both", lw=0.3)
+            ax.set_xlabel("distance travelled [m]")
+            ax.set_ylabel(quantity)
+            _band_title(ax, row, (v.shape[0] for _, v in curves.values()))
+            if quantity == MAPPED_FRACTION:
+                ax.set_ylim(-0.02, 1.02)
+                ax.yaxis.set_major_formatter(PercentFormatter(1.0))
+            else:
+                ax.set_yscale("log")
+                logged.append(ax)
+        for ax in logged[1:]:
+            ax.sharey(logged[0])
+    _legend_below(figure, axes)
     return figure
 
 

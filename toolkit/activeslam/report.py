@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,7 +14,16 @@ import numpy as np
 from scipy import stats
 
 from .errors import ConfigurationError
-from .runs import OWN_METRIC, WORLD_METRICS, Outcome, RunFailure, RunSpec, RunSummary, planner_label
+from .runs import (
+    OWN_METRIC,
+    STORED_SINCE,
+    WORLD_METRICS,
+    Outcome,
+    RunFailure,
+    RunSpec,
+    RunSummary,
+    planner_label,
+)
 
 
 def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, float, float]:
@@ -68,6 +77,10 @@ def scenario_labels(specs: Iterable[RunSpec]) -> dict[tuple[str, str], str]:
     return labels
 
 
+DISTANCE_POINTS = 201
+"""Distances at which :meth:`Group.against_distance` reads each run's series."""
+
+
 @dataclass
 class Group:
     """The stored runs of one planner (with its options) on one scenario, run length and
@@ -112,11 +125,12 @@ class Group:
         """The whole-world ``metric`` (a key of :data:`WORLD_METRICS`) of each successful
         run, by seed (NaN where not finite); an error for runs stored without it."""
         found = {}
+        version, witness = STORED_SINCE[metric]
         for summary in self.summaries:
-            if summary.landmarks is None:
+            if getattr(summary, witness) is None:
                 raise ConfigurationError(
                     f"metric {metric!r} is not stored with the runs of {self.planner} on {self.scenario} "
-                    "(stored before schema version 5)"
+                    f"(stored before schema version {version})"
                 )
             value = getattr(summary, WORLD_METRICS[metric])
             found[summary.spec.seed] = float("nan") if value is None else float(value)
@@ -177,10 +191,40 @@ class Group:
         over time, by seed, of the runs stored with their counts per step (``None`` if none
         is: runs stored before schema version 6, or a world without landmarks)."""
         ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
-        rows = [
-            np.divide(s.mapped_per_step, s.landmarks) for s in ordered if s.mapped_per_step and s.landmarks
-        ]
+        rows = [fraction for s in ordered if (fraction := _mapped_fraction(s)) is not None]
         return np.array(rows) if rows else None
+
+    def against_distance(
+        self, values: Callable[[RunSummary], Sequence[float | None] | None], points: int = DISTANCE_POINTS
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(distances, rows)``: ``points`` distances travelled from 0 to the shortest run's
+        whole path [m], and ``(runs, points)`` each run's ``values`` (one per step, ``None``
+        where not finite, or ``None`` for a run without them) at the first step by which it
+        had travelled that far, by seed. ``None`` if no run has both its ``travelled`` series
+        and ``values`` (runs stored before the series were kept), or none of them moved."""
+        ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
+        kept = [
+            (np.asarray(s.series["travelled"], dtype=float), np.asarray(found, dtype=float))
+            for s in ordered
+            if "travelled" in s.series and (found := values(s)) is not None
+        ]
+        if not kept or (reach := min(travelled[-1] for travelled, _ in kept)) <= 0:
+            return None
+        distances = np.linspace(0.0, reach, points)
+        rows = [series[np.searchsorted(travelled, distances)] for travelled, series in kept]
+        return distances, np.array(rows)
+
+
+def _mapped_fraction(summary: RunSummary) -> list[float] | None:
+    """The mapped fraction at each step, if the run kept its counts and the world has landmarks."""
+    if not summary.mapped_per_step or not summary.landmarks:
+        return None
+    return [count / summary.landmarks for count in summary.mapped_per_step]
+
+
+def _kept(name: str) -> Callable[[RunSummary], list[float | None] | None]:
+    """The run's kept series ``name``, if it kept it."""
+    return lambda summary: summary.series.get(name)
 
 
 def group_outcomes(outcomes: Iterable[Outcome]) -> list[Group]:
@@ -482,9 +526,20 @@ def report_figures(report: Report) -> dict[str, Any]:
         ``trace.png``: trace(P)/M over time per planner, mean and 95 % interval;
         ``coverage.png``: the mapped fraction over time per planner, likewise, only when
         some runs are stored with their landmarks mapped per step (:meth:`Group.coverage`;
-        a group without them is left out of it). Each a matplotlib ``Figure``.
+        a group without them is left out of it); ``distance.png``: the mapped fraction,
+        the world uncertainty and the world error against the distance travelled per
+        planner, likewise, one row of panels per scenario, steps and objective, only when
+        some runs are stored with those series (:meth:`Group.against_distance`). Each a
+        matplotlib ``Figure``.
     """
-    from .plot import coverage_band_figure, distribution_figure, metric_label, trace_band_figure
+    from .plot import (
+        MAPPED_FRACTION,
+        coverage_band_figure,
+        distance_band_figure,
+        distribution_figure,
+        metric_label,
+        trace_band_figure,
+    )
 
     ran = [g for g in report.groups if g.summaries]
     baselines = {g.planner for g in ran if report.baseline in (g.planner, g.name)}
@@ -519,4 +574,20 @@ def report_figures(report: Report) -> dict[str, Any]:
             coverage[title(key)] = kept
     if coverage:
         figures["coverage.png"] = coverage_band_figure(coverage)
+    quantities = {
+        MAPPED_FRACTION: _mapped_fraction,
+        "world uncertainty [m²]": _kept("world_uncertainty_per_step"),
+        "world error [m²]": _kept("world_error_per_step"),
+    }
+    by_distance: dict[str, dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]] = {}
+    for key, groups in panels.items():
+        row: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+        for quantity, values in quantities.items():
+            bands = {label: g.against_distance(values) for label, g in groups.items()}
+            if found := {label: band for label, band in bands.items() if band is not None}:
+                row[quantity] = found
+        if row:
+            by_distance[title(key)] = row
+    if by_distance:
+        figures["distance.png"] = distance_band_figure(by_distance)
     return figures

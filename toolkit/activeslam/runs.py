@@ -41,9 +41,20 @@ WORLD_METRICS = {
     "world_uncertainty": "final_world_uncertainty",
     "map_rmse": "map_rmse",
     "robot_rmse": "robot_rmse",
+    "world_error": "world_error",
+    "steps_to_90": "steps_to_90",
+    "distance_to_90": "distance_to_90",
 }
 """The report metrics read from a run's whole-world metrics (lower is better for each),
 by the :class:`RunSummary` field that holds them."""
+
+STORED_SINCE: dict[str, tuple[int, str]] = {
+    **{name: (5, "landmarks") for name in WORLD_METRICS},
+    **{name: (8, "world_error") for name in ("world_error", "steps_to_90", "distance_to_90")},
+}
+"""For each metric of :data:`WORLD_METRICS`, the store's schema version that first kept it,
+and a :class:`RunSummary` field that is ``None`` exactly for a run stored before (a
+landmark count; ``world_error``, which is always finite)."""
 
 KEY_VERSION = 1
 """Part of every key: bumped when what a key stands for changes, so old rows are not reused."""
@@ -219,6 +230,14 @@ class RunSummary:
     final_world_uncertainty: float | None = None
     """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped
     (:func:`~activeslam.metrics.world_uncertainty`)."""
+    world_error: float | None = None
+    """The final squared error of every landmark's position against the truth, an unmapped
+    one at ``2·prior_std²`` (:func:`~activeslam.metrics.world_error`; ``None`` with the two
+    below when read back from a store older than schema version 8, which did not keep them)."""
+    steps_to_90: int | None = None
+    """The first step at which 90 % of the world's landmarks were mapped (``None`` if never)."""
+    distance_to_90: float | None = None
+    """The distance [m] travelled by then (``None`` if never)."""
     series: dict[str, list[Any]] = field(default_factory=dict)
     """The per-step series that studies keep (:data:`~activeslam.observers.KEPT_SERIES`),
     by name: each a list of one number (``None`` where not finite) per step ``k = 0 … N``.
@@ -333,6 +352,9 @@ def run_spec(spec: RunSpec, registry: Registry | None = None) -> RunSummary:
         landmark_nees=world["landmark_nees"],
         path_length=world["path_length"],
         final_world_uncertainty=world["final_world_uncertainty"],
+        world_error=world["world_error"],
+        steps_to_90=run.steps_to_90,
+        distance_to_90=world["distance_to_90"],
         series=run.kept_series(),
     )
 

@@ -96,6 +96,21 @@ class Run:
         return np.asarray(self.series["mapped_per_step"])
 
     @property
+    def travelled(self) -> Array:
+        """``(N+1,)`` distance [m] travelled along the true path by each step ``k = 0 … N``."""
+        return np.asarray(self.series["travelled"])
+
+    @property
+    def world_uncertainty_per_step(self) -> Array:
+        """``(N+1,)`` :func:`~activeslam.metrics.world_uncertainty` at each step."""
+        return np.asarray(self.series["world_uncertainty_per_step"])
+
+    @property
+    def world_error_per_step(self) -> Array:
+        """``(N+1,)`` :func:`~activeslam.metrics.world_error` at each step."""
+        return np.asarray(self.series["world_error_per_step"])
+
+    @property
     def regret(self) -> tuple[DecisionRegret, ...] | None:
         """Greedy's regret at each decision, for a run observed by a
         :class:`~activeslam.lookahead_value.RegretRecorder`, else ``None``."""
@@ -143,6 +158,11 @@ class Run:
         return metrics.landmark_nees(self.final_belief, self.landmarks)
 
     @property
+    def landmark_nees_dof(self) -> int:
+        """The degrees of freedom of :attr:`landmark_nees`: two per mapped landmark."""
+        return 2 * self.mapped
+
+    @property
     def path_length(self) -> float:
         """Length of the true path [m]."""
         return metrics.path_length(self.true_poses)
@@ -152,12 +172,34 @@ class Run:
         """``trace(P_N|N)`` plus ``2·prior_std²`` for each landmark not mapped."""
         return metrics.world_uncertainty(self.final_belief, self.num_landmarks, self.prior_std)
 
+    @property
+    def world_error(self) -> float:
+        """The final squared error of every landmark's position against the truth, an
+        unmapped one at ``2·prior_std²`` [m²] (:func:`~activeslam.metrics.world_error`): the
+        truth's counterpart of :attr:`final_world_uncertainty`."""
+        return metrics.world_error(self.final_belief, self.landmarks, self.prior_std)
+
+    @property
+    def steps_to_90(self) -> int | None:
+        """The first step at which 90 % of the world's landmarks were mapped (``None`` if never)."""
+        return metrics.steps_to_90(self.mapped_per_step, self.num_landmarks)
+
+    @property
+    def distance_to_90(self) -> float | None:
+        """The distance [m] travelled by :attr:`steps_to_90` (``None`` if never)."""
+        return metrics.distance_to_90(self.mapped_per_step, self.true_poses, self.num_landmarks)
+
     def world_metrics(self) -> dict[str, float | int | None]:
-        """The whole-world metrics by name (``None`` where not finite), as JSON and stores keep them."""
-        values: dict[str, float | int | None] = {"mapped": self.mapped, "landmarks": self.num_landmarks}
+        """The whole-world metrics by name (``None`` where not finite or never reached), as
+        JSON and stores keep them."""
+        values: dict[str, float | int | None] = {
+            "mapped": self.mapped,
+            "landmarks": self.num_landmarks,
+            "steps_to_90": self.steps_to_90,
+        }
         for name in metrics.MEASURES:
-            value = float(getattr(self, name))
-            values[name] = value if math.isfinite(value) else None
+            value = getattr(self, name)
+            values[name] = None if value is None or not math.isfinite(value) else float(value)
         return values
 
     def to_dict(self) -> dict[str, Any]:

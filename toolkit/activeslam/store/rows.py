@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from .. import __version__
+from ..metrics import COUNTS, METRICS
 from ..observers import STANDARD_SERIES
 from ..runs import Outcome, RunFailure, RunSpec, RunSummary, canonical_json
 from .schema import columns_of
@@ -157,13 +158,12 @@ def outcome_of(row: Mapping[str, Any]) -> Outcome:
         worker=worker,
         nodes=[] if row.get("nodes") is None else _json_cell(row, "nodes", _is_counts, "a list of counts"),
         regret=None if row.get("regret") is None else _json_cell(row, "regret", _is_records, "a list"),
-        mapped=_optional(row, "mapped", _is_count, "an integer"),
-        landmarks=_optional(row, "landmarks", _is_count, "an integer"),
-        map_rmse=_optional(row, "map_rmse", _is_number, "a number"),
-        robot_rmse=_optional(row, "robot_rmse", _is_number, "a number"),
-        landmark_nees=_optional(row, "landmark_nees", _is_number, "a number"),
-        path_length=_optional(row, "path_length", _is_number, "a number"),
-        final_world_uncertainty=_optional(row, "final_world_uncertainty", _is_number, "a number"),
+        **{
+            name: _optional(row, name, _is_count, "an integer")
+            if name in COUNTS
+            else _optional(row, name, _is_number, "a number")
+            for name in METRICS
+        },
         series=_series(row, spec.steps),
     )
 

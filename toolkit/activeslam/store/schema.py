@@ -16,9 +16,13 @@ from dataclasses import dataclass
 from ..errors import StoreError
 from ..metrics import COUNTS, METRICS
 
-SCHEMA_VERSION = 7
+SCHEMA_VERSION = 8
 """Version of the tables of :data:`LAYOUT`; a store of another version is refused, not
 guessed at (except the older versions that :func:`migration` upgrades in place)."""
+
+
+METRICS_SINCE = {"world_error": 8, "steps_to_90": 8, "distance_to_90": 8}
+"""The whole-world metrics' columns added after version 5, which added the others."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +83,10 @@ LAYOUT: tuple[Table, ...] = (
             Column("decision_seconds", "TEXT"),
             Column("nodes", "TEXT", since=4),
             Column("regret", "TEXT", since=4),
-            *(Column(name, "INTEGER" if name in COUNTS else "REAL", since=5) for name in METRICS),
+            *(
+                Column(name, "INTEGER" if name in COUNTS else "REAL", since=METRICS_SINCE.get(name, 5))
+                for name in METRICS
+            ),
             Column("mapped_per_step", "TEXT", since=6, until=7),
             Column("series", "TEXT", since=7),
             Column("seconds", "REAL NOT NULL"),
@@ -131,8 +138,11 @@ LAYOUT: tuple[Table, ...] = (
 ``runs.regret`` columns (the nodes and greedy's regret at each decision), version 5 the
 whole-world metrics' columns (:data:`activeslam.metrics.METRICS`), version 6 the
 ``runs.mapped_per_step`` column, which version 7 folded into ``runs.series`` (every
-per-step series a study keeps, by name: a new series needs no new column). A column
-added later is ``NULL`` for the runs stored before."""
+per-step series a study keeps, by name: a new series needs no new column), version 8
+the columns of the metrics scored against the truth and of how soon the world was mapped
+(``world_error``, ``steps_to_90``, ``distance_to_90``). A column added later is ``NULL``
+for the runs stored before (version 8's cannot be computed from what older versions kept:
+the final belief and the truth are not stored)."""
 
 INDEX = "CREATE INDEX runs_group ON runs (scenario, steps, objective, planner)"
 """The index of version 1 on the columns reports group by."""
