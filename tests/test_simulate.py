@@ -198,7 +198,7 @@ def test_simulate_warns_when_the_final_landmark_nees_is_outside_its_99_percent_i
     _, high = nees_interval(moved.landmark_nees_dof)
     assert moved.landmark_nees > high
     assert lines[-1].startswith(
-        f"warning: landmark NEES {moved.landmark_nees:.4g} is outside its 99 % χ² interval"
+        f"warning: landmark NEES {moved.landmark_nees:.4g} outside its 99 % χ² interval"
     )
     assert "overconfident" in lines[-1]
 

@@ -623,11 +623,14 @@ def _world_lines(run: Run) -> list[str]:
         if run.steps_to_90 is None
         else f"90 % mapped at step {run.steps_to_90}, {run.distance_to_90:.4g} m travelled"
     )
+    robot = float(np.trace(run.final_belief.robot_cov))
+    landmarks = run.final_world_uncertainty - robot
     lines = [
         f"mapped              {run.mapped} of {run.num_landmarks} landmarks; {to_90}",
-        f"world uncertainty   {run.final_world_uncertainty:.6g} m²  (trace(P), each unmapped "
-        f"landmark at prior std {run.prior_std:g} m)",
-        f"world error         {run.world_error:.6g} m²  (the same against the truth: squared errors)",
+        f"world uncertainty   {run.final_world_uncertainty:.6g} m²  (trace(P): robot {robot:.4g} + "
+        f"landmarks {landmarks:.6g}; unmapped at 2·({run.prior_std:g} m)²)",
+        f"world error         {run.world_error:.6g} m²  (landmarks against the truth; "
+        f"{landmarks:.6g} expected if consistent)",
         f"map RMSE            {_metre(run.map_rmse)}  (mapped landmarks, at the end)",
         f"robot RMSE          {_metre(run.robot_rmse)}  (position, over every step)",
         f"path length         {_metre(run.path_length)}",
@@ -641,14 +644,10 @@ def _world_lines(run: Run) -> list[str]:
     )
     low, high = nees_interval(dof)
     if not low <= nees <= high:
-        side = (
-            "overconfident: errors larger than P says"
-            if nees > high
-            else "too cautious: errors smaller than P says"
-        )
+        side = "overconfident (errors larger than P says)" if nees > high else "too cautious"
         lines.append(
-            f"warning: landmark NEES {nees:.4g} is outside its 99 % χ² interval "
-            f"[{low:.4g}, {high:.4g}] for {dof} dof; the map is {side}"
+            f"warning: landmark NEES {nees:.4g} outside its 99 % χ² interval [{low:.4g}, {high:.4g}] "
+            f"({dof} dof): the map is {side}"
         )
     return lines
 
