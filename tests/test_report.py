@@ -262,7 +262,10 @@ def test_the_truth_metrics_are_report_metrics_with_the_same_statistics():
     by_distance = {r["planner"]: r for r in Report.of(runs, metric="distance_to_90").rows()}
     assert by_distance["greedy"]["mean"] == pytest.approx(1.0)
     assert by_distance["circular"]["mean"] is None  # a run that never mapped 90 %: no mean
-    assert {r["planner"]: r["mean"] for r in Report.of(runs, metric="steps_to_90").rows()}["greedy"] == 2.0
+    by_steps = Report.of(runs, metric="steps_to_90")
+    assert {r["planner"]: r["mean"] for r in by_steps.rows()}["greedy"] == 2.0
+    assert "metric: steps_to_90\n" in format_report(by_steps)  # of the whole run, not its last step
+    assert "metric: world_error at the last step" in format_report(report)
 
 
 def test_a_truth_metric_of_runs_stored_before_version_8_is_a_clear_error():

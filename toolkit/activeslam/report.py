@@ -385,6 +385,16 @@ class Report:
         }
 
 
+OF_THE_WHOLE_RUN = frozenset({"steps_to_90", "distance_to_90"})
+"""The report metrics that are of the whole run, not of its last step."""
+
+
+def when(metric: str) -> str:
+    """How a report says when ``metric`` is taken: `` at the last step``, or nothing for
+    one of :data:`OF_THE_WHOLE_RUN`."""
+    return "" if metric in OF_THE_WHOLE_RUN else " at the last step"
+
+
 def _fmt(value: float | None, spec: str = ".5g") -> str:
     return "—" if value is None else format(value, spec)
 
@@ -400,7 +410,7 @@ def format_report(report: Report, *, title: str = "") -> str:
     metric = "each run's own objective" if report.metric == OWN_METRIC else report.metric
     lines = [
         f"{title}{': ' if title else ''}{data['runs']} runs, {data['failed']} failed; "
-        f"metric: {metric} at the last step",
+        f"metric: {metric}{when(report.metric)}",
         "",
     ]
     header = [
@@ -557,7 +567,7 @@ def report_figures(report: Report) -> dict[str, Any]:
                 title(key): {label: list(g.values(report.metric).values()) for label, g in groups.items()}
                 for key, groups in panels.items()
             },
-            f"{metric_label(report.metric)} at the last step",
+            f"{metric_label(report.metric)}{when(report.metric)}",
         ),
         "trace.png": trace_band_figure(
             {
