@@ -62,7 +62,8 @@ class Run:
     standard per-step series (:data:`~activeslam.observers.STANDARD_SERIES`), read also
     as the attributes below, and those of the observers passed to :func:`simulate`."""
     prior_std: float = metrics.DEFAULT_PRIOR_STD
-    """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty`."""
+    """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty` and
+    :attr:`world_error`."""
 
     @property
     def true_poses(self) -> Array:
