@@ -29,10 +29,10 @@ import numpy as np
 from .errors import ConfigurationError
 from .lookahead_value import RegretRecorder
 from .metrics import METRICS
-from .registry import Registry, default_registry
+from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .scenario import Scenario, load_scenario, scenario_from_tables
 from .simulate import Run, simulate
-from .specs import DEFAULT_OBJECTIVE, REQUIRED, PlannerSpec
+from .specs import PlannerSpec
 
 OWN_METRIC = "objective"
 """The report metric meaning "each run's own objective at the end"."""
@@ -307,7 +307,7 @@ def _plain_objectives(registry: Registry) -> list[str]:
     return [
         name
         for name, entry in sorted(registry.components("objective").items())
-        if all(option.default is not REQUIRED for option in entry.spec.options())
+        if not any(option.required for option in entry.spec.options())
     ]
 
 
