@@ -184,6 +184,14 @@ def stored_run():
         ("seconds", "x", "seconds is not a number"),
         ("mapped", 2.5, "mapped is not an integer"),
         ("final_world_uncertainty", "wide", "final_world_uncertainty is not a number"),
+        ("world_error", "large", "world_error is not a number"),
+        ("steps_to_90", 2.5, "steps_to_90 is not an integer"),
+        ("distance_to_90", "far", "distance_to_90 is not a number"),
+        (
+            "series",
+            '{"world_error_per_step": [0.5, "x", 0.5, 0.5]}',
+            "series.world_error_per_step is not a list of 4 numbers or nulls",
+        ),
         (
             "series",
             '{"mapped_per_step": [3, 3, 3]}',
