@@ -37,11 +37,19 @@ OPTIMUM_TOLERANCE = 1e-6
 rounding only (both forward differences with the same steps)."""
 
 
+def visible_along(engine, belief, controls):
+    """``(L, m)`` the belief's landmarks seen from each pose along one sequence."""
+    return engine.visible(
+        engine.walk(belief.robot_mean, np.asarray(controls)[None])[0], belief.landmark_means
+    )
+
+
 def exact_objective(scenario, controls, objective="trace", seed=0):
     """The engine's rollout of ``controls``, its covariance formed, then the objective: the
     path that neither the search nor the refinement takes."""
     engine = LookaheadEngine(scenario.problem, get_objective(objective))
-    _, cov = engine.rollout_controls(initial_belief(scenario, seed), np.asarray(controls))[-1]
+    rolled = engine.roll(initial_belief(scenario, seed), np.asarray(controls)[None], covariances=True)
+    cov = rolled.covariances[0, -1]
     return float(get_objective(objective)(cov[None])[0])
 
 
@@ -155,8 +163,8 @@ def test_where_visibility_changes_the_objective_is_still_the_exact_rollout(tmp_p
     result = get_planner("continuous", horizon=4).plan(belief, 4, scenario.problem)
     engine = LookaheadEngine(scenario.problem, get_objective("trace"))
     found = engine.search(belief, 4)
-    seen = engine.visible_along(belief, result.sequence)
-    start_seen = engine.visible_along(belief, scenario.problem.controls[list(found.indices)])
+    seen = visible_along(engine, belief, result.sequence)
+    start_seen = visible_along(engine, belief, scenario.problem.controls[list(found.indices)])
     assert len({tuple(row) for row in seen}) > 1, "the case must cross a visibility change"
     assert (seen != start_seen).any(), "the refinement must end on other visible sets"
     assert result.objective == pytest.approx(exact_objective(scenario, result.sequence), rel=EXACT_TOLERANCE)
@@ -171,13 +179,13 @@ def test_the_gradient_is_that_of_the_smooth_piece_at_a_range_limit():
     scenario = load_scenario("paper-3-box")
     belief = initial_belief(scenario, 0)
     sequence = np.array([[1.0, 0.1], [1.0, -0.2], [1.0, 0.3]])
-    reach = LookaheadEngine(scenario.problem, get_objective("trace")).rollout_controls(belief, sequence)
-    distance = float(np.linalg.norm(belief.landmark_means[0] - reach[-1][0][:2]))
+    reach = LookaheadEngine(scenario.problem, get_objective("trace")).walk(belief.robot_mean, sequence[None])
+    distance = float(np.linalg.norm(belief.landmark_means[0] - reach[0, -1, :2]))
     sensor = get_sensor_model("range_bearing", noise_std=[1.5, 0.02], max_range=distance - 1e-12)
     lower, upper = scenario.problem.box
     problem = PlanningProblem(scenario.motion, sensor, scenario.controls, lower, upper)
     engine = LookaheadEngine(problem, get_objective("trace"))
-    seen = engine.visible_along(belief, sequence)
+    seen = visible_along(engine, belief, sequence)
     assert not seen[-1, 0], "the landmark must be just out of view"
     value, gradient = value_and_gradient(engine, belief, sequence, lower, upper)
     x, free = sequence.ravel(), [1, 3, 5]  # the turn rates; the box fixes the speed

@@ -84,8 +84,11 @@ def test_the_points_seen_in_the_tree_are_those_some_rollout_sees():
         for pose, _ in engine.rollout(belief, sequence):
             expected |= problem.sensor.visible(pose, points)
     assert 0 < expected.sum() < len(points)
-    assert np.array_equal(engine.seen_in_tree(belief.robot_mean, 2, points), expected)
-    assert engine.seen_in_tree(belief.robot_mean, 2, np.empty((0, 2))).shape == (0,)
+    seen = np.zeros(len(points), dtype=bool)
+    for level in engine.tree(belief.robot_mean, 2):
+        seen |= engine.visible(level, points, from_any=True)
+    assert np.array_equal(seen, expected)
+    assert engine.visible(belief.robot_mean[None], np.empty((0, 2)), from_any=True).shape == (0,)
 
 
 def test_a_search_too_large_is_refused_before_the_tree_is_walked():
@@ -125,9 +128,17 @@ def test_where_the_search_sees_no_unseen_point_it_heads_for_the_nearest_and_keep
     assert result.sequence_indices == (1,)  # straight on ends nearest
     assert result.nodes == 1
     # nearer to (20, 4) now, but (10, 4) is still unseen: it stays the target
-    assert planner.frontier_target(np.array([19.0, 5.0, 0.0])).tolist() == [10.0, 4.0]
-    planner.virtual_landmarks(Belief.for_robot(np.array([10.0, 5.0, 0.0]), np.eye(3)), problem)
-    assert planner.frontier_target(np.array([10.0, 5.0, 0.0])).tolist() == [20.0, 4.0]
+    assert planner.frontier_target(np.array([19.0, 5.0, 0.0]), planner.run_for(problem)).tolist() == [
+        10.0,
+        4.0,
+    ]
+    planner.virtual_landmarks(
+        Belief.for_robot(np.array([10.0, 5.0, 0.0]), np.eye(3)), planner.run_for(problem)
+    )
+    assert planner.frontier_target(np.array([10.0, 5.0, 0.0]), planner.run_for(problem)).tolist() == [
+        20.0,
+        4.0,
+    ]
     planner = get_planner("explore", spacing=10.0, frontier=False)
     kept = planner.plan(Belief.for_robot(np.array([0.0, 5.0, 0.0]), 0.01 * np.eye(3)), 50, problem)
     assert kept.details["frontier"] is False
@@ -137,11 +148,10 @@ def test_without_bounds_the_grid_covers_the_default_bounds():
     problem = unicycle_problem(max_range=4.0)
     belief = Belief(np.array([0.0, 0.0, 0.0, 6.0, 2.0]), 0.1 * np.eye(5), (0,))
     planner = get_planner("explore")
-    unseen = planner.virtual_landmarks(belief, problem)
+    unseen = planner.virtual_landmarks(belief, planner.run_for(problem))
     bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
     grid = grid_points(bounds, 2.0)  # half the 4 m range
-    assert planner._grid is not None
-    assert np.array_equal(planner._grid, grid)
+    assert np.array_equal(planner.run_for(problem).grid, grid)
     assert 0 < len(unseen) < len(grid)
 
 
@@ -180,7 +190,7 @@ def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world
         if result.details["frontier"] or k % 3:
             continue
         everything = with_virtual_landmarks(
-            belief, planner._grid[planner._unseen], planner.prior_for(problem)
+            belief, planner.run_for(problem).grid[planner.run_for(problem).unseen], planner.prior_for(problem)
         )
         best = engine.search(everything, planner.horizon_for(steps - k))
         chosen = engine.evaluate(everything, result.sequence_indices)
@@ -260,7 +270,9 @@ def test_the_record_of_seen_ground_belongs_to_one_problem():
     planner = get_planner("explore", spacing=10.0)
     first = unicycle_problem(np.array([[0.0, 0.0], [20.0, 20.0]]), max_range=2.0)
     planner.plan(Belief.for_robot(np.array([0.0, 0.0, 0.0]), np.eye(3)), 5, first)
-    assert len(planner.virtual_landmarks(Belief.for_robot(np.zeros(3), np.eye(3)), first)) == 8
+    assert (
+        len(planner.virtual_landmarks(Belief.for_robot(np.zeros(3), np.eye(3)), planner.run_for(first))) == 8
+    )
     elsewhere = unicycle_problem(np.array([[500.0, 500.0], [520.0, 520.0]]), max_range=2.0)
     result = planner.plan(Belief.for_robot(np.array([510.0, 510.0, 0.0]), np.eye(3)), 5, elsewhere)
     assert result.details["target"][0] >= 500.0  # laid anew over the new bounds
@@ -282,7 +294,9 @@ def test_a_frontier_point_the_robot_cannot_approach_is_given_up():
         pose = motion.step(pose, problem.controls[0])
     assert targets[0] == [10.0, 4.0]
     assert targets[-1] != [10.0, 4.0]
-    assert [10.0, 4.0] not in planner.virtual_landmarks(Belief.for_robot(pose, np.eye(3)), problem).tolist()
+    assert [10.0, 4.0] not in planner.virtual_landmarks(
+        Belief.for_robot(pose, np.eye(3)), planner.run_for(problem)
+    ).tolist()
 
 
 def test_the_built_in_exploration_sweep():

@@ -102,6 +102,23 @@ class RoundRobin:
         return result(problem, [RoundRobin.calls % problem.controls.shape[0]])
 
 
+class KeepsItsPlan:
+    """Remembers the row of U it chose at its first decision and applies it ever after, with
+    no ``start`` to drop it: per-run state of the kind the old ``adaptive(keep_plan=true)``
+    kept, an index of one U applied to another (or stale on the same one)."""
+
+    name = "keeps_its_plan"
+
+    def __init__(self):
+        self.kept = None
+
+    def plan(self, belief, steps_left, problem):
+        integer("steps_left", steps_left, minimum=1)
+        if self.kept is None:
+            self.kept = problem.controls.shape[0] - 1
+        return result(problem, [self.kept])
+
+
 class OwnDice:
     """Declares itself stochastic and takes a stream, but draws from a sequence of its own
     (a counter shared by every instance: with two or more controls, no two calls agree)."""
@@ -363,6 +380,7 @@ BROKEN = {
     "check_single_control": RunnerUp(),
     "check_every_horizon": Discounted(),
     "check_invalid_input_raises": Lenient(),
+    "check_one_instance_two_problems": PlannerSpec("keeps_its_plan", KeepsItsPlan, "never forgets"),
     "check_motion_noise_cov_symmetric_psd": LopsidedNoise(),
     "check_motion_step_conventions": Unwrapped(),
     "check_motion_jacobians_match_finite_differences": SignSlip(dt=0.7),

@@ -26,7 +26,6 @@ from activeslam.lookahead import (
     LookaheadEngine,
     NumbaAlgebra,
     NumpyAlgebra,
-    children_of,
     compiled_kernels,
 )
 from activeslam.planning import PlanningProblem
@@ -225,10 +224,10 @@ def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, d
     parents = np.repeat(np.arange(2), count)
     poses = np.stack([belief.robot_mean, belief.robot_mean + np.array([0.3, -0.2, 0.1])])
     covs = np.asfortranarray(np.stack([belief.cov, 1.5 * belief.cov]))
-    mid = children_of(problem, poses, landmarks, parents, np.tile(controls, (2, 1)))
+    engine = LookaheadEngine(problem, get_objective("trace"))
+    mid = engine.children(poses, landmarks, parents, np.tile(controls, (2, 1)))
     mid = type(mid)(*(np.asfortranarray(value) for value in vars(mid).values()))
-    leaf = children_of(
-        problem,
+    leaf = engine.children(
         mid.poses,
         landmarks,
         np.repeat(np.arange(2 * count), count),

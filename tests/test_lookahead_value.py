@@ -11,7 +11,7 @@ from activeslam.cli import main
 from activeslam.errors import SweepError
 from activeslam.executors import run_sweep
 from activeslam.lookahead import LookaheadEngine
-from activeslam.lookahead_value import PREDICTORS, DecisionRegret, predicted_belief
+from activeslam.lookahead_value import PREDICTORS, DecisionRegret, one_step_objectives, predicted_belief
 from activeslam.report import Report, format_report
 from activeslam.store import ResultStore
 from activeslam.sweepfile import load_sweep, sweep_from_tables
@@ -178,7 +178,7 @@ def test_adaptive_deepens_only_where_the_predictor_says_contested():
     world = load_scenario("paper-3")
     belief = beliefs_of(world, "greedy", 3, 0)[1]
     engine = LookaheadEngine(world.problem, get_objective("trace"))
-    margin = PREDICTORS["margin"].measure(engine, belief, engine.step_objectives(belief))
+    margin = PREDICTORS["margin"].measure(engine, belief, one_step_objectives(engine, belief))
     below = get_planner("adaptive", predictor="margin", threshold=margin * 0.999).plan(
         belief, 10, world.problem
     )

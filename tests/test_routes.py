@@ -138,7 +138,7 @@ def test_lawnmower_lanes_over_given_bounds(spacing, start, expected):
     planner = get_planner("lawnmower", spacing=spacing)
     assert planner.route(at(*start), problem(bounds=BOUNDS)).tolist() == expected
     planner.plan(at(*start), 1, problem(bounds=BOUNDS))
-    assert planner._route.tolist() == expected  # the route the planner follows
+    assert planner.current_run.route.tolist() == expected  # the route the planner follows
 
 
 def test_lawnmower_defaults_to_the_range_as_spacing_and_the_default_bounds():
@@ -147,7 +147,7 @@ def test_lawnmower_defaults_to_the_range_as_spacing_and_the_default_bounds():
     result = planner.plan(at(0.0, 0.0, landmarks=[(10.0, 10.0)]), 1, problem(max_range=5.0))
     ys = [-2.5, 2.5, 7.5, 12.5]
     expected = [[x, y] for lane, y in enumerate(ys) for x in ((-5, 15) if lane % 2 == 0 else (15, -5))]
-    assert planner._route.tolist() == expected
+    assert planner.current_run.route.tolist() == expected
     # the first waypoint (−5, −2.5) is 5.6 m away, beyond the reach of 2.5 m: steer to it
     assert result.details["waypoint"] == 0
     assert result.sequence_indices == (0,)  # it lies behind and to the right
@@ -156,11 +156,11 @@ def test_lawnmower_defaults_to_the_range_as_spacing_and_the_default_bounds():
 def test_lawnmower_lays_its_lanes_once_per_run():
     planner, run = get_planner("lawnmower", spacing=20.0), problem(bounds=BOUNDS)
     planner.plan(at(3.0, 2.0), 2, run)
-    lanes = planner._route.copy()
+    lanes = planner.current_run.route.copy()
     planner.plan(at(95.0, 48.0), 1, run)
-    assert np.array_equal(planner._route, lanes)
+    assert np.array_equal(planner.current_run.route, lanes)
     planner.plan(at(95.0, 48.0), 1, problem(bounds=BOUNDS))  # another run: laid anew, from its corner
-    assert planner._route[0].tolist() != lanes[0].tolist()
+    assert planner.current_run.route[0].tolist() != lanes[0].tolist()
 
 
 def test_a_waypoint_the_robot_comes_no_nearer_to_is_passed_over():

@@ -18,8 +18,9 @@ planner               horizon searched with ``s`` steps left            paper
 from __future__ import annotations
 
 import time
-from abc import ABC, abstractmethod
-from typing import Any
+from abc import abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,10 +29,11 @@ from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
 from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.lookahead_value import one_step_objectives
 from activeslam.lookahead_value import predictor as predictor_named
 from activeslam.models import Array
 from activeslam.options import boolean, integer, real_number
-from activeslam.planning import Objective, PlanningProblem, PlanResult
+from activeslam.planning import Objective, PerRunState, PlannerRun, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 from activeslam.world import MAX_PRIOR_STD, bounds_of, grid_points, sensor_range, with_virtual_landmarks
@@ -75,10 +77,19 @@ class Circular:
         )
 
 
-class LookaheadPlanner(ABC):
+@dataclass(eq=False)
+class LookaheadRun(PlannerRun):
+    """A look-ahead planner's run: the engine it plans this problem with."""
+
+    engine: LookaheadEngine
+
+
+class LookaheadPlanner(PerRunState):
     """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
 
-    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`).
+    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`). The
+    engine is built once per run (:meth:`start`) by :attr:`rollout`, the engine class the
+    planner is given; a plugin's subclass that sets another plans with that rollout.
 
     Parameters
     ----------
@@ -91,6 +102,9 @@ class LookaheadPlanner(ABC):
     """
 
     name = "lookahead"
+    rollout: ClassVar[type[LookaheadEngine]] = LookaheadEngine
+    """The engine class this planner predicts with (a subclass of
+    :class:`~activeslam.lookahead.LookaheadEngine` plans with another rollout)."""
 
     def __init__(
         self,
@@ -111,14 +125,26 @@ class LookaheadPlanner(ABC):
     def horizon_for(self, steps_left: int) -> int:
         """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
 
+    def engine_for(self, problem: PlanningProblem) -> LookaheadEngine:
+        """A :attr:`rollout` engine for ``problem`` with the planner's objective and bounds."""
+        return self.rollout(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+
+    def new_run(self, problem: PlanningProblem) -> LookaheadRun:
+        """The run's engine."""
+        return LookaheadRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> LookaheadRun:
+        """The state of the run on ``problem`` (:class:`~activeslam.planning.PerRunState`)."""
+        run: LookaheadRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over the chosen horizon."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
-        found = engine.search(belief, self.horizon_for(steps_left))
+        found = self.run_for(problem).engine.search(belief, self.horizon_for(steps_left))
         return PlanResult.from_indices(
             problem,
             found.indices,
@@ -148,33 +174,49 @@ class ShrinkingMPC(LookaheadPlanner):
         return steps_left
 
 
+@dataclass(eq=False)
+class NStepRun(LookaheadRun):
+    """``nstep``'s run: the plan of its first decision and how much of it is applied."""
+
+    plan: PlanResult | None = None
+    """The plan made at the first decision (and again wherever the steps left do not
+    match what is left of it)."""
+    applied: int = 0
+    """Controls of ``plan`` handed out so far."""
+
+
 class NStep(LookaheadPlanner):
     """Eq. (16): plans the whole horizon once, from the first belief, and applies it open loop.
 
-    The plan is kept between decisions of one run; :func:`~activeslam.simulate.simulate`
-    runs a private copy of the planner, so a plan never leaks into another run.
+    The plan is kept between decisions of one run (:class:`NStepRun`).
     """
 
     name = "nstep"
-    _plan: PlanResult | None = None
-    """The plan of this run's first decision (set on the instance when made)."""
-    _applied = 0
-    """Controls of ``_plan`` handed out so far."""
 
     def horizon_for(self, steps_left: int) -> int:
         """All the steps left (used once, at the first decision)."""
         return steps_left
 
+    def new_run(self, problem: PlanningProblem) -> NStepRun:
+        """No plan yet."""
+        return NStepRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> NStepRun:
+        """The state of the run on ``problem``."""
+        run: NStepRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """At the first decision, the best sequence; afterwards, its next control."""
         steps_left = integer("steps_left", steps_left, minimum=1)
-        kept = self._plan
-        if kept is None or kept.sequence_indices is None or len(kept.sequence) - self._applied != steps_left:
-            self._plan, self._applied = super().plan(belief, steps_left, problem), 1
-            return self._plan
+        run = self.run_for(problem)
+        kept = run.plan
+        if kept is None or kept.sequence_indices is None or len(kept.sequence) - run.applied != steps_left:
+            run.plan, run.applied = super().plan(belief, steps_left, problem), 1
+            return run.plan
         started = time.perf_counter()
-        remaining = kept.sequence_indices[self._applied :]
-        self._applied += 1
+        remaining = kept.sequence_indices[run.applied :]
+        run.applied += 1
         return PlanResult.from_indices(
             problem, remaining, objective=kept.objective, nodes=0, seconds=time.perf_counter() - started
         )
@@ -263,9 +305,7 @@ class Continuous(Hybrid):
         steps_left = integer("steps_left", steps_left, minimum=1)
         self.check_problem(problem)
         assert problem.box is not None
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
+        engine = self.run_for(problem).engine
         found = engine.search(belief, self.horizon_for(steps_left))
         refined = refine(
             engine,
@@ -296,6 +336,21 @@ VIRTUAL_MAPS = ("grid", "none")
 """The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
 
+@dataclass(eq=False)
+class ExploreRun(LookaheadRun):
+    """``explore``'s run: its grid of virtual landmarks, which of them are still unseen,
+    and the frontier point it heads for."""
+
+    grid: Array | None = None
+    """The virtual grid's points ``(k, 2)``, laid at the first decision."""
+    unseen: NDArray[np.bool_] = field(default_factory=lambda: np.empty(0, dtype=bool))
+    """``(k,)`` whether each grid point is still unseen."""
+    target: int | None = None
+    """The grid point the robot heads for while its search sees no unseen point."""
+    approach: Approach = field(default_factory=Approach)
+    """How the approach to ``target`` goes (a new one with each target)."""
+
+
 class Explore(Hybrid):
     """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
 
@@ -308,16 +363,15 @@ class Explore(Hybrid):
     prior covariance, so seeing new ground counts as information gained. Virtual
     landmarks never enter the filter.
 
-    The grid is laid at the first decision for a problem, over its ``bounds`` (a
+    The grid is laid at the first decision of a run, over the problem's ``bounds`` (a
     scenario's ``[world] bounds`` or their default; for a problem without bounds,
     :func:`~activeslam.world.default_bounds` of the belief's landmarks and robot); a point
     counts as seen once it is in the sensor's view from the estimated pose of a decision.
-    The planner keeps that record between the decisions made for one problem object (one
-    run: :func:`~activeslam.simulate.simulate` builds the run's problem once and plans
-    with a private copy of the planner) and lays the grid anew for another.
+    The planner keeps that record between the decisions of one run (:class:`ExploreRun`)
+    and lays the grid anew for another.
 
-    Only the unseen points in view from some node of the search tree
-    (:meth:`~activeslam.lookahead.LookaheadEngine.seen_in_tree`) join the search, the
+    Only the unseen points in view from some node of the search tree (the engine's
+    :meth:`~activeslam.lookahead.LookaheadEngine.tree` of poses) join the search, the
     ``max_virtual`` nearest of them if more: any other one is never observed in it and
     adds the same ``2·prior_std²`` to the trace of every sequence, so for an objective that
     adds over uncorrelated blocks (``trace``, ``logdet`` and their landmark variants)
@@ -357,17 +411,6 @@ class Explore(Hybrid):
     """
 
     name = "explore"
-    _laid_for: PlanningProblem | None = None
-    """The problem the grid was laid for (set on the instance at its first decision)."""
-    _grid: Array = np.empty((0, 2))
-    """The virtual grid's points ``(k, 2)``."""
-    _unseen: NDArray[np.bool_] = np.empty(0, dtype=bool)
-    """``(k,)`` whether each grid point is still unseen."""
-    _target: int | None = None
-    """The grid point the robot heads for while its search sees no unseen point."""
-    _approach = Approach()
-    """How the approach to ``_target`` goes (a new one on the instance with each target;
-    this class-level one is never updated, since a target is set before it is read)."""
 
     def __init__(
         self,
@@ -394,59 +437,72 @@ class Explore(Hybrid):
         self.frontier = boolean("frontier", frontier)
         self.max_virtual = integer("max_virtual", max_virtual, minimum=1)
 
-    def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
+    def new_run(self, problem: PlanningProblem) -> ExploreRun:
+        """No grid yet: it is laid at the first decision, from the belief."""
+        return ExploreRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> ExploreRun:
+        """The state of the run on ``problem``."""
+        run: ExploreRun = self._state(problem)
+        return run
+
+    def virtual_landmarks(self, belief: Belief, run: ExploreRun) -> Array:
         """``(k, 2)`` the grid points still unseen, after marking those in view from the
-        belief's pose as seen (the grid is laid at the first call for ``problem``)."""
+        belief's pose as seen (the grid is laid at the run's first call)."""
         if self.virtual == "none":
             return np.empty((0, 2))
-        pose, sensor = belief.robot_mean, problem.sensor
-        if self._laid_for is not problem:
-            reach = sensor_range(sensor)
+        pose, problem = belief.robot_mean, run.problem
+        if run.grid is None:
+            reach = sensor_range(problem.sensor)
             spacing = self.spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
-            self._grid = grid_points(bounds_of(problem, belief), spacing)
-            self._unseen = np.ones(self._grid.shape[0], dtype=bool)
-            self._laid_for, self._target = problem, None
-        here = np.hypot(*(self._grid - pose[:2]).T) <= SAME_POINT
-        self._unseen &= ~(sensor.visible(pose, self._grid) | here)
-        return self._grid[self._unseen]
+            run.grid = grid_points(bounds_of(problem, belief), spacing)
+            run.unseen = np.ones(run.grid.shape[0], dtype=bool)
+        here = np.hypot(*(run.grid - pose[:2]).T) <= SAME_POINT
+        run.unseen &= ~(problem.sensor.visible(pose, run.grid) | here)
+        return run.grid[run.unseen]
 
     def prior_for(self, problem: PlanningProblem) -> float:
         """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
         return problem.prior_std if self.prior_std is None else self.prior_std
 
-    def frontier_target(self, pose: Array) -> Array:
+    @staticmethod
+    def frontier_target(pose: Array, run: ExploreRun) -> Array:
         """The unseen grid point the robot heads for when its search sees none: the last
         one while it is unseen and the robot keeps coming nearer to it (so that the robot
         does not dither between points at equal distance, nor circle one for ever), else
         the nearest to ``pose``."""
-        if self._target is not None and self._approach.stalls(
-            float(np.hypot(*(self._grid[self._target] - pose[:2])))
+        assert run.grid is not None  # laid by virtual_landmarks, before any target
+        if run.target is not None and run.approach.stalls(
+            float(np.hypot(*(run.grid[run.target] - pose[:2])))
         ):
-            self._unseen[self._target] = False  # given up: out of the steering's reach
-        if self._target is None or not self._unseen[self._target]:
-            unseen = np.flatnonzero(self._unseen)
-            self._target = int(unseen[np.argmin(np.hypot(*(self._grid[unseen] - pose[:2]).T))])
-            self._approach = Approach()
-        return self._grid[self._target]
+            run.unseen[run.target] = False  # given up: out of the steering's reach
+        if run.target is None or not run.unseen[run.target]:
+            unseen = np.flatnonzero(run.unseen)
+            run.target = int(unseen[np.argmin(np.hypot(*(run.grid[unseen] - pose[:2]).T))])
+            run.approach = Approach()
+        return run.grid[run.target]
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over real plus virtual landmarks; towards
         the nearest unseen point where the search can see none (``frontier``)."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
+        run = self.run_for(problem)
+        engine = run.engine
         horizon, pose = self.horizon_for(steps_left), belief.robot_mean
-        unseen = self.virtual_landmarks(belief, problem)
-        in_view = unseen[engine.seen_in_tree(pose, horizon, unseen)]
+        levels = engine.tree(pose, horizon)  # refused here if too large, before any change
+        unseen = self.virtual_landmarks(belief, run)
+        seen = np.zeros(len(unseen), dtype=bool)
+        for level in levels if len(unseen) else ():
+            seen |= engine.visible(level, unseen, from_any=True)
+        in_view = unseen[seen]
         if len(in_view) > self.max_virtual:
             in_view = in_view[
                 np.argsort(np.hypot(*(in_view - pose[:2]).T), kind="stable")[: self.max_virtual]
             ]
         details: dict[str, Any] = {"virtual_landmarks": len(in_view), "frontier": False}
         if self.frontier and len(unseen) and not len(in_view):
-            target = self.frontier_target(pose)
+            target = self.frontier_target(pose, run)
             index = steer(problem, pose, target)
             return PlanResult.from_indices(
                 problem,
@@ -465,6 +521,16 @@ class Explore(Hybrid):
             seconds=time.perf_counter() - started,
             details=details | {"objective_with_virtual": found.objective},
         )
+
+
+@dataclass(eq=False)
+class AdaptiveRun(LookaheadRun):
+    """``adaptive``'s run: what is left of the last deep search's plan (``keep_plan``)."""
+
+    kept: tuple[int, ...] = ()
+    """The controls left of the last deep search's plan."""
+    kept_objective: float | None = None
+    """That search's predicted objective."""
 
 
 class Adaptive(LookaheadPlanner):
@@ -493,14 +559,11 @@ class Adaptive(LookaheadPlanner):
         and a huge value always does.
     keep_plan : bool
         Where a decision is not contested and the last deep search's plan has controls
-        left, apply its next one instead of greedy's (the plan is kept within one run:
-        :func:`~activeslam.simulate.simulate` runs a private copy of the planner).
+        left, apply its next one instead of greedy's (the plan is kept within one run,
+        :class:`AdaptiveRun`).
     """
 
     name = "adaptive"
-    _kept: tuple[int, ...] = ()
-    """The controls left of the last deep search's plan (set on the instance)."""
-    _kept_objective: float | None = None
 
     def __init__(
         self,
@@ -522,20 +585,28 @@ class Adaptive(LookaheadPlanner):
         """The deepest search: ``max_horizon`` while more steps are left, then the steps left."""
         return min(self.max_horizon, steps_left)
 
+    def new_run(self, problem: PlanningProblem) -> AdaptiveRun:
+        """No plan kept yet."""
+        return AdaptiveRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> AdaptiveRun:
+        """The state of the run on ``problem``."""
+        run: AdaptiveRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """Greedy's control, or the first of the deep search where the decision is contested."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
-        values = engine.step_objectives(belief)
+        run = self.run_for(problem)
+        engine = run.engine
+        values = one_step_objectives(engine, belief)
         best = engine.least(values)
         indices: tuple[int, ...] = (best,)
         objective: float | None = float(values[best])
         nodes = len(values)
         deepest = self.horizon_for(steps_left)
-        kept = self._kept if self.keep_plan and len(self._kept) <= steps_left else ()
+        kept = run.kept if self.keep_plan and len(run.kept) <= steps_left else ()
         if deepest > 1:
             value = self.predictor.measure(engine, belief, values)
             nodes += (
@@ -544,10 +615,10 @@ class Adaptive(LookaheadPlanner):
             if self.predictor.contested(value, self.threshold):
                 found = engine.search(belief, deepest)
                 indices, objective, nodes = found.indices, found.objective, nodes + found.nodes
-                kept, self._kept_objective = found.indices, found.objective
+                kept, run.kept_objective = found.indices, found.objective
             elif kept:
-                indices, objective = kept, self._kept_objective
-        self._kept = kept[1:] if kept else ()
+                indices, objective = kept, run.kept_objective
+        run.kept = kept[1:] if kept else ()
         return PlanResult.from_indices(
             problem, indices, objective=objective, nodes=nodes, seconds=time.perf_counter() - started
         )

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 import time
-from abc import ABC, abstractmethod
+from abc import abstractmethod
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,10 +23,10 @@ import numpy as np
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine
+from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine, next_poses, one_level
 from activeslam.models import Array, wrap_angle
 from activeslam.options import boolean, integer, real_array, real_number
-from activeslam.planning import PlanningProblem, PlanResult
+from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 from activeslam.world import bounds_of, sensor_range
 
@@ -50,7 +51,9 @@ def steer(problem: PlanningProblem, pose: Array, target: Array) -> int:
     ``odometry`` increment turns after it moves): there every control of the same
     translation ends at the same point, and only the heading steers.
     """
-    predicted = problem.motion.step(pose, problem.controls)
+    predicted = next_poses(
+        problem.motion, np.asarray(pose, dtype=float)[None, :], *one_level(1, problem.controls)
+    )
     offsets = target - predicted[:, :2]
     distances = np.linalg.norm(offsets, axis=1)
     nearest = distances <= distances.min() * (1.0 + TIE_TOLERANCE)
@@ -83,14 +86,26 @@ class Approach:
         return self.stalled > PATIENCE
 
 
-class RouteFollower(ABC):
+@dataclass(eq=False)
+class RouteRun(PlannerRun):
+    """A route follower's run: the route, laid at the first decision, and where on it
+    the robot is."""
+
+    route: Array | None = None
+    """The ``(k, 2)`` waypoints followed."""
+    current: int = 0
+    """Index of the current waypoint."""
+    approach: Approach = field(default_factory=Approach)
+    """How the approach to the current waypoint goes (a new one with each waypoint)."""
+
+
+class RouteFollower(PerRunState):
     """Steers towards the current waypoint of a route, taking the next one within ``reach``.
 
-    The route is laid at the first decision for a problem object and, with the index of
-    the current waypoint, kept between the decisions made for it (one run:
-    :func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
-    private copy of the planner); another problem starts the route again. A waypoint the
-    robot comes no nearer to in :data:`PATIENCE` decisions is passed over, as if reached.
+    The route is laid at the first decision of a run and, with the index of the current
+    waypoint, kept between its decisions (:class:`RouteRun`); another run starts the route
+    again. A waypoint the robot comes no nearer to in :data:`PATIENCE` decisions is passed
+    over, as if reached.
 
     Parameters
     ----------
@@ -104,15 +119,6 @@ class RouteFollower(ABC):
     """
 
     name = "route"
-    _laid_for: PlanningProblem | None = None
-    """The problem the route was laid for (set on the instance at its first decision)."""
-    _route: Array = np.empty((0, 2))
-    """The waypoints followed."""
-    _current = 0
-    """Index of the current waypoint."""
-    _approach = Approach()
-    """How the approach to the current waypoint goes (a new one on the instance with each
-    waypoint; this class-level one is never updated, since the first decision replaces it)."""
 
     def __init__(self, reach: Any = None, loop: Any = True) -> None:
         self.reach = None if reach is None else real_number("reach", reach, strictly_positive=True)
@@ -134,10 +140,19 @@ class RouteFollower(ABC):
         ``loop``, else the last kept."""
         return (index + 1) % count if self.loop else min(index + 1, count - 1)
 
-    def advance(self, position: Array, points: Array, reach: float) -> int:
-        """The current waypoint after skipping, from the kept one, each within ``reach`` of
+    def new_run(self, problem: PlanningProblem) -> RouteRun:
+        """No route yet: it is laid at the first decision, from the belief."""
+        return RouteRun(problem)
+
+    def run_for(self, problem: PlanningProblem) -> RouteRun:
+        """The state of the run on ``problem``."""
+        run: RouteRun = self._state(problem)
+        return run
+
+    def advance(self, position: Array, points: Array, reach: float, current: int) -> int:
+        """The current waypoint after skipping, from ``current``, each within ``reach`` of
         ``position``: at most one pass over the route, and never past the last without ``loop``."""
-        current, count = self._current, len(points)
+        count = len(points)
         for _ in range(count):
             after = self.following(current, count)
             if np.linalg.norm(points[current] - position) > reach or after == current:
@@ -150,24 +165,23 @@ class RouteFollower(ABC):
         ``details["waypoint"]`` is the waypoint's index."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
-        pose = belief.robot_mean
-        if self._laid_for is not problem:
-            self._route, self._current, self._laid_for = self.route(belief, problem), 0, problem
-            self._approach = Approach()
-        points, current = self._route, self._current
-        self._current = self.advance(pose[:2], points, self.reach_for(problem))
-        if self._current != current:
-            self._approach = Approach()
-        if self._approach.stalls(float(np.linalg.norm(points[self._current] - pose[:2]))):
-            self._current, self._approach = self.following(self._current, len(points)), Approach()
-        best = steer(problem, pose, points[self._current])
+        pose, run = belief.robot_mean, self.run_for(problem)
+        if run.route is None:
+            run.route = self.route(belief, problem)
+        points, current = run.route, run.current
+        run.current = self.advance(pose[:2], points, self.reach_for(problem), current)
+        if run.current != current:
+            run.approach = Approach()
+        if run.approach.stalls(float(np.linalg.norm(points[run.current] - pose[:2]))):
+            run.current, run.approach = self.following(run.current, len(points)), Approach()
+        best = steer(problem, pose, points[run.current])
         return PlanResult.from_indices(
             problem,
             (best,),
             objective=None,
             nodes=0,
             seconds=time.perf_counter() - started,
-            details={"waypoint": self._current},
+            details={"waypoint": run.current},
         )
 
 

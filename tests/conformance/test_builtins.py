@@ -24,6 +24,7 @@ CONFIGURED = [
     get_planner("hybrid", horizon=1, objective="landmark_max_eig"),
     get_planner("continuous", horizon=2, objective="logdet"),
     get_planner("adaptive", predictor="margin", threshold=1e300, objective="logdet"),  # always deeper
+    get_planner("adaptive", keep_plan=True),  # keeps a plan between decisions
     # around the kit's beliefs (robot within a few metres of the origin), so that some are in reach
     get_planner("waypoints", waypoints=[[2.0, 1.0], [-3.0, 4.0], [0.0, -5.0]], reach=3.0, loop=False),
 ]

@@ -29,7 +29,7 @@ process pays no compiler start-up, else compiled by numba on first use).
 from __future__ import annotations
 
 import importlib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache
 from types import ModuleType
@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from ._compiled import ahead_of_time_kernels
 from .belief import Belief
 from .errors import ConfigurationError, SearchTooLargeError
-from .models import LANDMARK_DIM, ROBOT_DIM, Array
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel
 from .options import integer, real_number
 from .planning import DiagonalObjective, Objective, PlanningProblem
 
@@ -54,7 +54,7 @@ DEFAULT_MEMORY_MB = 512.0
 
 VISIBILITY_ARRAYS = 8
 """Arrays of one number per (pose, point) pair a sensor's ``visible`` may build at once
-(offsets, distances, angles, masks): what :meth:`LookaheadEngine.seen_in_tree` budgets for."""
+(offsets, distances, angles, masks): what :meth:`LookaheadEngine.visible` budgets for."""
 
 DEFAULT_MAX_NODES = 50_000_000
 """Default bound on the tree nodes of one exhaustive search (about a minute's work at
@@ -86,39 +86,19 @@ class Children:
     """``(B, m, k, 2)``."""
 
 
-def children_of(
-    problem: PlanningProblem,
-    poses: Array,
-    landmarks: Array,
-    parent_of: Indices,
-    controls: Array,
-    seen: Mask | None = None,
-) -> Children:
-    """Predict the children ``(parent_of[i], controls[i])`` with the problem's models; the
-    landmarks each child observes are the sensor's ``visible`` from its predicted pose, or
-    ``seen`` (``(B, m)``) when given."""
-    motion, sensor = problem.motion, problem.sensor
-    start = poses[parent_of]
-    f1, f2 = motion.jacobians(start, controls)
-    predicted = motion.step(start, controls)
-    if landmarks.shape[0] == 0:
-        batch, k = parent_of.shape[0], sensor.obs_dim
-        return Children(
-            parent_of,
-            predicted,
-            f1,
-            f2,
-            np.zeros((batch, 0), dtype=bool),
-            np.zeros((batch, 0, k, ROBOT_DIM)),
-            np.zeros((batch, 0, k, LANDMARK_DIM)),
-        )
-    if seen is None:
-        seen = sensor.visible(predicted, landmarks)
-    # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
-    # the predicted pose, say); both backends read the Jacobians of the seen ones only.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
-    return Children(parent_of, predicted, f1, f2, seen, h_robot, h_landmark)
+def next_poses(motion: MotionModel, poses: Array, parent_of: Indices, controls: Array) -> Array:
+    """The one stepping primitive: ``(B, 3)`` the noise-free motion of each ``poses[parent_of[i]]``
+    by ``controls[i]`` (Assumption III), batched as the models step.
+
+    Every prediction of a pose goes through it: the engine's search, rollouts and
+    visibility walks (:meth:`LookaheadEngine.step`), and a route's one-step steering."""
+    return motion.step(poses[parent_of], controls)
+
+
+def one_level(parents: int, controls: Array) -> tuple[Indices, Array]:
+    """``(parent_of, controls)`` of one level of the tree over ``controls`` (``U``) below
+    ``parents`` nodes: every control after every parent, parent by parent (lexicographic)."""
+    return np.repeat(np.arange(parents), controls.shape[0]), np.tile(controls, (parents, 1))
 
 
 class NumpyAlgebra:
@@ -267,6 +247,14 @@ class NumbaAlgebra:
         self.noises = (_c_array(motion_noise), _c_array(sensor_noise))
         self.kernels = compiled_kernels() if kernels is None else kernels
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The kernels by module name (a module is neither copied nor pickled), so that a
+        planner that holds an engine copies and pickles."""
+        return {"noises": self.noises, "kernels": self.kernels.__name__}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.noises, self.kernels = state["noises"], importlib.import_module(state["kernels"])
+
     def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
         """``w · diag(P⁺)`` of every child, without forming ``P⁺``."""
         out = np.empty(c.parent_of.shape[0])
@@ -330,8 +318,43 @@ class _Best:
             self.value, self.leaf = float(values[first]), int(leaves[first])
 
 
+@dataclass(frozen=True)
+class Rollouts:
+    """A batch of sequences rolled out from one belief (:meth:`LookaheadEngine.roll`)."""
+
+    poses: Array
+    """``(B, L, 3)`` the predicted pose after each step."""
+    seen: Mask
+    """``(B, L, m)`` the landmarks in the state observed at each step."""
+    objectives: Array
+    """``(B,)`` the objective after the last step (as the search computes it; from the
+    last covariances where they are kept)."""
+    step_objectives: Array | None = None
+    """``(B, L)`` the objective after every step, where asked for (``per_step``)."""
+    covariances: Array | None = None
+    """``(B, L, n, n)`` the predicted covariance after every step, where asked for."""
+
+
+class EngineFactory(Protocol):
+    """What builds the engine a planner plans with: :class:`LookaheadEngine` itself, or a
+    plugin's subclass that predicts another way (a planner is given one, it never names
+    the class)."""
+
+    def __call__(
+        self, problem: PlanningProblem, objective: Objective, *, max_memory_mb: float, max_nodes: int
+    ) -> LookaheadEngine:
+        """An engine for ``problem`` minimising ``objective`` within the two bounds."""
+        ...
+
+
 class LookaheadEngine:
     """Exhaustive search of ``U^N`` by covariance-only prediction (eq. 16).
+
+    Every prediction steps through :meth:`step` (poses) and :meth:`children` (poses with
+    the models' Jacobians and visibility): the search, the batched rollout :meth:`roll`
+    (and :meth:`rollout`, :meth:`evaluate`, :meth:`evaluate_controls` on it) and the
+    pose-only walks :meth:`walk` and :meth:`tree`. A subclass that overrides them plans
+    another way everywhere a planner given it looks ahead.
 
     ``max_memory_mb`` bounds the arrays of one search (default 512); ``max_nodes`` the
     tree nodes one search may evaluate (:data:`DEFAULT_MAX_NODES`; a larger search raises
@@ -365,6 +388,50 @@ class LookaheadEngine:
         count = self.problem.controls.shape[0]
         return count * horizon if count == 1 else (count ** (horizon + 1) - count) // (count - 1)
 
+    def step(self, poses: Array, parent_of: Indices, controls: Array) -> Array:
+        """``(B, 3)`` the predicted pose of each child ``(parent_of[i], controls[i])`` of
+        ``poses``: :func:`next_poses` with the problem's motion model."""
+        return next_poses(self.problem.motion, poses, parent_of, controls)
+
+    def level(self, parents: int) -> tuple[Indices, Array]:
+        """``(parent_of, controls)`` of every row of ``U`` after each of ``parents`` nodes
+        (:func:`one_level`)."""
+        return one_level(parents, self.problem.controls)
+
+    def children(
+        self,
+        poses: Array,
+        landmarks: Array,
+        parent_of: Indices,
+        controls: Array,
+        seen: Mask | None = None,
+    ) -> Children:
+        """The children ``(parent_of[i], controls[i])`` with the problem's models: poses by
+        :meth:`step`, the Jacobians at their parents' poses, and the landmarks each one
+        observes, the sensor's ``visible`` from its predicted pose or ``seen`` (``(B, m)``)
+        when given."""
+        motion, sensor = self.problem.motion, self.problem.sensor
+        f1, f2 = motion.jacobians(poses[parent_of], controls)
+        predicted = self.step(poses, parent_of, controls)
+        if landmarks.shape[0] == 0:
+            batch, k = parent_of.shape[0], sensor.obs_dim
+            return Children(
+                parent_of,
+                predicted,
+                f1,
+                f2,
+                np.zeros((batch, 0), dtype=bool),
+                np.zeros((batch, 0, k, ROBOT_DIM)),
+                np.zeros((batch, 0, k, LANDMARK_DIM)),
+            )
+        if seen is None:
+            seen = sensor.visible(predicted, landmarks)
+        # A landmark the sensor does not see may sit where its Jacobian is undefined (exactly at
+        # the predicted pose, say); both backends read the Jacobians of the seen ones only.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h_robot, h_landmark = sensor.jacobians(predicted, landmarks)
+        return Children(parent_of, predicted, f1, f2, seen, h_robot, h_landmark)
+
     def _expand(
         self,
         poses: Array,
@@ -376,21 +443,98 @@ class LookaheadEngine:
         leaf: bool,
         weights: Array | None = None,
         seen: Mask | None = None,
-    ) -> tuple[Array, Array]:
-        """Children's poses and either their objectives (``leaf``; from the diagonal
+    ) -> tuple[Children, Array]:
+        """The children and either their objectives (``leaf``; from the diagonal
         ``weights`` when the objective has them) or their covariances."""
-        c = children_of(self.problem, poses, landmarks, parent_of, controls, seen)
+        c = self.children(poses, landmarks, parent_of, controls, seen)
         if leaf and weights is not None:
-            return c.poses, self.algebra.leaf_values(covs, c, weights)
+            return c, self.algebra.leaf_values(covs, c, weights)
         children = self.algebra.child_covariances(covs, c)
         if leaf:
-            return c.poses, np.asarray(self.objective(children), dtype=float)
-        return c.poses, children
+            return c, self._values(children, None)
+        return c, children
+
+    def _values(self, covs: Array, weights: Array | None) -> Array:
+        """The objective of each of ``covs`` (``(B, n, n)``), from ``weights`` where given."""
+        if weights is not None:
+            return np.asarray(np.diagonal(covs, axis1=1, axis2=2) @ weights, dtype=float)
+        return np.asarray(self.objective(covs), dtype=float)
+
+    def roll(
+        self,
+        belief: Belief,
+        sequences: Array,
+        *,
+        seen: Mask | None = None,
+        per_step: bool = False,
+        covariances: bool = False,
+    ) -> Rollouts:
+        """A batch of sequences of any controls ``(B, L, control_dim)``, all from ``belief``,
+        rolled out in one pass of ``L`` batched steps (eq. 13 and 16: noise-free motion,
+        each visible landmark observed at its estimate).
+
+        Parameters
+        ----------
+        belief
+            The belief every sequence starts from.
+        sequences
+            ``(B, L >= 1, control_dim)``, rows of ``U`` or any other controls.
+        seen
+            ``(B, L, m)``, when given, fixes the landmarks observed at each step instead of
+            the sensor's ``visible`` from the predicted pose (a finite-difference gradient
+            on one smooth piece of the objective, :mod:`activeslam.refine`).
+        per_step
+            Also give the objective after every step (:attr:`Rollouts.step_objectives`).
+        covariances
+            Also keep the covariance after every step (:attr:`Rollouts.covariances`); the
+            last objectives are then of the last covariances.
+
+        Raises
+        ------
+        ConfigurationError
+            If ``sequences`` does not have that shape.
+        """
+        sequences = np.asarray(sequences, dtype=float)
+        dim = self.problem.motion.control_dim
+        if sequences.ndim != 3 or sequences.shape[1] < 1 or sequences.shape[2] != dim:
+            raise ConfigurationError(f"sequences must have shape (B, L >= 1, {dim}), got {sequences.shape}")
+        batch, length = sequences.shape[:2]
+        poses = np.repeat(belief.robot_mean[None, :], batch, axis=0)
+        state = np.repeat(belief.cov[None], batch, axis=0)  # covariances, at the end objectives
+        landmarks = belief.landmark_means
+        own = np.arange(batch, dtype=np.int64)
+        weights = self._weights(belief.num_states)
+        path, observed, values, kept = [], [], [], []
+        for step in range(length):
+            last = step + 1 == length and not covariances
+            c, state = self._expand(
+                poses,
+                state,
+                landmarks,
+                own,
+                sequences[:, step],
+                leaf=last,
+                weights=weights,
+                seen=None if seen is None else seen[:, step],
+            )
+            poses = c.poses
+            path.append(poses)
+            observed.append(c.seen)
+            if covariances:
+                kept.append(state)
+            if per_step:
+                values.append(state if last else self._values(state, weights))
+        objectives = state if not covariances else self._values(state, None)
+        return Rollouts(
+            np.stack(path, axis=1),
+            np.stack(observed, axis=1),
+            objectives,
+            np.stack(values, axis=1) if per_step else None,
+            np.stack(kept, axis=1) if covariances else None,
+        )
 
     def rollout(self, belief: Belief, indices: Sequence[int]) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one control sequence, predicted under
-        Assumptions II and III (eq. 13 and 16: noise-free motion, each visible landmark
-        observed at its estimate).
+        """``(pose, P)`` after each step of one control sequence (:meth:`roll`).
 
         Parameters
         ----------
@@ -409,19 +553,9 @@ class LookaheadEngine:
         ConfigurationError
             If ``indices`` is empty or names a row ``U`` does not have.
         """
-        return self.rollout_controls(belief, self._controls(indices))
-
-    def rollout_controls(self, belief: Belief, controls: Array) -> list[tuple[Array, Array]]:
-        """``(pose, P)`` after each step of one sequence of any controls ``(L, control_dim)``."""
-        poses, covs = belief.robot_mean[None, :].copy(), belief.cov[None].copy()
-        landmarks = belief.landmark_means
-        path = []
-        for u in np.asarray(controls, dtype=float):
-            poses, covs = self._expand(
-                poses, covs, landmarks, np.zeros(1, dtype=np.int64), u[None], leaf=False
-            )
-            path.append((poses[0].copy(), covs[0].copy()))
-        return path
+        rolled = self.roll(belief, self._controls(indices)[None], covariances=True)
+        assert rolled.covariances is not None
+        return list(zip(rolled.poses[0], rolled.covariances[0], strict=True))
 
     def evaluate(self, belief: Belief, indices: Sequence[int]) -> float:
         """Objective after the last step of one control sequence (as the search computes it),
@@ -429,47 +563,61 @@ class LookaheadEngine:
         return float(self.evaluate_controls(belief, self._controls(indices)[None])[0])
 
     def evaluate_controls(self, belief: Belief, sequences: Array, seen: Mask | None = None) -> Array:
-        """Objectives after the last step of a batch of sequences of any controls ``(B, L,
-        control_dim)``, all from ``belief``, in one pass of ``L`` batched steps.
+        """``(B,)`` objectives after the last step of a batch of sequences of any controls
+        ``(B, L, control_dim)``: :meth:`roll`'s ``objectives``."""
+        return self.roll(belief, sequences, seen=seen).objectives
 
-        ``seen`` (``(B, L, m)``), when given, fixes the landmarks observed at each step
-        instead of the sensor's ``visible`` from the predicted pose (a finite-difference
-        gradient on one smooth piece of the objective, :mod:`activeslam.refine`).
-        """
+    def walk(self, pose: Array, sequences: Array) -> Array:
+        """``(B, L, 3)`` the predicted poses along a batch of sequences of any controls
+        ``(B, L, control_dim)`` from ``pose``, by :meth:`step` alone (no covariance)."""
         sequences = np.asarray(sequences, dtype=float)
-        dim = self.problem.motion.control_dim
-        if sequences.ndim != 3 or sequences.shape[1] < 1 or sequences.shape[2] != dim:
-            raise ConfigurationError(f"sequences must have shape (B, L >= 1, {dim}), got {sequences.shape}")
-        batch, length = sequences.shape[:2]
-        poses = np.repeat(belief.robot_mean[None, :], batch, axis=0)
-        state = np.repeat(belief.cov[None], batch, axis=0)  # covariances, at the end objectives
-        landmarks = belief.landmark_means
-        own = np.arange(batch, dtype=np.int64)
-        weights = self._weights(belief.num_states)
-        for step in range(length):
-            poses, state = self._expand(
-                poses,
-                state,
-                landmarks,
-                own,
-                sequences[:, step],
-                leaf=step + 1 == length,
-                weights=weights,
-                seen=None if seen is None else seen[:, step],
-            )
-        return state
+        batch = sequences.shape[0]
+        poses, own, path = (
+            np.repeat(np.asarray(pose, dtype=float)[None, :], batch, axis=0),
+            np.arange(batch),
+            [],
+        )
+        for step in range(sequences.shape[1]):
+            poses = self.step(poses, own, sequences[:, step])
+            path.append(poses)
+        return np.stack(path, axis=1)
 
-    def visible_along(self, belief: Belief, controls: Array) -> Mask:
-        """``(L, m)`` the landmarks in the state that the sensor sees from each predicted pose
-        of one sequence of controls ``(L, control_dim)``."""
-        pose, poses = belief.robot_mean[None, :], []
-        for u in np.asarray(controls, dtype=float):
-            pose = self.problem.motion.step(pose, u[None])  # batched, as children_of steps
-            poses.append(pose[0])
-        landmarks = belief.landmark_means
-        if landmarks.shape[0] == 0:
-            return np.zeros((len(poses), 0), dtype=bool)
-        return np.asarray(self.problem.sensor.visible(np.array(poses), landmarks), dtype=bool)
+    def tree(self, pose: Array, horizon: int) -> Iterator[Array]:
+        """The predicted poses of each level of a search of ``U^horizon`` from ``pose``, the
+        level's nodes in the search's order, by :meth:`step` alone, one level at a time.
+
+        Raises
+        ------
+        SearchTooLargeError
+            If the tree has more nodes than the engine's ``max_nodes``, before any work.
+        """
+        self.checked_node_count(horizon)
+
+        def levels() -> Iterator[Array]:
+            level = np.asarray(pose, dtype=float)[None, :]
+            for _ in range(horizon):
+                level = self.step(level, *self.level(len(level)))
+                yield level
+
+        return levels()
+
+    def visible(self, poses: Array, points: Array, *, from_any: bool = False) -> Mask:
+        """``(P, k)`` which of ``points`` (``(k, 2)``) the sensor sees from each of ``poses``
+        (``(P, 3)``), in batches of poses within the engine's memory bound; with
+        ``from_any``, ``(k,)`` which it sees from at least one of them."""
+        points = np.reshape(np.asarray(points, dtype=float), (-1, 2))
+        sensor, count = self.problem.sensor, points.shape[0]
+        seen = np.zeros(count if from_any else (len(poses), count), dtype=bool)
+        if count == 0:
+            return seen
+        batch = max(int(self.max_bytes // (8 * VISIBILITY_ARRAYS * count)), 1)
+        for start in range(0, len(poses), batch):
+            part = np.asarray(sensor.visible(poses[start : start + batch], points), dtype=bool)
+            if from_any:
+                seen |= np.any(part, axis=0)
+            else:
+                seen[start : start + batch] = part
+        return seen
 
     def checked_node_count(self, horizon: int) -> int:
         """:meth:`node_count` of a search of ``U^horizon``;
@@ -479,48 +627,6 @@ class LookaheadEngine:
         if nodes > self.max_nodes:
             raise SearchTooLargeError(nodes, self.max_nodes, self.problem.controls.shape[0], horizon)
         return nodes
-
-    def seen_in_tree(self, pose: Array, horizon: int, points: Array) -> Mask:
-        """``(k,)`` which of ``points`` (``(k, 2)``) the sensor sees from the predicted pose
-        of some node of a search of ``U^horizon`` from ``pose``: the poses :meth:`search`
-        predicts (noise-free motion), level by level, in batches within the engine's
-        memory bound.
-
-        Raises
-        ------
-        SearchTooLargeError
-            If the tree has more nodes than the engine's ``max_nodes``, before any work.
-        """
-        self.checked_node_count(horizon)
-        points = np.reshape(np.asarray(points, dtype=float), (-1, 2))
-        seen = np.zeros(points.shape[0], dtype=bool)
-        if points.shape[0] == 0:
-            return seen
-        controls, motion, sensor = self.problem.controls, self.problem.motion, self.problem.sensor
-        batch = max(int(self.max_bytes // (8 * VISIBILITY_ARRAYS * points.shape[0])), 1)
-        level = np.asarray(pose, dtype=float)[None, :]
-        for _ in range(horizon):
-            level = motion.step(
-                np.repeat(level, controls.shape[0], axis=0), np.tile(controls, (len(level), 1))
-            )
-            for start in range(0, len(level), batch):
-                seen |= np.any(sensor.visible(level[start : start + batch], points), axis=0)
-        return seen
-
-    def step_objectives(self, belief: Belief) -> Array:
-        """``(|U|,)`` objective after one step of each control, as a one-step search
-        computes them (the values :meth:`search` with horizon 1 chooses among)."""
-        count = self.problem.controls.shape[0]
-        _, values = self._expand(
-            belief.robot_mean[None, :].copy(),
-            belief.cov[None].copy(),
-            belief.landmark_means,
-            np.zeros(count, dtype=np.int64),
-            self.problem.controls,
-            leaf=True,
-            weights=self._weights(belief.num_states),
-        )
-        return np.asarray(values, dtype=float)
 
     @staticmethod
     def least(values: Array) -> int:
@@ -569,8 +675,7 @@ class LookaheadEngine:
         def visit(poses: Array, covs: Array, prefixes: Array, depth: int) -> None:
             nonlocal evaluated
             parents = poses.shape[0]
-            parent_of = np.repeat(np.arange(parents), count)
-            controls = np.tile(self.problem.controls, (parents, 1))
+            parent_of, controls = self.level(parents)
             leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
             if weights is not None and depth + 2 == horizon:
                 # The last two levels at once: a backend may then form of each middle node
@@ -581,25 +686,21 @@ class LookaheadEngine:
                         part = slice(start, start + piece)
                         visit(poses[part], covs[part], prefixes[part], depth)
                     return
-                mid = children_of(self.problem, poses, landmarks, parent_of, controls)
-                grand_parent_of = np.repeat(np.arange(parent_of.shape[0]), count)
-                grand_controls = np.tile(self.problem.controls, (parent_of.shape[0], 1))
-                leaf = children_of(self.problem, mid.poses, landmarks, grand_parent_of, grand_controls)
-                evaluated += parent_of.shape[0] + grand_parent_of.shape[0]
+                mid = self.children(poses, landmarks, parent_of, controls)
+                leaf = self.children(mid.poses, landmarks, *self.level(parent_of.shape[0]))
+                evaluated += parent_of.shape[0] + leaf.parent_of.shape[0]
                 values = self.algebra.grandchild_leaf_values(covs, mid, leaf, weights)
                 best.offer(values, (leaves[:, None] * count + np.arange(count)).ravel())
                 return
             evaluated += parent_of.shape[0]
             last = depth + 1 == horizon
-            child_poses, result = self._expand(
-                poses, covs, landmarks, parent_of, controls, leaf=last, weights=weights
-            )
+            c, result = self._expand(poses, covs, landmarks, parent_of, controls, leaf=last, weights=weights)
             if last:
                 best.offer(result, leaves)
                 return
-            for start in range(0, child_poses.shape[0], chunk):
+            for start in range(0, c.poses.shape[0], chunk):
                 part = slice(start, start + chunk)
-                visit(child_poses[part], result[part], leaves[part], depth + 1)
+                visit(c.poses[part], result[part], leaves[part], depth + 1)
 
         visit(belief.robot_mean[None, :].copy(), belief.cov[None].copy(), np.zeros(1, dtype=np.int64), 0)
         return SearchResult(self._digits(best.leaf, count, horizon), best.value, evaluated)

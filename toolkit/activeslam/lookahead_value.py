@@ -77,12 +77,18 @@ class DecisionRegret:
         }
 
 
+def one_step_objectives(engine: LookaheadEngine, belief: Belief) -> Array:
+    """``(|U|,)`` the objective after one step of each control of ``U``, as a one-step
+    search computes them (the values greedy chooses among): one batched rollout."""
+    return engine.evaluate_controls(belief, engine.problem.controls[:, None, :])
+
+
 def greedy_rollout(engine: LookaheadEngine, belief: Belief, horizon: int) -> tuple[tuple[int, ...], float]:
     """Greedy's own choices for ``horizon`` predicted steps and the objective after the last."""
     indices: list[int] = []
     objective = float("nan")
     for step in range(horizon):
-        values = engine.step_objectives(belief)
+        values = one_step_objectives(engine, belief)
         best = engine.least(values)
         indices.append(best)
         objective = float(values[best])
@@ -141,12 +147,9 @@ def _edge(engine: LookaheadEngine, belief: Belief, values: Array) -> float:
     """Mapped landmarks whose visibility one step of some control of ``U`` would change."""
     if belief.num_landmarks == 0:
         return 0.0
-    problem, landmarks = engine.problem, belief.landmark_means
-    now = problem.sensor.visible(belief.robot_mean[None, :], landmarks)[0]
-    poses = problem.motion.step(
-        np.repeat(belief.robot_mean[None, :], len(problem.controls), 0), problem.controls
-    )
-    after = problem.sensor.visible(poses, landmarks)
+    root, landmarks = belief.robot_mean[None, :], belief.landmark_means
+    now = engine.visible(root, landmarks)[0]
+    after = engine.visible(engine.step(root, *engine.level(1)), landmarks)
     return float(np.any(after != now[None, :], axis=0).sum())
 
 
@@ -156,7 +159,7 @@ class Predictor:
 
     measure: Callable[[LookaheadEngine, Belief, Array], float]
     """The value at a belief, given the engine and the one-step objectives of ``U``
-    (:meth:`~activeslam.lookahead.LookaheadEngine.step_objectives`)."""
+    (:func:`one_step_objectives`)."""
     contested_below: bool
     """Whether a decision is contested where the value is low (else where it is high)."""
     description: str
@@ -183,7 +186,7 @@ PREDICTORS: dict[str, Predictor] = {
 
 def measure_all(engine: LookaheadEngine, belief: Belief) -> dict[str, float]:
     """Every predictor's value at ``belief``."""
-    values = engine.step_objectives(belief)
+    values = one_step_objectives(engine, belief)
     return {name: p.measure(engine, belief, values) for name, p in PREDICTORS.items()}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -281,3 +282,73 @@ class ProblemCheckingPlanner(Planner, Protocol):
         """Raise :class:`~activeslam.errors.ConfigurationError` if the planner cannot plan
         ``problem``."""
         ...
+
+
+@runtime_checkable
+class StartingPlanner(Planner, Protocol):
+    """A planner that keeps state between the decisions of one run.
+
+    Optional part of the protocol. Every runner (:func:`~activeslam.simulate.simulate`, and
+    so the sweeps and the CLI's runs, and the conformance kit) calls :func:`start_run`
+    before a run's first decision, which calls :meth:`start`: whatever the planner kept
+    from an earlier run is dropped there, so one instance that runs one problem and then
+    another plans the second as a fresh instance would (the kit's
+    ``check_one_instance_two_problems``). A planner without it keeps no per-run state.
+    """
+
+    def start(self, problem: PlanningProblem, rng: np.random.Generator) -> None:
+        """Begin a run on ``problem``; ``rng`` is the run's planner stream (as
+        :meth:`StochasticPlanner.use_rng` is handed)."""
+        ...
+
+
+def start_run(planner: Planner, problem: PlanningProblem, rng: np.random.Generator) -> None:
+    """Make ``planner`` ready for a run on ``problem``: hand a
+    :class:`StochasticPlanner` its stream ``rng``, then :meth:`~StartingPlanner.start` a
+    :class:`StartingPlanner`. What every runner calls before the first decision."""
+    if isinstance(planner, StochasticPlanner):
+        planner.use_rng(rng)
+    if isinstance(planner, StartingPlanner):
+        planner.start(problem, rng)
+
+
+@dataclass(eq=False)
+class PlannerRun:
+    """What a planner keeps for one run: the problem it was started for, and in a
+    subclass, whatever else it carries from one decision to the next."""
+
+    problem: PlanningProblem
+
+
+class PerRunState(ABC):
+    """A planner whose per-run state lives in one :class:`PlannerRun`, made by
+    :meth:`new_run` when a run starts.
+
+    The built-in planners that keep state derive from it, so that what a planner carries
+    between decisions is the fields of its ``PlannerRun`` subclass, nowhere else. A
+    decision for a problem the planner was not started for (a caller that plans without
+    :func:`start_run`) starts a run for it first.
+    """
+
+    _run: PlannerRun | None = None
+    """This run's state (set on the instance by :meth:`start`)."""
+
+    @abstractmethod
+    def new_run(self, problem: PlanningProblem) -> PlannerRun:
+        """The state of a run on ``problem`` before its first decision."""
+
+    def start(self, problem: PlanningProblem, rng: np.random.Generator | None = None) -> None:
+        """Begin a run on ``problem``: drop the last run's state, make this one's."""
+        self._run = self.new_run(problem)
+
+    @property
+    def current_run(self) -> PlannerRun | None:
+        """The state of the run under way, ``None`` before the first."""
+        return self._run
+
+    def _state(self, problem: PlanningProblem) -> Any:
+        """The state of the run on ``problem``, started here if it is not the current one
+        (typed by each planner's ``run_for``)."""
+        if self._run is None or self._run.problem is not problem:
+            self.start(problem)
+        return self._run

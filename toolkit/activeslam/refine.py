@@ -73,7 +73,7 @@ def value_and_gradient(
     high = np.tile(upper, length)
     free = np.flatnonzero(np.tile(lower, length) < high)
     batch = 1 + free.size
-    seen = engine.visible_along(belief, x.reshape(length, dim))
+    seen = engine.visible(engine.walk(belief.robot_mean, x.reshape(1, length, dim))[0], belief.landmark_means)
     steps = RELATIVE_STEP * np.maximum(1.0, np.abs(x[free]))
     steps = np.where(x[free] + steps > high[free], -steps, steps)
     points = np.repeat(x[None], batch, axis=0)

@@ -27,7 +27,7 @@ from .lookahead import LookaheadEngine
 from .lookahead_value import DecisionRegret, decision_regret
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
 from .options import integer
-from .planning import Objective, Planner, PlanningProblem, PlanResult, StochasticPlanner
+from .planning import Objective, Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
 
 PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
@@ -242,8 +242,9 @@ def simulate(
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
     The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
-    as a private copy, so state it keeps between decisions stays within this run; a
-    :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
+    as a private copy, made ready by :func:`~activeslam.planning.start_run` (a
+    :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed,
+    a :class:`~activeslam.planning.StartingPlanner` starts its run).
 
     Parameters
     ----------
@@ -291,9 +292,8 @@ def simulate(
     if regret_horizon is not None:
         regret_horizon = integer("regret_horizon", regret_horizon, minimum=1)
     chooser = copy.deepcopy(planner)
-    if isinstance(chooser, StochasticPlanner):
-        chooser.use_rng(run_stream(seed, PLANNER_STREAM))
     motion, problem = scenario.motion, scenario.problem
+    start_run(chooser, problem, run_stream(seed, PLANNER_STREAM))
     process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 
     truth = scenario.pose.copy()

@@ -48,7 +48,7 @@ from ..errors import ConfigurationError
 from ..lookahead import LookaheadEngine
 from ..models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel
 from ..options import integer
-from ..planning import DiagonalObjective, Objective, PlanningProblem, PlanResult, StochasticPlanner
+from ..planning import DiagonalObjective, Objective, PlanningProblem, PlanResult, StochasticPlanner, start_run
 from ..registry import Registry, default_registry
 from ..specs import ComponentSpec, PlannerCapabilities, PlannerSpec
 from . import strategies
@@ -88,6 +88,7 @@ __all__ = [
     "check_objective_loewner_monotone",
     "check_objective_matches_rollout",
     "check_objective_shapes",
+    "check_one_instance_two_problems",
     "check_plan_result_shapes",
     "check_planner",
     "check_same_input_same_plan",
@@ -427,13 +428,13 @@ class _Case:
         lines = []
         for key, value in self.fields.items():
             if isinstance(value, Belief):
-                lines.append(f"belief.mean = {_text(value.mean)}")
-                lines.append(f"belief.cov = {_text(value.cov)}")
-                lines.append(f"belief.landmark_ids = {value.landmark_ids!r}")
+                lines.append(f"{key}.mean = {_text(value.mean)}")
+                lines.append(f"{key}.cov = {_text(value.cov)}")
+                lines.append(f"{key}.landmark_ids = {value.landmark_ids!r}")
             elif isinstance(value, PlanningProblem):
-                lines.append(f"problem.controls (U) = {_text(value.controls)}")
-                lines.append(f"problem.motion = {_describe_model(value.motion)}")
-                lines.append(f"problem.sensor = {_describe_model(value.sensor)}")
+                lines.append(f"{key}.controls (U) = {_text(value.controls)}")
+                lines.append(f"{key}.motion = {_describe_model(value.motion)}")
+                lines.append(f"{key}.sensor = {_describe_model(value.sensor)}")
             else:
                 lines.append(f"{key} = {_text(value)}")
         return "\n".join(lines)
@@ -594,12 +595,12 @@ def _plan(
     problem: PlanningProblem,
     rng: np.random.Generator | None = None,
 ) -> PlanResult:
-    """A fresh instance's plan; with ``rng``, handed to the planner's ``use_rng`` first."""
+    """A fresh instance's plan, its run started (:func:`~activeslam.planning.start_run`)
+    with ``rng``, which a stochastic planner must take through ``use_rng``."""
     instance = _build(subject)
-    if rng is not None:
-        if not isinstance(instance, StochasticPlanner):
-            _fail("it declares stochastic=True but has no use_rng(rng) to take its random stream")
-        instance.use_rng(rng)
+    if rng is not None and not isinstance(instance, StochasticPlanner):
+        _fail("it declares stochastic=True but has no use_rng(rng) to take its random stream")
+    start_run(instance, problem, np.random.default_rng(STREAM_SEED) if rng is None else rng)
     result = instance.plan(belief, steps_left, problem)
     if not isinstance(result, PlanResult):
         _fail(f"plan() returned {type(result).__name__} {result!r}, not a PlanResult")
@@ -945,6 +946,7 @@ def check_objective_matches_rollout(
 
     def prop(case: _Case) -> None:
         instance = _build(subject)
+        start_run(instance, case.problem, np.random.default_rng(STREAM_SEED))
         result = instance.plan(case.belief, case.steps_left, case.problem)
         if not isinstance(result, PlanResult) or result.objective is None:
             _fail(f"plan() returned no predicted objective: {result!r}")
@@ -1060,6 +1062,7 @@ def check_invalid_input_raises(
     def prop(case: _Case) -> None:
         for bad in INVALID_STEPS_LEFT:
             instance = _build(subject)
+            start_run(instance, case.problem, np.random.default_rng(STREAM_SEED))
             try:
                 result = instance.plan(case.belief, bad, case.problem)
             except (ValueError, TypeError) as exc:
@@ -1083,6 +1086,97 @@ def check_invalid_input_raises(
         prop,
         _Draw(max_examples, seed, database),
         with_steps_left=False,
+    )
+
+
+# ``check_one_instance_two_problems`` and its helpers: self-contained, one registration.
+
+RUN_DECISIONS = 2
+"""Decisions of each run in :func:`check_one_instance_two_problems` (``steps_left`` counting
+down from the case's), enough for state kept from one decision to the next to show."""
+
+
+def _run_decisions(
+    instance: Any, belief: Belief, problem: PlanningProblem, steps_left: int
+) -> list[PlanResult]:
+    """A short run as a runner makes it: :func:`~activeslam.planning.start_run` (a stream of
+    :data:`STREAM_SEED`), then up to :data:`RUN_DECISIONS` decisions from ``belief``."""
+    start_run(instance, problem, np.random.default_rng(STREAM_SEED))
+    decisions = []
+    for left in range(steps_left, max(steps_left - RUN_DECISIONS, 0), -1):
+        result = instance.plan(belief, left, problem)
+        if not isinstance(result, PlanResult):
+            _fail(f"plan() returned {type(result).__name__} {result!r}, not a PlanResult")
+        decisions.append(result)
+    return decisions
+
+
+def _two_problem_edge_cases(registry: Registry) -> list[_Case]:
+    """The planner edge cases in pairs: a run on three controls then on the first of them
+    alone (state sized for one ``U`` meets a smaller one), and two runs on one problem object."""
+    cases = _planner_edge_cases(registry, 3, with_steps_left=True)
+    last = cases[-1]
+    alone = dataclasses.replace(last.problem, controls=last.problem.controls[:1])
+    return [
+        _Case(first_belief=last.belief, first_problem=last.problem, **last.fields | {"problem": alone}),
+        _Case(first_belief=cases[1].belief, first_problem=last.problem, **last.fields),
+    ]
+
+
+@_register("planner")
+def check_one_instance_two_problems(
+    planner: Any,
+    *,
+    max_examples: int | None = None,
+    seed: int | None = None,
+    database: ExampleDatabase | None = None,
+    problems: st.SearchStrategy[PlanningProblem] | None = None,
+    registry: Registry | None = None,
+) -> None:
+    """One instance that runs one problem and then another plans the second as a fresh
+    instance does: the same plans and objectives, decision by decision.
+
+    Each run starts with :func:`~activeslam.planning.start_run`, as every runner's does; a
+    planner that keeps state between decisions must drop the last run's there
+    (:class:`~activeslam.planning.StartingPlanner`).
+    """
+    subject = _subject(planner, "planner", registry)
+
+    def prop(case: _Case) -> None:
+        reused = _build(subject)
+        _run_decisions(reused, case.first_belief, case.first_problem, case.steps_left)
+        again = _run_decisions(reused, case.belief, case.problem, case.steps_left)
+        fresh = _run_decisions(_build(subject), case.belief, case.problem, case.steps_left)
+        for k, (after, new) in enumerate(zip(again, fresh, strict=True)):
+            a, b = after.objective, new.objective
+            if not np.array_equal(after.sequence, new.sequence) or (
+                (a is None) != (b is None)
+                or (a is not None and b is not None and not math.isclose(a, b, rel_tol=BATCH_TOLERANCE))
+            ):
+                _fail(
+                    f"decision {k} of the second run planned {_planned(after)} (objective {a!r}) after a "
+                    f"run on first_problem, but {_planned(new)} (objective {b!r}) as a fresh instance: "
+                    "state of the first run leaks into the second (drop it in start(problem, rng))"
+                )
+
+    registry_ = registry or default_registry()
+    drawn = problems or strategies.planning_problems(max_controls=3, registry=registry_)
+    beliefs = strategies.beliefs(max_landmarks=3, max_landmark_id=20)
+    cases = st.builds(
+        _Case,
+        first_belief=beliefs,
+        first_problem=drawn,
+        belief=beliefs,
+        steps_left=st.integers(1, MAX_STEPS_LEFT),
+        problem=drawn,
+    )
+    _run(
+        subject,
+        "check_one_instance_two_problems",
+        cases,
+        prop,
+        _Draw(max_examples, seed, database),
+        _two_problem_edge_cases(registry_) if problems is None else (),
     )
 
 
