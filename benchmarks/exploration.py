@@ -80,7 +80,7 @@ class Recorder:
                     if name == "explore":
                         details, seen_by = dict(result.details), planner
                 # the same search over every unseen point: what leaving out those out of view saves
-                unseen = seen_by.virtual_landmarks(belief, problem)
+                unseen = seen_by.virtual_landmarks(belief, seen_by.run_for(problem))
                 everything = with_virtual_landmarks(belief, unseen, seen_by.prior_for(problem))
                 started = time.perf_counter()
                 engine.search(everything, seen_by.horizon_for(steps_left))

@@ -940,7 +940,9 @@ def check_objective_matches_rollout(
 
     The objective is the planner's ``objective`` attribute (an objective, or a name
     registered in ``registry``), ``trace`` when it has none; the rollout is
-    :meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls` of the returned sequence.
+    :meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls` of the returned
+    sequence, by the engine class the planner plans with (its ``rollout`` attribute, else
+    :class:`~activeslam.lookahead.LookaheadEngine`).
     """
     subject = _subject(planner, "planner", registry)
 
@@ -951,7 +953,10 @@ def check_objective_matches_rollout(
         if not isinstance(result, PlanResult) or result.objective is None:
             _fail(f"plan() returned no predicted objective: {result!r}")
         objective, source = _objective_of(instance, registry or default_registry())
-        engine = LookaheadEngine(case.problem, objective)
+        rollout = getattr(instance, "rollout", LookaheadEngine)
+        if not (isinstance(rollout, type) and issubclass(rollout, LookaheadEngine)):
+            rollout = LookaheadEngine
+        engine = rollout(case.problem, objective)
         rolled = float(
             engine.evaluate_controls(case.belief, np.asarray(result.sequence, dtype=float)[None])[0]
         )
