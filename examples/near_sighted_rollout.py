@@ -4,7 +4,7 @@ The look-ahead engine predicts every child of the search through ``children`` (p
 ``step``, Jacobians, the landmarks observed). This engine counts a landmark as observed
 only within ``NEAR`` metres of the predicted pose, so the planner does not count on
 observations at the edge of its sensor's range; the filter still uses every observation
-the sensor makes. The planner is ``hybrid`` given this engine class as its ``rollout``.
+the sensor makes. The planner is ``hybrid`` given this engine class as its ``engine_class``.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class NearSightedHybrid(Hybrid):
     """``hybrid``, planning with :class:`NearSightedEngine`."""
 
     name = "near_sighted"
-    rollout = NearSightedEngine
+    engine_class = NearSightedEngine
 
 
 @hookimpl

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from activeslam import ConfigurationError, get_objective, get_planner, load_scenario, simulate
@@ -12,7 +14,9 @@ from activeslam.errors import SweepError
 from activeslam.executors import run_sweep
 from activeslam.lookahead import LookaheadEngine
 from activeslam.lookahead_value import PREDICTORS, DecisionRegret, one_step_objectives, predicted_belief
+from activeslam.planning import start_run
 from activeslam.report import Report, format_report
+from activeslam.simulate import initial_belief
 from activeslam.store import ResultStore
 from activeslam.sweepfile import load_sweep, sweep_from_tables
 from tolerances import EXACT_TOLERANCE
@@ -235,3 +239,21 @@ def test_a_predictor_undefined_at_a_decision_is_stored_as_null():
     text = json.dumps(record.to_dict(), allow_nan=False)
     assert json.loads(text)["predictors"] == {"bearing_ratio": None, "margin": 0.25}
     assert (record.regret, record.differs) == (0.5, True)
+
+
+@pytest.mark.parametrize("started", [True, False], ids=["start_run", "plan alone"])
+def test_one_adaptive_instance_plans_another_problem_as_a_fresh_one(started):
+    """``adaptive(keep_plan=true)`` once kept the rows of paper-7's ``U`` it planned,
+    ``(6, 4, 3)``, and applied row 4 to a ``U`` of two rows (an IndexError). Its plan lives
+    in its run now: a run started on the new problem, or a decision for another problem
+    object, begins as a fresh instance does."""
+    scenario = load_scenario("paper-7")
+    belief, problem = initial_belief(scenario, 0), scenario.problem
+    two = dataclasses.replace(problem, controls=problem.controls[[3, 4]])
+    planner = get_planner("adaptive", keep_plan=True)
+    assert planner.plan(belief, 20, problem).sequence_indices == (6, 4, 3)
+    if started:
+        start_run(planner, two, np.random.default_rng(0))
+    fresh = get_planner("adaptive", keep_plan=True).plan(belief, 19, two)
+    again = planner.plan(belief, 19, two)
+    assert (again.sequence_indices, again.objective) == (fresh.sequence_indices, fresh.objective)

@@ -88,7 +88,7 @@ class LookaheadPlanner(PerRunState):
     """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
 
     Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`). The
-    engine is built once per run (:meth:`start`) by :attr:`rollout`, the engine class the
+    engine is built once per run (:meth:`start`) from :attr:`engine_class`, the engine class the
     planner is given; a plugin's subclass that sets another plans with that rollout.
 
     Parameters
@@ -102,7 +102,7 @@ class LookaheadPlanner(PerRunState):
     """
 
     name = "lookahead"
-    rollout: ClassVar[type[LookaheadEngine]] = LookaheadEngine
+    engine_class: ClassVar[type[LookaheadEngine]] = LookaheadEngine
     """The engine class this planner predicts with (a subclass of
     :class:`~activeslam.lookahead.LookaheadEngine` plans with another rollout)."""
 
@@ -126,8 +126,8 @@ class LookaheadPlanner(PerRunState):
         """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
 
     def engine_for(self, problem: PlanningProblem) -> LookaheadEngine:
-        """A :attr:`rollout` engine for ``problem`` with the planner's objective and bounds."""
-        return self.rollout(
+        """An :attr:`engine_class` engine for ``problem`` with the planner's objective and bounds."""
+        return self.engine_class(
             problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
         )
 

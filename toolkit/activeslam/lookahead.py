@@ -335,18 +335,6 @@ class Rollouts:
     """``(B, L, n, n)`` the predicted covariance after every step, where asked for."""
 
 
-class EngineFactory(Protocol):
-    """What builds the engine a planner plans with: :class:`LookaheadEngine` itself, or a
-    plugin's subclass that predicts another way (a planner is given one, it never names
-    the class)."""
-
-    def __call__(
-        self, problem: PlanningProblem, objective: Objective, *, max_memory_mb: float, max_nodes: int
-    ) -> LookaheadEngine:
-        """An engine for ``problem`` minimising ``objective`` within the two bounds."""
-        ...
-
-
 class LookaheadEngine:
     """Exhaustive search of ``U^N`` by covariance-only prediction (eq. 16).
 

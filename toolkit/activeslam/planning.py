@@ -258,10 +258,10 @@ class Planner(Protocol):
 class StochasticPlanner(Planner, Protocol):
     """A planner that samples: it draws every random number from the generator it is given.
 
-    Optional part of the protocol. :func:`~activeslam.simulate.simulate` calls
-    :meth:`use_rng` on its private copy of the planner before the first decision, with a
-    stream derived from the run's seed (independent of the run's noise), so runs differ by
-    seed and repeat bit for bit.
+    Optional part of the protocol. :func:`start_run`, which every runner calls before the
+    first decision, calls :meth:`use_rng` (in :func:`~activeslam.simulate.simulate`, on its
+    private copy of the planner, with a stream derived from the run's seed, independent of
+    the run's noise), so runs differ by seed and repeat bit for bit.
     """
 
     def use_rng(self, rng: np.random.Generator) -> None:

@@ -941,7 +941,7 @@ def check_objective_matches_rollout(
     The objective is the planner's ``objective`` attribute (an objective, or a name
     registered in ``registry``), ``trace`` when it has none; the rollout is
     :meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls` of the returned
-    sequence, by the engine class the planner plans with (its ``rollout`` attribute, else
+    sequence, by the engine class the planner plans with (its ``engine_class`` attribute, else
     :class:`~activeslam.lookahead.LookaheadEngine`).
     """
     subject = _subject(planner, "planner", registry)
@@ -953,10 +953,10 @@ def check_objective_matches_rollout(
         if not isinstance(result, PlanResult) or result.objective is None:
             _fail(f"plan() returned no predicted objective: {result!r}")
         objective, source = _objective_of(instance, registry or default_registry())
-        rollout = getattr(instance, "rollout", LookaheadEngine)
-        if not (isinstance(rollout, type) and issubclass(rollout, LookaheadEngine)):
-            rollout = LookaheadEngine
-        engine = rollout(case.problem, objective)
+        engine_class = getattr(instance, "engine_class", LookaheadEngine)
+        if not (isinstance(engine_class, type) and issubclass(engine_class, LookaheadEngine)):
+            engine_class = LookaheadEngine
+        engine = engine_class(case.problem, objective)
         rolled = float(
             engine.evaluate_controls(case.belief, np.asarray(result.sequence, dtype=float)[None])[0]
         )
