@@ -29,7 +29,7 @@ from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
 from .models import Array
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
-from .planning import Planner, PlanningProblem, PlanResult, StochasticPlanner
+from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
 
 if TYPE_CHECKING:
@@ -321,8 +321,9 @@ def simulate(
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
     The same ``seed`` gives the same run, bit for bit apart from timings. The planner runs
-    as a private copy, so state it keeps between decisions stays within this run; a
-    :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed.
+    as a private copy, made ready by :func:`~activeslam.planning.start_run` (a
+    :class:`~activeslam.planning.StochasticPlanner` is handed its own stream of the seed,
+    a :class:`~activeslam.planning.StartingPlanner` starts its run).
 
     Parameters
     ----------
@@ -370,9 +371,8 @@ def simulate(
         raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
     watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
     chooser = copy.deepcopy(planner)
-    if isinstance(chooser, StochasticPlanner):
-        chooser.use_rng(run_stream(seed, PLANNER_STREAM))
     motion, problem = scenario.motion, scenario.problem
+    start_run(chooser, problem, run_stream(seed, PLANNER_STREAM))
     process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
 
     truth = scenario.pose.copy()
