@@ -53,7 +53,9 @@ def case_key(scenario: str, planner: str, options: dict[str, Any], seed: int, st
     return f"{scenario} {planner} {json.dumps(options, sort_keys=True)} seed={seed} steps={steps}"
 
 
-def fingerprint(scenario: str, planner: str, options: dict[str, Any], seed: int, steps: int) -> dict[str, Any]:
+def fingerprint(
+    scenario: str, planner: str, options: dict[str, Any], seed: int, steps: int
+) -> dict[str, Any]:
     """The run's fingerprint: controls, final mean, final covariance diagonal and hash."""
     options = dict(options)
     objective = options.pop("objective", None)

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import activeslam
 from activeslam import (
     Belief,
     ConfigurationError,
@@ -26,6 +27,7 @@ from activeslam.lookahead import (
     LookaheadEngine,
     NumbaAlgebra,
     NumpyAlgebra,
+    _Best,
     children_of,
     compiled_kernels,
 )
@@ -251,17 +253,50 @@ def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, d
     )
 
 
+@pytest.mark.parametrize("build", KERNEL_BUILDS)
+def test_a_nan_objective_of_a_kernel_build_is_passed_over_by_the_running_optimum(build):
+    """The kernels keep NaN (their fast-math flags leave out ``nnan`` and ``ninf``): the
+    leaves under a parent whose covariance holds a NaN come out NaN, and the search's
+    running optimum, offered them first, takes the best of the others as though the NaN
+    leaves were not there."""
+    scenario = load_scenario("paper-3")
+    problem, belief = scenario.problem, initial_belief(scenario, seed=0)
+    count = problem.controls.shape[0]
+    covs = np.stack([belief.cov, belief.cov])
+    covs[0, 0, 0] = np.nan
+    kids = children_of(
+        problem,
+        np.stack([belief.robot_mean, belief.robot_mean]),
+        belief.landmark_means,
+        np.repeat(np.arange(2), count),
+        np.tile(problem.controls, (2, 1)),
+    )
+    compiled = NumbaAlgebra(problem.motion.noise_cov, problem.sensor.noise_cov, kernels=KERNEL_BUILDS[build])
+    values = compiled.leaf_values(covs, kids, TRACE.diagonal_weights(belief.num_states))
+    assert np.isnan(values[:count]).all()
+    assert np.isfinite(values[count:]).all()
+    leaves = np.arange(2 * count)
+    best, without_nan = _Best(), _Best()
+    best.offer(values, leaves)
+    without_nan.offer(values[count:], leaves[count:])
+    assert (best.leaf, best.value) == (without_nan.leaf, without_nan.value)
+    assert best.leaf >= count
+
+
 def test_a_build_of_other_kernel_source_is_never_loaded(tmp_path, monkeypatch):
-    """The build is found by the digest of the source it was made from."""
+    """The build is found inside the package, by the digest of the source it was made from."""
     source = tmp_path / "_kernels.py"
     source.write_text("# kernels, version 1\n", encoding="utf-8")
-    built = tmp_path / f"{_compiled.compiled_module_name(source.read_bytes())}.py"
-    built.write_text("BUILT_FROM = 1\n", encoding="utf-8")
-    monkeypatch.syspath_prepend(str(tmp_path))
+    name = _compiled.compiled_module_name(source.read_bytes())
+    (tmp_path / f"{name}.py").write_text("BUILT_FROM = 1\n", encoding="utf-8")
     monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert _compiled.ahead_of_time_kernels() is None  # not at the top level: only in the package
+    monkeypatch.setattr(activeslam, "__path__", [*activeslam.__path__, str(tmp_path)])
     found = _compiled.ahead_of_time_kernels()
     assert found is not None
-    assert found.BUILT_FROM == 1
+    del sys.modules[found.__name__]  # a module of this test only
+    assert (found.__name__, found.BUILT_FROM) == (f"activeslam.{name}", 1)
     source.write_text("# kernels, version 2\n", encoding="utf-8")
     assert _compiled.ahead_of_time_kernels() is None
 

@@ -28,6 +28,12 @@ _CHILDREN = types.Tuple((types.int64[::1], _F8_3D, _F8_3D, types.boolean[:, ::1]
 _NOISES = types.UniTuple(_F8_2D, 2)
 """``(Σ, R)``: motion and sensor noise covariances."""
 
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM's fast-math flags of the kernels: every one of ``fastmath=True`` but ``nnan`` and
+``ninf``, so that the compiler may reorder and contract the sums yet not assume that no
+value is NaN or infinite: a NaN objective stays NaN, which the search's running optimum
+(``activeslam.lookahead``) ignores."""
+
 SIGNATURES = {
     "leaf_values": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_1D, _F8_1D),
     "grandchild_leaf_values": types.void(_F8_3D, _CHILDREN, _CHILDREN, _NOISES, _F8_1D, types.int64, _F8_1D),
@@ -36,7 +42,7 @@ SIGNATURES = {
 """The entry points and the types they are compiled for ahead of time."""
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _whiten(p, row_of, kids, node, noises, work):  # type: ignore[no-untyped-def]
     """Fill ``robot`` (3 × n) with child ``node``'s predicted robot rows and the first
     ``size`` rows of ``hp`` with ``V``; returns ``size`` (rows of the visible landmarks).
@@ -144,7 +150,7 @@ def _workspace(n, kids):  # type: ignore[no-untyped-def]
     )
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _leaf_value(p, row_of, diagonal, kids, node, noises, weights, work):  # type: ignore[no-untyped-def]
     """``w · diag(P⁺)`` of one leaf whose parent has rows ``p[row_of]`` and ``diagonal``."""
     size = _whiten(p, row_of, kids, node, noises, work)
@@ -159,7 +165,7 @@ def _leaf_value(p, row_of, diagonal, kids, node, noises, weights, work):  # type
     return value
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-def]
     n = covs.shape[1]
     work = _workspace(n, kids)
@@ -173,7 +179,7 @@ def leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-de
         out[node] = _leaf_value(p, identity, diagonal, kids, node, noises, weights, work)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # type: ignore[no-untyped-def]
     """Leaf objectives two levels down. Of each middle node only the rows its ``count``
     children read (robot, and the landmarks any of them sees) and the diagonal are formed:
@@ -220,7 +226,7 @@ def grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # t
             out[leaf] = _leaf_value(part, row_of, diagonal, leaves, leaf, noises, weights, work)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=FASTMATH)
 def child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
     n = covs.shape[1]
     work = _workspace(n, kids)
