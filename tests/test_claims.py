@@ -77,7 +77,7 @@ def test_storing_a_run_drops_its_claim_and_stored_keys_are_not_claimed(tmp_path)
 @pytest.mark.parametrize(
     ("host", "pid", "age", "taken"),
     [
-        (HOST, "gone", 0.0, True),
+        pytest.param(HOST, "gone", 0.0, True, marks=pytest.mark.process),  # starts a process to end
         (HOST, os.getppid(), 0.0, False),
         ("elsewhere", 1, 0.0, False),
         ("elsewhere", 1, STALE_SECONDS + 60, True),
@@ -193,7 +193,7 @@ def sweep_command(sweep_file, db, *extra):
     ]
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_two_sweeps_at_once_on_one_store_share_the_work(tmp_path):
     """A runs 30 seeds; C, the same sweep, and B, 36 seeds, both started once A has stored a
     run: C refuses naming A, B runs only the 6 runs that A does not hold. Every run once."""
@@ -231,7 +231,7 @@ def test_two_sweeps_at_once_on_one_store_share_the_work(tmp_path):
     assert count == distinct == 36
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_a_killed_sweep_s_claims_are_taken_over_and_it_resumes_exactly(tmp_path, capsys):
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(SHARED.format(seeds=20))

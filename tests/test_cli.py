@@ -87,7 +87,7 @@ def test_simulate_json_has_the_documented_fields(capsys):
     assert len(record["true_poses"]) == len(record["est_poses"]) == 51
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_the_same_command_twice_prints_the_same_result():
     command = [
         sys.executable,

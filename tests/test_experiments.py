@@ -15,7 +15,7 @@ from activeslam.experiments import mean_ci, paired, table1
 ROW_FIELDS = {"sim", "planner", "steps", "landmarks", "controls", "mean", "ci95", "seeds"}
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_table1_command_writes_table_figures_and_json(capsys, tmp_path):
     out = tmp_path / "results"
     assert main(["table1", "--seeds", "2", "--steps", "50", "--out", str(out), "--json"]) == 0

@@ -164,7 +164,7 @@ def test_without_virtual_landmarks_explore_is_hybrid_decision_for_decision(world
 
 
 @pytest.mark.parametrize(
-    ("world", "steps"), [("world-35", 120), pytest.param("grid-100", 60, marks=pytest.mark.slow)]
+    ("world", "steps"), [("world-35", 120), pytest.param("grid-100", 60, marks=pytest.mark.long)]
 )
 def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world, steps):
     """Replays a run's beliefs: explore's sequence is optimal over every unseen point too

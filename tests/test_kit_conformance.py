@@ -619,7 +619,7 @@ def test_a_nondeterministic_failure_is_reported_as_such():
         kit.check_control_in_u(Sometimes(), max_examples=FEW)
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_the_kit_does_not_import_pytest_until_asked():
     import subprocess
     import sys
@@ -820,7 +820,7 @@ def test_the_kit_keeps_failing_cases_only_in_a_database_it_is_given():
         check_objective(get_objective("trace"), seed=-1)
 
 
-@pytest.mark.slow
+@pytest.mark.process
 def test_a_plain_script_running_the_kit_writes_nothing_into_the_working_directory(tmp_path):
     import os
     import subprocess

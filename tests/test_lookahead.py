@@ -301,6 +301,7 @@ def test_a_build_of_other_kernel_source_is_never_loaded(tmp_path, monkeypatch):
     assert _compiled.ahead_of_time_kernels() is None
 
 
+@pytest.mark.process
 def test_a_fresh_process_starts_numba_only_without_an_ahead_of_time_build():
     """With the install's build, a first decision needs no numba (nor its start-up)."""
     decision = (

@@ -144,12 +144,15 @@ def test_simulate_accepts_every_planner(capsys, argv):
     assert len(record["controls"]) == 8
 
 
-def test_plugins_lists_the_six_planners_and_the_objectives(capsys):
+def test_plugins_lists_the_eleven_built_in_planners_and_the_objectives(capsys):
     assert main(["plugins", "--json"]) == 0
     entries = json.loads(capsys.readouterr().out)
     planners = {e["name"] for e in entries if e["kind"] == "planner"}
     objectives = {e["name"] for e in entries if e["kind"] == "objective"}
-    assert {"circular", "greedy", "nstep", "mpc", "hybrid", "receding"} <= planners
+    assert planners >= {
+        *("circular", "greedy", "nstep", "mpc", "hybrid", "receding"),
+        *("explore", "lawnmower", "waypoints", "adaptive", "continuous"),
+    }
     assert set(OBJECTIVES) <= objectives
 
 

@@ -26,7 +26,7 @@ from activeslam.simulate import initial_belief
 from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 
-pytestmark = pytest.mark.slow  # process pools, Dask clusters and killed subprocesses
+pytestmark = pytest.mark.process  # process pools, Dask clusters and killed subprocesses
 
 TESTS = Path(__file__).resolve().parent
 

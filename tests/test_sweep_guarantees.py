@@ -27,7 +27,7 @@ from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 from test_studies import count_runs, dask_local, living_in_group, plugin_environment
 
-pytestmark = pytest.mark.slow  # process pools, Dask clusters and signalled subprocesses
+pytestmark = pytest.mark.process  # process pools, Dask clusters and signalled subprocesses
 
 __all__ = ["dask_local", "plugin_environment"]  # fixtures shared with test_studies
 
