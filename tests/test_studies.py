@@ -256,12 +256,13 @@ seeds = 10
 
 @pytest.fixture(scope="module")
 def killed_sweep(tmp_path_factory):
-    """The sweep file to kill, and the results of the same sweep never interrupted."""
+    """The sweep file to kill, and the results of the same sweep never interrupted (run in
+    this process: a pool stores the same, as the first test here holds)."""
     from activeslam.sweepfile import load_sweep
 
     path = tmp_path_factory.mktemp("killed") / "killed.toml"
     path.write_text(KILLED_SWEEP)
-    return path, stored(load_sweep(path), workers=1).results()
+    return path, stored(load_sweep(path), in_process=True).results()
 
 
 def count_runs(db: Path) -> int:

@@ -56,13 +56,15 @@ def fragile_sweep(*planners: dict[str, object], steps: int = 6, **top: object):
     )
 
 
-def sweep_file_of(folder: Path, planner: dict[str, object], top: str = "") -> Path:
-    """A sweep file of ``planner`` (a ``fragile`` table) on ``SEEDS`` of ``paper-3``."""
-    options = ", ".join(f"{key} = {json.dumps(value)}" for key, value in dict(planner["options"]).items())
+def sweep_file_of(folder: Path, *planners: dict[str, object], top: str = "") -> Path:
+    """A sweep file of ``planners`` (``fragile`` tables) on ``SEEDS`` of ``paper-3``."""
+    tables = []
+    for planner in planners:
+        options = ", ".join(f"{key} = {json.dumps(value)}" for key, value in dict(planner["options"]).items())
+        tables.append(f'{{ name = "fragile", options = {{ {options} }} }}')
     path = folder / "study.toml"
     path.write_text(
-        f'scenarios = ["paper-3"]\nsteps = 6\nseeds = {len(SEEDS)}\n{top}'
-        f'planners = [{{ name = "fragile", options = {{ {options} }} }}]\n'
+        f'scenarios = ["paper-3"]\nsteps = 6\nseeds = {len(SEEDS)}\n{top}planners = [{", ".join(tables)}]\n'
     )
     return path
 
@@ -118,27 +120,28 @@ def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, 
     assert len(outcomes) * run_seconds > limit
 
 
-@pytest.mark.parametrize(
-    ("mode", "error"),
-    [
-        ("system-exit", "SystemExit: 3"),
-        ("keyboard-interrupt", "KeyboardInterrupt: raised by the planner"),
-        ("generator-exit", "GeneratorExit: raised by the planner"),
-        ("sigkill", "WorkerDied: the worker process died while running this run (3 times)"),
-    ],
-)
+MISBEHAVIOURS = {
+    "system-exit": "SystemExit: 3",
+    "keyboard-interrupt": "KeyboardInterrupt: raised by the planner",
+    "generator-exit": "GeneratorExit: raised by the planner",
+    "sigkill": "WorkerDied: the worker process died while running this run (3 times)",
+}
+"""Modes of ``fragile`` that raise a ``BaseException`` or kill the worker, and the error stored."""
+
+
 def test_with_one_worker_any_exception_or_death_of_a_run_is_a_recorded_failure(
-    plugin_environment, tmp_path, capsys, mode, error
+    plugin_environment, tmp_path, capsys
 ):
     """``--workers 1`` runs in a worker process, not in the driver: a run raising any
-    ``BaseException`` or killing its process is stored as failed, and the sweep ends well."""
-    sweep_file = sweep_file_of(tmp_path, misbehaving(mode))
+    ``BaseException`` or killing its process is stored as failed, and the sweep ends well
+    (one sweep of every misbehaviour, so that the worker starts once, not once a mode)."""
+    sweep_file = sweep_file_of(tmp_path, *(misbehaving(mode) for mode in MISBEHAVIOURS))
     db = tmp_path / "results.sqlite"
     assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert (result["ran"], result["failed"]) == (len(SEEDS), 1)
+    assert (result["ran"], result["failed"]) == (len(SEEDS) * len(MISBEHAVIOURS), len(MISBEHAVIOURS))
     with ResultStore(db) as store:
-        assert failures(store) == {(mode, the_misbehaving_seed()): error}
+        assert failures(store) == {(mode, the_misbehaving_seed()): e for mode, e in MISBEHAVIOURS.items()}
         workers = {o.worker.rsplit(":", 1)[1] for o in store.outcomes() if isinstance(o, RunSummary)}
     assert str(os.getpid()) not in workers
 
