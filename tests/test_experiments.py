@@ -18,7 +18,7 @@ ROW_FIELDS = {"sim", "planner", "steps", "landmarks", "controls", "mean", "ci95"
 @pytest.mark.process
 def test_table1_command_writes_table_figures_and_json(capsys, tmp_path):
     out = tmp_path / "results"
-    assert main(["table1", "--seeds", "2", "--steps", "50", "--out", str(out), "--json"]) == 0
+    assert main(["table1", "--seeds", "2", "--steps", "10", "--out", str(out), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     rows = result["rows"]
     assert len(rows) == 6

@@ -333,7 +333,7 @@ def test_the_sweep_and_report_commands(tmp_path, capsys):
         '[report]\nbaseline = "circular"\n'
     )
     db = tmp_path / "study.sqlite"
-    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1"]) == 0
+    assert main(["sweep", str(sweep_file), "--db", str(db), "--in-process"]) == 0  # pools: above
     captured = capsys.readouterr()
     assert "0 already stored, 32 ran (0 failed)" in captured.out
     assert captured.err == ""  # no progress bar when stderr is not a terminal
