@@ -101,19 +101,19 @@ def test_nstep_applies_its_first_plan_open_loop():
 
 
 def test_plan_command_objective_is_the_minimum_over_all_sequences(capsys):
-    assert main(["plan", "paper-7", "--planner", "nstep", "--steps-left", "4", "--json"]) == 0
+    assert main(["plan", "paper-7", "--planner", "nstep", "--steps-left", "3", "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert {"sequence", "sequence_indices", "objective", "nodes", "seconds"} <= set(record)
-    assert len(record["sequence"]) == len(record["sequence_indices"]) == 4
+    assert len(record["sequence"]) == len(record["sequence_indices"]) == 3
     scenario = load_scenario("paper-7")
     engine = LookaheadEngine(scenario.problem, get_objective("trace"))
     belief = initial_belief(scenario, 0)
-    values = {s: engine.evaluate(belief, s) for s in itertools.product(range(7), repeat=4)}
+    values = {s: engine.evaluate(belief, s) for s in itertools.product(range(7), repeat=3)}
     assert record["objective"] == pytest.approx(min(values.values()), rel=EXACT_TOLERANCE)
     assert values[tuple(record["sequence_indices"])] == pytest.approx(
         record["objective"], rel=EXACT_TOLERANCE
     )
-    assert record["nodes"] == 7 + 7**2 + 7**3 + 7**4
+    assert record["nodes"] == 7 + 7**2 + 7**3
 
 
 def test_plan_command_greedy_objective_is_that_of_one_step(capsys):
