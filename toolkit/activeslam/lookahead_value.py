@@ -23,11 +23,10 @@ from typing import Any
 import numpy as np
 
 from .belief import Belief
-from .errors import ConfigurationError
 from .lookahead import LookaheadEngine
 from .models import ROBOT_DIM, Array
 from .observers import RunStart, Step
-from .options import integer
+from .options import integer, one_of
 from .planning import Objective, Planner
 
 RANGE_BEARING_DIM = 2
@@ -195,9 +194,8 @@ def measure_all(engine: LookaheadEngine, belief: Belief) -> dict[str, float]:
 
 def predictor(name: Any) -> Predictor:
     """The predictor called ``name``; a :class:`ConfigurationError` naming the known ones."""
-    if not isinstance(name, str) or name not in PREDICTORS:
-        raise ConfigurationError(f"predictor must be one of {', '.join(PREDICTORS)}, got {name!r}")
-    return PREDICTORS[name]
+    found: Predictor = one_of("predictor", name, PREDICTORS)
+    return found
 
 
 def objective_of(planner: Planner) -> Objective:
@@ -206,10 +204,8 @@ def objective_of(planner: Planner) -> Objective:
     if isinstance(own, Objective):
         return own
     from .registry import default_registry
-    from .specs import DEFAULT_OBJECTIVE
 
-    made: Objective = default_registry().create("objective", DEFAULT_OBJECTIVE)
-    return made
+    return default_registry().objective()
 
 
 class RegretRecorder:

@@ -38,6 +38,7 @@ the constants the checks draw with (``MAX_STEPS_LEFT`` and the others).
 
 from __future__ import annotations
 
+from ...registry import DEFAULT_OBJECTIVE as DEFAULT_OBJECTIVE  # the registry decides it
 from .common import BATCH_SHAPES as BATCH_SHAPES
 from .common import KINDS as KINDS
 from .common import (
@@ -65,7 +66,6 @@ from .objectives import (
     check_objective_loewner_monotone,
     check_objective_shapes,
 )
-from .planners import DEFAULT_OBJECTIVE as DEFAULT_OBJECTIVE
 from .planners import EDGE_BOX as EDGE_BOX
 from .planners import EDGE_CONTROLS as EDGE_CONTROLS
 from .planners import INVALID_STEPS_LEFT as INVALID_STEPS_LEFT
