@@ -34,7 +34,7 @@ class Fragile(Circular):
     name = "fragile"
 
     def __init__(self, index=0, threshold=0.0, mode="raise", marker="", seconds=0.0):
-        super().__init__(index)
+        super().__init__(index=index)
         self.threshold = float(threshold)
         self.mode = mode
         self.marker = marker
