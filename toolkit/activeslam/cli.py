@@ -20,11 +20,12 @@ import numpy as np
 from . import __version__
 from .errors import ActiveSlamError, ConfigurationError
 from .lookahead_value import RegretRecorder
+from .metrics import nees_interval
 from .observers import Observer, OnStep
 from .options import Option, integer, parse_option, real_number
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
-from .scenario import Scenario, builtin_scenarios, load_scenario
+from .scenario import Scenario, builtin_scenarios, load_scenario, with_filter_update
 from .simulate import Run, simulate
 from .sweepfile import MAX_SEED
 
@@ -167,10 +168,18 @@ def _planner(args: argparse.Namespace, registry: Registry) -> Any:
     return registry.create("planner", args.planner, **options)
 
 
+def _scenario(args: argparse.Namespace, registry: Registry) -> Scenario:
+    """The scenario ``SCENARIO`` of ``args``, its filter's update set by ``--filter-update`` if given."""
+    scenario = load_scenario(args.scenario, registry=registry)
+    if args.filter_update is None:
+        return scenario
+    return with_filter_update(scenario, args.filter_update, field="--filter-update", registry=registry)
+
+
 def _simulated(args: argparse.Namespace, registry: Registry, **settings: Any) -> tuple[Scenario, Run]:
     """The scenario of ``args`` and one closed-loop run of its planner on it (``settings``:
     further keywords of :func:`~activeslam.simulate.simulate`)."""
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     run = simulate(
         scenario, planner, steps=args.steps, seed=args.seed, progress=_progress_wanted(args), **settings
@@ -204,10 +213,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final trace(P)      {run.final_trace:.6g}")
     print(f"final trace(P)/M    {run.final_trace_per_state:.6g}   (M = {run.states[-1]} states)")
     print(f"final pose error    {_pose_error(run)}")
-    print(
-        f"mapped              {run.mapped} of {run.num_landmarks} landmarks; world uncertainty "
-        f"{run.final_world_uncertainty:.6g} (prior std {run.prior_std:g} m)"
-    )
+    for line in _world_lines(run):
+        print(line)
     if run.regret is not None:
         regret = [r.regret for r in run.regret]
         differ = sum(r.differs for r in run.regret)
@@ -264,7 +271,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         if args.steps_left is not None:
             raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
     _check_seeds(args)
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     given = args.steps_left if args.steps_left is not None else args.horizon
     steps_left = scenario.steps if given is None else given
@@ -306,7 +313,7 @@ def command_nees(args: argparse.Namespace, registry: Registry) -> int:
     from .consistency import nees_study
 
     _check_seeds(args, args.runs)
-    scenario = load_scenario(args.scenario, registry=registry)
+    scenario = _scenario(args, registry)
     planner = _planner(args, registry)
     summary = nees_study(
         scenario, planner, runs=args.runs, steps=args.steps, seed=args.seed, progress=_progress_wanted(args)
@@ -634,6 +641,47 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _world_lines(run: Run) -> list[str]:
+    """``simulate``'s lines on the whole-world metrics, and a warning when the final landmark
+    NEES lies outside its two-sided 99 % χ² interval."""
+    to_90 = (
+        "never 90 % mapped"
+        if run.steps_to_90 is None
+        else f"90 % mapped at step {run.steps_to_90}, {run.distance_to_90:.4g} m travelled"
+    )
+    robot = float(np.trace(run.final_belief.robot_cov))
+    landmarks = run.final_world_uncertainty - robot
+    lines = [
+        f"mapped              {run.mapped} of {run.num_landmarks} landmarks; {to_90}",
+        f"world uncertainty   {run.final_world_uncertainty:.6g} m²  (trace(P): robot {robot:.4g} + "
+        f"landmarks {landmarks:.6g}; unmapped at 2·({run.prior_std:g} m)²)",
+        f"world error         {run.world_error:.6g} m²  (landmarks against the truth; "
+        f"{landmarks:.6g} expected if consistent)",
+        f"map RMSE            {_metre(run.map_rmse)}  (mapped landmarks, at the end)",
+        f"robot RMSE          {_metre(run.robot_rmse)}  (position, over every step)",
+        f"path length         {_metre(run.path_length)}",
+    ]
+    dof, nees = run.landmark_nees_dof, run.landmark_nees
+    if not math.isfinite(nees):
+        lines.append("landmark NEES       —  (no landmark mapped)")
+        return lines
+    lines.append(
+        f"landmark NEES       {nees:.4g} with {dof} dof  (NEES/dof {nees / dof:.3g}; 1 if consistent)"
+    )
+    low, high = nees_interval(dof)
+    if not low <= nees <= high:
+        side = "overconfident (errors larger than P says)" if nees > high else "too cautious"
+        lines.append(
+            f"warning: landmark NEES {nees:.4g} outside its 99 % χ² interval [{low:.4g}, {high:.4g}] "
+            f"({dof} dof): the map is {side}"
+        )
+    return lines
+
+
+def _metre(value: float) -> str:
+    return f"{value:.4g} m" if math.isfinite(value) else "—"
+
+
 def _pose_error(run: Any) -> str:
     error = run.est_poses[-1] - run.true_poses[-1]
     return f"dx {error[0]:+.3g} m, dy {error[1]:+.3g} m, dφ {error[2]:+.3g} rad"
@@ -659,6 +707,13 @@ def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "--objective",
         default=None,
         help="what the planner minimises, an objective's name (default: trace; see 'activeslam plugins')",
+    )
+    parser.add_argument(
+        "--filter-update",
+        default=None,
+        metavar="UPDATE",
+        help="the filter's measurement update: standard (the EKF's), iterated or invariant (consistent "
+        "on long runs; see docs/consistency.md); default: the scenario's [filter] update",
     )
 
 

@@ -3,7 +3,10 @@
 ``trace(P)`` and ``trace(P)/M`` count only the states in the belief, so a robot that maps
 fewer landmarks looks better on them. :func:`world_uncertainty` counts every landmark of
 the world instead, an unmapped one at a stated prior variance per coordinate, so runs
-that mapped different numbers of landmarks compare on one scale.
+that mapped different numbers of landmarks compare on one scale. :func:`world_error` is
+its counterpart scored against the truth: the squared errors the filter actually made
+where ``world_uncertainty`` has the variances it believes it made, equal to them in
+expectation when the filter is consistent (and larger when it is overconfident).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 from .belief import Belief
 from .models import LANDMARK_DIM, ROBOT_DIM, Array
@@ -22,11 +26,20 @@ MAX_PRIOR_STD = 1e6
 """Largest ``prior_std`` [m] (a coordinate's magnitude bound)."""
 
 
-COUNTS = ("mapped", "landmarks")
-"""The whole-world metrics that are counts: landmarks mapped at the end, and in the world."""
-MEASURES = ("map_rmse", "robot_rmse", "landmark_nees", "path_length", "final_world_uncertainty")
+COUNTS = ("mapped", "landmarks", "steps_to_90")
+"""The whole-world metrics that are counts: landmarks mapped at the end, and in the world;
+the steps until 90 % of them were mapped (``None`` if never)."""
+MEASURES = (
+    "map_rmse",
+    "robot_rmse",
+    "landmark_nees",
+    "path_length",
+    "final_world_uncertainty",
+    "world_error",
+    "distance_to_90",
+)
 """The whole-world metrics that are real numbers (``None`` where not finite, e.g. the
-map RMSE of a run that mapped nothing)."""
+map RMSE of a run that mapped nothing, or where never reached: ``distance_to_90``)."""
 METRICS = COUNTS + MEASURES
 """Every whole-world metric by the name ``simulate --json``, the store and
 :class:`~activeslam.runs.RunSummary` give it."""
@@ -37,6 +50,43 @@ def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float
     ``belief`` has not mapped: the trace over the robot and every landmark of the world."""
     unmapped = landmarks - len(belief.landmark_ids)
     return float(np.trace(belief.cov)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
+    """The squared position error ``‖m̂ᵢ − mᵢ‖²`` of every mapped landmark, plus ``2 ·
+    prior_std²`` for each landmark of ``truth`` (``(m, 2)``, indexed by id) that ``belief``
+    has not mapped [m²]: the truth's counterpart of :func:`world_uncertainty` over the
+    landmarks, equal in expectation to its landmark part for a consistent filter."""
+    errors = landmark_errors(belief, truth)
+    unmapped = truth.shape[0] - errors.shape[0]
+    return float(np.sum(errors**2)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+MAPPED_SHARE = 0.9
+"""The share of the world's landmarks at which :func:`steps_to_90` and :func:`distance_to_90`
+count the world as mapped."""
+
+
+def steps_to_90(mapped_per_step: Array, landmarks: int) -> int | None:
+    """The first step ``k`` at which at least 90 % (:data:`MAPPED_SHARE`) of the world's
+    ``landmarks`` are in the belief, from ``mapped_per_step`` (``(N+1,)``, ``k = 0 … N``);
+    ``None`` if that never happens."""
+    reached = np.flatnonzero(np.asarray(mapped_per_step) >= MAPPED_SHARE * landmarks)
+    return int(reached[0]) if reached.size else None
+
+
+def travelled(poses: Array) -> Array:
+    """``(N+1,)`` the distance [m] along the polyline through the positions of ``poses``
+    from the first to each: 0 at ``k = 0``, :func:`path_length` (up to rounding) at the end."""
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def distance_to_90(mapped_per_step: Array, poses: Array, landmarks: int) -> float | None:
+    """The distance [m] travelled along ``poses`` (``(N+1, 3)``, the true path) by the step
+    :func:`steps_to_90` gives; ``None`` if 90 % of the landmarks are never mapped."""
+    step = steps_to_90(mapped_per_step, landmarks)
+    return None if step is None else float(travelled(poses)[step])
 
 
 def landmark_errors(belief: Belief, truth: Array) -> Array:
@@ -64,6 +114,14 @@ def landmark_nees(belief: Belief, truth: Array) -> float:
     if np.linalg.matrix_rank(cov) < errors.size:
         return math.nan
     return float(errors @ np.linalg.solve(cov, errors))
+
+
+def nees_interval(dof: int, probability: float = 0.99) -> tuple[float, float]:
+    """The two-sided interval that a χ² variable with ``dof`` degrees of freedom falls in
+    with ``probability``: where a consistent filter's NEES lies but for ``1 − probability``
+    of its runs (below it the filter is too cautious, above it overconfident)."""
+    low, high = chi2.ppf([(1 - probability) / 2, (1 + probability) / 2], df=dof)
+    return float(low), float(high)
 
 
 def robot_rmse(est_poses: Array, true_poses: Array) -> float:
