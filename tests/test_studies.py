@@ -27,7 +27,7 @@ from activeslam.simulate import initial_belief
 from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 
-pytestmark = pytest.mark.slow  # process pools, Dask clusters and killed subprocesses
+pytestmark = pytest.mark.process  # process pools, Dask clusters and killed subprocesses
 
 TESTS = Path(__file__).resolve().parent
 
@@ -257,12 +257,13 @@ seeds = 10
 
 @pytest.fixture(scope="module")
 def killed_sweep(tmp_path_factory):
-    """The sweep file to kill, and the results of the same sweep never interrupted."""
+    """The sweep file to kill, and the results of the same sweep never interrupted (run in
+    this process: a pool stores the same, as the first test here holds)."""
     from activeslam.sweepfile import load_sweep
 
     path = tmp_path_factory.mktemp("killed") / "killed.toml"
     path.write_text(KILLED_SWEEP)
-    return path, stored(load_sweep(path), workers=1).results()
+    return path, stored(load_sweep(path), in_process=True).results()
 
 
 def count_runs(db: Path) -> int:
@@ -333,7 +334,7 @@ def test_the_sweep_and_report_commands(tmp_path, capsys):
         '[report]\nbaseline = "circular"\n'
     )
     db = tmp_path / "study.sqlite"
-    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1"]) == 0
+    assert main(["sweep", str(sweep_file), "--db", str(db), "--in-process"]) == 0  # pools: above
     captured = capsys.readouterr()
     assert "0 already stored, 32 ran (0 failed)" in captured.out
     assert captured.err == ""  # no progress bar when stderr is not a terminal
