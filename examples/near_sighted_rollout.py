@@ -1,4 +1,8 @@
-"""A planner that plans with another rollout: ``hybrid``, predicting a near-sighted sensor.
+"""
+A planner that plans with another rollout
+=========================================
+
+``hybrid``, predicting a near-sighted sensor.
 
 The look-ahead engine predicts every child of the search through ``children`` (poses by
 ``step``, Jacobians, the landmarks observed). This engine counts a landmark as observed
