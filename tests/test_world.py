@@ -17,10 +17,14 @@ from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.world import (
     DEFAULT_PRIOR_STD,
     UNLIMITED_RANGE_MARGIN,
+    distance_to_90,
     landmark_nees,
     map_rmse,
     path_length,
     robot_rmse,
+    steps_to_90,
+    travelled,
+    world_error,
     world_uncertainty,
 )
 from test_scenario import GOOD
@@ -44,6 +48,48 @@ def test_world_uncertainty_counts_each_unmapped_landmark_at_the_prior():
     assert world_uncertainty(two_mapped(), 3, 2.0) == pytest.approx(41.0, abs=TOLERANCE)
     robot_only = Belief.for_robot(np.zeros(3), np.diag([1.0, 1.0, 1.0]))
     assert world_uncertainty(robot_only, 4, 0.5) == pytest.approx(3.0 + 4 * 2 * 0.25, abs=TOLERANCE)
+
+
+def test_world_error_counts_each_mapped_error_and_each_unmapped_landmark_at_the_prior():
+    # errors (3, 4) and (0, 0): 25 + 0; landmark 1 unmapped: 2 · 2² = 8
+    assert world_error(two_mapped(), TRUTH, 2.0) == pytest.approx(33.0, abs=TOLERANCE)
+    robot_only = Belief.for_robot(np.zeros(3), np.eye(3))
+    assert world_error(robot_only, TRUTH, 0.5) == pytest.approx(3 * 2 * 0.25, abs=TOLERANCE)
+
+
+def test_world_error_matches_world_uncertainty_in_expectation_for_a_consistent_map():
+    """Estimates drawn from the belief's own covariance around the truth: the mean of the
+    squared errors is the trace of the landmark block, so the two metrics agree on average."""
+    rng = np.random.default_rng(7)
+    belief = two_mapped()
+    block = belief.cov[3:, 3:]
+    truth = TRUTH.copy()
+    draws = 20_000
+    errors = rng.multivariate_normal(np.zeros(4), block, size=draws)
+    total = 0.0
+    for error in errors:
+        mean = belief.mean.copy()
+        mean[3:] = truth[[2, 0]].ravel() + error
+        total += world_error(Belief(mean, belief.cov, belief.landmark_ids), truth, 2.0)
+    landmark_part = world_uncertainty(belief, 3, 2.0) - float(np.trace(belief.cov[:3, :3]))
+    # the mean of 20 000 draws of a sum of squares with variance 2·Σλ² is within 5 standard errors
+    spread = math.sqrt(2 * float(np.sum(np.linalg.eigvalsh(block) ** 2)) / draws)
+    assert abs(total / draws - landmark_part) < 5 * spread
+
+
+def test_steps_and_distance_to_90_percent_mapped():
+    # 10 landmarks: 90 % is 9, first reached at k = 3
+    mapped = np.array([0, 4, 8, 9, 10])
+    poses = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [3.0, 10.0, 0.0], [4.0, 10.0, 0.0], [9.0, 9.0, 0.0]])
+    assert steps_to_90(mapped, 10) == 3
+    assert distance_to_90(mapped, poses, 10) == pytest.approx(5.0 + 6.0 + 1.0, abs=TOLERANCE)
+    np.testing.assert_allclose(travelled(poses)[:4], [0.0, 5.0, 11.0, 12.0], atol=TOLERANCE)
+    # 20 landmarks: 18 never reached
+    assert steps_to_90(mapped, 20) is None
+    assert distance_to_90(mapped, poses, 20) is None
+    # mapped at the start: step 0, no distance
+    assert steps_to_90(mapped, 0) == 0
+    assert distance_to_90(mapped, poses, 0) == 0.0
 
 
 def test_map_rmse_and_nees_of_the_mapped_landmarks():

@@ -57,6 +57,43 @@ def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float
     return float(np.trace(belief.cov)) + LANDMARK_DIM * prior_std**2 * unmapped
 
 
+def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
+    """The squared position error ``‖m̂ᵢ − mᵢ‖²`` of every mapped landmark, plus ``2 ·
+    prior_std²`` for each landmark of ``truth`` (``(m, 2)``, indexed by id) that ``belief``
+    has not mapped [m²]: the truth's counterpart of :func:`world_uncertainty` over the
+    landmarks, equal in expectation to its landmark part for a consistent filter."""
+    errors = landmark_errors(belief, truth)
+    unmapped = truth.shape[0] - errors.shape[0]
+    return float(np.sum(errors**2)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+MAPPED_SHARE = 0.9
+"""The share of the world's landmarks at which :func:`steps_to_90` and :func:`distance_to_90`
+count the world as mapped."""
+
+
+def steps_to_90(mapped_per_step: Array, landmarks: int) -> int | None:
+    """The first step ``k`` at which at least 90 % (:data:`MAPPED_SHARE`) of the world's
+    ``landmarks`` are in the belief, from ``mapped_per_step`` (``(N+1,)``, ``k = 0 … N``);
+    ``None`` if that never happens."""
+    reached = np.flatnonzero(np.asarray(mapped_per_step) >= MAPPED_SHARE * landmarks)
+    return int(reached[0]) if reached.size else None
+
+
+def travelled(poses: Array) -> Array:
+    """``(N+1,)`` the distance [m] along the polyline through the positions of ``poses``
+    from the first to each: 0 at ``k = 0``, :func:`path_length` (up to rounding) at the end."""
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def distance_to_90(mapped_per_step: Array, poses: Array, landmarks: int) -> float | None:
+    """The distance [m] travelled along ``poses`` (``(N+1, 3)``, the true path) by the step
+    :func:`steps_to_90` gives; ``None`` if 90 % of the landmarks are never mapped."""
+    step = steps_to_90(mapped_per_step, landmarks)
+    return None if step is None else float(travelled(poses)[step])
+
+
 def landmark_errors(belief: Belief, truth: Array) -> Array:
     """``(n, 2)`` estimate minus truth of each mapped landmark, in slot order
     (``truth`` is ``(m, 2)``, indexed by landmark id)."""
