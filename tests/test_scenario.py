@@ -150,6 +150,9 @@ BAD = [
         r"belief.landmark_ids must not repeat a landmark, got \[0, 0\]",
     ),
     (edit("run.steps", 2.5), r"run.steps must be an integer"),
+    (edit("run.max_distance", 0.0), r"run.max_distance must be positive"),
+    (edit("run.max_distance", 1e300), r"run.max_distance must be at most"),
+    (edit("run.max_distance", "far"), r"run.max_distance must be a number"),
     (edit("run.truth_noise", "yes"), r"run.truth_noise must be true or false"),
     (edit("extra.key", 1), r"unknown table \[extra\]"),
     (

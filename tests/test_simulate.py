@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate
+from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate, world
 from activeslam.cli import main
 from activeslam.consistency import nees_study
 from activeslam.scenario import parse_scenario, scenario_from_tables
@@ -155,3 +155,22 @@ def test_run_record_is_json_ready():
     assert record["final_trace"] == pytest.approx(record["trace"][-1])
     assert record["final_trace_per_state"] == pytest.approx(record["trace"][-1] / record["states"])
     assert is_psd(run.final_belief.cov)
+
+
+def test_max_distance_ends_the_run_at_the_first_step_that_reaches_it():
+    """GOOD's truth made noisy (about 0.5 m a step): the run stops at the first step whose
+    true path length reaches 7.3 m, well before its 50 steps, and is the unlimited run's start."""
+    run_table = "[run]\nsteps = 20\ntruth_noise = false"
+    assert run_table in GOOD
+    noisy = GOOD.replace(run_table, "[run]\nsteps = 50\ntruth_noise = true")
+    scenario = parse_scenario(noisy + "max_distance = 7.3\n")
+    assert scenario.max_distance == 7.3
+    run = simulate(scenario, get_planner("circular"), seed=2)
+    travelled = world.travelled(run.true_poses)
+    assert travelled[-1] >= 7.3
+    assert np.all(travelled[:-1] < 7.3)
+    assert 0 < run.controls.shape[0] < 50
+    assert run.true_poses.shape[0] == run.controls.shape[0] + 1 == run.trace.shape[0]
+    unlimited = simulate(parse_scenario(noisy), get_planner("circular"), seed=2)
+    assert unlimited.controls.shape[0] == 50
+    np.testing.assert_array_equal(unlimited.true_poses[: len(run.true_poses)], run.true_poses)

@@ -32,7 +32,7 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "robot": ({"pose"}, {"pose_std"}),
     "landmarks": ({"positions"}, set()),
     "controls": (set(), {"set", "speed", "turn_rates", "lower", "upper"}),
-    "run": (set(), {"steps", "truth_noise"}),
+    "run": (set(), {"steps", "truth_noise", "max_distance"}),
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
     "world": (set(), {"prior_std", "bounds"}),
 }
@@ -49,6 +49,9 @@ MAX_COVARIANCE = 1e12
 """Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
+MAX_DISTANCE = MAX_STEPS * MAX_CONTROL
+"""Largest ``[run] max_distance`` [m]: about the most a run of :data:`MAX_STEPS` steps can
+travel at controls of :data:`MAX_CONTROL` (for the built-in models, 1 s steps)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,6 +79,10 @@ class Scenario:
     prior_std: float = DEFAULT_PRIOR_STD
     """``[world] prior_std`` [m]: how uncertain a landmark not yet mapped counts in
     :func:`~activeslam.world.world_uncertainty`."""
+    max_distance: float | None = None
+    """``[run] max_distance`` [m]: a run ends at the first step whose true path length
+    reaches it (so planners compare at equal distance travelled); ``None``: only ``steps``
+    ends it."""
 
     @cached_property
     def problem(self) -> PlanningProblem:
@@ -164,6 +171,15 @@ def scenario_from_tables(
         if "steps" in run
         else 50
     )
+    max_distance = (
+        field(
+            "run",
+            "max_distance",
+            lambda k, v: real_number(k, v, strictly_positive=True, maximum=MAX_DISTANCE),
+        )
+        if "max_distance" in run
+        else None
+    )
     truth_noise = run.get("truth_noise", True)
     if not isinstance(truth_noise, bool):
         raise ScenarioError(f"{source}: run.truth_noise must be true or false, got {truth_noise!r}")
@@ -193,6 +209,7 @@ def scenario_from_tables(
         bounds=bounds,
         control_box=control_box,
         prior_std=prior_std,
+        max_distance=max_distance,
     )
 
 

@@ -252,7 +252,9 @@ def simulate(
     planner
         Chooses each control from the belief and the steps left.
     steps
-        The run length ``N`` (default: the scenario's ``[run] steps``).
+        The run length ``N`` (default: the scenario's ``[run] steps``); with ``[run]
+        max_distance`` the run ends earlier, at the first step whose true path length
+        reaches it.
     seed
         Fixes the run's noise (common random numbers: the same for every planner) and a
         stochastic planner's stream.
@@ -315,6 +317,7 @@ def simulate(
             on_step(k, belief)
 
     record(0)
+    distance = 0.0  # travelled along the true path, for the scenario's max_distance
     name = getattr(chooser, "name", type(chooser).__name__)
     for k in tqdm(
         range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
@@ -333,7 +336,10 @@ def simulate(
             ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
         controls.append(u)
         indices.append(index)
+        distance += float(np.hypot(*(truth[:2] - true_poses[-1][:2])))
         record(k + 1)
+        if scenario.max_distance is not None and distance >= scenario.max_distance:
+            break
 
     return Run(
         scenario=scenario.name,
