@@ -1,4 +1,4 @@
-"""Write the built-in benchmark worlds ``world-35``, ``random-20m`` and ``grid-100``.
+"""Write the built-in benchmark worlds ``world-35``, ``random-20m``, ``grid-100`` and ``em-40``.
 
     python benchmarks/make_worlds.py OUTPUT_FOLDER
 
@@ -139,13 +139,50 @@ steps = 500
 bounds = [[0.0, 0.0], [66.0, 66.0]]
 """
 
+EM_40 = """# em-40: the EM-exploration benchmark (Wang and Englot, ISRR 2017): 40 m x 40 m, 20 random
+# landmarks, range 1-8 m, bearing within +-60 degrees, sigma_b = 0.5 degrees, a virtual map of
+# sigma_0 = 1.2 m, 400 m of travel (coordinates: benchmarks/make_worlds.py, seed 40).
+
+[motion]
+model = "unicycle"
+dt = 1.0                       # s
+noise_std = [0.1, 0.0035]      # δv [m/s], δγ [rad/s]: ours (10 % of the speed; 0.2°/s)
+
+[sensor]
+model = "range_bearing"
+noise_std = [0.02, 0.008726646259971648]   # range [m] (ours), bearing [rad]: 0.5°
+min_range = 1.0                # m
+max_range = 8.0                # m
+field_of_view = 2.0943951023931953   # 120°: bearings within ±60°
+
+[robot]
+pose = [30.0, 20.0, 3.141592653589793]   # 10 m right of the centre, heading to it, as EM-exploration starts
+pose_std = [0.05, 0.05, 0.00017453292519943296]   # m, m, rad (0.01°)
+
+[landmarks]
+{positions}
+
+[controls]                     # one speed, five turn rates
+speed = 1.0                    # m/s
+turn_rates = [-0.5, -0.25, 0.0, 0.25, 0.5]   # rad/s
+
+[run]
+steps = 1000                   # a bound: the travel budget ends the run
+max_distance = 400.0           # m
+
+[world]
+bounds = [[0.0, 0.0], [40.0, 40.0]]
+prior_std = 1.2                # m: EM-exploration's sigma_0 of a virtual landmark
+"""
+
 
 def write_worlds(folder: Path) -> None:
-    """Write the three worlds' TOML files into ``folder``."""
+    """Write the four worlds' TOML files into ``folder``."""
     worlds = {
         "world-35": WORLD_35.format(positions=positions(scattered(35, 35, 0.0, 100.0, (5.0, 5.0)))),
         "random-20m": RANDOM_20M.format(positions=positions(scattered(20, 40, 0.0, 80.0, (40.0, 40.0)))),
         "grid-100": GRID_100.format(positions=positions(jittered_grid(100, 10, 6.0, 1.5))),
+        "em-40": EM_40.format(positions=positions(scattered(40, 20, 0.0, 40.0, (30.0, 20.0)))),
     }
     for name, text in worlds.items():
         (folder / f"{name}.toml").write_text(text)

@@ -71,6 +71,14 @@ def test_visibility_respects_range_and_field_of_view():
     assert SENSOR.visible(pose, landmarks).all()
 
 
+def test_visibility_respects_a_minimum_range():
+    sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.02], min_range=1.0, max_range=5.0)
+    pose = np.array([0.0, 0.0, 0.0])
+    landmarks = np.array([[0.5, 0.5], [1.0, 0.0], [0.0, -0.99], [4.0, 3.0], [4.0, 3.1]])
+    np.testing.assert_array_equal(sensor.visible(pose, landmarks), [False, True, False, True, False])
+    assert get_sensor_model("range_bearing").min_range is None
+
+
 @pytest.mark.parametrize(
     ("kind", "options", "message"),
     [
@@ -81,6 +89,8 @@ def test_visibility_respects_range_and_field_of_view():
         ("range_bearing", {"noise_std": [0.0, 0.1]}, "noise_std must be positive"),
         ("range_bearing", {"max_range": 0}, "max_range must be positive"),
         ("range_bearing", {"field_of_view": float("nan")}, "field_of_view must be finite"),
+        ("range_bearing", {"min_range": 0.0}, "min_range must be positive"),
+        ("range_bearing", {"min_range": 8.0, "max_range": 8.0}, "min_range must be below max_range (8 m)"),
     ],
 )
 def test_bad_model_options_are_rejected_by_name(kind, options, message):

@@ -175,22 +175,34 @@ def test_bounds_are_read_and_must_hold_the_landmarks():
 
 
 WORLDS = {
-    # name: (landmarks, range [m], motion model)
-    "world-35": (35, 20.0, "unicycle"),
-    "random-20m": (40, 20.0, "odometry"),
-    "grid-100": (100, 9.0, "unicycle"),
+    # name: (landmarks, range [m], motion model, steps, travel budget [m])
+    "world-35": (35, 20.0, "unicycle", 500, None),
+    "random-20m": (40, 20.0, "odometry", 500, None),
+    "grid-100": (100, 9.0, "unicycle", 500, None),
+    "em-40": (20, 8.0, "unicycle", 1000, 400.0),
 }
 
 
 def test_the_benchmark_worlds_are_as_documented():
-    for name, (count, reach, motion) in WORLDS.items():
+    for name, (count, reach, motion, steps, budget) in WORLDS.items():
         scenario = load_scenario(name)
         assert scenario.num_landmarks == count
         assert scenario.sensor.max_range == reach
         assert scenario.motion.name == motion
-        assert (scenario.steps, scenario.belief) == (500, None)  # the robot starts knowing no landmark
+        assert (scenario.steps, scenario.max_distance) == (steps, budget)
+        assert scenario.belief is None  # the robot starts knowing no landmark
         run = simulate(scenario, get_planner("greedy"), steps=3, seed=0)
         assert run.mapped < count  # some of the world is left to discover
+
+
+def test_em_40_has_the_em_exploration_numbers():
+    """40 m × 40 m, range 1–8 m, ±60° of bearing at σ 0.5°, σ₀ = 1.2 m (Wang and Englot)."""
+    scenario = load_scenario("em-40")
+    np.testing.assert_array_equal(scenario.bounds, [[0.0, 0.0], [40.0, 40.0]])
+    assert (scenario.sensor.min_range, scenario.sensor.max_range) == (1.0, 8.0)
+    assert scenario.sensor.field_of_view == pytest.approx(math.radians(120.0), abs=TOLERANCE)
+    assert scenario.sensor.noise_std[1] == pytest.approx(math.radians(0.5), abs=TOLERANCE)
+    assert scenario.prior_std == 1.2
 
 
 def test_the_benchmark_worlds_are_what_their_generator_writes(tmp_path):

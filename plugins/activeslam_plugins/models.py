@@ -175,6 +175,9 @@ class RangeBearing:
         ``MIN_NOISE_STD`` (1e-6) and at most ``MAX_SENSOR_NOISE_STD`` (1e6).
     max_range : float, optional
         Landmarks farther than this [m] are not seen (default: no limit).
+    min_range : float, optional
+        Landmarks nearer than this [m] are not seen (default: none; a landmark at
+        distance 0 is never seen); below ``max_range``.
     field_of_view : float, optional
         Full angle [rad] of the sensor's view, centred on the heading, at most 2π
         (default: all around).
@@ -188,6 +191,7 @@ class RangeBearing:
         noise_std: Any = (0.2, 0.02),
         max_range: Any = None,
         field_of_view: Any = None,
+        min_range: Any = None,
     ) -> None:
         self.noise_std = real_array(
             "noise_std", noise_std, (2,), positive=True, magnitude=MAX_SENSOR_NOISE_STD
@@ -197,6 +201,13 @@ class RangeBearing:
         self.max_range = (
             None if max_range is None else real_number("max_range", max_range, strictly_positive=True)
         )
+        self.min_range = (
+            None if min_range is None else real_number("min_range", min_range, strictly_positive=True)
+        )
+        if self.min_range is not None and self.max_range is not None and self.min_range >= self.max_range:
+            raise ConfigurationError(
+                f"min_range must be below max_range ({self.max_range:g} m), got {min_range!r}"
+            )
         self.field_of_view = (
             None
             if field_of_view is None
@@ -240,10 +251,13 @@ class RangeBearing:
         return h_robot, h_landmark
 
     def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
-        """Landmarks within ``max_range`` and the field of view (all, when unset)."""
+        """Landmarks from ``min_range`` to ``max_range`` and within the field of view (all
+        but one at distance 0, when unset)."""
         dx, dy, heading = self._offsets(pose, landmarks)
         distance = np.hypot(dx, dy)
         seen = distance > 0.0
+        if self.min_range is not None:
+            seen &= distance >= self.min_range
         if self.max_range is not None:
             seen &= distance <= self.max_range
         if self.field_of_view is not None:
@@ -303,6 +317,6 @@ def activeslam_register_sensor_models() -> list[SensorModelSpec]:
         SensorModelSpec(
             "range_bearing",
             RangeBearing,
-            "range and bearing per landmark, eq. (20); optional max_range and field_of_view",
+            "range and bearing per landmark, eq. (20); optional max_range, min_range and field_of_view",
         )
     ]
