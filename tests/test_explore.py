@@ -140,8 +140,7 @@ def test_without_bounds_the_grid_covers_the_default_bounds():
     unseen = planner.virtual_landmarks(belief, problem)
     bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
     grid = grid_points(bounds, 2.0)  # half the 4 m range
-    assert planner._grid is not None
-    assert np.array_equal(planner._grid, grid)
+    assert np.array_equal(planner._virtual.points, grid)
     assert 0 < len(unseen) < len(grid)
 
 
@@ -180,7 +179,7 @@ def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world
         if result.details["frontier"] or k % 3:
             continue
         everything = with_virtual_landmarks(
-            belief, planner._grid[planner._unseen], planner.prior_for(problem)
+            belief, planner._virtual.points[planner._virtual.unseen], planner.prior_for(problem)
         )
         best = engine.search(everything, planner.horizon_for(steps - k))
         chosen = engine.evaluate(everything, result.sequence_indices)

@@ -230,11 +230,12 @@ PLANNERS = [
     ("greedy", "--objective", "logdet"),
     ("explore", "-o", "horizon=2"),
     ("lawnmower",),
+    ("active", "-o", "path_length=3", "-o", "replan_every=2"),
 ]
 """Planners a fuzzed scenario is run with: the one-step search, a fixed path, a two-step
-look-ahead, the log-det objective (``-Infinity`` for a singular covariance), and the two
-that read the world's ``[world]`` table (its bounds and prior): a two-step ``explore`` and
-``lawnmower``."""
+look-ahead, the log-det objective (``-Infinity`` for a singular covariance), and the three
+that read the world's ``[world]`` table (its bounds and prior): a two-step ``explore``,
+``lawnmower`` and ``active`` with short paths."""
 
 
 @st.composite

@@ -22,7 +22,6 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
@@ -296,6 +295,36 @@ VIRTUAL_MAPS = ("grid", "none")
 """The virtual maps of ``explore``: a grid over the unseen area, or none (``hybrid``)."""
 
 
+class VirtualGrid:
+    """The nodes of a grid over the world's bounds and which of them the sensor has not yet
+    covered: where a planner expects landmarks it has not seen (``explore``, ``active``).
+
+    Parameters
+    ----------
+    points : array (k, 2)
+        The grid's nodes [m], all unseen at first.
+    """
+
+    def __init__(self, points: Array) -> None:
+        self.points = points
+        self.unseen = np.ones(points.shape[0], dtype=bool)
+
+    @classmethod
+    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
+        """The grid over :func:`~activeslam.world.bounds_of` the problem, at most ``spacing``
+        apart (default half the sensor's ``max_range``, :data:`SPACING_WITHOUT_RANGE` without one)."""
+        reach = sensor_range(problem.sensor)
+        spacing = spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
+        return cls(grid_points(bounds_of(problem, belief), spacing))
+
+    def mark_seen(self, pose: Array, sensor: Any) -> Array:
+        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
+        ``(j, 2)`` nodes still unseen."""
+        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
+        self.unseen &= ~(sensor.visible(pose, self.points) | here)
+        return self.points[self.unseen]
+
+
 class Explore(Hybrid):
     """``hybrid`` over the belief's landmarks plus virtual ones where none has been seen yet.
 
@@ -359,10 +388,8 @@ class Explore(Hybrid):
     name = "explore"
     _laid_for: PlanningProblem | None = None
     """The problem the grid was laid for (set on the instance at its first decision)."""
-    _grid: Array = np.empty((0, 2))
-    """The virtual grid's points ``(k, 2)``."""
-    _unseen: NDArray[np.bool_] = np.empty(0, dtype=bool)
-    """``(k,)`` whether each grid point is still unseen."""
+    _virtual = VirtualGrid(np.empty((0, 2)))
+    """The virtual grid (a new one on the instance at its first decision for a problem)."""
     _target: int | None = None
     """The grid point the robot heads for while its search sees no unseen point."""
     _approach = Approach()
@@ -399,16 +426,10 @@ class Explore(Hybrid):
         belief's pose as seen (the grid is laid at the first call for ``problem``)."""
         if self.virtual == "none":
             return np.empty((0, 2))
-        pose, sensor = belief.robot_mean, problem.sensor
         if self._laid_for is not problem:
-            reach = sensor_range(sensor)
-            spacing = self.spacing or (SPACING_WITHOUT_RANGE if reach is None else 0.5 * reach)
-            self._grid = grid_points(bounds_of(problem, belief), spacing)
-            self._unseen = np.ones(self._grid.shape[0], dtype=bool)
+            self._virtual = VirtualGrid.over(problem, belief, self.spacing)
             self._laid_for, self._target = problem, None
-        here = np.hypot(*(self._grid - pose[:2]).T) <= SAME_POINT
-        self._unseen &= ~(sensor.visible(pose, self._grid) | here)
-        return self._grid[self._unseen]
+        return self._virtual.mark_seen(belief.robot_mean, problem.sensor)
 
     def prior_for(self, problem: PlanningProblem) -> float:
         """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
@@ -419,15 +440,16 @@ class Explore(Hybrid):
         one while it is unseen and the robot keeps coming nearer to it (so that the robot
         does not dither between points at equal distance, nor circle one for ever), else
         the nearest to ``pose``."""
+        grid = self._virtual
         if self._target is not None and self._approach.stalls(
-            float(np.hypot(*(self._grid[self._target] - pose[:2])))
+            float(np.hypot(*(grid.points[self._target] - pose[:2])))
         ):
-            self._unseen[self._target] = False  # given up: out of the steering's reach
-        if self._target is None or not self._unseen[self._target]:
-            unseen = np.flatnonzero(self._unseen)
-            self._target = int(unseen[np.argmin(np.hypot(*(self._grid[unseen] - pose[:2]).T))])
+            grid.unseen[self._target] = False  # given up: out of the steering's reach
+        if self._target is None or not grid.unseen[self._target]:
+            unseen = np.flatnonzero(grid.unseen)
+            self._target = int(unseen[np.argmin(np.hypot(*(grid.points[unseen] - pose[:2]).T))])
             self._approach = Approach()
-        return self._grid[self._target]
+        return grid.points[self._target]
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over real plus virtual landmarks; towards

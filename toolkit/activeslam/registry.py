@@ -28,6 +28,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.objectives",
     "activeslam_plugins.planners",
     "activeslam_plugins.routes",
+    "activeslam_plugins.active",
 )
 """Module paths of the built-in plugins."""
 

@@ -1,0 +1,169 @@
+"""Active SLAM against the exploration baselines: world_error, mapping and cost per decision.
+
+    python benchmarks/active_slam.py [--worlds world-35 ...] [--planners active lawnmower explore]
+        [--seeds 20] [--steps 500] [--workers 2] [--out docs/benchmarks/active_slam.json]
+
+Each (world, planner, seed) runs in closed loop for ``--steps`` steps (``em-40`` ends at its
+400 m travel budget first); the final belief is scored against the truth
+(:func:`activeslam.world.world_error`), with the mapped fraction, ``world_uncertainty``
+and the landmarks' NEES/dof. For every planner other than the first, the paired
+difference ``first − other`` of ``world_error`` over the seeds is given with its 95 %
+interval (Student's t; common random numbers make the pairs). The cost of a decision is
+timed on the beliefs of one closed-loop run of the first planner (seed 0): its own decision
+times, and ``hybrid`` (``N0 = 3``)'s on the same beliefs, median and the ratio of medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from activeslam import get_planner, load_scenario, simulate, world
+from activeslam.belief import Belief
+
+WORLDS = ("world-35", "random-20m", "grid-100", "em-40")
+PLANNERS = ("active", "lawnmower", "explore")
+
+
+def one_run(world_name: str, planner: str, seed: int, steps: int) -> dict[str, Any]:
+    """The truth-scored metrics of one closed-loop run."""
+    scenario = load_scenario(world_name)
+    run = simulate(scenario, get_planner(planner), steps=None if scenario.max_distance else steps, seed=seed)
+    belief = run.final_belief
+    nees = world.landmark_nees(belief, scenario.landmarks)
+    dof = 2 * len(belief.landmark_ids)
+    return {
+        "world": world_name,
+        "planner": planner,
+        "seed": seed,
+        "steps": int(run.controls.shape[0]),
+        "distance": run.path_length,
+        "mapped": run.mapped,
+        "mapped_fraction": run.mapped / run.num_landmarks,
+        "world_error": world.world_error(belief, scenario.landmarks, scenario.prior_std),
+        "world_uncertainty": run.final_world_uncertainty,
+        "landmark_nees_per_dof": nees / dof if dof and math.isfinite(nees) else None,
+        "steps_to_90": world.steps_to_90(run.mapped_per_step, run.num_landmarks),
+        "distance_to_90": world.distance_to_90(run.mapped_per_step, run.true_poses, run.num_landmarks),
+        "median_decision_seconds": float(np.median(run.planning_seconds)),
+    }
+
+
+def paired(first: list[float], other: list[float]) -> dict[str, float]:
+    """Mean of ``first − other`` and its 95 % interval (Student's t over the pairs)."""
+    differences = np.asarray(first) - np.asarray(other)
+    mean = float(differences.mean())
+    if len(differences) < 2:
+        return {"mean": mean, "low": math.nan, "high": math.nan}
+    half = float(
+        stats.t.ppf(0.975, len(differences) - 1) * differences.std(ddof=1) / math.sqrt(len(differences))
+    )
+    return {"mean": mean, "low": mean - half, "high": mean + half}
+
+
+def decision_cost(world_name: str, planner: str, steps: int) -> dict[str, Any]:
+    """Median decision time of ``planner`` over its closed-loop run (seed 0) and of
+    ``hybrid`` (N0 = 3) on the same beliefs."""
+    scenario = load_scenario(world_name)
+    beliefs: list[Belief] = []
+    run = simulate(
+        scenario,
+        get_planner(planner),
+        steps=None if scenario.max_distance else steps,
+        seed=0,
+        on_step=lambda k, belief: beliefs.append(belief),
+    )
+    decisions = run.controls.shape[0]
+    reference = get_planner("hybrid", horizon=3)
+    hybrid_seconds = []
+    for k, belief in enumerate(beliefs[:decisions]):
+        started = time.perf_counter()
+        reference.plan(belief, decisions - k, scenario.problem)
+        hybrid_seconds.append(time.perf_counter() - started)
+    own, other = float(np.median(run.planning_seconds)), statistics.median(hybrid_seconds)
+    return {
+        "world": world_name,
+        "planner": planner,
+        "decisions": decisions,
+        "median_seconds": own,
+        "hybrid_median_seconds": other,
+        "ratio_of_medians": own / other,
+        "mean_seconds": float(np.mean(run.planning_seconds)),
+        "hybrid_mean_seconds": float(np.mean(hybrid_seconds)),
+    }
+
+
+def summarise(runs: list[dict[str, Any]], planners: list[str]) -> dict[str, Any]:
+    """Means per (world, planner) and paired differences of world_error against the first planner."""
+    summary: dict[str, Any] = {}
+    for world_name in sorted({r["world"] for r in runs}):
+        table: dict[str, Any] = {}
+        by_planner = {
+            p: sorted(
+                (r for r in runs if r["world"] == world_name and r["planner"] == p), key=lambda r: r["seed"]
+            )
+            for p in planners
+        }
+        for p, rows in by_planner.items():
+            nees = [r["landmark_nees_per_dof"] for r in rows if r["landmark_nees_per_dof"] is not None]
+            table[p] = {
+                "runs": len(rows),
+                "mapped_fraction": float(np.mean([r["mapped_fraction"] for r in rows])),
+                "world_error": float(np.mean([r["world_error"] for r in rows])),
+                "world_error_per_seed": [round(r["world_error"], 1) for r in rows],
+                "world_uncertainty": float(np.mean([r["world_uncertainty"] for r in rows])),
+                "landmark_nees_per_dof": float(np.mean(nees)) if nees else None,
+                "distance": float(np.mean([r["distance"] for r in rows])),
+            }
+        first = planners[0]
+        for p in planners[1:]:
+            table[f"{first} - {p}"] = paired(
+                [r["world_error"] for r in by_planner[first]], [r["world_error"] for r in by_planner[p]]
+            )
+        summary[world_name] = table
+    return summary
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worlds", nargs="+", default=list(WORLDS))
+    parser.add_argument("--planners", nargs="+", default=list(PLANNERS))
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--no-cost", action="store_true", help="skip the decision-cost measurement")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    jobs = [(w, p, s, args.steps) for w in args.worlds for p in args.planners for s in seeds]
+    with ProcessPoolExecutor(args.workers) as pool:
+        runs = list(pool.map(one_run, *zip(*jobs, strict=True)))
+    summary = summarise(runs, args.planners)
+    cost = [] if args.no_cost else [decision_cost(w, args.planners[0], args.steps) for w in args.worlds]
+    report = {
+        "seeds": list(seeds),
+        "steps": args.steps,
+        "planners": args.planners,
+        "summary": summary,
+        "decision_cost": cost,
+        "runs": runs,
+    }
+    print(json.dumps({"summary": summary, "decision_cost": cost}, indent=1))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

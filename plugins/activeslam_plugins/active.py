@@ -1,0 +1,368 @@
+"""``active``: exploration that plans revisits, scoring whole candidate paths at once.
+
+At each re-plan the planner builds candidate goals of two kinds:
+
+- *frontier* goals: unseen nodes of the virtual grid (the grid ``explore`` lays,
+  :class:`~activeslam_plugins.planners.VirtualGrid`), the nearest in each of
+  ``frontier_goals`` sectors around the robot, so that they point different ways;
+- *revisit* goals: the ``revisit_goals`` best-mapped landmarks of the belief (least
+  position variance) and the start of the run, places whose re-observation pulls the
+  robot's uncertainty back down (active loop closing, Stachniss, Hähnel and Burgard 2004).
+
+For each goal it steers (:func:`~activeslam_plugins.routes.steer`, noise-free from the
+estimated pose) for ``path_length`` steps, so every candidate is a path of rows of ``U``
+of the same length; once a goal is reached the path keeps steering at it, circling it.
+All candidates are scored in one batched rollout of the look-ahead engine
+(:meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls`) over the belief's
+landmarks plus virtual ones at the unseen grid nodes some candidate sees (as ``explore``:
+each with ``prior_std² I``), by the planner's objective (default trace) at that common
+horizon: since every path is equally long, no normalisation by length is needed, and a
+path that maps new ground from a drifted pose gains less than one that first relocalises,
+because the virtual landmarks it maps inherit the robot's uncertainty.
+
+The chosen path is followed for ``replan_every`` steps (``K``), then the planner re-plans;
+it also re-plans at once when the robot's position variance has grown by ``replan_growth``
+times since the plan was made. Per-run state (the grid, the start, the plan) lives in one
+:class:`ActiveRun` made at the first decision for a problem object
+(:func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
+private copy of the planner).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from activeslam import hookimpl
+from activeslam.belief import Belief
+from activeslam.errors import ConfigurationError
+from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.models import ROBOT_DIM, Array
+from activeslam.options import boolean, integer, real_number
+from activeslam.planning import Objective, PlanningProblem, PlanResult
+from activeslam.specs import PlannerCapabilities, PlannerSpec
+from activeslam.world import MAX_PRIOR_STD, sensor_range, with_virtual_landmarks
+
+from .objectives import TRACE
+from .planners import VirtualGrid
+from .routes import steer
+
+MAX_PATH_LENGTH = 10_000
+"""Longest candidate path (steps)."""
+LEVER_WITHOUT_RANGE = 5.0
+"""The default ``lever`` [m] for a sensor without a ``max_range``."""
+MAX_GOALS = 1_000
+"""Most goals of one kind at a re-plan."""
+
+
+class ActiveRun:
+    """What ``active`` keeps through one run: the virtual grid, where the run started, and
+    the plan being followed.
+
+    Parameters
+    ----------
+    grid
+        The virtual grid over the world's bounds.
+    start
+        ``(2,)`` the estimated position at the first decision [m].
+    """
+
+    def __init__(self, grid: VirtualGrid, start: Array) -> None:
+        self.grid = grid
+        self.start = start
+        self.plan: tuple[int, ...] = ()
+        """Rows of ``U`` of the chosen path still to apply."""
+        self.applied = 0
+        """Controls of the current plan applied so far."""
+        self.planned_variance = math.inf
+        """The robot's position variance (trace of its x, y block) when the plan was made."""
+        self.goal: Array = start
+        self.kind = "start"
+
+
+class RobotCharged:
+    """``objective(P) + charge · (P_xx + P_yy + lever² P_φφ)``: an objective that also charges
+    the robot's pose uncertainty, ``charge`` times.
+
+    Every landmark still to be mapped will be initialised from the robot's pose, so its
+    error will be at least the robot's then: its position error, plus its heading error
+    times the distance at which the landmark is seen (``lever``). A path that leaves the
+    robot uncertain costs the map that much once per landmark yet to come; ``charge`` is
+    that count, expected. Diagonal weights where the objective has them (the engine's fast
+    leaves).
+    """
+
+    def __init__(self, objective: Objective, charge: float, lever: float) -> None:
+        self.objective = objective
+        self.robot_weights = charge * np.array([1.0, 1.0, lever**2])
+        self.name = f"{objective.name}+robot"
+
+    def __call__(self, covs: Array) -> Array:
+        """Costs of ``covs`` ``(..., n, n)``."""
+        covs = np.asarray(covs, dtype=float)
+        robot = np.diagonal(covs, axis1=-2, axis2=-1)[..., :ROBOT_DIM] @ self.robot_weights
+        return np.asarray(self.objective(covs), dtype=float) + robot
+
+    def diagonal_weights(self, num_states: int) -> Array | None:
+        """The objective's weights plus the robot's, or ``None`` where it has none."""
+        weights_of = getattr(self.objective, "diagonal_weights", None)
+        weights = None if weights_of is None else weights_of(num_states)
+        if weights is None:
+            return None
+        weights = np.array(weights, dtype=float)
+        weights[:ROBOT_DIM] += self.robot_weights
+        return weights
+
+
+def expected_landmarks(belief: Belief, grid: VirtualGrid) -> float:
+    """Landmarks expected in the unseen part of the grid: the unseen nodes times the
+    landmarks mapped per node seen so far."""
+    unseen = int(grid.unseen.sum())
+    seen = grid.unseen.size - unseen
+    return unseen * len(belief.landmark_ids) / max(seen, 1)
+
+
+def position_variance(belief: Belief) -> float:
+    """Trace of the robot's x, y covariance block [m²]."""
+    return float(np.trace(belief.cov[:2, :2]))
+
+
+def frontier_goals(points: Array, position: Array, sectors: int) -> Array:
+    """``(≤ sectors, 2)`` the nearest of ``points`` to ``position`` in each of ``sectors``
+    equal angular sectors around it (empty sectors give none), nearest first."""
+    if points.shape[0] == 0:
+        return points
+    offsets = points - position
+    distances = np.hypot(*offsets.T)
+    sector = np.floor((np.arctan2(offsets[:, 1], offsets[:, 0]) + math.pi) / (2 * math.pi) * sectors)
+    sector = np.minimum(sector.astype(int), sectors - 1)
+    chosen = [
+        int(members[np.argmin(distances[members])])
+        for s in range(sectors)
+        if (members := np.flatnonzero(sector == s)).size
+    ]
+    chosen.sort(key=lambda i: float(distances[i]))
+    return points[chosen]
+
+
+def revisit_goals(belief: Belief, count: int) -> Array:
+    """``(≤ count, 2)`` the estimated positions of the ``count`` landmarks of least position
+    variance (trace of their 2 × 2 block), best first; ties to the lower slot."""
+    if not belief.landmark_ids:
+        return np.empty((0, 2))
+    diagonal = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
+    best = np.argsort(diagonal, kind="stable")[:count]
+    return np.asarray(belief.landmark_means[best])
+
+
+def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int) -> tuple[int, ...]:
+    """``length`` rows of ``U``, each :func:`steer`'s choice towards ``goal`` from the
+    noise-free prediction of the pose the previous ones reach from ``pose``."""
+    indices = []
+    for _ in range(length):
+        index = steer(problem, pose, goal)
+        indices.append(index)
+        pose = problem.motion.step(pose, problem.controls[index])
+    return tuple(indices)
+
+
+class Active:
+    """Plans paths to new ground and back to known landmarks, scored by one batched rollout.
+
+    See the module docstring for the method.
+
+    Parameters
+    ----------
+    path_length : int
+        Steps of every candidate path (the common horizon at which they are scored).
+    replan_every : int
+        ``K``: steps of the chosen path applied before re-planning.
+    replan_growth : float, optional
+        Re-plan before ``K`` steps when the robot's position variance exceeds this factor
+        (at least 1) times its value at the plan; default never.
+    frontier_goals : int
+        Sectors around the robot, each giving its nearest unseen grid node as a goal.
+    revisit_goals : int
+        Best-mapped landmarks taken as goals (the start of the run is one more).
+    robot_charge : bool
+        Also charge the robot's position variance at the end of each path once per
+        landmark expected in the unseen ground (:class:`RobotCharged`, :func:`expected_landmarks`).
+    lever : float, optional
+        The distance [m] at which the heading's variance is charged (``lever²`` times);
+        default half the sensor's ``max_range``.
+    spacing : float, optional
+        The virtual grid's largest spacing [m]; default half the sensor's ``max_range``.
+    prior_std : float, optional
+        Standard deviation [m] per coordinate of a virtual landmark; default the problem's.
+    objective : Objective
+        What the rollout minimises at the end of each path (default trace(P)).
+    max_memory_mb, max_nodes
+        The look-ahead engine's bounds.
+    """
+
+    name = "active"
+    _run: ActiveRun | None = None
+    _run_for: PlanningProblem | None = None
+
+    def __init__(
+        self,
+        path_length: Any = 20,
+        replan_every: Any = 5,
+        replan_growth: Any = None,
+        frontier_goals: Any = 8,
+        revisit_goals: Any = 3,
+        robot_charge: Any = True,
+        lever: Any = None,
+        spacing: Any = None,
+        prior_std: Any = None,
+        objective: Objective | None = None,
+        max_memory_mb: Any = DEFAULT_MEMORY_MB,
+        max_nodes: Any = DEFAULT_MAX_NODES,
+    ) -> None:
+        if objective is not None and not isinstance(objective, Objective):
+            raise ConfigurationError(
+                f"objective must be an Objective (resolve a name with activeslam.get_objective), "
+                f"got {objective!r}"
+            )
+        self.objective: Objective = TRACE if objective is None else objective
+        self.path_length = integer("path_length", path_length, minimum=1, maximum=MAX_PATH_LENGTH)
+        self.replan_every = integer("replan_every", replan_every, minimum=1, maximum=MAX_PATH_LENGTH)
+        if self.replan_every > self.path_length:
+            raise ConfigurationError(
+                f"replan_every must be at most path_length ({self.path_length}), got {replan_every!r}"
+            )
+        self.replan_growth = (
+            math.inf if replan_growth is None else real_number("replan_growth", replan_growth, minimum=1.0)
+        )
+        self.frontier_goals = integer("frontier_goals", frontier_goals, minimum=0, maximum=MAX_GOALS)
+        self.revisit_goals = integer("revisit_goals", revisit_goals, minimum=0, maximum=MAX_GOALS)
+        self.robot_charge = boolean("robot_charge", robot_charge)
+        self.lever = None if lever is None else real_number("lever", lever, minimum=0.0)
+        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
+        self.prior_std = (
+            None
+            if prior_std is None
+            else real_number("prior_std", prior_std, strictly_positive=True, maximum=MAX_PRIOR_STD)
+        )
+        self.max_memory_mb = real_number("max_memory_mb", max_memory_mb, strictly_positive=True)
+        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
+
+    def lever_for(self, problem: PlanningProblem) -> float:
+        """The distance [m] at which a heading error is charged: ``lever``, else half the
+        sensor's ``max_range`` (the mean distance of a point of the disc it sees is 2/3 of
+        it), :data:`LEVER_WITHOUT_RANGE` for a sensor without one."""
+        if self.lever is not None:
+            return self.lever
+        reach = sensor_range(problem.sensor)
+        return LEVER_WITHOUT_RANGE if reach is None else 0.5 * reach
+
+    def run_for(self, belief: Belief, problem: PlanningProblem) -> ActiveRun:
+        """The per-run state for ``problem``, made at its first decision."""
+        if self._run is None or self._run_for is not problem:
+            grid = VirtualGrid.over(problem, belief, self.spacing)
+            self._run, self._run_for = ActiveRun(grid, belief.robot_mean[:2].copy()), problem
+        return self._run
+
+    def goals(self, belief: Belief, unseen: Array, run: ActiveRun) -> tuple[Array, list[str]]:
+        """``(g, 2)`` the candidate goals and their kinds (``frontier``, ``landmark``, ``start``)."""
+        position = belief.robot_mean[:2]
+        frontier = (
+            frontier_goals(unseen, position, self.frontier_goals) if self.frontier_goals else unseen[:0]
+        )
+        revisit = revisit_goals(belief, self.revisit_goals)
+        goals = np.vstack([frontier, revisit, run.start[None]])
+        kinds = ["frontier"] * len(frontier) + ["landmark"] * len(revisit) + ["start"]
+        return goals, kinds
+
+    def score(
+        self, belief: Belief, problem: PlanningProblem, paths: NDArray[np.int64], run: ActiveRun
+    ) -> tuple[Array, int]:
+        """The objective at the end of each path ``(B, L)`` of rows of ``U``, in one batched
+        rollout over the belief's landmarks plus virtual ones at the unseen grid nodes some
+        path sees (with the robot charged, ``robot_charge``); and the virtual landmarks used."""
+        objective: Objective = self.objective
+        if self.robot_charge:
+            objective = RobotCharged(objective, expected_landmarks(belief, run.grid), self.lever_for(problem))
+        engine = LookaheadEngine(
+            problem, objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        unseen = run.grid.points[run.grid.unseen]
+        controls = problem.controls[paths]
+        seen = np.zeros(unseen.shape[0], dtype=bool)
+        if unseen.shape[0]:
+            poses = belief.robot_mean[None, :]
+            for step in range(paths.shape[1]):
+                poses = problem.motion.step(poses, controls[:, step])
+                seen |= np.any(problem.sensor.visible(poses, unseen), axis=0)
+        prior = problem.prior_std if self.prior_std is None else self.prior_std
+        virtual = with_virtual_landmarks(belief, unseen[seen], prior)
+        return engine.evaluate_controls(virtual, controls), int(seen.sum())
+
+    def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
+        """The next control of the path being followed, re-planning every ``replan_every``
+        steps (or on a rise of the robot's uncertainty); ``details`` says whether this
+        decision re-planned, and then the goals' kinds, the chosen one and its scored
+        objective (``objective_with_virtual``). ``objective`` is that of the chosen path on
+        the belief's own landmarks (the engine's rollout), ``None`` when following."""
+        started = time.perf_counter()
+        steps_left = integer("steps_left", steps_left, minimum=1)
+        run = self.run_for(belief, problem)
+        unseen = run.grid.mark_seen(belief.robot_mean, problem.sensor)
+        grown = position_variance(belief) > self.replan_growth * run.planned_variance
+        if run.plan and run.applied < self.replan_every and not grown:
+            run.applied += 1
+            return PlanResult.from_indices(
+                problem,
+                run.plan[run.applied - 1 :],
+                objective=None,
+                nodes=0,
+                seconds=time.perf_counter() - started,
+                details={"replanned": False, "goal": run.goal.tolist(), "kind": run.kind},
+            )
+        goals, kinds = self.goals(belief, unseen, run)
+        length = min(self.path_length, steps_left)
+        paths = np.array(
+            [steered_path(problem, belief.robot_mean, goal, length) for goal in goals], dtype=np.int64
+        )
+        values, virtual = self.score(belief, problem, paths, run)
+        best = LookaheadEngine.least(values)
+        run.plan, run.applied = tuple(int(i) for i in paths[best]), 1
+        run.planned_variance = position_variance(belief)
+        run.goal, run.kind = goals[best], kinds[best]
+        real = LookaheadEngine(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+        return PlanResult.from_indices(
+            problem,
+            run.plan,
+            objective=real.evaluate(belief, run.plan),
+            nodes=int(paths.size),
+            seconds=time.perf_counter() - started,
+            details={
+                "replanned": True,
+                "goal": run.goal.tolist(),
+                "kind": run.kind,
+                "kinds": kinds,
+                "virtual_landmarks": virtual,
+                "objective_with_virtual": float(values[best]),
+            },
+        )
+
+
+@hookimpl
+def activeslam_register_planners() -> list[PlannerSpec]:
+    """The planner that plans revisits."""
+    return [
+        PlannerSpec(
+            "active",
+            Active,
+            "candidate paths to frontier nodes and back to known landmarks, scored in one batched "
+            "rollout over real plus virtual landmarks; follows the best for K steps (options "
+            "path_length, replan_every, frontier_goals, revisit_goals)",
+            PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True),
+        )
+    ]

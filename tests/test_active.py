@@ -1,0 +1,182 @@
+"""The ``active`` planner: its goals, its charged objective and its re-planning, each
+against a case worked by hand; its batched scoring against one rollout per path."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from activeslam import ConfigurationError, get_motion_model, get_objective, get_planner, get_sensor_model
+from activeslam.belief import Belief
+from activeslam.cli import main
+from activeslam.lookahead import LookaheadEngine
+from activeslam.planning import PlanningProblem
+from activeslam.world import with_virtual_landmarks
+from activeslam_plugins.active import (
+    RobotCharged,
+    expected_landmarks,
+    frontier_goals,
+    revisit_goals,
+    steered_path,
+)
+from activeslam_plugins.planners import VirtualGrid
+from activeslam_plugins.routes import steer
+from tolerances import EXACT_TOLERANCE
+
+TURNS = np.array([[1.0, -0.5], [1.0, 0.0], [1.0, 0.5]])
+"""A unicycle's right turn, straight on and left turn at 1 m/s."""
+
+
+def problem(bounds=((0.0, 0.0), (20.0, 20.0)), **sensor) -> PlanningProblem:
+    motion = get_motion_model("unicycle", dt=1.0, noise_std=[0.1, 0.01])
+    sensor = {"max_range": 4.0} | sensor
+    return PlanningProblem(
+        motion, get_sensor_model("range_bearing", **sensor), TURNS, bounds=np.array(bounds), prior_std=2.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"path_length": 0}, "path_length must be at least 1"),
+        ({"replan_every": 0}, "replan_every must be at least 1"),
+        ({"path_length": 4, "replan_every": 5}, r"replan_every must be at most path_length \(4\), got 5"),
+        ({"replan_growth": 0.5}, "replan_growth must be at least 1"),
+        ({"frontier_goals": -1}, "frontier_goals must be at least 0"),
+        ({"revisit_goals": 2.5}, "revisit_goals must be an integer"),
+        ({"robot_charge": "yes"}, "robot_charge must be true or false"),
+        ({"lever": -1.0}, "lever must be at least 0"),
+        ({"spacing": 0.0}, "spacing must be positive"),
+        ({"prior_std": -1.0}, "prior_std must be positive"),
+    ],
+)
+def test_bad_options_are_one_line_errors(options, message):
+    with pytest.raises(ConfigurationError, match=message) as caught:
+        get_planner("active", **options)
+    assert "\n" not in str(caught.value)
+
+
+def test_frontier_goals_are_the_nearest_point_of_each_sector():
+    points = np.array(
+        [[3.0, 0.5], [1.0, 0.2], [-1.0, 2.0], [-5.0, 0.1], [-0.5, -4.0], [0.5, -1.0], [2.0, -3.0]]
+    )
+    # four sectors from -π: [-π, -π/2) holds (-0.5, -4); [-π/2, 0) (0.5, -1) and (2, -3);
+    # [0, π/2) (3, 0.5) and (1, 0.2); [π/2, π) (-1, 2) and (-5, 0.1); nearest first
+    goals = frontier_goals(points + 1.0, np.ones(2), 4)
+    np.testing.assert_array_equal(goals, np.array([[1.0, 0.2], [0.5, -1.0], [-1.0, 2.0], [-0.5, -4.0]]) + 1.0)
+    assert frontier_goals(points[:0], np.zeros(2), 4).shape == (0, 2)
+
+
+def test_revisit_goals_are_the_best_mapped_landmarks():
+    cov = np.diag([1.0, 1.0, 1.0, 4.0, 4.0, 0.5, 0.25, 1.0, 1.0])
+    belief = Belief(np.array([0.0, 0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0]), cov, (7, 3, 5))
+    np.testing.assert_array_equal(revisit_goals(belief, 2), [[2.0, 2.0], [3.0, 3.0]])
+    assert revisit_goals(Belief.for_robot(np.zeros(3), np.eye(3)), 2).shape == (0, 2)
+
+
+def test_the_robot_charge_adds_the_pose_variance_with_the_heading_at_the_lever():
+    cov = np.diag([1.0, 2.0, 0.01, 5.0, 7.0])
+    charged = RobotCharged(get_objective("trace"), charge=3.0, lever=10.0)
+    # trace 15.01 + 3 · (1 + 2 + 100 · 0.01) = 27.01
+    assert float(charged(cov)) == pytest.approx(27.01, abs=EXACT_TOLERANCE)
+    weights = charged.diagonal_weights(5)
+    assert weights is not None
+    assert float(weights @ np.diag(cov)) == pytest.approx(27.01, abs=EXACT_TOLERANCE)
+    assert RobotCharged(get_objective("logdet"), 3.0, 10.0).diagonal_weights(5) is None
+
+
+def test_the_landmarks_expected_in_the_unseen_ground():
+    grid = VirtualGrid(np.zeros((10, 2)))
+    grid.unseen[:4] = False  # 4 nodes seen, 6 unseen
+    belief = Belief(np.zeros(7), np.eye(7), (0, 1))  # 2 landmarks mapped
+    assert expected_landmarks(belief, grid) == pytest.approx(6 * 2 / 4, abs=EXACT_TOLERANCE)
+
+
+def test_a_steered_path_is_steer_from_each_predicted_pose():
+    the_problem = problem()
+    pose, goal = np.array([0.0, 0.0, 0.0]), np.array([0.0, 5.0])
+    path = steered_path(the_problem, pose, goal, 4)
+    assert len(path) == 4
+    for index in path:
+        assert index == steer(the_problem, pose, goal)
+        pose = the_problem.motion.step(pose, TURNS[index])
+
+
+def test_it_follows_the_chosen_path_for_k_steps_then_replans():
+    the_problem = problem()
+    planner = get_planner("active", path_length=6, replan_every=3)
+    belief = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.01 * np.eye(3))
+    first = planner.plan(belief, 50, the_problem)
+    assert first.details["replanned"]
+    followed = [planner.plan(belief, 50, the_problem) for _ in range(2)]
+    assert [r.details["replanned"] for r in followed] == [False, False]
+    assert [r.sequence_indices[0] for r in followed] == list(first.sequence_indices[1:3])
+    assert followed[0].nodes == 0
+    assert planner.plan(belief, 50, the_problem).details["replanned"]
+
+
+def test_a_rise_of_the_robots_uncertainty_replans_early():
+    the_problem = problem()
+    planner = get_planner("active", path_length=6, replan_every=6, replan_growth=2.0)
+    planner.plan(Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.01 * np.eye(3)), 50, the_problem)
+    steady = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.019 * np.eye(3))
+    assert not planner.plan(steady, 50, the_problem).details["replanned"]
+    risen = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.021 * np.eye(3))
+    assert planner.plan(risen, 50, the_problem).details["replanned"]
+
+
+def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
+    """Every candidate scored in one batch gives what a rollout of it alone gives, and the
+    plan is the least of them (the charge off, so that the objective is the engine's own)."""
+    the_problem = problem()
+    planner = get_planner("active", path_length=5, replan_every=1, robot_charge=False)
+    belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 11.0]), np.diag([0.5, 0.5, 0.01, 1.0, 1.0]), (0,))
+    result = planner.plan(belief, 50, the_problem)
+    run = planner.run_for(belief, the_problem)
+    goals, _ = planner.goals(belief, run.grid.points[run.grid.unseen], run)
+    engine = LookaheadEngine(the_problem, planner.objective)
+    unseen = run.grid.points[run.grid.unseen]
+    values = []
+    for goal in goals:
+        path = steered_path(the_problem, belief.robot_mean, goal, 5)
+        seen = np.zeros(len(unseen), dtype=bool)
+        pose = belief.robot_mean
+        for index in path:
+            pose = the_problem.motion.step(pose, TURNS[index])
+            seen |= the_problem.sensor.visible(pose, unseen)
+        values.append((path, seen))
+    # the batch joins every unseen point some path sees; the others add the same to every path
+    joined = np.any([seen for _, seen in values], axis=0)
+    virtual = with_virtual_landmarks(belief, unseen[joined], 2.0)
+    alone = [engine.evaluate(virtual, path) for path, _ in values]
+    assert result.details["objective_with_virtual"] == pytest.approx(min(alone), rel=EXACT_TOLERANCE)
+    assert result.objective == pytest.approx(
+        engine.evaluate(belief, result.sequence_indices), rel=EXACT_TOLERANCE
+    )
+    assert result.sequence_indices == values[int(np.argmin(alone))][0]
+
+
+def test_the_record_of_a_run_belongs_to_one_problem():
+    planner = get_planner("active", path_length=3, replan_every=1)
+    first = problem()
+    planner.plan(Belief.for_robot(np.array([1.0, 1.0, 0.0]), np.eye(3)), 5, first)
+    elsewhere = problem(bounds=((500.0, 500.0), (520.0, 520.0)))
+    planner.plan(Belief.for_robot(np.array([510.0, 510.0, 0.0]), np.eye(3)), 5, elsewhere)
+    run = planner.run_for(Belief.for_robot(np.zeros(3), np.eye(3)), elsewhere)
+    assert run.grid.points.min() >= 500.0
+    np.testing.assert_array_equal(run.start, [510.0, 510.0])
+
+
+def test_the_command_line_plans_with_active_on_em_40(capsys):
+    assert main(["simulate", "em-40", "--planner", "active", "--steps", "12", "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["planner"] == "active"
+    assert record["steps"] == 12
+    assert main(["simulate", "em-40", "--planner", "active", "-o", "path_length=-1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "path_length" in err
+    assert len(err.splitlines()) == 1
+    assert math.isfinite(record["final_trace"])
