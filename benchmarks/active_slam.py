@@ -9,8 +9,11 @@ Each (world, planner, seed) runs in closed loop for ``--steps`` steps (``em-40``
 and the landmarks' NEES/dof. For every planner other than the first, the paired
 difference ``first − other`` of ``world_error`` over the seeds is given with its 95 %
 interval (Student's t; common random numbers make the pairs). The cost of a decision is
-timed on the beliefs of one closed-loop run of the first planner (seed 0): its own decision
-times, and ``hybrid`` (``N0 = 3``)'s on the same beliefs, median and the ratio of medians.
+timed on the beliefs of one closed-loop run of the first planner (seed 0), CPU time per
+decision: its own, and ``hybrid`` (``N0 = 3``)'s on the same beliefs, medians and their ratio.
+
+Runs of several invocations (say, the baselines first, then ``active``) combine with
+``--merge FILE ...``: their runs join this one's before the summary.
 """
 
 from __future__ import annotations
@@ -71,8 +74,11 @@ def paired(first: list[float], other: list[float]) -> dict[str, float]:
 
 
 def decision_cost(world_name: str, planner: str, steps: int) -> dict[str, Any]:
-    """Median decision time of ``planner`` over its closed-loop run (seed 0) and of
-    ``hybrid`` (N0 = 3) on the same beliefs."""
+    """Median CPU time of a decision of ``planner`` and of ``hybrid`` (N0 = 3) on the same
+    beliefs: those of ``planner``'s closed-loop run (seed 0), replayed in order through a
+    fresh copy of it (which makes the run's decisions again, a check) and through hybrid,
+    each decision timed by the thread's CPU clock (the machine is shared, so wall time
+    would count other processes' work)."""
     scenario = load_scenario(world_name)
     beliefs: list[Belief] = []
     run = simulate(
@@ -83,22 +89,30 @@ def decision_cost(world_name: str, planner: str, steps: int) -> dict[str, Any]:
         on_step=lambda k, belief: beliefs.append(belief),
     )
     decisions = run.controls.shape[0]
-    reference = get_planner("hybrid", horizon=3)
-    hybrid_seconds = []
+    replayed, reference = get_planner(planner), get_planner("hybrid", horizon=3)
+    own_seconds, hybrid_seconds, replans = [], [], 0
     for k, belief in enumerate(beliefs[:decisions]):
-        started = time.perf_counter()
+        started = time.thread_time()
+        result = replayed.plan(belief, decisions - k, scenario.problem)
+        own_seconds.append(time.thread_time() - started)
+        assert result.sequence_indices is not None
+        assert result.sequence_indices[0] == run.control_indices[k], "the replay departs from the run"
+        replans += bool(result.details.get("replanned", True))
+        started = time.thread_time()
         reference.plan(belief, decisions - k, scenario.problem)
-        hybrid_seconds.append(time.perf_counter() - started)
-    own, other = float(np.median(run.planning_seconds)), statistics.median(hybrid_seconds)
+        hybrid_seconds.append(time.thread_time() - started)
+    own, other = statistics.median(own_seconds), statistics.median(hybrid_seconds)
     return {
         "world": world_name,
         "planner": planner,
         "decisions": decisions,
+        "replans": replans,
         "median_seconds": own,
         "hybrid_median_seconds": other,
         "ratio_of_medians": own / other,
-        "mean_seconds": float(np.mean(run.planning_seconds)),
+        "mean_seconds": float(np.mean(own_seconds)),
         "hybrid_mean_seconds": float(np.mean(hybrid_seconds)),
+        "ratio_of_means": float(np.mean(own_seconds) / np.mean(hybrid_seconds)),
     }
 
 
@@ -143,17 +157,33 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-cost", action="store_true", help="skip the decision-cost measurement")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--merge", type=Path, nargs="*", default=[], help="JSON of earlier runs to join")
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     jobs = [(w, p, s, args.steps) for w in args.worlds for p in args.planners for s in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
-        runs = list(pool.map(one_run, *zip(*jobs, strict=True)))
-    summary = summarise(runs, args.planners)
-    cost = [] if args.no_cost else [decision_cost(w, args.planners[0], args.steps) for w in args.worlds]
+        runs = list(pool.map(one_run, *zip(*jobs, strict=True))) if jobs else []
+    planners = list(args.planners)
+    for earlier in args.merge:
+        record = json.loads(earlier.read_text())
+        runs += record["runs"]
+        planners += [p for p in record["planners"] if p not in planners]
+    summary = summarise(runs, planners)
+    cost = []
+    if not args.no_cost:
+        with ProcessPoolExecutor(args.workers) as pool:
+            cost = list(
+                pool.map(
+                    decision_cost,
+                    args.worlds,
+                    [args.planners[0]] * len(args.worlds),
+                    [args.steps] * len(args.worlds),
+                )
+            )
     report = {
         "seeds": list(seeds),
         "steps": args.steps,
-        "planners": args.planners,
+        "planners": planners,
         "summary": summary,
         "decision_cost": cost,
         "runs": runs,

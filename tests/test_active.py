@@ -20,6 +20,7 @@ from activeslam_plugins.active import (
     expected_landmarks,
     frontier_goals,
     revisit_goals,
+    single_view_error,
     steered_path,
 )
 from activeslam_plugins.planners import VirtualGrid
@@ -70,10 +71,13 @@ def test_frontier_goals_are_the_nearest_point_of_each_sector():
     assert frontier_goals(points[:0], np.zeros(2), 4).shape == (0, 2)
 
 
-def test_revisit_goals_are_the_best_mapped_landmarks():
-    cov = np.diag([1.0, 1.0, 1.0, 4.0, 4.0, 0.5, 0.25, 1.0, 1.0])
-    belief = Belief(np.array([0.0, 0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0]), cov, (7, 3, 5))
-    np.testing.assert_array_equal(revisit_goals(belief, 2), [[2.0, 2.0], [3.0, 3.0]])
+def test_revisit_goals_are_the_best_mapped_landmarks_then_the_nearest():
+    cov = np.diag([1.0, 1.0, 1.0, 4.0, 4.0, 0.5, 0.25, 1.0, 1.0, 9.0, 9.0])
+    mean = np.array([0.0, 0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0, -0.5, 0.0])
+    belief = Belief(mean, cov, (7, 3, 5, 1))
+    # variances 8, 0.75, 2, 18: best (2, 2) then (3, 3); nearest of the others (-0.5, 0), then (1, 1)
+    np.testing.assert_array_equal(revisit_goals(belief, 2), [[2.0, 2.0], [3.0, 3.0], [-0.5, 0.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(revisit_goals(belief, 1), [[2.0, 2.0], [-0.5, 0.0]])
     assert revisit_goals(Belief.for_robot(np.zeros(3), np.eye(3)), 2).shape == (0, 2)
 
 
@@ -180,3 +184,40 @@ def test_the_command_line_plans_with_active_on_em_40(capsys):
     assert "path_length" in err
     assert len(err.splitlines()) == 1
     assert math.isfinite(record["final_trace"])
+
+
+def test_the_error_of_a_landmark_seen_once():
+    sensor = get_sensor_model("range_bearing", noise_std=[0.3, 0.04])
+    assert single_view_error(sensor, 10.0) == pytest.approx(0.5, abs=EXACT_TOLERANCE)  # √(0.09 + 0.16)
+
+
+def test_relocalising_starts_above_the_threshold_and_ends_at_half_of_it():
+    planner = get_planner("active", relocalise_above=1.0)
+    the_problem = problem()
+
+    def belief(sigma: float) -> Belief:
+        cov = np.diag([sigma**2 / 2, sigma**2 / 2, 0.01, 0.005, 0.005])  # the landmark's error 0.1 m
+        return Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
+
+    run = planner.run_for(belief(0.5), the_problem)
+    assert not planner.update_mode(belief(0.9), the_problem, run)
+    assert planner.update_mode(belief(1.1), the_problem, run)
+    assert run.relocalising
+    _, kinds = planner.goals(belief(1.1), run.grid.points[run.grid.unseen], run)
+    assert "frontier" not in kinds
+    assert not planner.update_mode(belief(0.6), the_problem, run)
+    assert planner.update_mode(belief(0.45), the_problem, run)
+    assert not run.relocalising
+    assert "frontier" in planner.goals(belief(0.45), run.grid.points[run.grid.unseen], run)[1]
+
+
+def test_relocalising_ends_near_the_best_mapped_landmarks_error():
+    """A landmark known to 0.5 m: no revisit brings the robot below it, so 1.5 · 0.5 m ends it."""
+    planner = get_planner("active", relocalise_above=1.0)
+    the_problem = problem()
+    cov = np.diag([0.25, 0.25, 0.01, 0.125, 0.125])  # robot √0.5 ≈ 0.71 m, landmark 0.5 m
+    belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
+    run = planner.run_for(belief, the_problem)
+    run.relocalising = True
+    assert planner.update_mode(belief, the_problem, run)
+    assert not run.relocalising

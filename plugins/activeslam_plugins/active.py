@@ -55,6 +55,9 @@ MAX_PATH_LENGTH = 10_000
 """Longest candidate path (steps)."""
 LEVER_WITHOUT_RANGE = 5.0
 """The default ``lever`` [m] for a sensor without a ``max_range``."""
+RELOCALISED_FLOOR = 1.5
+"""Relocalising ends once the robot's position error is at most this many times that of
+the best-mapped landmark (no revisit brings it much lower)."""
 MAX_GOALS = 1_000
 """Most goals of one kind at a re-plan."""
 
@@ -82,6 +85,9 @@ class ActiveRun:
         """The robot's position variance (trace of its x, y block) when the plan was made."""
         self.goal: Array = start
         self.kind = "start"
+        self.relocalising = False
+        """Whether the robot is going back to known landmarks (only revisit goals) until its
+        position uncertainty has fallen."""
 
 
 class RobotCharged:
@@ -126,6 +132,16 @@ def expected_landmarks(belief: Belief, grid: VirtualGrid) -> float:
     return unseen * len(belief.landmark_ids) / max(seen, 1)
 
 
+def single_view_error(sensor: Any, distance: float) -> float:
+    """``√(σ_r² + (distance · σ_b)²)`` [m]: the position error of a landmark seen once at
+    ``distance`` by a range-bearing sensor (``noise_std = [σ_r, σ_b]``); for another
+    sensor, the square root of its largest noise variance."""
+    std = getattr(sensor, "noise_std", None)
+    if std is not None and len(std) == 2:
+        return math.hypot(float(std[0]), distance * float(std[1]))
+    return math.sqrt(float(np.linalg.eigvalsh(sensor.noise_cov)[-1]))
+
+
 def position_variance(belief: Belief) -> float:
     """Trace of the robot's x, y covariance block [m²]."""
     return float(np.trace(belief.cov[:2, :2]))
@@ -150,13 +166,17 @@ def frontier_goals(points: Array, position: Array, sectors: int) -> Array:
 
 
 def revisit_goals(belief: Belief, count: int) -> Array:
-    """``(≤ count, 2)`` the estimated positions of the ``count`` landmarks of least position
-    variance (trace of their 2 × 2 block), best first; ties to the lower slot."""
-    if not belief.landmark_ids:
+    """``(≤ 2·count, 2)`` the estimated positions of the ``count`` landmarks of least
+    position variance (trace of their 2 × 2 block), best first, then of the ``count``
+    nearest the robot not among them, nearest first; ties to the lower slot."""
+    if not belief.landmark_ids or not count:
         return np.empty((0, 2))
-    diagonal = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
-    best = np.argsort(diagonal, kind="stable")[:count]
-    return np.asarray(belief.landmark_means[best])
+    means = belief.landmark_means
+    variances = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
+    best = list(np.argsort(variances, kind="stable")[:count])
+    distances = np.hypot(*(means - belief.robot_mean[:2]).T)
+    nearest = [i for i in np.argsort(distances, kind="stable") if i not in best][:count]
+    return np.asarray(means[best + nearest])
 
 
 def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int) -> tuple[int, ...]:
@@ -194,6 +214,12 @@ class Active:
     lever : float, optional
         The distance [m] at which the heading's variance is charged (``lever²`` times);
         default half the sensor's ``max_range``.
+    relocalise_ratio : float
+        The robot starts relocalising (only revisit goals) when its position error exceeds
+        this many times :func:`single_view_error` at ``lever``; it stops at half that, or
+        at :data:`RELOCALISED_FLOOR` times the best-mapped landmark's error.
+    relocalise_above : float, optional
+        That threshold [m] given directly instead.
     spacing : float, optional
         The virtual grid's largest spacing [m]; default half the sensor's ``max_range``.
     prior_std : float, optional
@@ -217,6 +243,8 @@ class Active:
         revisit_goals: Any = 3,
         robot_charge: Any = True,
         lever: Any = None,
+        relocalise_ratio: Any = 5.0,
+        relocalise_above: Any = None,
         spacing: Any = None,
         prior_std: Any = None,
         objective: Objective | None = None,
@@ -242,6 +270,12 @@ class Active:
         self.revisit_goals = integer("revisit_goals", revisit_goals, minimum=0, maximum=MAX_GOALS)
         self.robot_charge = boolean("robot_charge", robot_charge)
         self.lever = None if lever is None else real_number("lever", lever, minimum=0.0)
+        self.relocalise_ratio = real_number("relocalise_ratio", relocalise_ratio, strictly_positive=True)
+        self.relocalise_above = (
+            None
+            if relocalise_above is None
+            else real_number("relocalise_above", relocalise_above, strictly_positive=True)
+        )
         self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
         self.prior_std = (
             None
@@ -260,6 +294,32 @@ class Active:
         reach = sensor_range(problem.sensor)
         return LEVER_WITHOUT_RANGE if reach is None else 0.5 * reach
 
+    def relocalise_threshold(self, problem: PlanningProblem) -> float:
+        """``relocalise_above`` [m], else ``relocalise_ratio`` times the position error of
+        a landmark seen once from an exact pose at half the sensor's range
+        (:func:`single_view_error`)."""
+        if self.relocalise_above is not None:
+            return self.relocalise_above
+        return self.relocalise_ratio * single_view_error(problem.sensor, self.lever_for(problem))
+
+    def update_mode(self, belief: Belief, problem: PlanningProblem, run: ActiveRun) -> bool:
+        """Start relocalising when the robot's position error (``√(P_xx + P_yy)``) is above
+        the threshold, stop when it is below half of it or no more than 1.5 times that of
+        the best-mapped landmark (the most a revisit can bring it down to); whether the
+        mode changed."""
+        sigma = math.sqrt(position_variance(belief))
+        threshold = self.relocalise_threshold(problem)
+        if not run.relocalising and sigma > threshold:
+            run.relocalising = True
+            return True
+        if run.relocalising:
+            variances = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
+            floor = RELOCALISED_FLOOR * math.sqrt(float(variances.min())) if variances.size else math.inf
+            if sigma <= max(0.5 * threshold, floor):
+                run.relocalising = False
+                return True
+        return False
+
     def run_for(self, belief: Belief, problem: PlanningProblem) -> ActiveRun:
         """The per-run state for ``problem``, made at its first decision."""
         if self._run is None or self._run_for is not problem:
@@ -271,7 +331,9 @@ class Active:
         """``(g, 2)`` the candidate goals and their kinds (``frontier``, ``landmark``, ``start``)."""
         position = belief.robot_mean[:2]
         frontier = (
-            frontier_goals(unseen, position, self.frontier_goals) if self.frontier_goals else unseen[:0]
+            frontier_goals(unseen, position, self.frontier_goals)
+            if self.frontier_goals and not run.relocalising
+            else unseen[:0]
         )
         revisit = revisit_goals(belief, self.revisit_goals)
         goals = np.vstack([frontier, revisit, run.start[None]])
@@ -313,7 +375,8 @@ class Active:
         run = self.run_for(belief, problem)
         unseen = run.grid.mark_seen(belief.robot_mean, problem.sensor)
         grown = position_variance(belief) > self.replan_growth * run.planned_variance
-        if run.plan and run.applied < self.replan_every and not grown:
+        switched = self.update_mode(belief, problem, run)
+        if run.plan and run.applied < self.replan_every and not grown and not switched:
             run.applied += 1
             return PlanResult.from_indices(
                 problem,
@@ -321,7 +384,12 @@ class Active:
                 objective=None,
                 nodes=0,
                 seconds=time.perf_counter() - started,
-                details={"replanned": False, "goal": run.goal.tolist(), "kind": run.kind},
+                details={
+                    "replanned": False,
+                    "goal": run.goal.tolist(),
+                    "kind": run.kind,
+                    "relocalising": run.relocalising,
+                },
             )
         goals, kinds = self.goals(belief, unseen, run)
         length = min(self.path_length, steps_left)
@@ -344,6 +412,7 @@ class Active:
             seconds=time.perf_counter() - started,
             details={
                 "replanned": True,
+                "relocalising": run.relocalising,
                 "goal": run.goal.tolist(),
                 "kind": run.kind,
                 "kinds": kinds,
