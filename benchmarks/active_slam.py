@@ -12,8 +12,10 @@ interval (Student's t; common random numbers make the pairs). The cost of a deci
 timed on the beliefs of one closed-loop run of the first planner (seed 0), CPU time per
 decision: its own, and ``hybrid`` (``N0 = 3``)'s on the same beliefs, medians and their ratio.
 
-Runs of several invocations (say, the baselines first, then ``active``) combine with
-``--merge FILE ...``: their runs join this one's before the summary.
+Each run is appended to ``--journal`` (JSON lines) as it ends, seed by seed over the
+worlds and planners, and runs already there are not made again: a comparison stopped part
+way resumes, and ``--no-runs`` summarises what the journal holds (paired over the seeds
+that every planner of a world has).
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ import argparse
 import json
 import math
 import statistics
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -121,9 +124,13 @@ def summarise(runs: list[dict[str, Any]], planners: list[str]) -> dict[str, Any]
     summary: dict[str, Any] = {}
     for world_name in sorted({r["world"] for r in runs}):
         table: dict[str, Any] = {}
+        common = set.intersection(
+            *({r["seed"] for r in runs if r["world"] == world_name and r["planner"] == p} for p in planners)
+        )
         by_planner = {
             p: sorted(
-                (r for r in runs if r["world"] == world_name and r["planner"] == p), key=lambda r: r["seed"]
+                (r for r in runs if r["world"] == world_name and r["planner"] == p and r["seed"] in common),
+                key=lambda r: r["seed"],
             )
             for p in planners
         }
@@ -156,19 +163,33 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-cost", action="store_true", help="skip the decision-cost measurement")
+    parser.add_argument("--no-runs", action="store_true", help="summarise the journal only")
+    parser.add_argument("--journal", type=Path, required=True, help="JSON lines: each run as it ends")
     parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--merge", type=Path, nargs="*", default=[], help="JSON of earlier runs to join")
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    jobs = [(w, p, s, args.steps) for w in args.worlds for p in args.planners for s in seeds]
-    with ProcessPoolExecutor(args.workers) as pool:
-        runs = list(pool.map(one_run, *zip(*jobs, strict=True))) if jobs else []
-    planners = list(args.planners)
-    for earlier in args.merge:
-        record = json.loads(earlier.read_text())
-        runs += record["runs"]
-        planners += [p for p in record["planners"] if p not in planners]
-    summary = summarise(runs, planners)
+    done = read_journal(args.journal)
+    keys = {(r["world"], r["planner"], r["seed"]) for r in done}
+    # seed by seed, so that a run stopped part way leaves every world and planner alike
+    jobs = [
+        (w, p, s, args.steps)
+        for s in seeds
+        for w in args.worlds
+        for p in args.planners
+        if (w, p, s) not in keys and not args.no_runs
+    ]
+    if jobs:
+        with ProcessPoolExecutor(args.workers) as pool, args.journal.open("a") as journal:
+            futures = [pool.submit(one_run, *job) for job in jobs]
+            for future in as_completed(futures):
+                journal.write(json.dumps(future.result()) + "\n")
+                journal.flush()
+    runs = [
+        r
+        for r in read_journal(args.journal)
+        if r["world"] in args.worlds and r["planner"] in args.planners and r["seed"] in seeds
+    ]
+    summary = summarise(runs, args.planners)
     cost = []
     if not args.no_cost:
         with ProcessPoolExecutor(args.workers) as pool:
@@ -181,9 +202,10 @@ def main() -> int:
                 )
             )
     report = {
-        "seeds": list(seeds),
+        "command": "python benchmarks/active_slam.py " + " ".join(sys.argv[1:]),
+        "seeds": sorted({r["seed"] for r in runs}),
         "steps": args.steps,
-        "planners": planners,
+        "planners": args.planners,
         "summary": summary,
         "decision_cost": cost,
         "runs": runs,
@@ -193,6 +215,13 @@ def main() -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=1) + "\n")
     return 0
+
+
+def read_journal(path: Path) -> list[dict[str, Any]]:
+    """The runs recorded in the journal so far (none if it does not exist)."""
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 if __name__ == "__main__":

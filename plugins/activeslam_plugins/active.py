@@ -88,6 +88,13 @@ class ActiveRun:
         self.relocalising = False
         """Whether the robot is going back to known landmarks (only revisit goals) until its
         position uncertainty has fallen."""
+        self.least_error = math.inf
+        """The least position error of the robot while relocalising [m]."""
+        self.stalled = 0
+        """Decisions since relocalising last brought the robot's position error down."""
+        self.resume_above = 0.0
+        """The position error [m] above which relocalising starts again, besides the
+        threshold: 1.5 times the least error reached by a relocalising that stalled."""
 
 
 class RobotCharged:
@@ -304,19 +311,26 @@ class Active:
 
     def update_mode(self, belief: Belief, problem: PlanningProblem, run: ActiveRun) -> bool:
         """Start relocalising when the robot's position error (``√(P_xx + P_yy)``) is above
-        the threshold, stop when it is below half of it or no more than 1.5 times that of
-        the best-mapped landmark (the most a revisit can bring it down to); whether the
-        mode changed."""
+        the threshold, stop when it is below half of it, no more than 1.5 times that of
+        the best-mapped landmark (the most a revisit can bring it down to), or when
+        ``replan_every`` decisions have passed without bringing it lower (then it starts
+        again only above 1.5 times the least error reached, too); whether the mode changed."""
         sigma = math.sqrt(position_variance(belief))
         threshold = self.relocalise_threshold(problem)
-        if not run.relocalising and sigma > threshold:
-            run.relocalising = True
+        if not run.relocalising and sigma > max(threshold, run.resume_above):
+            run.relocalising, run.least_error, run.stalled = True, sigma, 0
             return True
         if run.relocalising:
+            if sigma < run.least_error:
+                run.least_error, run.stalled = sigma, 0
+            else:
+                run.stalled += 1
             variances = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
             floor = RELOCALISED_FLOOR * math.sqrt(float(variances.min())) if variances.size else math.inf
-            if sigma <= max(0.5 * threshold, floor):
+            if sigma <= max(0.5 * threshold, floor) or run.stalled > self.replan_every:
+                stalled = run.stalled > self.replan_every
                 run.relocalising = False
+                run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
                 return True
         return False
 
