@@ -5,7 +5,7 @@
 
 Each (world, planner, seed) runs in closed loop for ``--steps`` steps (``em-40`` ends at its
 400 m travel budget first); the final belief is scored against the truth
-(:func:`activeslam.world.world_error`), with the mapped fraction, ``world_uncertainty``
+(:func:`activeslam.metrics.world_error`), with the mapped fraction, ``world_uncertainty``
 and the landmarks' NEES/dof. For every planner other than the first, the paired
 difference ``first − other`` of ``world_error`` over the seeds is given with its 95 %
 interval (Student's t; common random numbers make the pairs). The cost of a decision is
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from activeslam import get_planner, load_scenario, simulate, world
+from activeslam import get_planner, load_scenario, metrics, simulate
 from activeslam.belief import Belief
 
 WORLDS = ("world-35", "random-20m", "grid-100", "em-40")
@@ -45,7 +45,7 @@ def one_run(world_name: str, planner: str, seed: int, steps: int) -> dict[str, A
     scenario = load_scenario(world_name)
     run = simulate(scenario, get_planner(planner), steps=None if scenario.max_distance else steps, seed=seed)
     belief = run.final_belief
-    nees = world.landmark_nees(belief, scenario.landmarks)
+    nees = metrics.landmark_nees(belief, scenario.landmarks)
     dof = 2 * len(belief.landmark_ids)
     return {
         "world": world_name,
@@ -55,21 +55,22 @@ def one_run(world_name: str, planner: str, seed: int, steps: int) -> dict[str, A
         "distance": run.path_length,
         "mapped": run.mapped,
         "mapped_fraction": run.mapped / run.num_landmarks,
-        "world_error": world.world_error(belief, scenario.landmarks, scenario.prior_std),
+        "world_error": metrics.world_error(belief, scenario.landmarks, scenario.prior_std),
         "world_uncertainty": run.final_world_uncertainty,
         "landmark_nees_per_dof": nees / dof if dof and math.isfinite(nees) else None,
-        "steps_to_90": world.steps_to_90(run.mapped_per_step, run.num_landmarks),
-        "distance_to_90": world.distance_to_90(run.mapped_per_step, run.true_poses, run.num_landmarks),
+        "steps_to_90": metrics.steps_to_90(run.mapped_per_step, run.num_landmarks),
+        "distance_to_90": metrics.distance_to_90(run.mapped_per_step, run.true_poses, run.num_landmarks),
         "median_decision_seconds": float(np.median(run.planning_seconds)),
     }
 
 
-def paired(first: list[float], other: list[float]) -> dict[str, float]:
-    """Mean of ``first − other`` and its 95 % interval (Student's t over the pairs)."""
+def paired(first: list[float], other: list[float]) -> dict[str, float | None]:
+    """Mean of ``first − other`` and its 95 % interval (Student's t over the pairs; ``None``
+    with fewer than two pairs)."""
     differences = np.asarray(first) - np.asarray(other)
     mean = float(differences.mean())
     if len(differences) < 2:
-        return {"mean": mean, "low": math.nan, "high": math.nan}
+        return {"mean": mean, "low": None, "high": None}
     half = float(
         stats.t.ppf(0.975, len(differences) - 1) * differences.std(ddof=1) / math.sqrt(len(differences))
     )
@@ -127,6 +128,8 @@ def summarise(runs: list[dict[str, Any]], planners: list[str]) -> dict[str, Any]
         common = set.intersection(
             *({r["seed"] for r in runs if r["world"] == world_name and r["planner"] == p} for p in planners)
         )
+        if not common:
+            continue  # no seed that every planner has run yet
         by_planner = {
             p: sorted(
                 (r for r in runs if r["world"] == world_name and r["planner"] == p and r["seed"] in common),
@@ -166,6 +169,9 @@ def main() -> int:
     parser.add_argument("--no-runs", action="store_true", help="summarise the journal only")
     parser.add_argument("--journal", type=Path, required=True, help="JSON lines: each run as it ends")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--cost-journal", type=Path, default=None, help="JSON lines of decision costs measured before"
+    )
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     done = read_journal(args.journal)
@@ -190,10 +196,10 @@ def main() -> int:
         if r["world"] in args.worlds and r["planner"] in args.planners and r["seed"] in seeds
     ]
     summary = summarise(runs, args.planners)
-    cost = []
+    cost = [] if args.cost_journal is None else read_journal(args.cost_journal)
     if not args.no_cost:
         with ProcessPoolExecutor(args.workers) as pool:
-            cost = list(
+            cost += list(
                 pool.map(
                     decision_cost,
                     args.worlds,
@@ -202,7 +208,8 @@ def main() -> int:
                 )
             )
     report = {
-        "command": "python benchmarks/active_slam.py " + " ".join(sys.argv[1:]),
+        "command": "python benchmarks/active_slam.py "
+        + " ".join(Path(a).name if "/" in a else a for a in sys.argv[1:]),
         "seeds": sorted({r["seed"] for r in runs}),
         "steps": args.steps,
         "planners": args.planners,

@@ -12,9 +12,9 @@ import pytest
 from activeslam import ConfigurationError, get_motion_model, get_objective, get_planner, get_sensor_model
 from activeslam.belief import Belief
 from activeslam.cli import main
+from activeslam.geometry import with_virtual_landmarks
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
-from activeslam.world import with_virtual_landmarks
 from activeslam_plugins.active import (
     RobotCharged,
     expected_landmarks,

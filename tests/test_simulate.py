@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, simulate, world
+from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, metrics, simulate
 from activeslam.cli import main
 from activeslam.consistency import nees_study
+from activeslam.observers import STANDARD_SERIES, OnStep, PerStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
 from activeslam.simulate import draw_noise
 from activeslam.testing.strategies import scenarios
@@ -50,7 +51,7 @@ def test_covariance_stays_symmetric_positive_definite_over_500_steps():
         np.testing.assert_array_equal(cov, cov.T)
         smallest.append(np.linalg.eigvalsh(cov)[0])
 
-    run = simulate(scenario, get_planner("circular", index=2), steps=500, seed=0, on_step=check)
+    run = simulate(scenario, get_planner("circular", index=2), steps=500, seed=0, observers=[OnStep(check)])
     assert len(smallest) == 501
     assert min(smallest) > 0.0
     assert run.states[-1] == 3 + 2 * scenario.num_landmarks
@@ -136,7 +137,7 @@ def test_mapped_per_step_counts_the_landmarks_of_the_belief_at_each_step(tmp_pat
         parse_scenario(DISCOVERING),
         get_planner("greedy"),
         steps=5,
-        on_step=lambda k, belief: seen.append(len(belief.landmark_ids)),
+        observers=[OnStep(lambda k, belief: seen.append(len(belief.landmark_ids)))],
     )
     np.testing.assert_array_equal(run.true_poses[:, 0], 0.5 * np.arange(6))
     assert run.mapped_per_step.tolist() == [1, 1, 1, 2, 2, 2] == seen
@@ -166,7 +167,7 @@ def test_max_distance_ends_the_run_at_the_first_step_that_reaches_it():
     scenario = parse_scenario(noisy + "max_distance = 7.3\n")
     assert scenario.max_distance == 7.3
     run = simulate(scenario, get_planner("circular"), seed=2)
-    travelled = world.travelled(run.true_poses)
+    travelled = metrics.travelled(run.true_poses)
     assert travelled[-1] >= 7.3
     assert np.all(travelled[:-1] < 7.3)
     assert 0 < run.controls.shape[0] < 50
@@ -174,3 +175,61 @@ def test_max_distance_ends_the_run_at_the_first_step_that_reaches_it():
     unlimited = simulate(parse_scenario(noisy), get_planner("circular"), seed=2)
     assert unlimited.controls.shape[0] == 50
     np.testing.assert_array_equal(unlimited.true_poses[: len(run.true_poses)], run.true_poses)
+
+
+class DistanceTravelled(PerStep):
+    """A per-step series as a later issue adds one: the true distance travelled so far."""
+
+    name = "distance_travelled"
+    kept = True
+
+    def value(self, step):
+        if step.k == 0:
+            self._last, self._total = step.true_pose, 0.0
+        self._total += float(np.hypot(*(step.true_pose - self._last)[:2]))
+        self._last = step.true_pose
+        return self._total
+
+
+def test_an_observer_records_a_series_of_its_own_and_starts_afresh_each_run():
+    scenario, observer = load_scenario("paper-3"), DistanceTravelled()
+    first = simulate(scenario, get_planner("greedy"), steps=6, seed=1, observers=[observer])
+    again = simulate(scenario, get_planner("greedy"), steps=6, seed=1, observers=[observer])
+    travelled = first.series["distance_travelled"]
+    assert travelled.shape == (7,)
+    assert travelled[0] == 0.0
+    assert travelled[-1] == pytest.approx(first.path_length, rel=EXACT_TOLERANCE)
+    np.testing.assert_array_equal(again.series["distance_travelled"], travelled)
+    assert "distance_travelled" not in first.to_dict()  # kept only once it is a standard series
+
+
+def test_the_standard_series_are_what_the_run_saw_at_each_step():
+    seen = []
+    run = simulate(
+        load_scenario("paper-7"),
+        get_planner("greedy"),
+        steps=5,
+        seed=2,
+        observers=[OnStep(lambda k, b: seen.append(b))],
+    )
+    assert sorted(run.series) == sorted(kind.name for kind in STANDARD_SERIES)
+    np.testing.assert_array_equal(run.states, [b.num_states for b in seen])
+    np.testing.assert_array_equal(run.mapped_per_step, (run.states - 3) // 2)
+    np.testing.assert_array_equal(run.est_poses, [b.robot_mean for b in seen])
+    np.testing.assert_array_equal(run.trace, [np.trace(b.cov) for b in seen])
+    assert run.regret is None
+    assert run.kept_series() == {"mapped_per_step": run.mapped_per_step.tolist()}
+
+
+def test_observers_that_are_none_or_record_one_name_twice_are_refused():
+    scenario = load_scenario("paper-3")
+    with pytest.raises(ConfigurationError, match=r"^observers must be a list of Observers"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=OnStep(print))
+    with pytest.raises(ConfigurationError, match=r"^observers\[1\] must be an Observer"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=[OnStep(print), print])
+
+    class Again(DistanceTravelled):
+        name = "trace"
+
+    with pytest.raises(ConfigurationError, match="two observers of the run record a series named 'trace'"):
+        simulate(scenario, get_planner("greedy"), steps=2, observers=[Again()])

@@ -40,21 +40,19 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.lookahead import DEFAULT_MAX_NODES, DEFAULT_MEMORY_MB, LookaheadEngine
+from activeslam.geometry import range_or_nominal, with_virtual_landmarks
+from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
+from activeslam.metrics import MAX_PRIOR_STD
 from activeslam.models import ROBOT_DIM, Array
-from activeslam.options import boolean, integer, real_number
+from activeslam.options import Configurable, Option, integer
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
-from activeslam.world import MAX_PRIOR_STD, sensor_range, with_virtual_landmarks
 
-from .objectives import TRACE
 from .planners import VirtualGrid
 from .routes import steer
 
 MAX_PATH_LENGTH = 10_000
 """Longest candidate path (steps)."""
-LEVER_WITHOUT_RANGE = 5.0
-"""The default ``lever`` [m] for a sensor without a ``max_range``."""
 RELOCALISED_FLOOR = 1.5
 """Relocalising ends once the robot's position error is at most this many times that of
 the best-mapped landmark (no revisit brings it much lower)."""
@@ -197,7 +195,7 @@ def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int
     return tuple(indices)
 
 
-class Active:
+class Active(Configurable):
     """Plans paths to new ground and back to known landmarks, scored by one batched rollout.
 
     See the module docstring for the method.
@@ -241,65 +239,95 @@ class Active:
     _run: ActiveRun | None = None
     _run_for: PlanningProblem | None = None
 
-    def __init__(
-        self,
-        path_length: Any = 20,
-        replan_every: Any = 5,
-        replan_growth: Any = None,
-        frontier_goals: Any = 8,
-        revisit_goals: Any = 3,
-        robot_charge: Any = True,
-        lever: Any = None,
-        relocalise_ratio: Any = 5.0,
-        relocalise_above: Any = None,
-        spacing: Any = None,
-        prior_std: Any = None,
-        objective: Objective | None = None,
-        max_memory_mb: Any = DEFAULT_MEMORY_MB,
-        max_nodes: Any = DEFAULT_MAX_NODES,
-    ) -> None:
-        if objective is not None and not isinstance(objective, Objective):
-            raise ConfigurationError(
-                f"objective must be an Objective (resolve a name with activeslam.get_objective), "
-                f"got {objective!r}"
-            )
-        self.objective: Objective = TRACE if objective is None else objective
-        self.path_length = integer("path_length", path_length, minimum=1, maximum=MAX_PATH_LENGTH)
-        self.replan_every = integer("replan_every", replan_every, minimum=1, maximum=MAX_PATH_LENGTH)
+    path_length = Option(
+        "integer",
+        20,
+        "Steps of every candidate path (the common horizon at which they are scored).",
+        minimum=1,
+        maximum=MAX_PATH_LENGTH,
+    )
+    replan_every = Option(
+        "integer",
+        5,
+        "K: steps of the chosen path applied before re-planning (≤ path_length).",
+        minimum=1,
+    )
+    replan_growth = Option(
+        "number",
+        None,
+        "Re-plan before K steps once the robot's position variance is this many times its value at the plan; "
+        "unset: never.",
+        minimum=1.0,
+    )
+    frontier_goals = Option(
+        "integer",
+        8,
+        "Sectors around the robot, each giving its nearest unseen grid node as a goal.",
+        minimum=0,
+        maximum=MAX_GOALS,
+    )
+    revisit_goals = Option(
+        "integer",
+        3,
+        "Best-mapped landmarks, and as many nearest ones, taken as goals (the start is one more).",
+        minimum=0,
+        maximum=MAX_GOALS,
+    )
+    robot_charge = Option(
+        "boolean",
+        True,
+        "Charge the robot's pose variance once per landmark expected in the unseen ground.",
+    )
+    lever = Option(
+        "number",
+        None,
+        "The distance [m] at which the heading's variance is charged; unset: half the sensor's range.",
+        minimum=0.0,
+    )
+    relocalise_ratio = Option(
+        "number",
+        5.0,
+        "Relocalise (revisit goals only) above this many single-view errors of robot position error.",
+        positive=True,
+    )
+    relocalise_above = Option(
+        "number", None, "That threshold [m] given directly; unset: from relocalise_ratio.", positive=True
+    )
+    spacing = Option(
+        "number",
+        None,
+        "The virtual grid's largest spacing [m]; unset: half the sensor's max_range.",
+        positive=True,
+    )
+    prior_std = Option(
+        "number",
+        None,
+        "Standard deviation [m] per coordinate of a virtual landmark; unset: the problem's prior_std.",
+        positive=True,
+        maximum=MAX_PRIOR_STD,
+    )
+    objective = Option("objective", doc="What the rollout minimises at the end of each path.")
+    max_memory_mb = MAX_MEMORY_MB
+    max_nodes = MAX_NODES
+
+    def __post_init__(self) -> None:
         if self.replan_every > self.path_length:
             raise ConfigurationError(
-                f"replan_every must be at most path_length ({self.path_length}), got {replan_every!r}"
+                f"replan_every must be at most path_length ({self.path_length}), got {self.replan_every!r}"
             )
-        self.replan_growth = (
-            math.inf if replan_growth is None else real_number("replan_growth", replan_growth, minimum=1.0)
-        )
-        self.frontier_goals = integer("frontier_goals", frontier_goals, minimum=0, maximum=MAX_GOALS)
-        self.revisit_goals = integer("revisit_goals", revisit_goals, minimum=0, maximum=MAX_GOALS)
-        self.robot_charge = boolean("robot_charge", robot_charge)
-        self.lever = None if lever is None else real_number("lever", lever, minimum=0.0)
-        self.relocalise_ratio = real_number("relocalise_ratio", relocalise_ratio, strictly_positive=True)
-        self.relocalise_above = (
-            None
-            if relocalise_above is None
-            else real_number("relocalise_above", relocalise_above, strictly_positive=True)
-        )
-        self.spacing = None if spacing is None else real_number("spacing", spacing, strictly_positive=True)
-        self.prior_std = (
-            None
-            if prior_std is None
-            else real_number("prior_std", prior_std, strictly_positive=True, maximum=MAX_PRIOR_STD)
-        )
-        self.max_memory_mb = real_number("max_memory_mb", max_memory_mb, strictly_positive=True)
-        self.max_nodes = integer("max_nodes", max_nodes, minimum=1)
+
+    @property
+    def growth_limit(self) -> float:
+        """``replan_growth``, or ``inf`` when unset."""
+        return math.inf if self.replan_growth is None else self.replan_growth
 
     def lever_for(self, problem: PlanningProblem) -> float:
         """The distance [m] at which a heading error is charged: ``lever``, else half the
-        sensor's ``max_range`` (the mean distance of a point of the disc it sees is 2/3 of
-        it), :data:`LEVER_WITHOUT_RANGE` for a sensor without one."""
+        sensor's range (:func:`~activeslam.geometry.range_or_nominal`; the mean distance of
+        a point of the disc it sees is 2/3 of it)."""
         if self.lever is not None:
             return self.lever
-        reach = sensor_range(problem.sensor)
-        return LEVER_WITHOUT_RANGE if reach is None else 0.5 * reach
+        return 0.5 * range_or_nominal(problem.sensor)
 
     def relocalise_threshold(self, problem: PlanningProblem) -> float:
         """``relocalise_above`` [m], else ``relocalise_ratio`` times the position error of
@@ -388,7 +416,7 @@ class Active:
         steps_left = integer("steps_left", steps_left, minimum=1)
         run = self.run_for(belief, problem)
         unseen = run.grid.mark_seen(belief.robot_mean, problem.sensor)
-        grown = position_variance(belief) > self.replan_growth * run.planned_variance
+        grown = position_variance(belief) > self.growth_limit * run.planned_variance
         switched = self.update_mode(belief, problem, run)
         if run.plan and run.applied < self.replan_every and not grown and not switched:
             run.applied += 1

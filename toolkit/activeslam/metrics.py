@@ -9,35 +9,17 @@ that mapped different numbers of landmarks compare on one scale.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .belief import Belief
-from .errors import ConfigurationError
-from .models import LANDMARK_DIM, ROBOT_DIM, Array, SensorModel
-
-if TYPE_CHECKING:
-    from .planning import PlanningProblem
+from .models import LANDMARK_DIM, ROBOT_DIM, Array
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
 :func:`world_uncertainty` counts a landmark the belief does not hold."""
 MAX_PRIOR_STD = 1e6
 """Largest ``prior_std`` [m] (a coordinate's magnitude bound)."""
-MAX_GRID_POINTS = 1_000_000
-"""Most nodes of a :func:`grid_points` grid (8 bytes · 2 each, and a state of 2 each for
-the points a search takes)."""
-
-
-UNLIMITED_RANGE_MARGIN = 10.0
-"""How far [m] the default world bounds reach beyond the landmarks for a sensor of
-unlimited range (otherwise they reach its ``max_range`` beyond them)."""
-
-
-GRID_SLACK = 1e-9
-"""Relative slack of :func:`grid_points` on a side that is a whole number of spacings, so
-that rounding does not add a gap."""
 
 
 COUNTS = ("mapped", "landmarks")
@@ -55,6 +37,12 @@ def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float
     ``belief`` has not mapped: the trace over the robot and every landmark of the world."""
     unmapped = landmarks - len(belief.landmark_ids)
     return float(np.trace(belief.cov)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+def landmark_errors(belief: Belief, truth: Array) -> Array:
+    """``(n, 2)`` estimate minus truth of each mapped landmark, in slot order
+    (``truth`` is ``(m, 2)``, indexed by landmark id)."""
+    return belief.landmark_means - truth[list(belief.landmark_ids)]
 
 
 def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
@@ -94,12 +82,6 @@ def distance_to_90(mapped_per_step: Array, poses: Array, landmarks: int) -> floa
     return None if step is None else float(travelled(poses)[step])
 
 
-def landmark_errors(belief: Belief, truth: Array) -> Array:
-    """``(n, 2)`` estimate minus truth of each mapped landmark, in slot order
-    (``truth`` is ``(m, 2)``, indexed by landmark id)."""
-    return belief.landmark_means - truth[list(belief.landmark_ids)]
-
-
 def map_rmse(belief: Belief, truth: Array) -> float:
     """``sqrt(mean ‖m̂ᵢ − mᵢ‖²)`` over the mapped landmarks [m]; NaN when none is mapped."""
     errors = landmark_errors(belief, truth)
@@ -130,64 +112,3 @@ def robot_rmse(est_poses: Array, true_poses: Array) -> float:
 def path_length(poses: Array) -> float:
     """Length of the polyline through the positions (x, y) of ``poses`` [m]."""
     return float(np.sum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)))
-
-
-def default_bounds(landmarks: Array, pose: Array, sensor: SensorModel) -> Array:
-    """The bounding box of the landmarks and the robot's position, grown on every side by
-    the sensor's ``max_range`` (by :data:`UNLIMITED_RANGE_MARGIN` for a sensor without
-    one): the area from which a landmark can be seen."""
-    points = np.vstack([np.reshape(landmarks, (-1, 2)), pose[None, :2]])
-    reach = sensor_range(sensor)
-    margin = UNLIMITED_RANGE_MARGIN if reach is None else reach
-    return np.array([points.min(axis=0) - margin, points.max(axis=0) + margin])
-
-
-def sensor_range(sensor: SensorModel) -> float | None:
-    """The sensor's ``max_range`` [m], or ``None`` for a sensor that has none (unlimited)."""
-    reach = getattr(sensor, "max_range", None)
-    return None if reach is None else float(reach)
-
-
-def grid_points(bounds: Array, spacing: float) -> Array:
-    """``(k, 2)`` the nodes of a grid over ``bounds`` (``[[x_min, y_min], [x_max, y_max]]``),
-    row by row: evenly spaced along each axis, at most ``spacing`` [m] apart, both edges
-    included, so that every point of the bounds is within ``spacing / √2`` of a node and a
-    landmark on an edge has a node beside it. :class:`ConfigurationError` naming the
-    spacing where the grid would have more than :data:`MAX_GRID_POINTS` nodes."""
-    bounds = np.asarray(bounds, dtype=float)
-    gaps = [max(1, math.ceil(float(side) / spacing * (1 - GRID_SLACK))) for side in bounds[1] - bounds[0]]
-    if (gaps[0] + 1) * (gaps[1] + 1) > MAX_GRID_POINTS:
-        raise ConfigurationError(
-            f"spacing {spacing:g} m lays more than {MAX_GRID_POINTS:,} grid points over the bounds "
-            f"{bounds.tolist()}; give a larger spacing"
-        )
-    axes = [
-        np.linspace(low, high, count + 1) for low, high, count in zip(bounds[0], bounds[1], gaps, strict=True)
-    ]
-    xs, ys = np.meshgrid(*axes)
-    return np.column_stack([xs.ravel(), ys.ravel()])
-
-
-def bounds_of(problem: PlanningProblem, belief: Belief) -> Array:
-    """The problem's ``bounds``, or for a problem without them :func:`default_bounds` of
-    the belief's landmarks and robot: the area a planner that covers the world works in."""
-    if problem.bounds is not None:
-        return problem.bounds
-    return default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
-
-
-def with_virtual_landmarks(belief: Belief, points: Array, prior_std: float) -> Belief:
-    """``belief`` with a landmark added at each of ``points`` (``(k, 2)``), each with the
-    covariance ``prior_std² I``, uncorrelated with every other state: a map that expects
-    landmarks there. Their ids are below every id of ``belief`` (and below 0), so they
-    never name a real landmark."""
-    points = np.reshape(np.asarray(points, dtype=float), (-1, 2))
-    if points.shape[0] == 0:
-        return belief
-    n, k = belief.num_states, points.shape[0]
-    cov = np.zeros((n + LANDMARK_DIM * k, n + LANDMARK_DIM * k))
-    cov[:n, :n] = belief.cov
-    cov[n:, n:] = prior_std**2 * np.eye(LANDMARK_DIM * k)
-    first = min((0, *belief.landmark_ids)) - 1
-    ids = belief.landmark_ids + tuple(range(first, first - k, -1))
-    return Belief(np.concatenate([belief.mean, points.ravel()]), cov, ids)
