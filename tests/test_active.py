@@ -17,13 +17,13 @@ from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
 from activeslam_plugins.active import (
     RobotCharged,
+    VirtualGrid,
     expected_landmarks,
     frontier_goals,
     revisit_goals,
     single_view_error,
     steered_path,
 )
-from activeslam_plugins.planners import VirtualGrid
 from activeslam_plugins.routes import steer
 from tolerances import EXACT_TOLERANCE
 

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 from activeslam.cli import main
-from activeslam.executors import _RunQueue, run_sweep
+from activeslam.executors import run_sweep
+from activeslam.executors.pool import _RunQueue
 from activeslam.registry import default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
@@ -27,7 +28,7 @@ from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 from test_studies import count_runs, dask_local, living_in_group, plugin_environment
 
-pytestmark = pytest.mark.slow  # process pools, Dask clusters and signalled subprocesses
+pytestmark = pytest.mark.process  # process pools, Dask clusters and signalled subprocesses
 
 __all__ = ["dask_local", "plugin_environment"]  # fixtures shared with test_studies
 
@@ -56,13 +57,15 @@ def fragile_sweep(*planners: dict[str, object], steps: int = 6, **top: object):
     )
 
 
-def sweep_file_of(folder: Path, planner: dict[str, object], top: str = "") -> Path:
-    """A sweep file of ``planner`` (a ``fragile`` table) on ``SEEDS`` of ``paper-3``."""
-    options = ", ".join(f"{key} = {json.dumps(value)}" for key, value in dict(planner["options"]).items())
+def sweep_file_of(folder: Path, *planners: dict[str, object], top: str = "") -> Path:
+    """A sweep file of ``planners`` (``fragile`` tables) on ``SEEDS`` of ``paper-3``."""
+    tables = []
+    for planner in planners:
+        options = ", ".join(f"{key} = {json.dumps(value)}" for key, value in dict(planner["options"]).items())
+        tables.append(f'{{ name = "fragile", options = {{ {options} }} }}')
     path = folder / "study.toml"
     path.write_text(
-        f'scenarios = ["paper-3"]\nsteps = 6\nseeds = {len(SEEDS)}\n{top}'
-        f'planners = [{{ name = "fragile", options = {{ {options} }} }}]\n'
+        f'scenarios = ["paper-3"]\nsteps = 6\nseeds = {len(SEEDS)}\n{top}planners = [{", ".join(tables)}]\n'
     )
     return path
 
@@ -99,7 +102,7 @@ def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, 
     every run sleeps 0.4 s, under the limit of 1.5 s, while a chunk of them, and the wait
     of the runs behind it, are longer; no run is stopped."""
     run_seconds, limit = 0.4, 1.5
-    monkeypatch.setattr("activeslam.executors.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
+    monkeypatch.setattr("activeslam.executors.pool.CHUNK_SECONDS", 1e6)  # a kind's runs in one chunk
     chunks = []
     take = _RunQueue.next
 
@@ -118,27 +121,28 @@ def test_the_time_limit_counts_a_runs_own_time_not_its_wait(plugin_environment, 
     assert len(outcomes) * run_seconds > limit
 
 
-@pytest.mark.parametrize(
-    ("mode", "error"),
-    [
-        ("system-exit", "SystemExit: 3"),
-        ("keyboard-interrupt", "KeyboardInterrupt: raised by the planner"),
-        ("generator-exit", "GeneratorExit: raised by the planner"),
-        ("sigkill", "WorkerDied: the worker process died while running this run (3 times)"),
-    ],
-)
+MISBEHAVIOURS = {
+    "system-exit": "SystemExit: 3",
+    "keyboard-interrupt": "KeyboardInterrupt: raised by the planner",
+    "generator-exit": "GeneratorExit: raised by the planner",
+    "sigkill": "WorkerDied: the worker process died while running this run (3 times)",
+}
+"""Modes of ``fragile`` that raise a ``BaseException`` or kill the worker, and the error stored."""
+
+
 def test_with_one_worker_any_exception_or_death_of_a_run_is_a_recorded_failure(
-    plugin_environment, tmp_path, capsys, mode, error
+    plugin_environment, tmp_path, capsys
 ):
     """``--workers 1`` runs in a worker process, not in the driver: a run raising any
-    ``BaseException`` or killing its process is stored as failed, and the sweep ends well."""
-    sweep_file = sweep_file_of(tmp_path, misbehaving(mode))
+    ``BaseException`` or killing its process is stored as failed, and the sweep ends well
+    (one sweep of every misbehaviour, so that the worker starts once, not once a mode)."""
+    sweep_file = sweep_file_of(tmp_path, *(misbehaving(mode) for mode in MISBEHAVIOURS))
     db = tmp_path / "results.sqlite"
     assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert (result["ran"], result["failed"]) == (len(SEEDS), 1)
+    assert (result["ran"], result["failed"]) == (len(SEEDS) * len(MISBEHAVIOURS), len(MISBEHAVIOURS))
     with ResultStore(db) as store:
-        assert failures(store) == {(mode, the_misbehaving_seed()): error}
+        assert failures(store) == {(mode, the_misbehaving_seed()): e for mode, e in MISBEHAVIOURS.items()}
         workers = {o.worker.rsplit(":", 1)[1] for o in store.outcomes() if isinstance(o, RunSummary)}
     assert str(os.getpid()) not in workers
 

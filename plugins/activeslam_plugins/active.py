@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.geometry import range_or_nominal, with_virtual_landmarks
+from activeslam.geometry import bounds_of, grid_points, range_or_nominal, with_virtual_landmarks
 from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
 from activeslam.metrics import MAX_PRIOR_STD
 from activeslam.models import ROBOT_DIM, Array
@@ -48,7 +48,7 @@ from activeslam.options import Configurable, Option, integer
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
-from .planners import VirtualGrid
+from .planners import SAME_POINT
 from .routes import steer
 
 MAX_PATH_LENGTH = 10_000
@@ -58,6 +58,35 @@ RELOCALISED_FLOOR = 1.5
 the best-mapped landmark (no revisit brings it much lower)."""
 MAX_GOALS = 1_000
 """Most goals of one kind at a re-plan."""
+
+
+class VirtualGrid:
+    """The nodes of a grid over the world's bounds and which of them the sensor has not yet
+    covered: where a planner expects landmarks it has not seen (``explore``, ``active``).
+
+    Parameters
+    ----------
+    points : array (k, 2)
+        The grid's nodes [m], all unseen at first.
+    """
+
+    def __init__(self, points: Array) -> None:
+        self.points = points
+        self.unseen = np.ones(points.shape[0], dtype=bool)
+
+    @classmethod
+    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
+        """The grid over :func:`~activeslam.geometry.bounds_of` the problem, at most
+        ``spacing`` apart (default half :func:`~activeslam.geometry.range_or_nominal`)."""
+        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
+        return cls(grid_points(bounds_of(problem, belief), spacing))
+
+    def mark_seen(self, pose: Array, sensor: Any) -> Array:
+        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
+        ``(j, 2)`` nodes still unseen."""
+        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
+        self.unseen &= ~(sensor.visible(pose, self.points) | here)
+        return self.points[self.unseen]
 
 
 class ActiveRun:
@@ -361,6 +390,11 @@ class Active(Configurable):
                 run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
                 return True
         return False
+
+    def start(self, problem: PlanningProblem, rng: np.random.Generator | None = None) -> None:
+        """Begin a run on ``problem``: drop the last run's state (the next decision makes
+        this run's)."""
+        self._run, self._run_for = None, None
 
     def run_for(self, belief: Belief, problem: PlanningProblem) -> ActiveRun:
         """The per-run state for ``problem``, made at its first decision."""

@@ -18,10 +18,12 @@ planner               horizon searched with ``s`` steps left            paper
 from __future__ import annotations
 
 import time
-from abc import ABC, abstractmethod
-from typing import Any
+from abc import abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
@@ -34,11 +36,11 @@ from activeslam.geometry import (
     with_virtual_landmarks,
 )
 from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
-from activeslam.lookahead_value import PREDICTORS
+from activeslam.lookahead_value import PREDICTORS, one_step_objectives
 from activeslam.metrics import MAX_PRIOR_STD
 from activeslam.models import Array
 from activeslam.options import Configurable, Option, integer
-from activeslam.planning import PlanningProblem, PlanResult
+from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
@@ -72,31 +74,55 @@ class Circular(Configurable):
         )
 
 
-class LookaheadPlanner(Configurable, ABC):
+@dataclass(eq=False)
+class LookaheadRun(PlannerRun):
+    """A look-ahead planner's run: the engine it plans this problem with."""
+
+    engine: LookaheadEngine
+
+
+class LookaheadPlanner(Configurable, PerRunState):
     """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
 
     Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`). The
     objective is an object; the registry that builds the planner by name resolves it, and
-    fills in its default objective when none is given.
+    fills in its default objective when none is given. The engine is built once per run
+    (:meth:`start`) from :attr:`engine_class`, the engine class the planner is given; a
+    plugin's subclass that sets another plans with that rollout.
     """
 
     name = "lookahead"
     objective = Option("objective", doc="What the search minimises at the end of its horizon.")
     max_memory_mb = MAX_MEMORY_MB
     max_nodes = MAX_NODES
+    engine_class: ClassVar[type[LookaheadEngine]] = LookaheadEngine
+    """The engine class this planner predicts with (a subclass of
+    :class:`~activeslam.lookahead.LookaheadEngine` plans with another rollout)."""
 
     @abstractmethod
     def horizon_for(self, steps_left: int) -> int:
         """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
 
+    def engine_for(self, problem: PlanningProblem) -> LookaheadEngine:
+        """An :attr:`engine_class` engine for ``problem`` with the planner's objective and bounds."""
+        return self.engine_class(
+            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+        )
+
+    def new_run(self, problem: PlanningProblem) -> LookaheadRun:
+        """The run's engine."""
+        return LookaheadRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> LookaheadRun:
+        """The state of the run on ``problem`` (:class:`~activeslam.planning.PerRunState`)."""
+        run: LookaheadRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over the chosen horizon."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
-        found = engine.search(belief, self.horizon_for(steps_left))
+        found = self.run_for(problem).engine.search(belief, self.horizon_for(steps_left))
         return PlanResult.from_indices(
             problem,
             found.indices,
@@ -126,33 +152,49 @@ class ShrinkingMPC(LookaheadPlanner):
         return steps_left
 
 
+@dataclass(eq=False)
+class NStepRun(LookaheadRun):
+    """``nstep``'s run: the plan of its first decision and how much of it is applied."""
+
+    plan: PlanResult | None = None
+    """The plan made at the first decision (and again wherever the steps left do not
+    match what is left of it)."""
+    applied: int = 0
+    """Controls of ``plan`` handed out so far."""
+
+
 class NStep(LookaheadPlanner):
     """Eq. (16): plans the whole horizon once, from the first belief, and applies it open loop.
 
-    The plan is kept between decisions of one run; :func:`~activeslam.simulate.simulate`
-    runs a private copy of the planner, so a plan never leaks into another run.
+    The plan is kept between decisions of one run (:class:`NStepRun`).
     """
 
     name = "nstep"
-    _plan: PlanResult | None = None
-    """The plan of this run's first decision (set on the instance when made)."""
-    _applied = 0
-    """Controls of ``_plan`` handed out so far."""
 
     def horizon_for(self, steps_left: int) -> int:
         """All the steps left (used once, at the first decision)."""
         return steps_left
 
+    def new_run(self, problem: PlanningProblem) -> NStepRun:
+        """No plan yet."""
+        return NStepRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> NStepRun:
+        """The state of the run on ``problem``."""
+        run: NStepRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """At the first decision, the best sequence; afterwards, its next control."""
         steps_left = integer("steps_left", steps_left, minimum=1)
-        kept = self._plan
-        if kept is None or kept.sequence_indices is None or len(kept.sequence) - self._applied != steps_left:
-            self._plan, self._applied = super().plan(belief, steps_left, problem), 1
-            return self._plan
+        run = self.run_for(problem)
+        kept = run.plan
+        if kept is None or kept.sequence_indices is None or len(kept.sequence) - run.applied != steps_left:
+            run.plan, run.applied = super().plan(belief, steps_left, problem), 1
+            return run.plan
         started = time.perf_counter()
-        remaining = kept.sequence_indices[self._applied :]
-        self._applied += 1
+        remaining = kept.sequence_indices[run.applied :]
+        run.applied += 1
         return PlanResult.from_indices(
             problem, remaining, objective=kept.objective, nodes=0, seconds=time.perf_counter() - started
         )
@@ -214,9 +256,7 @@ class Continuous(Hybrid):
         steps_left = integer("steps_left", steps_left, minimum=1)
         self.check_problem(problem)
         assert problem.box is not None
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
+        engine = self.run_for(problem).engine
         found = engine.search(belief, self.horizon_for(steps_left))
         refined = refine(
             engine,
@@ -242,33 +282,19 @@ SAME_POINT = 1e-9
 sensor sees nothing at distance 0)."""
 
 
-class VirtualGrid:
-    """The nodes of a grid over the world's bounds and which of them the sensor has not yet
-    covered: where a planner expects landmarks it has not seen (``explore``, ``active``).
+@dataclass(eq=False)
+class ExploreRun(LookaheadRun):
+    """``explore``'s run: its grid of virtual landmarks, which of them are still unseen,
+    and the frontier point it heads for."""
 
-    Parameters
-    ----------
-    points : array (k, 2)
-        The grid's nodes [m], all unseen at first.
-    """
-
-    def __init__(self, points: Array) -> None:
-        self.points = points
-        self.unseen = np.ones(points.shape[0], dtype=bool)
-
-    @classmethod
-    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
-        """The grid over :func:`~activeslam.geometry.bounds_of` the problem, at most
-        ``spacing`` apart (default half :func:`~activeslam.geometry.range_or_nominal`)."""
-        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
-        return cls(grid_points(bounds_of(problem, belief), spacing))
-
-    def mark_seen(self, pose: Array, sensor: Any) -> Array:
-        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
-        ``(j, 2)`` nodes still unseen."""
-        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
-        self.unseen &= ~(sensor.visible(pose, self.points) | here)
-        return self.points[self.unseen]
+    grid: Array | None = None
+    """The virtual grid's points ``(k, 2)``, laid at the first decision."""
+    unseen: NDArray[np.bool_] = field(default_factory=lambda: np.empty(0, dtype=bool))
+    """``(k,)`` whether each grid point is still unseen."""
+    target: int | None = None
+    """The grid point the robot heads for while its search sees no unseen point."""
+    approach: Approach = field(default_factory=Approach)
+    """How the approach to ``target`` goes (a new one with each target)."""
 
 
 class Explore(Hybrid):
@@ -283,16 +309,15 @@ class Explore(Hybrid):
     prior covariance, so seeing new ground counts as information gained. Virtual
     landmarks never enter the filter.
 
-    The grid is laid at the first decision for a problem, over its ``bounds`` (a
+    The grid is laid at the first decision of a run, over the problem's ``bounds`` (a
     scenario's ``[world] bounds`` or their default; for a problem without bounds,
     :func:`~activeslam.geometry.default_bounds` of the belief's landmarks and robot); a point
     counts as seen once it is in the sensor's view from the estimated pose of a decision.
-    The planner keeps that record between the decisions made for one problem object (one
-    run: :func:`~activeslam.simulate.simulate` builds the run's problem once and plans
-    with a private copy of the planner) and lays the grid anew for another.
+    The planner keeps that record between the decisions of one run (:class:`ExploreRun`)
+    and lays the grid anew for another.
 
-    Only the unseen points in view from some node of the search tree
-    (:meth:`~activeslam.lookahead.LookaheadEngine.seen_in_tree`) join the search, the
+    Only the unseen points in view from some node of the search tree (the engine's
+    :meth:`~activeslam.lookahead.LookaheadEngine.tree` of poses) join the search, the
     ``max_virtual`` nearest of them if more: any other one is never observed in it and
     adds the same ``2·prior_std²`` to the trace of every sequence, so for an objective that
     adds over uncorrelated blocks (``trace``, ``logdet`` and their landmark variants)
@@ -343,64 +368,72 @@ class Explore(Hybrid):
         "Most virtual landmarks in one search (the state grows by two per landmark).",
         minimum=1,
     )
-    _laid_for: PlanningProblem | None = None
-    """The problem the grid was laid for (set on the instance at its first decision)."""
-    _virtual = VirtualGrid(np.empty((0, 2)))
-    """The virtual grid (a new one on the instance at its first decision for a problem)."""
-    _target: int | None = None
-    """The grid point the robot heads for while its search sees no unseen point."""
-    _approach = Approach()
-    """How the approach to ``_target`` goes (a new one on the instance with each target;
-    this class-level one is never updated, since a target is set before it is read)."""
 
-    def virtual_landmarks(self, belief: Belief, problem: PlanningProblem) -> Array:
+    def new_run(self, problem: PlanningProblem) -> ExploreRun:
+        """No grid yet: it is laid at the first decision, from the belief."""
+        return ExploreRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> ExploreRun:
+        """The state of the run on ``problem``."""
+        run: ExploreRun = self._state(problem)
+        return run
+
+    def virtual_landmarks(self, belief: Belief, run: ExploreRun) -> Array:
         """``(k, 2)`` the grid points still unseen, after marking those in view from the
-        belief's pose as seen (the grid is laid at the first call for ``problem``)."""
+        belief's pose as seen (the grid is laid at the run's first call)."""
         if self.virtual == "none":
             return np.empty((0, 2))
-        if self._laid_for is not problem:
-            self._virtual = VirtualGrid.over(problem, belief, self.spacing)
-            self._laid_for, self._target = problem, None
-        return self._virtual.mark_seen(belief.robot_mean, problem.sensor)
+        pose, problem = belief.robot_mean, run.problem
+        if run.grid is None:
+            spacing = self.spacing or 0.5 * range_or_nominal(problem.sensor)
+            run.grid = grid_points(bounds_of(problem, belief), spacing)
+            run.unseen = np.ones(run.grid.shape[0], dtype=bool)
+        here = np.hypot(*(run.grid - pose[:2]).T) <= SAME_POINT
+        run.unseen &= ~(problem.sensor.visible(pose, run.grid) | here)
+        return run.grid[run.unseen]
 
     def prior_for(self, problem: PlanningProblem) -> float:
         """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
         return problem.prior_std if self.prior_std is None else self.prior_std
 
-    def frontier_target(self, pose: Array) -> Array:
+    @staticmethod
+    def frontier_target(pose: Array, run: ExploreRun) -> Array:
         """The unseen grid point the robot heads for when its search sees none: the last
         one while it is unseen and the robot keeps coming nearer to it (so that the robot
         does not dither between points at equal distance, nor circle one for ever), else
         the nearest to ``pose``."""
-        grid = self._virtual
-        if self._target is not None and self._approach.stalls(
-            float(np.hypot(*(grid.points[self._target] - pose[:2])))
+        assert run.grid is not None  # laid by virtual_landmarks, before any target
+        if run.target is not None and run.approach.stalls(
+            float(np.hypot(*(run.grid[run.target] - pose[:2])))
         ):
-            grid.unseen[self._target] = False  # given up: out of the steering's reach
-        if self._target is None or not grid.unseen[self._target]:
-            unseen = np.flatnonzero(grid.unseen)
-            self._target = int(unseen[np.argmin(np.hypot(*(grid.points[unseen] - pose[:2]).T))])
-            self._approach = Approach()
-        return grid.points[self._target]
+            run.unseen[run.target] = False  # given up: out of the steering's reach
+        if run.target is None or not run.unseen[run.target]:
+            unseen = np.flatnonzero(run.unseen)
+            run.target = int(unseen[np.argmin(np.hypot(*(run.grid[unseen] - pose[:2]).T))])
+            run.approach = Approach()
+        return run.grid[run.target]
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over real plus virtual landmarks; towards
         the nearest unseen point where the search can see none (``frontier``)."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
+        run = self.run_for(problem)
+        engine = run.engine
         horizon, pose = self.horizon_for(steps_left), belief.robot_mean
-        unseen = self.virtual_landmarks(belief, problem)
-        in_view = unseen[engine.seen_in_tree(pose, horizon, unseen)]
+        levels = engine.tree(pose, horizon)  # refused here if too large, before any change
+        unseen = self.virtual_landmarks(belief, run)
+        seen = np.zeros(len(unseen), dtype=bool)
+        for level in levels if len(unseen) else ():
+            seen |= engine.visible(level, unseen, from_any=True)
+        in_view = unseen[seen]
         if len(in_view) > self.max_virtual:
             in_view = in_view[
                 np.argsort(np.hypot(*(in_view - pose[:2]).T), kind="stable")[: self.max_virtual]
             ]
         details: dict[str, Any] = {"virtual_landmarks": len(in_view), "frontier": False}
         if self.frontier and len(unseen) and not len(in_view):
-            target = self.frontier_target(pose)
+            target = self.frontier_target(pose, run)
             index = steer(problem, pose, target)
             return PlanResult.from_indices(
                 problem,
@@ -421,6 +454,16 @@ class Explore(Hybrid):
         )
 
 
+@dataclass(eq=False)
+class AdaptiveRun(LookaheadRun):
+    """``adaptive``'s run: what is left of the last deep search's plan (``keep_plan``)."""
+
+    kept: tuple[int, ...] = ()
+    """The controls left of the last deep search's plan."""
+    kept_objective: float | None = None
+    """That search's predicted objective."""
+
+
 class Adaptive(LookaheadPlanner):
     """Looks one step ahead, and deeper only where a cheap predictor says the decision is
     contested (:mod:`activeslam.lookahead_value`).
@@ -437,8 +480,7 @@ class Adaptive(LookaheadPlanner):
     ``agreement``, ranked decisions by greedy's regret best in ``docs/lookahead-value.md``.
     With ``agreement`` (0 or 1) the default threshold 0.5 deepens where the two-step search
     disagrees with greedy; with ``margin`` (≥ 0), ``0`` never deepens and a huge value
-    always does. With ``keep_plan`` the plan is kept within one run
-    (:func:`~activeslam.simulate.simulate` runs a private copy of the planner).
+    always does. With ``keep_plan`` the plan is kept within one run (:class:`AdaptiveRun`).
     """
 
     name = "adaptive"
@@ -456,28 +498,33 @@ class Adaptive(LookaheadPlanner):
         False,
         "Where a decision is not contested, apply the next control left of the last deep search's plan.",
     )
-    _kept: tuple[int, ...] = ()
-    """The controls left of the last deep search's plan (set on the instance)."""
-    _kept_objective: float | None = None
 
     def horizon_for(self, steps_left: int) -> int:
         """The deepest search: ``max_horizon`` while more steps are left, then the steps left."""
         return min(self.max_horizon, steps_left)
 
+    def new_run(self, problem: PlanningProblem) -> AdaptiveRun:
+        """No plan kept yet."""
+        return AdaptiveRun(problem, self.engine_for(problem))
+
+    def run_for(self, problem: PlanningProblem) -> AdaptiveRun:
+        """The state of the run on ``problem``."""
+        run: AdaptiveRun = self._state(problem)
+        return run
+
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """Greedy's control, or the first of the deep search where the decision is contested."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        engine = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
-        values = engine.step_objectives(belief)
+        run = self.run_for(problem)
+        engine = run.engine
+        values = one_step_objectives(engine, belief)
         best = engine.least(values)
         indices: tuple[int, ...] = (best,)
         objective: float | None = float(values[best])
         nodes = len(values)
         deepest = self.horizon_for(steps_left)
-        kept = self._kept if self.keep_plan and len(self._kept) <= steps_left else ()
+        kept = run.kept if self.keep_plan and len(run.kept) <= steps_left else ()
         if deepest > 1:
             value = self.predictor.measure(engine, belief, values)
             nodes += (
@@ -486,10 +533,10 @@ class Adaptive(LookaheadPlanner):
             if self.predictor.contested(value, self.threshold):
                 found = engine.search(belief, deepest)
                 indices, objective, nodes = found.indices, found.objective, nodes + found.nodes
-                kept, self._kept_objective = found.indices, found.objective
+                kept, run.kept_objective = found.indices, found.objective
             elif kept:
-                indices, objective = kept, self._kept_objective
-        self._kept = kept[1:] if kept else ()
+                indices, objective = kept, run.kept_objective
+        run.kept = kept[1:] if kept else ()
         return PlanResult.from_indices(
             problem, indices, objective=objective, nodes=nodes, seconds=time.perf_counter() - started
         )

@@ -360,13 +360,13 @@ class _Case:
         lines = []
         for key, value in self.fields.items():
             if isinstance(value, Belief):
-                lines.append(f"belief.mean = {_text(value.mean)}")
-                lines.append(f"belief.cov = {_text(value.cov)}")
-                lines.append(f"belief.landmark_ids = {value.landmark_ids!r}")
+                lines.append(f"{key}.mean = {_text(value.mean)}")
+                lines.append(f"{key}.cov = {_text(value.cov)}")
+                lines.append(f"{key}.landmark_ids = {value.landmark_ids!r}")
             elif isinstance(value, PlanningProblem):
-                lines.append(f"problem.controls (U) = {_text(value.controls)}")
-                lines.append(f"problem.motion = {_describe_model(value.motion)}")
-                lines.append(f"problem.sensor = {_describe_model(value.sensor)}")
+                lines.append(f"{key}.controls (U) = {_text(value.controls)}")
+                lines.append(f"{key}.motion = {_describe_model(value.motion)}")
+                lines.append(f"{key}.sensor = {_describe_model(value.sensor)}")
             else:
                 lines.append(f"{key} = {_text(value)}")
         return "\n".join(lines)
