@@ -8,6 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from activeslam import hookimpl
+from activeslam.errors import ConfigurationError
 from activeslam.models import Array, wrap_angle
 from activeslam.options import Configurable, Option
 from activeslam.specs import MotionModelSpec, SensorModelSpec
@@ -186,8 +187,18 @@ class RangeBearing(Configurable):
         positive=True,
         maximum=2.0 * math.pi,
     )
+    min_range = Option(
+        "number",
+        None,
+        "Landmarks nearer than this [m] are not seen (below max_range); unset: none.",
+        positive=True,
+    )
 
     def __post_init__(self) -> None:
+        if self.min_range is not None and self.max_range is not None and self.min_range >= self.max_range:
+            raise ConfigurationError(
+                f"min_range must be below max_range ({self.max_range:g} m), got {self.min_range!r}"
+            )
         self._noise_cov = diagonal_covariance(self.noise_std)
 
     @property
@@ -225,10 +236,13 @@ class RangeBearing(Configurable):
         return h_robot, h_landmark
 
     def visible(self, pose: Array, landmarks: Array) -> NDArray[np.bool_]:
-        """Landmarks within ``max_range`` and the field of view (all, when unset)."""
+        """Landmarks from ``min_range`` to ``max_range`` and within the field of view (all
+        but one at distance 0, when unset)."""
         dx, dy, heading = self._offsets(pose, landmarks)
         distance = np.hypot(dx, dy)
         seen = distance > 0.0
+        if self.min_range is not None:
+            seen &= distance >= self.min_range
         if self.max_range is not None:
             seen &= distance <= self.max_range
         if self.field_of_view is not None:
@@ -288,6 +302,6 @@ def activeslam_register_sensor_models() -> list[SensorModelSpec]:
         SensorModelSpec(
             "range_bearing",
             RangeBearing,
-            "range and bearing per landmark, eq. (20); optional max_range and field_of_view",
+            "range and bearing per landmark, eq. (20); optional max_range, min_range and field_of_view",
         )
     ]

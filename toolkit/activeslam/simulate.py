@@ -332,7 +332,9 @@ def simulate(
     planner
         Chooses each control from the belief and the steps left.
     steps
-        The run length ``N`` (default: the scenario's ``[run] steps``).
+        The run length ``N`` (default: the scenario's ``[run] steps``); with ``[run]
+        max_distance`` the run ends earlier, at the first step whose true path length
+        reaches it.
     seed
         Fixes the run's noise (common random numbers: the same for every planner) and a
         stochastic planner's stream.
@@ -389,6 +391,7 @@ def simulate(
             observer.observe(step)
 
     record(0)
+    distance = 0.0  # travelled along the true path, for the scenario's max_distance
     name = getattr(chooser, "name", type(chooser).__name__)
     for k in tqdm(
         range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
@@ -399,13 +402,16 @@ def simulate(
         index = control_index(result, problem, name)
         nodes.append(int(result.nodes))
         u = problem.controls[index] if index >= 0 else np.array(result.control, dtype=float)
-        truth = motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
+        previous, truth = truth, motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
         with at_step(k + 1):
             ekf.predict(u)
             ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
         controls.append(u)
         indices.append(index)
+        distance += float(np.hypot(*(truth[:2] - previous[:2])))
         record(k + 1)
+        if scenario.max_distance is not None and distance >= scenario.max_distance:
+            break
 
     return Run(
         scenario=scenario.name,
