@@ -2,7 +2,7 @@
 
 Each case is a scenario, a planner with options, a seed and a run length, chosen to cover
 every built-in planner on known worlds (``paper-3``, ``paper-7``, a box of controls) and on
-discovering worlds (``world-35``, ``random-20m``, ``grid-100``). A fingerprint keeps the
+discovering worlds (``world-35``, ``random-20m``, ``grid-100``, ``em-40``). A fingerprint keeps the
 controls applied, the final mean, the final covariance's diagonal and the SHA-256 of the
 final covariance's bytes (bit for bit).
 
@@ -45,6 +45,9 @@ CASES: tuple[tuple[str, str, dict[str, Any], int, int], ...] = (
     ("random-20m", "lawnmower", {}, 0, 40),
     ("grid-100", "lawnmower", {}, 0, 40),
     ("grid-100", "greedy", {}, 1, 30),
+    ("world-35", "active", {}, 0, 150),
+    ("world-35", "active", {}, 1, 150),
+    ("em-40", "active", {}, 0, 150),
 )
 
 

@@ -17,13 +17,13 @@ from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
 from activeslam_plugins.active import (
     RobotCharged,
-    VirtualGrid,
     expected_landmarks,
     frontier_goals,
     revisit_goals,
     single_view_error,
     steered_path,
 )
+from activeslam_plugins.planners import VirtualGrid
 from activeslam_plugins.routes import steer
 from tolerances import EXACT_TOLERANCE
 
@@ -139,7 +139,7 @@ def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
     planner = get_planner("active", path_length=5, replan_every=1, robot_charge=False)
     belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 11.0]), np.diag([0.5, 0.5, 0.01, 1.0, 1.0]), (0,))
     result = planner.plan(belief, 50, the_problem)
-    run = planner.run_for(belief, the_problem)
+    run, _ = planner.begun_run(belief, the_problem)
     goals, _ = planner.goals(belief, run.grid.points[run.grid.unseen], run)
     engine = LookaheadEngine(the_problem, planner.objective)
     unseen = run.grid.points[run.grid.unseen]
@@ -169,7 +169,7 @@ def test_the_record_of_a_run_belongs_to_one_problem():
     planner.plan(Belief.for_robot(np.array([1.0, 1.0, 0.0]), np.eye(3)), 5, first)
     elsewhere = problem(bounds=((500.0, 500.0), (520.0, 520.0)))
     planner.plan(Belief.for_robot(np.array([510.0, 510.0, 0.0]), np.eye(3)), 5, elsewhere)
-    run = planner.run_for(Belief.for_robot(np.zeros(3), np.eye(3)), elsewhere)
+    run = planner.run_for(elsewhere)
     assert run.grid.points.min() >= 500.0
     np.testing.assert_array_equal(run.start, [510.0, 510.0])
 
@@ -199,7 +199,7 @@ def test_relocalising_starts_above_the_threshold_and_ends_at_half_of_it():
         cov = np.diag([sigma**2 / 2, sigma**2 / 2, 0.01, 0.005, 0.005])  # the landmark's error 0.1 m
         return Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
 
-    run = planner.run_for(belief(0.5), the_problem)
+    run, _ = planner.begun_run(belief(0.5), the_problem)
     assert not planner.update_mode(belief(0.9), the_problem, run)
     assert planner.update_mode(belief(1.1), the_problem, run)
     assert run.relocalising
@@ -217,7 +217,7 @@ def test_relocalising_ends_near_the_best_mapped_landmarks_error():
     the_problem = problem()
     cov = np.diag([0.25, 0.25, 0.01, 0.125, 0.125])  # robot √0.5 ≈ 0.71 m, landmark 0.5 m
     belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
-    run = planner.run_for(belief, the_problem)
+    run, _ = planner.begun_run(belief, the_problem)
     run.relocalising = True
     assert planner.update_mode(belief, the_problem, run)
     assert not run.relocalising

@@ -152,7 +152,7 @@ def test_without_bounds_the_grid_covers_the_default_bounds():
     unseen = planner.virtual_landmarks(belief, planner.run_for(problem))
     bounds = default_bounds(belief.landmark_means, belief.robot_mean, problem.sensor)
     grid = grid_points(bounds, 2.0)  # half the 4 m range
-    assert np.array_equal(planner.run_for(problem).grid, grid)
+    assert np.array_equal(planner.run_for(problem).grid.points, grid)
     assert 0 < len(unseen) < len(grid)
 
 
@@ -197,7 +197,9 @@ def test_leaving_out_the_virtual_landmarks_out_of_view_changes_no_decision(world
         if result.details["frontier"] or k % 3:
             continue
         everything = with_virtual_landmarks(
-            belief, planner.run_for(problem).grid[planner.run_for(problem).unseen], planner.prior_for(problem)
+            belief,
+            planner.run_for(problem).grid.points[planner.run_for(problem).grid.unseen],
+            planner.prior_for(problem),
         )
         best = engine.search(everything, planner.horizon_for(steps - k))
         chosen = engine.evaluate(everything, result.sequence_indices)

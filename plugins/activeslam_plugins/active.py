@@ -22,16 +22,19 @@ because the virtual landmarks it maps inherit the robot's uncertainty.
 
 The chosen path is followed for ``replan_every`` steps (``K``), then the planner re-plans;
 it also re-plans at once when the robot's position variance has grown by ``replan_growth``
-times since the plan was made. Per-run state (the grid, the start, the plan) lives in one
-:class:`ActiveRun` made at the first decision for a problem object
-(:func:`~activeslam.simulate.simulate` builds the run's problem once and plans with a
-private copy of the planner).
+times since the plan was made. Per-run state (the engine, the grid, the start, the plan)
+lives in one :class:`ActiveRun`, made when the run starts
+(:func:`~activeslam.planning.start_run`, :class:`~activeslam.planning.PerRunState`); the
+grid and the start are taken at its first decision. Its engines are of the planner's
+``engine_class``, as every look-ahead planner's
+(:class:`~activeslam_plugins.planners.EnginePlanner`).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,15 +43,21 @@ from numpy.typing import NDArray
 from activeslam import hookimpl
 from activeslam.belief import Belief
 from activeslam.errors import ConfigurationError
-from activeslam.geometry import bounds_of, grid_points, range_or_nominal, with_virtual_landmarks
-from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
-from activeslam.metrics import MAX_PRIOR_STD
+from activeslam.geometry import range_or_nominal, with_virtual_landmarks
+from activeslam.lookahead import LookaheadEngine, next_poses
 from activeslam.models import ROBOT_DIM, Array
-from activeslam.options import Configurable, Option, integer
+from activeslam.options import Option, integer
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
-from .planners import SAME_POINT
+from .planners import (
+    GRID_SPACING,
+    VIRTUAL_PRIOR_STD,
+    EnginePlanner,
+    LookaheadRun,
+    VirtualGrid,
+    virtual_prior_std,
+)
 from .routes import steer
 
 MAX_PATH_LENGTH = 10_000
@@ -60,68 +69,35 @@ MAX_GOALS = 1_000
 """Most goals of one kind at a re-plan."""
 
 
-class VirtualGrid:
-    """The nodes of a grid over the world's bounds and which of them the sensor has not yet
-    covered: where a planner expects landmarks it has not seen (``explore``, ``active``).
+@dataclass(eq=False)
+class ActiveRun(LookaheadRun):
+    """What ``active`` keeps through one run: the run's engine, the virtual grid, where the
+    run started, and the plan being followed."""
 
-    Parameters
-    ----------
-    points : array (k, 2)
-        The grid's nodes [m], all unseen at first.
-    """
-
-    def __init__(self, points: Array) -> None:
-        self.points = points
-        self.unseen = np.ones(points.shape[0], dtype=bool)
-
-    @classmethod
-    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
-        """The grid over :func:`~activeslam.geometry.bounds_of` the problem, at most
-        ``spacing`` apart (default half :func:`~activeslam.geometry.range_or_nominal`)."""
-        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
-        return cls(grid_points(bounds_of(problem, belief), spacing))
-
-    def mark_seen(self, pose: Array, sensor: Any) -> Array:
-        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
-        ``(j, 2)`` nodes still unseen."""
-        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
-        self.unseen &= ~(sensor.visible(pose, self.points) | here)
-        return self.points[self.unseen]
-
-
-class ActiveRun:
-    """What ``active`` keeps through one run: the virtual grid, where the run started, and
-    the plan being followed.
-
-    Parameters
-    ----------
-    grid
-        The virtual grid over the world's bounds.
-    start
-        ``(2,)`` the estimated position at the first decision [m].
-    """
-
-    def __init__(self, grid: VirtualGrid, start: Array) -> None:
-        self.grid = grid
-        self.start = start
-        self.plan: tuple[int, ...] = ()
-        """Rows of ``U`` of the chosen path still to apply."""
-        self.applied = 0
-        """Controls of the current plan applied so far."""
-        self.planned_variance = math.inf
-        """The robot's position variance (trace of its x, y block) when the plan was made."""
-        self.goal: Array = start
-        self.kind = "start"
-        self.relocalising = False
-        """Whether the robot is going back to known landmarks (only revisit goals) until its
-        position uncertainty has fallen."""
-        self.least_error = math.inf
-        """The least position error of the robot while relocalising [m]."""
-        self.stalled = 0
-        """Decisions since relocalising last brought the robot's position error down."""
-        self.resume_above = 0.0
-        """The position error [m] above which relocalising starts again, besides the
-        threshold: 1.5 times the least error reached by a relocalising that stalled."""
+    grid: VirtualGrid | None = None
+    """The virtual grid over the world's bounds, laid at the first decision."""
+    start: Array | None = None
+    """``(2,)`` the estimated position at the first decision [m]."""
+    plan: tuple[int, ...] = ()
+    """Rows of ``U`` of the chosen path still to apply."""
+    applied: int = 0
+    """Controls of the current plan applied so far."""
+    planned_variance: float = math.inf
+    """The robot's position variance (trace of its x, y block) when the plan was made."""
+    goal: Array | None = None
+    """The goal of the path being followed (the start, before the first plan)."""
+    kind: str = "start"
+    """The goal's kind (``frontier``, ``landmark``, ``start``)."""
+    relocalising: bool = False
+    """Whether the robot is going back to known landmarks (only revisit goals) until its
+    position uncertainty has fallen."""
+    least_error: float = math.inf
+    """The least position error of the robot while relocalising [m]."""
+    stalled: int = 0
+    """Decisions since relocalising last brought the robot's position error down."""
+    resume_above: float = 0.0
+    """The position error [m] above which relocalising starts again, besides the
+    threshold: 1.5 times the least error reached by a relocalising that stalled."""
 
 
 class RobotCharged:
@@ -215,16 +191,17 @@ def revisit_goals(belief: Belief, count: int) -> Array:
 
 def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int) -> tuple[int, ...]:
     """``length`` rows of ``U``, each :func:`steer`'s choice towards ``goal`` from the
-    noise-free prediction of the pose the previous ones reach from ``pose``."""
-    indices = []
+    noise-free prediction (:func:`~activeslam.lookahead.next_poses`) of the pose the
+    previous ones reach from ``pose``."""
+    indices, poses, own = [], np.asarray(pose, dtype=float)[None, :], np.zeros(1, dtype=np.intp)
     for _ in range(length):
-        index = steer(problem, pose, goal)
+        index = steer(problem, poses[0], goal)
         indices.append(index)
-        pose = problem.motion.step(pose, problem.controls[index])
+        poses = next_poses(problem.motion, poses, own, problem.controls[index : index + 1])
     return tuple(indices)
 
 
-class Active(Configurable):
+class Active(EnginePlanner):
     """Plans paths to new ground and back to known landmarks, scored by one batched rollout.
 
     See the module docstring for the method.
@@ -265,8 +242,6 @@ class Active(Configurable):
     """
 
     name = "active"
-    _run: ActiveRun | None = None
-    _run_for: PlanningProblem | None = None
 
     path_length = Option(
         "integer",
@@ -322,22 +297,9 @@ class Active(Configurable):
     relocalise_above = Option(
         "number", None, "That threshold [m] given directly; unset: from relocalise_ratio.", positive=True
     )
-    spacing = Option(
-        "number",
-        None,
-        "The virtual grid's largest spacing [m]; unset: half the sensor's max_range.",
-        positive=True,
-    )
-    prior_std = Option(
-        "number",
-        None,
-        "Standard deviation [m] per coordinate of a virtual landmark; unset: the problem's prior_std.",
-        positive=True,
-        maximum=MAX_PRIOR_STD,
-    )
+    spacing = GRID_SPACING
+    prior_std = VIRTUAL_PRIOR_STD
     objective = Option("objective", doc="What the rollout minimises at the end of each path.")
-    max_memory_mb = MAX_MEMORY_MB
-    max_nodes = MAX_NODES
 
     def __post_init__(self) -> None:
         if self.replan_every > self.path_length:
@@ -391,17 +353,24 @@ class Active(Configurable):
                 return True
         return False
 
-    def start(self, problem: PlanningProblem, rng: np.random.Generator | None = None) -> None:
-        """Begin a run on ``problem``: drop the last run's state (the next decision makes
-        this run's)."""
-        self._run, self._run_for = None, None
+    def new_run(self, problem: PlanningProblem) -> ActiveRun:
+        """The run's engine; no grid, start or plan yet (laid at the first decision)."""
+        return ActiveRun(problem, self.engine_for(problem))
 
-    def run_for(self, belief: Belief, problem: PlanningProblem) -> ActiveRun:
-        """The per-run state for ``problem``, made at its first decision."""
-        if self._run is None or self._run_for is not problem:
-            grid = VirtualGrid.over(problem, belief, self.spacing)
-            self._run, self._run_for = ActiveRun(grid, belief.robot_mean[:2].copy()), problem
-        return self._run
+    def run_for(self, problem: PlanningProblem) -> ActiveRun:
+        """The state of the run on ``problem`` (:class:`~activeslam.planning.PerRunState`)."""
+        run: ActiveRun = self._state(problem)
+        return run
+
+    def begun_run(self, belief: Belief, problem: PlanningProblem) -> tuple[ActiveRun, VirtualGrid]:
+        """The state of the run on ``problem`` and its virtual grid: at the run's first
+        decision the grid is laid over the problem's bounds and the start taken, from
+        ``belief``."""
+        run = self.run_for(problem)
+        if run.grid is None:
+            run.grid = VirtualGrid.over(problem, belief, self.spacing)
+            run.start = run.goal = belief.robot_mean[:2].copy()
+        return run, run.grid
 
     def goals(self, belief: Belief, unseen: Array, run: ActiveRun) -> tuple[Array, list[str]]:
         """``(g, 2)`` the candidate goals and their kinds (``frontier``, ``landmark``, ``start``)."""
@@ -412,32 +381,30 @@ class Active(Configurable):
             else unseen[:0]
         )
         revisit = revisit_goals(belief, self.revisit_goals)
+        assert run.start is not None  # taken by begun_run
         goals = np.vstack([frontier, revisit, run.start[None]])
         kinds = ["frontier"] * len(frontier) + ["landmark"] * len(revisit) + ["start"]
         return goals, kinds
 
     def score(
-        self, belief: Belief, problem: PlanningProblem, paths: NDArray[np.int64], run: ActiveRun
+        self, belief: Belief, run: ActiveRun, grid: VirtualGrid, paths: NDArray[np.int64]
     ) -> tuple[Array, int]:
         """The objective at the end of each path ``(B, L)`` of rows of ``U``, in one batched
         rollout over the belief's landmarks plus virtual ones at the unseen grid nodes some
-        path sees (with the robot charged, ``robot_charge``); and the virtual landmarks used."""
-        objective: Objective = self.objective
+        path sees (with the robot charged, ``robot_charge``, by an engine of the planner's
+        :attr:`engine_class`); and the virtual landmarks used."""
+        problem = run.problem
+        engine = run.engine
         if self.robot_charge:
-            objective = RobotCharged(objective, expected_landmarks(belief, run.grid), self.lever_for(problem))
-        engine = LookaheadEngine(
-            problem, objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
-        unseen = run.grid.points[run.grid.unseen]
+            charged = RobotCharged(self.objective, expected_landmarks(belief, grid), self.lever_for(problem))
+            engine = self.engine_for(problem, charged)
+        unseen = grid.points[grid.unseen]
         controls = problem.controls[paths]
         seen = np.zeros(unseen.shape[0], dtype=bool)
         if unseen.shape[0]:
-            poses = belief.robot_mean[None, :]
-            for step in range(paths.shape[1]):
-                poses = problem.motion.step(poses, controls[:, step])
-                seen |= np.any(problem.sensor.visible(poses, unseen), axis=0)
-        prior = problem.prior_std if self.prior_std is None else self.prior_std
-        virtual = with_virtual_landmarks(belief, unseen[seen], prior)
+            poses = run.engine.walk(belief.robot_mean, controls)
+            seen = run.engine.visible(poses.reshape(-1, poses.shape[-1]), unseen, from_any=True)
+        virtual = with_virtual_landmarks(belief, unseen[seen], virtual_prior_std(problem, self.prior_std))
         return engine.evaluate_controls(virtual, controls), int(seen.sum())
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
@@ -448,11 +415,12 @@ class Active(Configurable):
         the belief's own landmarks (the engine's rollout), ``None`` when following."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        run = self.run_for(belief, problem)
-        unseen = run.grid.mark_seen(belief.robot_mean, problem.sensor)
+        run, grid = self.begun_run(belief, problem)
+        unseen = grid.mark_seen(belief.robot_mean, problem.sensor)
         grown = position_variance(belief) > self.growth_limit * run.planned_variance
         switched = self.update_mode(belief, problem, run)
         if run.plan and run.applied < self.replan_every and not grown and not switched:
+            assert run.goal is not None  # the start, or a plan's goal
             run.applied += 1
             return PlanResult.from_indices(
                 problem,
@@ -472,18 +440,15 @@ class Active(Configurable):
         paths = np.array(
             [steered_path(problem, belief.robot_mean, goal, length) for goal in goals], dtype=np.int64
         )
-        values, virtual = self.score(belief, problem, paths, run)
+        values, virtual = self.score(belief, run, grid, paths)
         best = LookaheadEngine.least(values)
         run.plan, run.applied = tuple(int(i) for i in paths[best]), 1
         run.planned_variance = position_variance(belief)
         run.goal, run.kind = goals[best], kinds[best]
-        real = LookaheadEngine(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
-        )
         return PlanResult.from_indices(
             problem,
             run.plan,
-            objective=real.evaluate(belief, run.plan),
+            objective=run.engine.evaluate(belief, run.plan),
             nodes=int(paths.size),
             seconds=time.perf_counter() - started,
             details={

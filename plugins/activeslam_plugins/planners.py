@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
@@ -38,9 +37,9 @@ from activeslam.geometry import (
 from activeslam.lookahead import MAX_MEMORY_MB, MAX_NODES, LookaheadEngine
 from activeslam.lookahead_value import PREDICTORS, one_step_objectives
 from activeslam.metrics import MAX_PRIOR_STD
-from activeslam.models import Array
+from activeslam.models import Array, SensorModel
 from activeslam.options import Configurable, Option, integer
-from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult
+from activeslam.planning import Objective, PerRunState, PlannerRun, PlanningProblem, PlanResult
 from activeslam.refine import refine
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
@@ -81,17 +80,16 @@ class LookaheadRun(PlannerRun):
     engine: LookaheadEngine
 
 
-class LookaheadPlanner(Configurable, PerRunState):
-    """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
+class EnginePlanner(Configurable, PerRunState):
+    """A planner that predicts with the look-ahead engine it is given.
 
-    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`). The
-    objective is an object; the registry that builds the planner by name resolves it, and
-    fills in its default objective when none is given. The engine is built once per run
-    (:meth:`start`) from :attr:`engine_class`, the engine class the planner is given; a
-    plugin's subclass that sets another plans with that rollout.
+    The objective is an object; the registry that builds the planner by name resolves it,
+    and fills in its default objective when none is given. The engine is built once per
+    run (:meth:`start`, into a :class:`LookaheadRun`) from :attr:`engine_class`, the engine
+    class the planner is given; a plugin's subclass that sets another plans with that
+    rollout.
     """
 
-    name = "lookahead"
     objective = Option("objective", doc="What the search minimises at the end of its horizon.")
     max_memory_mb = MAX_MEMORY_MB
     max_nodes = MAX_NODES
@@ -99,14 +97,14 @@ class LookaheadPlanner(Configurable, PerRunState):
     """The engine class this planner predicts with (a subclass of
     :class:`~activeslam.lookahead.LookaheadEngine` plans with another rollout)."""
 
-    @abstractmethod
-    def horizon_for(self, steps_left: int) -> int:
-        """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
-
-    def engine_for(self, problem: PlanningProblem) -> LookaheadEngine:
-        """An :attr:`engine_class` engine for ``problem`` with the planner's objective and bounds."""
+    def engine_for(self, problem: PlanningProblem, objective: Objective | None = None) -> LookaheadEngine:
+        """An :attr:`engine_class` engine for ``problem`` with the planner's bounds and
+        ``objective`` (default the planner's)."""
         return self.engine_class(
-            problem, self.objective, max_memory_mb=self.max_memory_mb, max_nodes=self.max_nodes
+            problem,
+            self.objective if objective is None else objective,
+            max_memory_mb=self.max_memory_mb,
+            max_nodes=self.max_nodes,
         )
 
     def new_run(self, problem: PlanningProblem) -> LookaheadRun:
@@ -117,6 +115,20 @@ class LookaheadPlanner(Configurable, PerRunState):
         """The state of the run on ``problem`` (:class:`~activeslam.planning.PerRunState`)."""
         run: LookaheadRun = self._state(problem)
         return run
+
+
+class LookaheadPlanner(EnginePlanner):
+    """Searches ``U^h`` exhaustively with the look-ahead engine and applies the first control.
+
+    Subclasses choose the horizon ``h`` from the steps left (:meth:`horizon_for`); the
+    engine is the run's (:class:`EnginePlanner`).
+    """
+
+    name = "lookahead"
+
+    @abstractmethod
+    def horizon_for(self, steps_left: int) -> int:
+        """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over the chosen horizon."""
@@ -281,16 +293,65 @@ SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
 
+GRID_SPACING = Option(
+    "number",
+    None,
+    "The virtual grid's largest spacing [m]; unset: half the sensor's max_range "
+    f"({0.5 * NOMINAL_RANGE:g} m without one).",
+    positive=True,
+)
+"""``spacing`` of the planners that lay a :class:`VirtualGrid` (``explore``, ``active``)."""
+VIRTUAL_PRIOR_STD = Option(
+    "number",
+    None,
+    "Standard deviation [m] per coordinate of a virtual landmark; unset: the problem's prior_std.",
+    positive=True,
+    maximum=MAX_PRIOR_STD,
+)
+"""``prior_std`` of the planners that expect virtual landmarks (:func:`virtual_prior_std`)."""
+
+
+def virtual_prior_std(problem: PlanningProblem, prior_std: float | None) -> float:
+    """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
+    return problem.prior_std if prior_std is None else prior_std
+
+
+class VirtualGrid:
+    """The nodes of a grid over the world's bounds and which of them the sensor has not yet
+    covered: where a planner expects landmarks it has not seen (``explore``, ``active``).
+
+    Parameters
+    ----------
+    points : array (k, 2)
+        The grid's nodes [m], all unseen at first.
+    """
+
+    def __init__(self, points: Array) -> None:
+        self.points = points
+        self.unseen = np.ones(points.shape[0], dtype=bool)
+
+    @classmethod
+    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
+        """The grid (:func:`~activeslam.geometry.grid_points`) over
+        :func:`~activeslam.geometry.bounds_of` the problem, at most ``spacing`` apart
+        (default half :func:`~activeslam.geometry.range_or_nominal`)."""
+        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
+        return cls(grid_points(bounds_of(problem, belief), spacing))
+
+    def mark_seen(self, pose: Array, sensor: SensorModel) -> Array:
+        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
+        ``(j, 2)`` nodes still unseen."""
+        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
+        self.unseen &= ~(sensor.visible(pose, self.points) | here)
+        return self.points[self.unseen]
+
 
 @dataclass(eq=False)
 class ExploreRun(LookaheadRun):
-    """``explore``'s run: its grid of virtual landmarks, which of them are still unseen,
-    and the frontier point it heads for."""
+    """``explore``'s run: its virtual grid and the frontier point it heads for."""
 
-    grid: Array | None = None
-    """The virtual grid's points ``(k, 2)``, laid at the first decision."""
-    unseen: NDArray[np.bool_] = field(default_factory=lambda: np.empty(0, dtype=bool))
-    """``(k,)`` whether each grid point is still unseen."""
+    grid: VirtualGrid | None = None
+    """The virtual grid, laid at the first decision."""
     target: int | None = None
     """The grid point the robot heads for while its search sees no unseen point."""
     approach: Approach = field(default_factory=Approach)
@@ -347,20 +408,8 @@ class Explore(Hybrid):
         "The virtual map: a grid over the unseen ground, or none (hybrid).",
         choices=("grid", "none"),
     )
-    spacing = Option(
-        "number",
-        None,
-        "The grid's largest spacing [m]; unset: half the sensor's max_range "
-        f"({0.5 * NOMINAL_RANGE:g} m without one).",
-        positive=True,
-    )
-    prior_std = Option(
-        "number",
-        None,
-        "Standard deviation [m] per coordinate of a virtual landmark; unset: the problem's prior_std.",
-        positive=True,
-        maximum=MAX_PRIOR_STD,
-    )
+    spacing = GRID_SPACING
+    prior_std = VIRTUAL_PRIOR_STD
     frontier = Option("boolean", True, "Head for the nearest unseen point where the search sees none.")
     max_virtual = Option(
         "integer",
@@ -383,18 +432,13 @@ class Explore(Hybrid):
         belief's pose as seen (the grid is laid at the run's first call)."""
         if self.virtual == "none":
             return np.empty((0, 2))
-        pose, problem = belief.robot_mean, run.problem
         if run.grid is None:
-            spacing = self.spacing or 0.5 * range_or_nominal(problem.sensor)
-            run.grid = grid_points(bounds_of(problem, belief), spacing)
-            run.unseen = np.ones(run.grid.shape[0], dtype=bool)
-        here = np.hypot(*(run.grid - pose[:2]).T) <= SAME_POINT
-        run.unseen &= ~(problem.sensor.visible(pose, run.grid) | here)
-        return run.grid[run.unseen]
+            run.grid = VirtualGrid.over(run.problem, belief, self.spacing)
+        return run.grid.mark_seen(belief.robot_mean, run.problem.sensor)
 
     def prior_for(self, problem: PlanningProblem) -> float:
-        """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
-        return problem.prior_std if self.prior_std is None else self.prior_std
+        """The standard deviation [m] of a virtual landmark (:func:`virtual_prior_std`)."""
+        return virtual_prior_std(problem, self.prior_std)
 
     @staticmethod
     def frontier_target(pose: Array, run: ExploreRun) -> Array:
@@ -403,15 +447,14 @@ class Explore(Hybrid):
         does not dither between points at equal distance, nor circle one for ever), else
         the nearest to ``pose``."""
         assert run.grid is not None  # laid by virtual_landmarks, before any target
-        if run.target is not None and run.approach.stalls(
-            float(np.hypot(*(run.grid[run.target] - pose[:2])))
-        ):
-            run.unseen[run.target] = False  # given up: out of the steering's reach
-        if run.target is None or not run.unseen[run.target]:
-            unseen = np.flatnonzero(run.unseen)
-            run.target = int(unseen[np.argmin(np.hypot(*(run.grid[unseen] - pose[:2]).T))])
+        points, unseen = run.grid.points, run.grid.unseen
+        if run.target is not None and run.approach.stalls(float(np.hypot(*(points[run.target] - pose[:2])))):
+            unseen[run.target] = False  # given up: out of the steering's reach
+        if run.target is None or not unseen[run.target]:
+            left = np.flatnonzero(unseen)
+            run.target = int(left[np.argmin(np.hypot(*(points[left] - pose[:2]).T))])
             run.approach = Approach()
-        return run.grid[run.target]
+        return points[run.target]
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over real plus virtual landmarks; towards
