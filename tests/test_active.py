@@ -15,6 +15,7 @@ from activeslam.cli import main
 from activeslam.geometry import with_virtual_landmarks
 from activeslam.lookahead import LookaheadEngine
 from activeslam.planning import PlanningProblem
+from activeslam.sweepfile import load_sweep
 from activeslam_plugins.active import (
     RobotCharged,
     expected_landmarks,
@@ -221,3 +222,12 @@ def test_relocalising_ends_near_the_best_mapped_landmarks_error():
     run.relocalising = True
     assert planner.update_mode(belief, the_problem, run)
     assert not run.relocalising
+
+
+def test_the_built_in_active_slam_sweep():
+    sweep = load_sweep("active-slam")
+    assert len(sweep.runs) == 4 * 5 * 20 * 2
+    assert {s.planner for s in sweep.runs} == {"greedy", "hybrid", "lawnmower", "explore", "active"}
+    assert {s.seed for s in sweep.runs} == set(range(20))
+    assert {(s.scenario, s.steps) for s in sweep.runs} >= {("world-35 [invariant]", 500), ("em-40", 1000)}
+    assert (sweep.baseline, sweep.metric) == ("lawnmower", "world_error")
