@@ -250,6 +250,12 @@ REFUSED = {
 
 @pytest.mark.parametrize(("make", "message"), REFUSED.values(), ids=REFUSED.keys())
 def test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message):
+    assert_refused_unchanged(tmp_path, capsys, make, message)
+
+
+def assert_refused_unchanged(tmp_path, capsys, make, message):
+    """``report``, ``sweep`` and ``ResultStore`` each refuse the store ``make`` writes, in
+    one line matching ``message``, and leave it byte for byte as it was."""
     (tmp_path / "store").mkdir()
     path = tmp_path / "store" / "given.sqlite"
     make(path)
@@ -383,7 +389,7 @@ UNUSABLE = {
 
 @pytest.mark.parametrize(("make", "message"), UNUSABLE.values(), ids=UNUSABLE.keys())
 def test_a_store_lacking_a_column_of_any_table_is_refused_unchanged(tmp_path, capsys, make, message):
-    test_a_refused_store_is_left_byte_for_byte_as_it_was(tmp_path, capsys, make, message)
+    assert_refused_unchanged(tmp_path, capsys, make, message)
 
 
 def _stored_key_not_utf8(path):
@@ -397,9 +403,7 @@ def _stored_key_not_utf8(path):
 
 
 def test_a_stored_key_that_is_not_utf8_refuses_the_store_unchanged(tmp_path, capsys):
-    test_a_refused_store_is_left_byte_for_byte_as_it_was(
-        tmp_path, capsys, _stored_key_not_utf8, "decode to UTF-8"
-    )
+    assert_refused_unchanged(tmp_path, capsys, _stored_key_not_utf8, "decode to UTF-8")
 
 
 def _sweep_ids_used_up(path):
