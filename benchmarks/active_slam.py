@@ -35,6 +35,7 @@ from scipy import stats
 
 from activeslam import get_planner, load_scenario, metrics, simulate
 from activeslam.belief import Belief
+from activeslam.observers import OnStep
 
 WORLDS = ("world-35", "random-20m", "grid-100", "em-40")
 PLANNERS = ("active", "lawnmower", "explore")
@@ -90,7 +91,7 @@ def decision_cost(world_name: str, planner: str, steps: int) -> dict[str, Any]:
         get_planner(planner),
         steps=None if scenario.max_distance else steps,
         seed=0,
-        on_step=lambda k, belief: beliefs.append(belief),
+        observers=[OnStep(lambda k, belief: beliefs.append(belief))],
     )
     decisions = run.controls.shape[0]
     replayed, reference = get_planner(planner), get_planner("hybrid", horizon=3)
