@@ -3,8 +3,9 @@
 Each case is a scenario, a planner with options, a seed and a run length, chosen to cover
 every built-in planner on known worlds (``paper-3``, ``paper-7``, a box of controls) and on
 discovering worlds (``world-35``, ``random-20m``, ``grid-100``, ``em-40``). A fingerprint keeps the
-controls applied, the final mean, the final covariance's diagonal and the SHA-256 of the
-final covariance's bytes (bit for bit).
+controls applied (values and rows of ``U``), the final landmark ids, mean and whole
+covariance (JSON floats, which read back exactly), and the SHA-256 of the final
+covariance's bytes (bit for bit).
 
 Regenerate the committed file only on purpose, when a change of results is intended and
 explained, with ``python tests/fingerprints.py`` from the project's root.
@@ -59,7 +60,7 @@ def case_key(scenario: str, planner: str, options: dict[str, Any], seed: int, st
 def fingerprint(
     scenario: str, planner: str, options: dict[str, Any], seed: int, steps: int
 ) -> dict[str, Any]:
-    """The run's fingerprint: controls, final mean, final covariance diagonal and hash."""
+    """The run's fingerprint: controls, final landmark ids, mean, covariance and its hash."""
     options = dict(options)
     objective = options.pop("objective", None)
     built = (
@@ -75,7 +76,7 @@ def fingerprint(
         "control_indices": run.control_indices.tolist(),
         "landmark_ids": [int(i) for i in belief.landmark_ids],
         "final_mean": belief.mean.tolist(),
-        "final_cov_diagonal": np.diag(cov).tolist(),
+        "final_cov": cov.tolist(),
         "final_cov_sha256": hashlib.sha256(cov.tobytes()).hexdigest(),
     }
 

@@ -3,7 +3,12 @@
 Those the conformance kit uses are its own (:mod:`activeslam.testing.numerics`).
 """
 
-__all__ = ["EXACT_TOLERANCE"]
+__all__ = ["EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE"]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""
+
+FINGERPRINT_TOLERANCE = 1e-12
+"""Agreement of a fixed run's final mean and covariance with its committed fingerprint,
+relative to the largest magnitude of the committed value: what a refactor that reorders
+the same arithmetic may change."""
