@@ -9,14 +9,22 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from activeslam import ConfigurationError, PlanResult, get_planner, load_scenario, metrics, simulate
+from activeslam import (
+    ConfigurationError,
+    ControlError,
+    PlanResult,
+    get_planner,
+    load_scenario,
+    metrics,
+    simulate,
+)
 from activeslam.belief import Belief
 from activeslam.cli import main
 from activeslam.consistency import nees_study
 from activeslam.metrics import nees_interval, world_error
 from activeslam.observers import KEPT_SERIES, STANDARD_SERIES, OnStep, PerStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
-from activeslam.simulate import draw_noise
+from activeslam.simulate import ClosedLoop, draw_noise
 from activeslam.testing.strategies import scenarios
 from helpers import is_psd
 from test_scenario import GOOD
@@ -291,3 +299,63 @@ def test_observers_that_are_none_or_record_one_name_twice_are_refused():
 
     with pytest.raises(ConfigurationError, match="two observers of the run record a series named 'trace'"):
         simulate(scenario, get_planner("greedy"), steps=2, observers=[Again()])
+
+
+# --- the closed loop a step at a time (ClosedLoop) --------------------------------------------
+
+
+def same_run(first, second) -> None:
+    """Two runs equal bit for bit, timings apart."""
+    np.testing.assert_array_equal(first.controls, second.controls)
+    np.testing.assert_array_equal(first.control_indices, second.control_indices)
+    for name in first.series:
+        np.testing.assert_array_equal(first.series[name], second.series[name], err_msg=name)
+    np.testing.assert_array_equal(first.final_belief.mean, second.final_belief.mean)
+    np.testing.assert_array_equal(first.final_belief.cov, second.final_belief.cov)
+    assert first.final_belief.landmark_ids == second.final_belief.landmark_ids
+
+
+@pytest.mark.parametrize(("scenario", "planner"), [("paper-7", "greedy"), ("world-35", "explore")])
+def test_a_closed_loop_driven_by_hand_is_simulate_bit_for_bit(scenario, planner):
+    """The controls chosen outside the loop, by row index or as control values, as an
+    agent would: the same run as ``simulate``'s, which steps through the same loop."""
+    world = load_scenario(scenario)
+    run = simulate(world, get_planner(planner), steps=12, seed=3)
+    by_index, by_value = ClosedLoop(world, steps=12, seed=3), ClosedLoop(world, steps=12, seed=3)
+    for index in run.control_indices:
+        by_index.step(int(index))
+        step = by_value.step(world.problem.controls[index].tolist())
+    assert by_index.done
+    assert (step.k, step.steps_left) == (12, 0)
+    for loop in (by_index, by_value):
+        same_run(loop.finish(), run)
+        assert loop.finish().planner == "none"
+
+
+def test_a_closed_loop_refuses_a_control_outside_u_and_a_step_after_its_end():
+    scenario = load_scenario("paper-3")
+    loop = ClosedLoop(scenario, steps=2, seed=0)
+    before = loop.belief
+    for bad in (3, -1, True, [9.0, 9.0], [1.0], "fast"):
+        with pytest.raises(ControlError, match="control"):
+            loop.step(bad)
+    assert loop.k == 0
+    np.testing.assert_array_equal(loop.belief.cov, before.cov)
+    loop.step(0)
+    loop.step(1)
+    with pytest.raises(ControlError, match="the run is over at step 2 of 2"):
+        loop.step(0)
+    assert loop.finish().controls.shape == (2, 2)
+
+
+def test_a_closed_loop_finished_early_is_the_start_of_the_whole_run():
+    scenario = load_scenario("paper-3")
+    run = simulate(scenario, get_planner("circular"), steps=6, seed=1)
+    loop = ClosedLoop(scenario, steps=6, seed=1)
+    for index in run.control_indices[:3]:
+        loop.step(int(index))
+    early = loop.finish()
+    np.testing.assert_array_equal(early.true_poses, run.true_poses[:4])
+    np.testing.assert_array_equal(early.trace, run.trace[:4])
+    with pytest.raises(ControlError, match="over"):
+        loop.step(0)

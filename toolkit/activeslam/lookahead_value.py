@@ -201,8 +201,9 @@ def predictor(name: Any) -> Predictor:
     return found
 
 
-def objective_of(planner: Planner) -> Objective:
-    """What ``planner`` minimises (its ``objective``), else the default objective."""
+def objective_of(planner: Planner | None) -> Objective:
+    """What ``planner`` minimises (its ``objective``), else (or with no planner) the default
+    objective."""
     own = getattr(planner, "objective", None)
     if isinstance(own, Objective):
         return own

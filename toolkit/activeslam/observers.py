@@ -42,8 +42,10 @@ class RunStart:
     scenario: Scenario
     problem: PlanningProblem
     """The problem the planner plans (the scenario's, one object for the run)."""
-    planner: Planner
-    """The run's private copy of the planner (to read, never to call or change)."""
+    planner: Planner | None
+    """The run's private copy of the planner (to read, never to call or change); ``None``
+    when the controls come from outside (an agent driving a
+    :class:`~activeslam.simulate.ClosedLoop`)."""
     steps: int
     """The run length ``N``."""
     seed: int

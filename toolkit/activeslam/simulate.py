@@ -1,6 +1,6 @@
 """The closed loop: truth, noise, sensing, filter and planner, step by step.
 
-One step: the planner picks ``u_k`` from the belief at ``k``; the truth moves with
+One step (:class:`ClosedLoop`): the planner picks ``u_k`` from the belief at ``k``; the truth moves with
 ``u_k``; the sensor observes from the new true pose; the filter predicts with ``u_k`` and
 updates. Noise is drawn from the seed before the loop, the same whatever the planner
 does (common random numbers), so planners compare pair by pair on one seed.
@@ -21,15 +21,16 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
 
 from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
-from .errors import ConfigurationError, FilterError
+from .errors import ConfigurationError, ControlError, FilterError
 from .models import Array
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
-from .planning import Planner, PlanningProblem, PlanResult, start_run
+from .planning import Planner, PlanResult, start_run
 from .scenario import Scenario
 
 if TYPE_CHECKING:
@@ -233,19 +234,14 @@ def noise_factor(cov: Array) -> Array:
     return np.asarray(eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None)))
 
 
-def control_index(result: PlanResult, problem: PlanningProblem, planner: str) -> int:
-    """Row of ``U`` that the planner chose, ``-1`` for a control inside the problem's box
-    that is no row of ``U`` (a continuous planner's); a clear error for any other."""
-    control = np.asarray(result.control)
-    matches = np.flatnonzero(np.all(problem.controls == control, axis=-1))
-    if matches.size:
-        return int(matches[0])
-    if control.ndim == 1 and problem.in_box(control):
-        return -1
-    where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
-    raise ConfigurationError(
-        f"planner {planner!r} returned control {control.tolist()}, which is not in the control set {where}"
-    )
+def checked_planner(planner: Any) -> Planner:
+    """``planner`` if it is a :class:`~activeslam.planning.Planner`, else a
+    :class:`ConfigurationError`."""
+    if not isinstance(planner, Planner):
+        raise ConfigurationError(
+            f"planner must be a Planner (build one by name with activeslam.get_planner), got {planner!r}"
+        )
+    return planner
 
 
 def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
@@ -309,6 +305,227 @@ def at_step(k: int) -> Iterator[None]:
         raise FilterError(f"step {k}: {exc}") from None
 
 
+class ClosedLoop:
+    """The closed loop of one run, a step at a time: what :func:`simulate` drives with a
+    planner, and what an agent outside (a Gymnasium environment) can drive control by control.
+
+    Built from the scenario and the seed, it holds the truth, the run's noise (common
+    random numbers: the same whatever the controls), the filter at ``k = 0`` and the
+    run's observers, already shown the run and step 0. Each :meth:`step` applies one
+    control: the truth moves, the sensor observes from the new true pose, the filter
+    predicts and updates, the observers see step ``k + 1``. :meth:`finish` makes the
+    :class:`Run`. A step that raises ends the run (the error names the step).
+
+    Parameters
+    ----------
+    scenario
+        Models, truth, landmarks, the control set ``U`` and the run length.
+    steps
+        The run length ``N`` (default: the scenario's ``[run] steps``).
+    seed
+        Fixes the run's noise.
+    observers
+        Watch the run besides the standard series (as :func:`simulate`'s).
+    planner
+        The planner that chooses the controls: the loop keeps a private copy, started for
+        the run as :func:`simulate` starts it, at :attr:`planner` (``None``: the controls
+        come from outside, and the run's ``planner`` is ``"none"``).
+
+    Raises
+    ------
+    ConfigurationError
+        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps`` or
+        ``seed`` is not a valid integer, an observer is no
+        :class:`~activeslam.observers.Observer`.
+    FilterError
+        If the filter at ``k = 0`` would be invalid.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        steps: int | None = None,
+        seed: int = 0,
+        observers: Sequence[Observer] = (),
+        planner: Planner | None = None,
+    ) -> None:
+        if planner is not None:
+            checked_planner(planner)
+        horizon = scenario.steps if steps is None else steps
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+        self.scenario, self.problem, self.steps, self.seed = scenario, scenario.problem, horizon, seed
+        self._watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
+        self.planner = None if planner is None else copy.deepcopy(planner)
+        """The run's private copy of the planner, started for the run (``None``: none)."""
+        self.planner_name = "none" if planner is None else getattr(planner, "name", type(planner).__name__)
+        """The run's ``planner`` in its :class:`Run`."""
+        if self.planner is not None:
+            start_run(self.planner, self.problem, run_stream(seed, PLANNER_STREAM))
+        self._rows: dict[tuple[float, ...], int] = {}
+        for row, control in enumerate(self.problem.controls.tolist()):
+            self._rows.setdefault(tuple(control), row)
+        self._process_noise, self._sensor_noise = draw_noise(scenario, horizon, seed)
+        self._truth = scenario.pose.copy()
+        with at_step(0):
+            self._ekf = initial_filter(scenario, observations(scenario, self._truth, self._sensor_noise[0]))
+        self._controls: list[Array] = []
+        self._indices: list[int] = []
+        self._seconds: list[float] = []
+        self._nodes: list[int] = []
+        self._distance = 0.0  # travelled along the true path, for the scenario's max_distance
+        self._ended: str | None = None
+        self.k = 0
+        """The step the loop is at: the belief is ``P_k|k``."""
+        started = RunStart(scenario, self.problem, self.planner, horizon, seed)
+        for observer in self._watching:
+            observer.start(started)
+        self._record()
+
+    @property
+    def belief(self) -> Belief:
+        """The filter's estimate at :attr:`k`."""
+        return self._ekf.belief
+
+    @property
+    def true_pose(self) -> Array:
+        """``(3,)`` the robot's true pose at :attr:`k` (read-only)."""
+        pose = self._truth.view()
+        pose.flags.writeable = False
+        return pose
+
+    @property
+    def steps_left(self) -> int:
+        """``N − k``: the decisions still to come."""
+        return self.steps - self.k
+
+    @property
+    def done(self) -> bool:
+        """Whether the run is over: ``N`` steps made, the scenario's ``max_distance``
+        travelled, a step failed or the run finished."""
+        return self._ended is not None or self.k >= self.steps
+
+    def step(self, control: int | ArrayLike, *, seconds: float = 0.0, nodes: int = 0) -> Step:
+        """Apply ``control`` and move the run to step ``k + 1``.
+
+        Parameters
+        ----------
+        control
+            A row index of ``U``, or a control (``(control_dim,)``): a row of ``U`` or, for
+            a scenario with a box of controls, a point of the box.
+        seconds
+            The decision's time, recorded in :attr:`Run.planning_seconds`.
+        nodes
+            The decision's predicted filter steps, recorded in :attr:`Run.nodes`.
+
+        Returns
+        -------
+        Step
+            The run at the new step, as the observers saw it.
+
+        Raises
+        ------
+        ControlError
+            If ``control`` is no row index of ``U``, no row of ``U`` and not in its box, or
+            the run is over; nothing was changed.
+        FilterError
+            If the filter step would leave an invalid estimate (the run ends).
+        """
+        if self.done:
+            raise ControlError(f"the run is over at step {self.k} of {self.steps}; no control can be applied")
+        index, u = self._chosen(control)
+        scenario = self.scenario
+        k = self.k
+        try:
+            noise = self._process_noise[k] if scenario.truth_noise else None
+            previous, self._truth = self._truth, scenario.motion.step(self._truth, u, noise)
+            with at_step(k + 1):
+                self._ekf.predict(u)
+                self._ekf.update(observations(scenario, self._truth, self._sensor_noise[k + 1]))
+        except BaseException as exc:
+            self._ended = f"step {k + 1} failed: {exc}"
+            raise
+        self._controls.append(u)
+        self._indices.append(index)
+        self._seconds.append(float(seconds))
+        self._nodes.append(int(nodes))
+        self._distance += float(np.hypot(*(self._truth[:2] - previous[:2])))
+        self.k = k + 1
+        if scenario.max_distance is not None and self._distance >= scenario.max_distance:
+            self._ended = f"max_distance {scenario.max_distance:g} m travelled"
+        return self._record()
+
+    def finish(self) -> Run:
+        """The record of the run so far (its steps ``k = 0 … k``); the run is over after."""
+        self._ended = self._ended or "finished"
+        return Run(
+            scenario=self.scenario.name,
+            planner=self.planner_name,
+            seed=self.seed,
+            controls=np.array(self._controls).reshape(-1, self.problem.controls.shape[1]),
+            control_indices=np.array(self._indices, dtype=int),
+            planning_seconds=np.array(self._seconds),
+            nodes=np.array(self._nodes, dtype=np.int64),
+            landmarks=self.scenario.landmarks.copy(),
+            final_belief=self._ekf.belief,
+            series=MappingProxyType(collected(self._watching)),
+            prior_std=self.scenario.prior_std,
+        )
+
+    def row_of(self, result: PlanResult, planner: str) -> int:
+        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
+        problem's box that is no row of ``U`` (a continuous planner's); a
+        :class:`ConfigurationError` naming ``planner`` for any other."""
+        control = np.asarray(result.control)
+        row = self._row(control)
+        if row is None:
+            raise ConfigurationError(
+                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
+                f"set {self._where()}"
+            )
+        return row
+
+    def _chosen(self, control: int | ArrayLike) -> tuple[int, Array]:
+        """``(row of U or -1, control)`` of what :meth:`step` was given, or :class:`ControlError`."""
+        controls = self.problem.controls
+        if isinstance(control, int | np.integer) and not isinstance(control, bool):
+            if not 0 <= control < controls.shape[0]:
+                raise ControlError(f"control index must be in 0 … {controls.shape[0] - 1}, got {control}")
+            return int(control), controls[control]
+        try:
+            u = np.array(control, dtype=float)
+        except (TypeError, ValueError):
+            raise ControlError(f"control must be a row index of U or a control, got {control!r}") from None
+        row = self._row(u)
+        if row is None:
+            raise ControlError(f"control {u.tolist()} is not in the control set {self._where()}")
+        return row, u if row < 0 else controls[row]
+
+    def _row(self, control: Array) -> int | None:
+        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
+        no row of ``U``, ``None`` for neither."""
+        if control.shape != self.problem.controls.shape[1:]:
+            return None
+        row = self._rows.get(tuple(control.tolist()))
+        if row is not None:
+            return row
+        return -1 if self.problem.in_box(control) else None
+
+    def _where(self) -> str:
+        """Where a control must lie, for an error message."""
+        return "U" if self.problem.box is None else "U nor in its box [controls] lower/upper"
+
+    def _record(self) -> Step:
+        """Show every observer the run at :attr:`k`."""
+        step = Step(self.k, self.steps - self.k, self._ekf.belief, self._truth)
+        for observer in self._watching:
+            observer.observe(step)
+        return step
+
+
 def simulate(
     scenario: Scenario,
     planner: Planner,
@@ -362,67 +579,17 @@ def simulate(
         If a filter step would leave an invalid estimate; the message names the step ``k``
         it would have produced.
     """
-    if not isinstance(planner, Planner):
-        raise ConfigurationError(
-            f"planner must be a Planner (build one by name with activeslam.get_planner), got {planner!r}"
-        )
-    horizon = scenario.steps if steps is None else steps
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-        raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
-    chooser = copy.deepcopy(planner)
-    motion, problem = scenario.motion, scenario.problem
-    start_run(chooser, problem, run_stream(seed, PLANNER_STREAM))
-    process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
-
-    truth = scenario.pose.copy()
-    with at_step(0):
-        ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
-    controls, indices, seconds, nodes = [], [], [], []
-    started_run = RunStart(scenario, problem, chooser, horizon, seed)
-    for observer in watching:
-        observer.start(started_run)
-
-    def record(k: int) -> None:
-        step = Step(k, horizon - k, ekf.belief, truth)
-        for observer in watching:
-            observer.observe(step)
-
-    record(0)
-    distance = 0.0  # travelled along the true path, for the scenario's max_distance
-    name = getattr(chooser, "name", type(chooser).__name__)
-    for k in tqdm(
-        range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
+    loop = ClosedLoop(scenario, steps=steps, seed=seed, observers=observers, planner=checked_planner(planner))
+    chooser, problem, name = loop.planner, loop.problem, loop.planner_name
+    assert chooser is not None
+    for _ in tqdm(
+        range(loop.steps), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
     ):
         started = time.perf_counter()
-        result = chooser.plan(ekf.belief, horizon - k, problem)
-        seconds.append(time.perf_counter() - started)
-        index = control_index(result, problem, name)
-        nodes.append(int(result.nodes))
-        u = problem.controls[index] if index >= 0 else np.array(result.control, dtype=float)
-        previous, truth = truth, motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
-        with at_step(k + 1):
-            ekf.predict(u)
-            ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
-        controls.append(u)
-        indices.append(index)
-        distance += float(np.hypot(*(truth[:2] - previous[:2])))
-        record(k + 1)
-        if scenario.max_distance is not None and distance >= scenario.max_distance:
+        result = chooser.plan(loop.belief, loop.steps_left, problem)
+        seconds = time.perf_counter() - started
+        index = loop.row_of(result, name)
+        loop.step(index if index >= 0 else result.control, seconds=seconds, nodes=result.nodes)
+        if loop.done:
             break
-
-    return Run(
-        scenario=scenario.name,
-        planner=name,
-        seed=seed,
-        controls=np.array(controls),
-        control_indices=np.array(indices, dtype=int),
-        planning_seconds=np.array(seconds),
-        nodes=np.array(nodes, dtype=np.int64),
-        landmarks=scenario.landmarks.copy(),
-        final_belief=ekf.belief,
-        series=MappingProxyType(collected(watching)),
-        prior_std=scenario.prior_std,
-    )
+    return loop.finish()
