@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tracemalloc
 from dataclasses import replace
 
 import numpy as np
@@ -24,7 +25,7 @@ from activeslam.consistency import nees_study
 from activeslam.metrics import nees_interval, world_error
 from activeslam.observers import KEPT_SERIES, STANDARD_SERIES, OnStep, PerStep
 from activeslam.scenario import parse_scenario, scenario_from_tables
-from activeslam.simulate import ClosedLoop, draw_noise
+from activeslam.simulate import SENSOR_STREAM, ClosedLoop, RunNoise, draw_noise, noise_factor, run_stream
 from activeslam.testing.strategies import scenarios
 from helpers import is_psd
 from test_scenario import GOOD
@@ -359,3 +360,39 @@ def test_a_closed_loop_finished_early_is_the_start_of_the_whole_run():
     np.testing.assert_array_equal(early.trace, run.trace[:4])
     with pytest.raises(ControlError, match="over"):
         loop.step(0)
+
+
+def test_the_sensor_noise_drawn_step_by_step_is_the_whole_run_drawn_at_once():
+    scenario = load_scenario("world-35")
+    _, whole = draw_noise(scenario, 20, 4)
+    stream = run_stream(4, SENSOR_STREAM)
+    at_once = (
+        stream.standard_normal((21, scenario.num_landmarks, 2)) @ noise_factor(scenario.sensor.noise_cov).T
+    )
+    np.testing.assert_array_equal(whole, at_once)
+    noise = RunNoise(scenario, 20, 4)
+    for k in range(21):
+        np.testing.assert_array_equal(noise.sensor(), whole[k])
+
+
+def test_a_long_run_in_a_large_world_starts_without_holding_its_whole_noise():
+    """1000 landmarks and 10⁶ steps: the sensor noise of the whole run would be 16 GB; the
+    first step allocates what the process noise (16 MB) and one step need."""
+    world = load_scenario("world-35")
+    x, y = np.meshgrid(np.arange(40) * 2.5 + 1.0, np.arange(25) * 4.0 + 1.0)
+    tables = {
+        **world.document,
+        "landmarks": {"positions": np.column_stack([x.ravel(), y.ravel()]).tolist()},
+        "run": {"steps": 1_000_000, "truth_noise": True},
+    }
+    scenario = scenario_from_tables(tables)
+    assert (scenario.num_landmarks, scenario.steps) == (1000, 1_000_000)
+    tracemalloc.start()
+    try:
+        loop = ClosedLoop(scenario, seed=0)
+        loop.step(0)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert loop.k == 1
+    assert peak < 100 * 2**20, f"{peak / 2**20:.0f} MiB"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -88,6 +88,10 @@ class Belief:
     mean: Array
     cov: Array
     landmark_ids: tuple[int, ...] = ()
+    robot_mean: Array = field(init=False, repr=False)
+    """Estimated pose ``[x, y, φ]`` (a copy, so that keeping it keeps nothing else)."""
+    robot_cov: Array = field(init=False, repr=False)
+    """``P_rr``, the 3×3 pose covariance (a copy, so that keeping it does not keep ``cov``)."""
 
     def __post_init__(self) -> None:
         mean = np.array(self.mean, dtype=float)
@@ -112,11 +116,34 @@ class Belief:
                 "belief cov must be positive semi-definite; smallest eigenvalue "
                 f"{smallest_eigenvalue(cov):.3g}"
             )
+        self._freeze(mean, cov, ids)
+
+    def _freeze(self, mean: Array, cov: Array, ids: tuple[int, ...]) -> None:
+        """Hold ``mean``, ``cov`` (made read-only) and ``ids``, and the pose's own copies."""
         mean.flags.writeable = False
         cov.flags.writeable = False
-        object.__setattr__(self, "mean", mean)
-        object.__setattr__(self, "cov", cov)
-        object.__setattr__(self, "landmark_ids", ids)
+        robot_mean, robot_cov = mean[:ROBOT_DIM].copy(), cov[:ROBOT_DIM, :ROBOT_DIM].copy()
+        robot_mean.flags.writeable = False
+        robot_cov.flags.writeable = False
+        for name, value in (
+            ("mean", mean),
+            ("cov", cov),
+            ("landmark_ids", ids),
+            ("robot_mean", robot_mean),
+            ("robot_cov", robot_cov),
+        ):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def trusted(cls, mean: Array, cov: Array, landmark_ids: tuple[int, ...]) -> Belief:
+        """A belief of a filter's own estimate, not checked again: ``mean`` and ``cov``
+        float arrays of matching shapes that the caller no longer writes to (they are
+        made read-only and shared, not copied), ``landmark_ids`` a tuple of distinct
+        ``int``. What :class:`~activeslam.ekf.SlamEKF` makes every step, whose outputs
+        are checked by the filter (:func:`~activeslam.ekf.invalidity`)."""
+        belief = cls.__new__(cls)
+        belief._freeze(mean, cov, landmark_ids)
+        return belief
 
     @property
     def num_states(self) -> int:
@@ -127,16 +154,6 @@ class Belief:
     def num_landmarks(self) -> int:
         """Landmarks in the state."""
         return len(self.landmark_ids)
-
-    @property
-    def robot_mean(self) -> Array:
-        """Estimated pose ``[x, y, φ]``."""
-        return self.mean[:ROBOT_DIM]
-
-    @property
-    def robot_cov(self) -> Array:
-        """``P_rr``, the 3×3 pose covariance."""
-        return self.cov[:ROBOT_DIM, :ROBOT_DIM]
 
     @property
     def landmark_means(self) -> Array:

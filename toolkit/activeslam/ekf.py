@@ -12,7 +12,8 @@ right-invariant error coordinates of the invariant EKF, which stays consistent o
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,10 +21,10 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike
 
-from .belief import Belief, landmark_slice
+from .belief import Belief
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
-from .numerics import is_psd, is_symmetric, smallest_eigenvalue
+from .numerics import PSD_TOLERANCE, is_psd, smallest_eigenvalue
 from .options import integer, real_array
 
 ROBOT = slice(0, ROBOT_DIM)
@@ -70,37 +71,70 @@ def symmetrised(matrix: Array) -> Array:
     return 0.5 * (matrix + matrix.T)
 
 
-def checked_estimate(step: str, mean: Array, cov: Array, *, eigenvalues: bool = True) -> tuple[Array, Array]:
-    """``(mean, cov)`` if it is a valid estimate, else :class:`FilterError` naming ``step``.
+def block_diagonal(block: Array, count: int) -> Array:
+    """``count`` copies of the square ``block`` on the diagonal, zero elsewhere (as
+    ``np.kron(np.eye(count), block)`` of a block without negative entries)."""
+    k = block.shape[0]
+    full = np.zeros((count, k, count, k))
+    full[np.arange(count), :, np.arange(count), :] = block
+    return full.reshape(count * k, count * k)
 
-    ``eigenvalues=False`` checks finiteness alone: enough after a prediction, whose
-    ``F P Fᵀ + Q`` of a valid ``P`` is symmetric and positive semi-definite unless it overflows.
+
+def all_finite(array: Array) -> bool:
+    """Whether every entry of ``array`` is finite: its sum is unless one is not (or the sum
+    overflows, when the entries are checked one by one)."""
+    with np.errstate(all="ignore"):  # a sum of an infinity and its negative is NaN, as wanted
+        total = array.sum()
+    return math.isfinite(total) or bool(np.isfinite(array).all())
+
+
+def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
+    """What makes ``(mean, cov)`` an invalid estimate, or ``None`` if it is valid.
+
+    The checks of the filter's own outputs, cheap enough for every step: finiteness, and
+    with ``definite`` a Cholesky factorisation of ``cov`` lifted by
+    :data:`~activeslam.numerics.PSD_TOLERANCE` of its scale, which succeeds for every
+    covariance that :func:`~activeslam.numerics.is_psd` accepts with room to spare; only
+    when it fails is the eigen-decomposition asked. The covariance is symmetric by
+    construction (:func:`symmetrised`). ``definite=False`` checks finiteness alone:
+    enough after a prediction, whose ``F P Fᵀ + Q`` of a valid ``P`` is positive
+    semi-definite unless it overflows.
     """
-    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
-        raise FilterError(f"{step} would make the estimate not finite; the filter is unchanged")
-    if not eigenvalues:
-        return mean, cov
-    if not is_symmetric(cov):
-        raise FilterError(f"{step} would make the covariance not symmetric; the filter is unchanged")
-    if not is_psd(cov):
-        raise FilterError(
-            f"{step} would make the covariance not positive semi-definite (smallest eigenvalue "
-            f"{smallest_eigenvalue(cov):.3g}); the filter is unchanged"
-        )
-    return mean, cov
+    if not (all_finite(mean) and all_finite(cov)):
+        return "the estimate not finite"
+    if not definite or cov.shape[0] == 0:
+        return None
+    lifted = cov.copy()
+    lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
+    try:
+        np.linalg.cholesky(lifted)
+        return None
+    except np.linalg.LinAlgError:
+        pass
+    if is_psd(cov):
+        return None
+    return f"the covariance not positive semi-definite (smallest eigenvalue {smallest_eigenvalue(cov):.3g})"
 
 
 def observation_matrix(
-    sensor: SensorModel, pose: Array, landmarks: Array, slots: list[int], num_states: int
+    sensor: SensorModel, pose: Array, landmarks: Array, slots: Sequence[int], num_states: int
 ) -> Array:
     """Full ``H`` (``len(slots)·k × n``) of observing the landmarks in ``slots``."""
     h_robot, h_landmark = sensor.jacobians(pose, landmarks)
-    k = sensor.obs_dim
-    full = np.zeros((k * len(slots), num_states))
-    for row, slot in enumerate(slots):
-        rows = slice(k * row, k * (row + 1))
-        full[rows, ROBOT] = h_robot[row]
-        full[rows, landmark_slice(slot)] = h_landmark[row]
+    return observation_matrix_of(h_robot, h_landmark, slots, num_states)
+
+
+def observation_matrix_of(h_robot: Array, h_landmark: Array, slots: Sequence[int], num_states: int) -> Array:
+    """Full ``H`` from the per-landmark blocks ``h_robot`` (``(j, k, 3)``) and
+    ``h_landmark`` (``(j, k, 2)``) of the landmarks in ``slots``."""
+    j, k = h_robot.shape[:2]
+    full = np.zeros((k * j, num_states))
+    full[:, ROBOT] = h_robot.reshape(k * j, ROBOT_DIM)
+    rows = np.arange(k * j).reshape(j, k, 1)
+    columns = (
+        ROBOT_DIM + LANDMARK_DIM * np.asarray(slots, dtype=np.intp).reshape(j, 1, 1) + np.arange(LANDMARK_DIM)
+    )
+    full[rows, columns] = h_landmark
     return full
 
 
@@ -205,9 +239,18 @@ class SlamEKF:
 
     One step is :meth:`predict` with the applied control, then :meth:`update` with
     whatever landmarks were observed: known ones correct the estimate, new ones are added
-    from their observation at the updated pose, in ascending id order. Each runs on a fresh
-    filterpy filter of the current size and only its finished result replaces the
-    estimate, so a step that fails changes nothing.
+    from their observation at the updated pose, in ascending id order. Only a finished,
+    checked result replaces the estimate, so a step that fails changes nothing.
+
+    One filterpy ``ExtendedKalmanFilter`` does the filtering, built for the state's size
+    and built again only when landmarks join (filterpy fixes ``dim_x`` at construction:
+    its identity ``_I`` of the Joseph form is private, so a new size is a new filter). Each
+    step hands it the committed estimate (``x``, ``P``) and the step's matrices (``F``,
+    ``Q``), its public attributes, and reads back its result; filterpy replaces ``x`` and
+    ``P`` rather than writing into them, so the committed arrays stay as they were when a
+    step fails. What comes in is checked where it comes in (a :class:`Belief`, the
+    arguments of :meth:`predict` and :meth:`update`); the filter's own outputs only for
+    finiteness and, after an update, a Cholesky factorisation (:func:`invalidity`).
 
     ``settings`` chooses the measurement update (:class:`FilterSettings`; by default the
     standard EKF's). The prediction is the standard EKF's in every case: for motion that is
@@ -225,14 +268,40 @@ class SlamEKF:
         self.motion = motion
         self.sensor = sensor
         self.settings = FilterSettings() if settings is None else settings
-        self._mean = np.array(belief.mean, dtype=float)
-        self._cov = np.array(belief.cov, dtype=float)
-        self._landmark_ids = list(belief.landmark_ids)
+        self._kf: _MotionModelEKF | None = None
+        self._belief: Belief | None = None
+        self._landmark_ids: tuple[int, ...] = ()
+        self._slots: dict[int, int] = {}
+        mean, cov = np.array(belief.mean, dtype=float), np.array(belief.cov, dtype=float)
+        self._commit(mean, cov, belief.landmark_ids)
 
     @property
     def belief(self) -> Belief:
-        """The current estimate as an immutable :class:`Belief`."""
-        return Belief(self._mean, self._cov, tuple(self._landmark_ids))
+        """The current estimate as an immutable :class:`Belief` (one object until the next step)."""
+        if self._belief is None:
+            self._belief = Belief.trusted(self._mean, self._cov, self._landmark_ids)
+        return self._belief
+
+    def _commit(self, mean: Array, cov: Array, landmark_ids: tuple[int, ...]) -> None:
+        """Make ``(mean, cov)`` (the filter's own, fresh arrays) the estimate, read-only."""
+        mean.flags.writeable = False
+        cov.flags.writeable = False
+        self._mean, self._cov, self._belief = mean, cov, None
+        if landmark_ids is not self._landmark_ids:
+            self._landmark_ids = landmark_ids
+            self._slots = {landmark_id: slot for slot, landmark_id in enumerate(landmark_ids)}
+
+    def _filter(self) -> _MotionModelEKF:
+        """filterpy's filter of the estimate's size holding the estimate (built anew when
+        the size changed), with ``F`` the identity and ``Q`` zero outside the pose block."""
+        n = self._mean.shape[0]
+        if self._kf is None or self._kf.dim_x != n:
+            self._kf = _MotionModelEKF(self.motion, self._mean, self._cov)
+            self._kf.Q = np.zeros((n, n))
+        kf = self._kf
+        kf.x = self._mean[:, None]
+        kf.P = self._cov
+        return kf
 
     def predict(self, control: ArrayLike) -> None:
         """Time update with ``control``: eq. (5), ``P ← F1 P F1ᵀ + F2 Σ F2ᵀ``.
@@ -253,21 +322,26 @@ class SlamEKF:
             u = real_array("control", control, (self.motion.control_dim,))
         except ConfigurationError as exc:
             raise ControlError(str(exc)) from None
-        n = self._mean.shape[0]
+        self.predict_checked(u)
+
+    def predict_checked(self, u: Array) -> None:
+        """:meth:`predict` with a control already checked (a row of the problem's ``U`` or
+        a point of its box): what the closed loop calls every step."""
         with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
             f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
-            transition = np.eye(n)
+            kf = self._filter()
+            transition = np.eye(self._mean.shape[0])
             transition[ROBOT, ROBOT] = f1
-            process_noise = np.zeros((n, n))
-            process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
-            kf = _MotionModelEKF(self.motion, self._mean, self._cov)
             kf.F = transition
-            kf.Q = process_noise
+            kf.Q[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
             kf.predict(u=u)
             mean, cov = kf.x[:, 0], symmetrised(kf.P)
-        self._mean, self._cov = checked_estimate(
-            f"predict with control {u.tolist()}", mean, cov, eigenvalues=False
-        )
+        failure = invalidity(mean, cov, definite=False)
+        if failure is not None:
+            raise FilterError(
+                f"predict with control {u.tolist()} would make {failure}; the filter is unchanged"
+            )
+        self._commit(mean, cov, self._landmark_ids)
 
     def update(self, observations: Mapping[Any, ArrayLike]) -> None:
         """Measurement update with ``{landmark id: z}`` for the landmarks seen this step.
@@ -292,18 +366,31 @@ class SlamEKF:
             the filter is unchanged.
         """
         checked = self._checked(observations)
-        known = sorted(
-            (self._landmark_ids.index(i), z) for i, z in checked.items() if i in self._landmark_ids
-        )
-        new = sorted((i, z) for i, z in checked.items() if i not in self._landmark_ids)
+        ids = sorted(checked)
+        z = np.array([checked[i] for i in ids], dtype=float).reshape(len(ids), self.sensor.obs_dim)
+        self.update_checked(ids, z)
+
+    def update_checked(self, ids: Sequence[int], z: Array) -> None:
+        """:meth:`update` with observations already checked: ``ids`` ascending, distinct
+        and non-negative, ``z`` (``(len(ids), obs_dim)``) finite, as the closed loop
+        has them from the sensor every step."""
+        known = sorted((slot, row) for row, slot in enumerate(map(self._slots.get, ids)) if slot is not None)
+        new = [row for row, landmark_id in enumerate(ids) if landmark_id not in self._slots]
         mean, cov = self._mean, self._cov
         with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
             if known:
-                mean, cov = self._corrected([slot for slot, _ in known], np.stack([z for _, z in known]))
-            for _, z in new:
-                mean, cov = augmented(mean, cov, self.sensor, z)
-        mean, cov = checked_estimate(f"update with landmarks {sorted(checked)}", mean, cov)
-        self._mean, self._cov, self._landmark_ids = mean, cov, self._landmark_ids + [i for i, _ in new]
+                slots = [slot for slot, _ in known]
+                mean, cov = self._corrected(slots, z[[row for _, row in known]])
+            for row in new:
+                mean, cov = augmented(mean, cov, self.sensor, z[row])
+        if mean is self._mean:  # nothing seen: the estimate stands
+            return
+        failure = invalidity(mean, cov)
+        if failure is not None:
+            raise FilterError(
+                f"update with landmarks {list(ids)} would make {failure}; the filter is unchanged"
+            )
+        self._commit(mean, cov, self._landmark_ids + tuple(ids[row] for row in new))
 
     def _checked(self, observations: Mapping[Any, ArrayLike]) -> dict[int, Array]:
         """Validated copies of the observations, or :class:`ObservationError`."""
@@ -339,26 +426,26 @@ class SlamEKF:
 
     def _corrected(self, slots: list[int], z: Array) -> tuple[Array, Array]:
         """Mean and covariance after filterpy's EKF update (Joseph form) with the stacked
-        ``z`` of the known landmarks in ``slots``."""
+        ``z`` (``(len(slots), k)``) of the known landmarks in ``slots``."""
         k = self.sensor.obs_dim
         sensor = self.sensor
+        chosen = np.asarray(slots, dtype=np.intp)
 
         def landmarks(x: Array) -> Array:
-            return np.stack([x[landmark_slice(s), 0] for s in slots])
+            return x[ROBOT_DIM:, 0].reshape(-1, LANDMARK_DIM)[chosen]
 
         def jacobian(x: Array) -> Array:
-            h = observation_matrix(sensor, x[ROBOT, 0], landmarks(x), slots, x.shape[0])
-            broken = [
-                self._landmark_ids[s]
-                for r, s in enumerate(slots)
-                if not np.all(np.isfinite(h[k * r : k * (r + 1)]))
-            ]
-            if broken:
+            h_robot, h_landmark = sensor.jacobians(x[ROBOT, 0], landmarks(x))
+            if not (all_finite(h_robot) and all_finite(h_landmark)):
+                blocks = np.concatenate([h_robot, h_landmark], axis=-1).reshape(len(slots), -1)
+                broken = [
+                    self._landmark_ids[s] for s, row in zip(slots, blocks, strict=True) if not all_finite(row)
+                ]
                 raise FilterError(
                     f"update: the observation jacobian of landmarks {broken} is not finite (an estimate "
                     "at the robot's position?); the filter is unchanged"
                 )
-            return h
+            return observation_matrix_of(h_robot, h_landmark, slots, x.shape[0])
 
         def predicted(x: Array) -> Array:
             return sensor.observe(x[ROBOT, 0], landmarks(x)).reshape(-1, 1)
@@ -366,10 +453,10 @@ class SlamEKF:
         def residual(z_column: Array, z_predicted: Array) -> Array:
             return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(-1, 1)
 
-        noise = np.asarray(np.kron(np.eye(len(slots)), sensor.noise_cov), dtype=float)
+        noise = block_diagonal(sensor.noise_cov, len(slots))
         try:
             if self.settings.update == "standard":
-                kf = _MotionModelEKF(self.motion, self._mean, self._cov, dim_z=k * len(slots))
+                kf = self._filter()
                 kf.update(z.reshape(-1, 1), jacobian, predicted, R=noise, residual=residual)
                 mean, cov = kf.x[:, 0], kf.P
             else:

@@ -2,8 +2,8 @@
 
 One step (:class:`ClosedLoop`): the planner picks ``u_k`` from the belief at ``k``; the truth moves with
 ``u_k``; the sensor observes from the new true pose; the filter predicts with ``u_k`` and
-updates. Noise is drawn from the seed before the loop, the same whatever the planner
-does (common random numbers), so planners compare pair by pair on one seed.
+updates. Noise comes from the seed alone (:class:`RunNoise`), the same whatever the
+planner does (common random numbers), so planners compare pair by pair on one seed.
 
 What a run records of each step is up to its observers (:mod:`activeslam.observers`):
 the standard series of every run, and any the caller adds.
@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 
 from . import metrics
 from .belief import Belief
-from .ekf import SlamEKF
-from .errors import ConfigurationError, ControlError, FilterError
+from .ekf import SlamEKF, all_finite
+from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import Array
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
 from .planning import Planner, PlanResult, start_run
@@ -244,25 +244,40 @@ def checked_planner(planner: Any) -> Planner:
     return planner
 
 
-def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
-    """What the sensor reports from the true ``pose``: ``{id: z}`` for each visible landmark,
-    with ``noise`` (``(m, obs_dim)``) added when the scenario's truth is noisy."""
+def sensed(scenario: Scenario, pose: Array, noise: Array | None) -> tuple[list[int], Array]:
+    """What the sensor reports from the true ``pose``: the ids of the visible landmarks,
+    ascending, and their ``z`` (``(seen, obs_dim)``), with ``noise`` (``(m, obs_dim)``)
+    added, ``None`` when the scenario's truth is exact.
+
+    The sensor model's output is checked here, where it comes in: an
+    :class:`ObservationError` names a seen landmark whose ``z`` is not finite.
+    """
     sensor, landmarks = scenario.sensor, scenario.landmarks
     z = sensor.observe(pose, landmarks)
-    if scenario.truth_noise:
+    if z.shape != (landmarks.shape[0], sensor.obs_dim):
+        raise ObservationError(
+            f"sensor {sensor.name!r} observed {landmarks.shape[0]} landmarks as an array of shape "
+            f"{z.shape}, not ({landmarks.shape[0]}, {sensor.obs_dim})"
+        )
+    if noise is not None:
         z = z + noise
-    return {int(i): z[i] for i in np.flatnonzero(sensor.visible(pose, landmarks))}
+    seen = np.flatnonzero(sensor.visible(pose, landmarks))
+    z = z[seen]
+    if not all_finite(z):
+        landmark, row = next((i, row) for i, row in zip(seen, z, strict=True) if not all_finite(row))
+        raise ObservationError(f"observation of landmark {landmark} must be finite, got {row.tolist()}")
+    return seen.tolist(), z
 
 
 def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
     """The belief at ``k = 0`` of a run with ``seed``: what a planner sees first."""
-    _, sensor_noise = draw_noise(scenario, 0, seed)
-    return initial_filter(scenario, observations(scenario, scenario.pose, sensor_noise[0])).belief
+    first = RunNoise(scenario, 0, seed).sensor() if scenario.truth_noise else None
+    return initial_filter(scenario, *sensed(scenario, scenario.pose, first)).belief
 
 
-def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> SlamEKF:
+def initial_filter(scenario: Scenario, seen: list[int], z: Array) -> SlamEKF:
     """The filter at ``k = 0``: the scenario's ``[belief]`` exactly, or else the true pose
-    with ``pose_std`` and the landmarks of ``first_observations`` added."""
+    with ``pose_std`` and the landmarks ``seen`` added from their first observations ``z``."""
     if scenario.belief is not None:
         return SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
     ekf = SlamEKF(
@@ -271,24 +286,41 @@ def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> 
         scenario.sensor,
         scenario.filter,
     )
-    ekf.update(first_observations)
+    ekf.update_checked(seen, z)
     return ekf
 
 
-def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
+class RunNoise:
     """The run's noise, fixed by the seed alone: common random numbers for every planner.
 
-    Returns process noise ``(steps, noise_dim)`` and sensor noise ``(steps + 1, m,
-    obs_dim)`` for every landmark at every step, seen or not.
+    The process noise of every step is drawn at once, ``(steps, noise_dim)``: no more than
+    the controls the run records. The sensor noise, ``(m, obs_dim)`` for every landmark at
+    every step, seen or not, is drawn step by step as it is used (:meth:`sensor`), so a
+    run of many steps in a large world never holds it whole; the numbers are those of
+    drawing ``(steps + 1, m, obs_dim)`` at once, in the same order from the same stream.
     """
-    motion, sensor = scenario.motion, scenario.sensor
-    process_rng, sensor_rng = run_stream(seed, PROCESS_STREAM), run_stream(seed, SENSOR_STREAM)
-    process = process_rng.standard_normal((steps, motion.noise_dim)) @ noise_factor(motion.noise_cov).T
-    sensed = (
-        sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
-        @ noise_factor(sensor.noise_cov).T
-    )
-    return process, sensed
+
+    def __init__(self, scenario: Scenario, steps: int, seed: int) -> None:
+        motion, sensor = scenario.motion, scenario.sensor
+        self.process = (
+            run_stream(seed, PROCESS_STREAM).standard_normal((steps, motion.noise_dim))
+            @ noise_factor(motion.noise_cov).T
+        )
+        """``(steps, noise_dim)`` the process noise of each step."""
+        self._sensor_rng = run_stream(seed, SENSOR_STREAM)
+        self._sensor_factor = noise_factor(sensor.noise_cov).T
+        self._sensor_shape = (scenario.num_landmarks, sensor.obs_dim)
+
+    def sensor(self) -> Array:
+        """``(m, obs_dim)`` the sensor noise of the next step (``k = 0`` first)."""
+        return np.asarray(self._sensor_rng.standard_normal(self._sensor_shape) @ self._sensor_factor)
+
+
+def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
+    """The whole noise of a run of ``steps`` with ``seed`` at once (:class:`RunNoise`):
+    process noise ``(steps, noise_dim)`` and sensor noise ``(steps + 1, m, obs_dim)``."""
+    noise = RunNoise(scenario, steps, seed)
+    return noise.process, np.array([noise.sensor() for _ in range(steps + 1)])
 
 
 def run_stream(seed: int, stream: int) -> np.random.Generator:
@@ -368,10 +400,10 @@ class ClosedLoop:
         self._rows: dict[tuple[float, ...], int] = {}
         for row, control in enumerate(self.problem.controls.tolist()):
             self._rows.setdefault(tuple(control), row)
-        self._process_noise, self._sensor_noise = draw_noise(scenario, horizon, seed)
+        self._noise = RunNoise(scenario, horizon, seed)
         self._truth = scenario.pose.copy()
         with at_step(0):
-            self._ekf = initial_filter(scenario, observations(scenario, self._truth, self._sensor_noise[0]))
+            self._ekf = initial_filter(scenario, *sensed(scenario, self._truth, self._sensor_noise()))
         self._controls: list[Array] = []
         self._indices: list[int] = []
         self._seconds: list[float] = []
@@ -440,11 +472,11 @@ class ClosedLoop:
         scenario = self.scenario
         k = self.k
         try:
-            noise = self._process_noise[k] if scenario.truth_noise else None
+            noise = self._noise.process[k] if scenario.truth_noise else None
             previous, self._truth = self._truth, scenario.motion.step(self._truth, u, noise)
             with at_step(k + 1):
-                self._ekf.predict(u)
-                self._ekf.update(observations(scenario, self._truth, self._sensor_noise[k + 1]))
+                self._ekf.predict_checked(u)
+                self._ekf.update_checked(*sensed(scenario, self._truth, self._sensor_noise()))
         except BaseException as exc:
             self._ended = f"step {k + 1} failed: {exc}"
             raise
@@ -517,6 +549,10 @@ class ClosedLoop:
     def _where(self) -> str:
         """Where a control must lie, for an error message."""
         return "U" if self.problem.box is None else "U nor in its box [controls] lower/upper"
+
+    def _sensor_noise(self) -> Array | None:
+        """The sensor noise of the next step, ``None`` when the truth is exact (then none is drawn)."""
+        return self._noise.sensor() if self.scenario.truth_noise else None
 
     def _record(self) -> Step:
         """Show every observer the run at :attr:`k`."""
