@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -144,6 +145,11 @@ class Belief:
         belief = cls.__new__(cls)
         belief._freeze(mean, cov, landmark_ids)
         return belief
+
+    @cached_property
+    def trace(self) -> float:
+        """``trace(P)`` (computed once: every step's series and metrics ask for it)."""
+        return float(np.trace(self.cov))
 
     @property
     def num_states(self) -> int:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .belief import Belief
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
@@ -80,12 +80,12 @@ def block_diagonal(block: Array, count: int) -> Array:
     return full.reshape(count * k, count * k)
 
 
-def all_finite(array: Array) -> bool:
-    """Whether every entry of ``array`` is finite: its sum is unless one is not (or the sum
-    overflows, when the entries are checked one by one)."""
+def all_finite(*arrays: Array) -> bool:
+    """Whether every entry of ``arrays`` is finite: the sum of their sums is unless one is
+    not (or the sum overflows, when the entries are checked one by one)."""
     with np.errstate(all="ignore"):  # a sum of an infinity and its negative is NaN, as wanted
-        total = array.sum()
-    return math.isfinite(total) or bool(np.isfinite(array).all())
+        total = sum(float(array.sum()) for array in arrays)
+    return math.isfinite(total) or all(bool(np.isfinite(array).all()) for array in arrays)
 
 
 def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
@@ -93,14 +93,14 @@ def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
 
     The checks of the filter's own outputs, cheap enough for every step: finiteness, and
     with ``definite`` a Cholesky factorisation of ``cov`` lifted by
-    :data:`~activeslam.numerics.PSD_TOLERANCE` of its scale, which succeeds for every
-    covariance that :func:`~activeslam.numerics.is_psd` accepts with room to spare; only
-    when it fails is the eigen-decomposition asked. The covariance is symmetric by
+    :data:`~activeslam.numerics.PSD_TOLERANCE` of its scale, which succeeds only for a
+    covariance that :func:`~activeslam.numerics.is_psd` accepts (up to round-off); only
+    when it fails does ``is_psd``'s eigen-decomposition decide. The covariance is symmetric by
     construction (:func:`symmetrised`). ``definite=False`` checks finiteness alone:
     enough after a prediction, whose ``F P Fᵀ + Q`` of a valid ``P`` is positive
     semi-definite unless it overflows.
     """
-    if not (all_finite(mean) and all_finite(cov)):
+    if not all_finite(mean, cov):
         return "the estimate not finite"
     if not definite or cov.shape[0] == 0:
         return None
@@ -116,26 +116,35 @@ def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
     return f"the covariance not positive semi-definite (smallest eigenvalue {smallest_eigenvalue(cov):.3g})"
 
 
+Layout = tuple[NDArray[np.intp], NDArray[np.intp]]
+"""Where the landmark blocks of an observation matrix ``H`` go: its rows and columns (:func:`h_layout`)."""
+
+
 def observation_matrix(
     sensor: SensorModel, pose: Array, landmarks: Array, slots: Sequence[int], num_states: int
 ) -> Array:
     """Full ``H`` (``len(slots)·k × n``) of observing the landmarks in ``slots``."""
     h_robot, h_landmark = sensor.jacobians(pose, landmarks)
-    return observation_matrix_of(h_robot, h_landmark, slots, num_states)
+    return observation_matrix_of(h_robot, h_landmark, h_layout(slots, sensor.obs_dim), num_states)
 
 
-def observation_matrix_of(h_robot: Array, h_landmark: Array, slots: Sequence[int], num_states: int) -> Array:
+def observation_matrix_of(h_robot: Array, h_landmark: Array, layout: Layout, num_states: int) -> Array:
     """Full ``H`` from the per-landmark blocks ``h_robot`` (``(j, k, 3)``) and
-    ``h_landmark`` (``(j, k, 2)``) of the landmarks in ``slots``."""
+    ``h_landmark`` (``(j, k, 2)``), the latter placed by ``layout`` (:func:`h_layout`)."""
     j, k = h_robot.shape[:2]
     full = np.zeros((k * j, num_states))
     full[:, ROBOT] = h_robot.reshape(k * j, ROBOT_DIM)
-    rows = np.arange(k * j).reshape(j, k, 1)
-    columns = (
-        ROBOT_DIM + LANDMARK_DIM * np.asarray(slots, dtype=np.intp).reshape(j, 1, 1) + np.arange(LANDMARK_DIM)
-    )
-    full[rows, columns] = h_landmark
+    full[layout] = h_landmark
     return full
+
+
+def h_layout(slots: Sequence[int], obs_dim: int) -> Layout:
+    """The rows (``(j, k, 1)``) and columns (``(j, 1, 2)``) of ``H`` that hold the landmark
+    blocks of observations of the landmarks in ``slots``: ``H[rows, columns] = h_landmark``."""
+    j = len(slots)
+    rows = np.arange(obs_dim * j).reshape(j, obs_dim, 1)
+    first = ROBOT_DIM + LANDMARK_DIM * np.asarray(slots, dtype=np.intp).reshape(j, 1, 1)
+    return rows, first + np.arange(LANDMARK_DIM)
 
 
 def augmented(mean: Array, cov: Array, sensor: SensorModel, z: Array) -> tuple[Array, Array]:
@@ -269,6 +278,8 @@ class SlamEKF:
         self.sensor = sensor
         self.settings = FilterSettings() if settings is None else settings
         self._kf: _MotionModelEKF | None = None
+        self._transition, self._process_noise = np.eye(0), np.zeros((0, 0))
+        self._observed: tuple[tuple[int, ...], Array, Layout] | None = None
         self._belief: Belief | None = None
         self._landmark_ids: tuple[int, ...] = ()
         self._slots: dict[int, int] = {}
@@ -292,12 +303,12 @@ class SlamEKF:
             self._slots = {landmark_id: slot for slot, landmark_id in enumerate(landmark_ids)}
 
     def _filter(self) -> _MotionModelEKF:
-        """filterpy's filter of the estimate's size holding the estimate (built anew when
-        the size changed), with ``F`` the identity and ``Q`` zero outside the pose block."""
+        """filterpy's filter of the estimate's size holding the estimate (built anew, with
+        the prediction's ``F`` and ``Q`` of that size, when the size changed)."""
         n = self._mean.shape[0]
         if self._kf is None or self._kf.dim_x != n:
             self._kf = _MotionModelEKF(self.motion, self._mean, self._cov)
-            self._kf.Q = np.zeros((n, n))
+            self._transition, self._process_noise = np.eye(n), np.zeros((n, n))
         kf = self._kf
         kf.x = self._mean[:, None]
         kf.P = self._cov
@@ -330,10 +341,9 @@ class SlamEKF:
         with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
             f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
             kf = self._filter()
-            transition = np.eye(self._mean.shape[0])
-            transition[ROBOT, ROBOT] = f1
-            kf.F = transition
-            kf.Q[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T
+            self._transition[ROBOT, ROBOT] = f1  # the identity elsewhere
+            self._process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T  # zero elsewhere
+            kf.F, kf.Q = self._transition, self._process_noise
             kf.predict(u=u)
             mean, cov = kf.x[:, 0], symmetrised(kf.P)
         failure = invalidity(mean, cov, definite=False)
@@ -436,7 +446,7 @@ class SlamEKF:
 
         def jacobian(x: Array) -> Array:
             h_robot, h_landmark = sensor.jacobians(x[ROBOT, 0], landmarks(x))
-            if not (all_finite(h_robot) and all_finite(h_landmark)):
+            if not all_finite(h_robot, h_landmark):
                 blocks = np.concatenate([h_robot, h_landmark], axis=-1).reshape(len(slots), -1)
                 broken = [
                     self._landmark_ids[s] for s, row in zip(slots, blocks, strict=True) if not all_finite(row)
@@ -445,7 +455,7 @@ class SlamEKF:
                     f"update: the observation jacobian of landmarks {broken} is not finite (an estimate "
                     "at the robot's position?); the filter is unchanged"
                 )
-            return observation_matrix_of(h_robot, h_landmark, slots, x.shape[0])
+            return observation_matrix_of(h_robot, h_landmark, layout, x.shape[0])
 
         def predicted(x: Array) -> Array:
             return sensor.observe(x[ROBOT, 0], landmarks(x)).reshape(-1, 1)
@@ -453,7 +463,7 @@ class SlamEKF:
         def residual(z_column: Array, z_predicted: Array) -> Array:
             return sensor.residual(z_column.reshape(-1, k), z_predicted.reshape(-1, k)).reshape(-1, 1)
 
-        noise = block_diagonal(sensor.noise_cov, len(slots))
+        noise, layout = self._observation_layout(slots)
         try:
             if self.settings.update == "standard":
                 kf = self._filter()
@@ -467,6 +477,16 @@ class SlamEKF:
             ) from None
         mean[2] = wrap_angle(mean[2])
         return mean, symmetrised(cov)
+
+    def _observation_layout(self, slots: list[int]) -> tuple[Array, Layout]:
+        """For observations of the landmarks in ``slots``: ``R`` of all (block diagonal),
+        and the rows and columns of ``H`` that hold their landmark blocks; kept for the
+        next step, which mostly observes the same landmarks."""
+        key = tuple(slots)
+        if self._observed is None or self._observed[0] != key:
+            noise = block_diagonal(self.sensor.noise_cov, len(slots))
+            self._observed = (key, noise, h_layout(slots, self.sensor.obs_dim))
+        return self._observed[1], self._observed[2]
 
     def _iterated(
         self,

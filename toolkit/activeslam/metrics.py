@@ -49,7 +49,7 @@ def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float
     """``trace(P)`` plus ``2 · prior_std²`` for each of the world's ``landmarks`` that
     ``belief`` has not mapped: the trace over the robot and every landmark of the world."""
     unmapped = landmarks - len(belief.landmark_ids)
-    return float(np.trace(belief.cov)) + LANDMARK_DIM * prior_std**2 * unmapped
+    return belief.trace + LANDMARK_DIM * prior_std**2 * unmapped
 
 
 def world_error(belief: Belief, truth: Array, prior_std: float) -> float:

@@ -148,7 +148,7 @@ class Traces(PerStep):
     name = "trace"
 
     def value(self, step: Step) -> float:
-        return float(np.trace(step.belief.cov))
+        return step.belief.trace
 
 
 class StateCounts(PerStep):

@@ -14,8 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
@@ -328,13 +327,20 @@ def run_stream(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
 
 
-@contextmanager
-def at_step(k: int) -> Iterator[None]:
-    """Prefix a :class:`FilterError` raised inside with ``step k:``."""
-    try:
-        yield
-    except FilterError as exc:
-        raise FilterError(f"step {k}: {exc}") from None
+class AtStep:
+    """Prefix a :class:`FilterError` raised inside with ``step k:`` (a class: entered every step)."""
+
+    __slots__ = ("k",)
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+
+    def __enter__(self) -> None:
+        """Nothing to do."""
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, _: Any) -> None:
+        if isinstance(error, FilterError):
+            raise FilterError(f"step {self.k}: {error}") from None
 
 
 class ClosedLoop:
@@ -402,7 +408,7 @@ class ClosedLoop:
             self._rows.setdefault(tuple(control), row)
         self._noise = RunNoise(scenario, horizon, seed)
         self._truth = scenario.pose.copy()
-        with at_step(0):
+        with AtStep(0):
             self._ekf = initial_filter(scenario, *sensed(scenario, self._truth, self._sensor_noise()))
         self._controls: list[Array] = []
         self._indices: list[int] = []
@@ -474,7 +480,7 @@ class ClosedLoop:
         try:
             noise = self._noise.process[k] if scenario.truth_noise else None
             previous, self._truth = self._truth, scenario.motion.step(self._truth, u, noise)
-            with at_step(k + 1):
+            with AtStep(k + 1):
                 self._ekf.predict_checked(u)
                 self._ekf.update_checked(*sensed(scenario, self._truth, self._sensor_noise()))
         except BaseException as exc:
@@ -484,7 +490,7 @@ class ClosedLoop:
         self._indices.append(index)
         self._seconds.append(float(seconds))
         self._nodes.append(int(nodes))
-        self._distance += float(np.hypot(*(self._truth[:2] - previous[:2])))
+        self._distance += float(np.hypot(self._truth[0] - previous[0], self._truth[1] - previous[1]))
         self.k = k + 1
         if scenario.max_distance is not None and self._distance >= scenario.max_distance:
             self._ended = f"max_distance {scenario.max_distance:g} m travelled"
