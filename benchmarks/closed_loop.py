@@ -12,7 +12,8 @@ Three measurements, ratios beside the times:
    checks, a Python loop over the visible landmarks; greedy as a one-step search over
    ``U`` with the same loop), taking turns in one run. Each side runs in a fresh child
    process: one short run to warm up, then ``--repeats`` runs of ``--steps`` steps, the
-   median time per step reported. The lean loop has no counterpart of ``hybrid``'s
+   median time per step reported (the child's CPU time, which a loaded machine disturbs
+   less than the wall clock). The lean loop has no counterpart of ``hybrid``'s
    three-step search and is left out there.
 2. **Wall time of the studies as a user runs them**: ``activeslam table1 --seeds 20`` and
    ``activeslam sweep exploration --workers 2`` with each checkout's command, alternating
@@ -159,12 +160,12 @@ def child_steps(side: str, scenario_name: str, planner: str, steps: int, repeats
     scenario = slam.load_scenario(scenario_name)
 
     def once(length: int) -> float:
-        started = time.perf_counter()
+        started = time.process_time()
         if side == "kit":
             slam.simulate(scenario, slam.get_planner(planner, **PLANNERS[planner]), steps=length, seed=0)
         else:
             lean_run(scenario, planner, length, 0)
-        return (time.perf_counter() - started) / length
+        return (time.process_time() - started) / length
 
     once(5)
     times = [once(steps) for _ in range(repeats)]

@@ -82,9 +82,11 @@ def block_diagonal(block: Array, count: int) -> Array:
 
 def all_finite(*arrays: Array) -> bool:
     """Whether every entry of ``arrays`` is finite: the sum of their sums is unless one is
-    not (or the sum overflows, when the entries are checked one by one)."""
-    with np.errstate(all="ignore"):  # a sum of an infinity and its negative is NaN, as wanted
-        total = sum(float(array.sum()) for array in arrays)
+    not (or the sum overflows, when the entries are checked one by one). Called under
+    ``np.errstate(all="ignore")``: the sum of an infinity and its negative is NaN, as wanted."""
+    total = 0.0
+    for array in arrays:
+        total += float(array.sum())
     return math.isfinite(total) or all(bool(np.isfinite(array).all()) for array in arrays)
 
 
@@ -100,17 +102,18 @@ def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
     enough after a prediction, whose ``F P Fᵀ + Q`` of a valid ``P`` is positive
     semi-definite unless it overflows.
     """
-    if not all_finite(mean, cov):
-        return "the estimate not finite"
-    if not definite or cov.shape[0] == 0:
-        return None
-    lifted = cov.copy()
-    lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
-    try:
-        np.linalg.cholesky(lifted)
-        return None
-    except np.linalg.LinAlgError:
-        pass
+    with np.errstate(all="ignore"):
+        if not all_finite(mean, cov):
+            return "the estimate not finite"
+        if not definite or cov.shape[0] == 0:
+            return None
+        lifted = cov.copy()
+        lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
+        try:
+            np.linalg.cholesky(lifted)
+            return None
+        except np.linalg.LinAlgError:
+            pass
     if is_psd(cov):
         return None
     return f"the covariance not positive semi-definite (smallest eigenvalue {smallest_eigenvalue(cov):.3g})"

@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from . import metrics
 from .belief import Belief
-from .ekf import SlamEKF, all_finite
+from .ekf import SlamEKF
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import Array
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
@@ -262,8 +262,9 @@ def sensed(scenario: Scenario, pose: Array, noise: Array | None) -> tuple[list[i
         z = z + noise
     seen = np.flatnonzero(sensor.visible(pose, landmarks))
     z = z[seen]
-    if not all_finite(z):
-        landmark, row = next((i, row) for i, row in zip(seen, z, strict=True) if not all_finite(row))
+    finite = np.isfinite(z).all(axis=1)
+    if not finite.all():
+        landmark, row = seen[~finite][0], z[~finite][0]
         raise ObservationError(f"observation of landmark {landmark} must be finite, got {row.tolist()}")
     return seen.tolist(), z
 
