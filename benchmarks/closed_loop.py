@@ -180,10 +180,23 @@ def child_memory(steps: int) -> dict[str, Any]:
     return {"peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
+def environment_for(python: str) -> dict[str, str]:
+    """The environment of a child of ``python``: this one's, but an interpreter other than
+    this one (the baseline's) does not see this one's ``PYTHONPATH`` (which may point at a
+    snapshot of this checkout, so that edits made while the benchmark runs do not leak in)."""
+    if python == sys.executable:
+        return dict(os.environ)
+    return {name: value for name, value in os.environ.items() if name != "PYTHONPATH"}
+
+
 def in_child(python: str, *arguments: str) -> dict[str, Any]:
     """Run this file's child mode with ``python``; its JSON answer."""
     done = subprocess.run(
-        [python, str(HERE), "--child", *arguments], capture_output=True, text=True, check=False
+        [python, str(HERE), "--child", *arguments],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=environment_for(python),
     )
     if done.returncode != 0:
         raise RuntimeError(f"child {arguments} of {python} failed:\n{done.stderr}")
@@ -251,7 +264,10 @@ def study_times(python: str, baseline: str | None, repeats: int) -> list[dict[st
                 try:
                     started = time.perf_counter()
                     subprocess.run(
-                        [*command_of(interpreter), *arguments(out)], check=True, capture_output=True
+                        [*command_of(interpreter), *arguments(out)],
+                        check=True,
+                        capture_output=True,
+                        env=environment_for(interpreter),
                     )
                     times[side].append(time.perf_counter() - started)
                 finally:
