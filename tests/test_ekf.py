@@ -20,8 +20,10 @@ from activeslam import (
     ObservationError,
     SlamEKF,
     get_motion_model,
+    get_planner,
     get_sensor_model,
     load_scenario,
+    simulate,
 )
 from activeslam.belief import landmark_slice
 from activeslam.ekf import UPDATES, FilterSettings, invariant_frame, invariant_retraction
@@ -372,3 +374,21 @@ def test_the_invariant_frame_and_its_retraction():
 def test_bad_filter_settings_name_the_field(fields, message):
     with pytest.raises(ConfigurationError, match=message):
         FilterSettings(**fields)
+
+
+def test_one_filterpy_filter_serves_every_step_of_a_size(monkeypatch):
+    """filterpy's filter is built when the state's size changes (landmarks join), not every
+    step: a run of paper-7, whose landmarks all join the pose at the first update (an
+    augmentation, no filtering), builds one, of the 17 states, however long it runs."""
+    built: list[int] = []
+    construct = ExtendedKalmanFilter.__init__
+
+    def counting(self, dim_x, dim_z, dim_u=0):
+        built.append(dim_x)
+        construct(self, dim_x, dim_z, dim_u)
+
+    monkeypatch.setattr(ExtendedKalmanFilter, "__init__", counting)
+    scenario = load_scenario("paper-7")
+    run = simulate(scenario, get_planner("circular"), steps=25, seed=0)
+    assert run.states[-1] == 17
+    assert built == [17]

@@ -1,8 +1,9 @@
 """EKF-SLAM on filterpy's ``ExtendedKalmanFilter`` with an augmented landmark state.
 
 filterpy keeps column vectors and a fixed ``dim_x``; :class:`SlamEKF` keeps the estimate
-itself and runs every step on a fresh ``ExtendedKalmanFilter`` of the current size, through
-filterpy's public interface only. Its public face is the frozen :class:`Belief`.
+itself and runs every step on one ``ExtendedKalmanFilter`` of the current size, built again
+only when landmarks join the state, through filterpy's public interface only. Its public
+face is the frozen :class:`Belief`.
 
 The measurement update is one of :data:`UPDATES` (``[filter] update`` of a scenario): the
 standard EKF's by default, or an iterated one, in the state's own coordinates or in the
@@ -90,30 +91,37 @@ def all_finite(*arrays: Array) -> bool:
     return math.isfinite(total) or all(bool(np.isfinite(array).all()) for array in arrays)
 
 
+def factorises(matrix: Array) -> bool:
+    """Whether the Cholesky factorisation of ``matrix`` succeeds (it is positive definite)."""
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
     """What makes ``(mean, cov)`` an invalid estimate, or ``None`` if it is valid.
 
     The checks of the filter's own outputs, cheap enough for every step: finiteness, and
-    with ``definite`` a Cholesky factorisation of ``cov`` lifted by
-    :data:`~activeslam.numerics.PSD_TOLERANCE` of its scale, which succeeds only for a
-    covariance that :func:`~activeslam.numerics.is_psd` accepts (up to round-off); only
-    when it fails does ``is_psd``'s eigen-decomposition decide. The covariance is symmetric by
-    construction (:func:`symmetrised`). ``definite=False`` checks finiteness alone:
+    with ``definite`` a Cholesky factorisation of ``cov`` (positive definite: valid), else
+    of ``cov`` lifted by :data:`~activeslam.numerics.PSD_TOLERANCE` of its scale, which
+    succeeds only for a covariance that :func:`~activeslam.numerics.is_psd` accepts (up to
+    round-off); only when both fail does ``is_psd``'s eigen-decomposition decide. The
+    covariance is symmetric by construction (:func:`symmetrised`). ``definite=False``
+    checks finiteness alone:
     enough after a prediction, whose ``F P Fᵀ + Q`` of a valid ``P`` is positive
     semi-definite unless it overflows.
     """
     with np.errstate(all="ignore"):
         if not all_finite(mean, cov):
             return "the estimate not finite"
-        if not definite or cov.shape[0] == 0:
+        if not definite or cov.shape[0] == 0 or factorises(cov):
             return None
         lifted = cov.copy()
         lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
-        try:
-            np.linalg.cholesky(lifted)
+        if factorises(lifted):
             return None
-        except np.linalg.LinAlgError:
-            pass
     if is_psd(cov):
         return None
     return f"the covariance not positive semi-definite (smallest eigenvalue {smallest_eigenvalue(cov):.3g})"
