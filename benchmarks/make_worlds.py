@@ -1,10 +1,13 @@
 """Write the built-in benchmark worlds ``world-35``, ``random-20m``, ``grid-100`` and ``em-40``.
 
-    python benchmarks/make_worlds.py OUTPUT_FOLDER
+    python benchmarks/make_worlds.py OUTPUT_FOLDER [--held-out]
 
 The landmark coordinates are drawn once from the fixed seeds below and written into the
 TOML files, so the worlds never change with numpy's generators; this script records how
-they were made (docs/scenarios.md, "Benchmark worlds").
+they were made (docs/scenarios.md, "Benchmark worlds"). With ``--held-out`` it writes the
+same four settings with landmarks drawn from other seeds (each seed plus
+:data:`HELD_OUT_OFFSET`), as ``world-35-held-out.toml`` and so on: worlds on which a
+planner's defaults can be checked without having been chosen on them.
 """
 
 from __future__ import annotations
@@ -176,20 +179,33 @@ prior_std = 1.2                # m: EM-exploration's sigma_0 of a virtual landma
 """
 
 
-def write_worlds(folder: Path) -> None:
-    """Write the four worlds' TOML files into ``folder``."""
+HELD_OUT_OFFSET = 1000
+"""Added to each world's seed for its held-out variant."""
+
+
+def write_worlds(folder: Path, held_out: bool = False) -> None:
+    """Write the four worlds' TOML files into ``folder`` (their held-out variants, with
+    landmarks from the seeds plus :data:`HELD_OUT_OFFSET` and names ending ``-held-out``)."""
+    offset, suffix = (HELD_OUT_OFFSET, "-held-out") if held_out else (0, "")
     worlds = {
-        "world-35": WORLD_35.format(positions=positions(scattered(35, 35, 0.0, 100.0, (5.0, 5.0)))),
-        "random-20m": RANDOM_20M.format(positions=positions(scattered(20, 40, 0.0, 80.0, (40.0, 40.0)))),
-        "grid-100": GRID_100.format(positions=positions(jittered_grid(100, 10, 6.0, 1.5))),
-        "em-40": EM_40.format(positions=positions(scattered(40, 20, 0.0, 40.0, (30.0, 20.0)))),
+        "world-35": WORLD_35.format(positions=positions(scattered(35 + offset, 35, 0.0, 100.0, (5.0, 5.0)))),
+        "random-20m": RANDOM_20M.format(
+            positions=positions(scattered(20 + offset, 40, 0.0, 80.0, (40.0, 40.0)))
+        ),
+        "grid-100": GRID_100.format(positions=positions(jittered_grid(100 + offset, 10, 6.0, 1.5))),
+        "em-40": EM_40.format(positions=positions(scattered(40 + offset, 20, 0.0, 40.0, (30.0, 20.0)))),
     }
+    note = (
+        f"# held-out variant: landmarks drawn from the seed below plus {HELD_OUT_OFFSET}\n"
+        if held_out
+        else ""
+    )
     for name, text in worlds.items():
-        (folder / f"{name}.toml").write_text(text)
+        (folder / f"{name}{suffix}.toml").write_text(note + text)
 
 
 def main() -> int:
-    write_worlds(Path(sys.argv[1]))
+    write_worlds(Path(sys.argv[1]), held_out="--held-out" in sys.argv[2:])
     return 0
 
 

@@ -1,5 +1,6 @@
-"""The ``active`` planner: its goals, its charged objective and its re-planning, each
-against a case worked by hand; its batched scoring against one rollout per path."""
+"""The ``active`` planner: its goals, its charged objective, its modes and its re-planning,
+each against a case worked by hand; its batched scoring against one rollout per path; its
+exploring decisions against ``explore``'s."""
 
 from __future__ import annotations
 
@@ -9,7 +10,15 @@ import math
 import numpy as np
 import pytest
 
-from activeslam import ConfigurationError, get_motion_model, get_objective, get_planner, get_sensor_model
+from activeslam import (
+    ConfigurationError,
+    get_motion_model,
+    get_objective,
+    get_planner,
+    get_sensor_model,
+    load_scenario,
+    simulate,
+)
 from activeslam.belief import Belief
 from activeslam.cli import main
 from activeslam.geometry import with_virtual_landmarks
@@ -19,10 +28,10 @@ from activeslam.sweepfile import load_sweep
 from activeslam_plugins.active import (
     RobotCharged,
     expected_landmarks,
-    frontier_goals,
     revisit_goals,
     single_view_error,
     steered_path,
+    steps_to_view,
 )
 from activeslam_plugins.planners import VirtualGrid
 from activeslam_plugins.routes import steer
@@ -47,7 +56,11 @@ def problem(bounds=((0.0, 0.0), (20.0, 20.0)), **sensor) -> PlanningProblem:
         ({"replan_every": 0}, "replan_every must be at least 1"),
         ({"path_length": 4, "replan_every": 5}, r"replan_every must be at most path_length \(4\), got 5"),
         ({"replan_growth": 0.5}, "replan_growth must be at least 1"),
-        ({"frontier_goals": -1}, "frontier_goals must be at least 0"),
+        (
+            {"path_length": 30, "max_path_length": 25},
+            r"max_path_length must be at least path_length \(30\), got 25",
+        ),
+        ({"coverage_margin": -1.0}, "coverage_margin must be at least 0"),
         ({"revisit_goals": 2.5}, "revisit_goals must be an integer"),
         ({"robot_charge": "yes"}, "robot_charge must be true or false"),
         ({"lever": -1.0}, "lever must be at least 0"),
@@ -59,17 +72,6 @@ def test_bad_options_are_one_line_errors(options, message):
     with pytest.raises(ConfigurationError, match=message) as caught:
         get_planner("active", **options)
     assert "\n" not in str(caught.value)
-
-
-def test_frontier_goals_are_the_nearest_point_of_each_sector():
-    points = np.array(
-        [[3.0, 0.5], [1.0, 0.2], [-1.0, 2.0], [-5.0, 0.1], [-0.5, -4.0], [0.5, -1.0], [2.0, -3.0]]
-    )
-    # four sectors from -π: [-π, -π/2) holds (-0.5, -4); [-π/2, 0) (0.5, -1) and (2, -3);
-    # [0, π/2) (3, 0.5) and (1, 0.2); [π/2, π) (-1, 2) and (-5, 0.1); nearest first
-    goals = frontier_goals(points + 1.0, np.ones(2), 4)
-    np.testing.assert_array_equal(goals, np.array([[1.0, 0.2], [0.5, -1.0], [-1.0, 2.0], [-0.5, -4.0]]) + 1.0)
-    assert frontier_goals(points[:0], np.zeros(2), 4).shape == (0, 2)
 
 
 def test_revisit_goals_are_the_best_mapped_landmarks_then_the_nearest():
@@ -110,43 +112,72 @@ def test_a_steered_path_is_steer_from_each_predicted_pose():
         pose = the_problem.motion.step(pose, TURNS[index])
 
 
+def test_a_goal_comes_into_view_when_the_steered_path_reaches_the_sensors_range():
+    the_problem = problem()  # max_range 4 m; straight on at 1 m/s from the origin
+    pose, goal = np.array([0.0, 0.0, 0.0]), np.array([10.0, 0.0])
+    assert steps_to_view(the_problem, pose, goal, 20) == 6  # at x = 6 the goal is 4 m away
+    assert steps_to_view(the_problem, pose, goal, 3) == 3  # not within the cap
+    planner = get_planner("active", path_length=4, max_path_length=20, replan_every=2)
+    assert planner.horizon_to(the_problem, Belief.for_robot(pose, np.eye(3)), goal[None, :]) == 6
+    near = np.array([[3.0, 0.0]])  # in view at once: the least length
+    assert planner.horizon_to(the_problem, Belief.for_robot(pose, np.eye(3)), near) == 4
+
+
+def relocalising(planner, the_problem: PlanningProblem, sigma: float = 1.0) -> Belief:
+    """After a first (exploring) decision from a confident pose, a belief ``sigma`` [m]
+    uncertain with one landmark known to 0.1 m, 49 steps left."""
+    planner.plan(Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.01 * np.eye(3)), 50, the_problem)
+    cov = np.diag([sigma**2 / 2, sigma**2 / 2, 0.01, 0.005, 0.005])
+    return Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
+
+
 def test_it_follows_the_chosen_path_for_k_steps_then_replans():
     the_problem = problem()
-    planner = get_planner("active", path_length=6, replan_every=3)
-    belief = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.01 * np.eye(3))
-    first = planner.plan(belief, 50, the_problem)
+    planner = get_planner("active", path_length=6, replan_every=3, relocalise_above=0.5, coverage_margin=0.0)
+    belief = relocalising(planner, the_problem)
+    first = planner.plan(belief, 49, the_problem)
+    assert first.details["relocalising"]
     assert first.details["replanned"]
-    followed = [planner.plan(belief, 50, the_problem) for _ in range(2)]
+    followed = [planner.plan(belief, 49, the_problem) for _ in range(2)]
     assert [r.details["replanned"] for r in followed] == [False, False]
     assert [r.sequence_indices[0] for r in followed] == list(first.sequence_indices[1:3])
     assert followed[0].nodes == 0
-    assert planner.plan(belief, 50, the_problem).details["replanned"]
+    assert planner.plan(belief, 49, the_problem).details["replanned"]
 
 
 def test_a_rise_of_the_robots_uncertainty_replans_early():
     the_problem = problem()
-    planner = get_planner("active", path_length=6, replan_every=6, replan_growth=2.0)
-    planner.plan(Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.01 * np.eye(3)), 50, the_problem)
-    steady = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.019 * np.eye(3))
-    assert not planner.plan(steady, 50, the_problem).details["replanned"]
-    risen = Belief.for_robot(np.array([10.0, 10.0, 0.0]), 0.021 * np.eye(3))
-    assert planner.plan(risen, 50, the_problem).details["replanned"]
+    planner = get_planner(
+        "active", path_length=6, replan_every=6, replan_growth=2.0, relocalise_above=0.5, coverage_margin=0.0
+    )
+    assert planner.plan(relocalising(planner, the_problem, 1.0), 49, the_problem).details["replanned"]
+    steady = relocalising(planner, the_problem, 1.0)
+    steady = Belief(steady.mean, steady.cov * 1.9, steady.landmark_ids)
+    run = planner.run_for(the_problem)
+    run.relocalising, run.plan, run.applied, run.planned_variance = True, (1,) * 6, 1, 1.0
+    assert not planner.plan(steady, 48, the_problem).details["replanned"]
+    risen = Belief(steady.mean, steady.cov * 2.1 / 1.9, steady.landmark_ids)
+    assert planner.plan(risen, 47, the_problem).details["replanned"]
 
 
 def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
     """Every candidate scored in one batch gives what a rollout of it alone gives, and the
     plan is the least of them (the charge off, so that the objective is the engine's own)."""
     the_problem = problem()
-    planner = get_planner("active", path_length=5, replan_every=1, robot_charge=False)
-    belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 11.0]), np.diag([0.5, 0.5, 0.01, 1.0, 1.0]), (0,))
-    result = planner.plan(belief, 50, the_problem)
-    run, _ = planner.begun_run(belief, the_problem)
-    goals, _ = planner.goals(belief, run.grid.points[run.grid.unseen], run)
+    planner = get_planner(
+        "active", path_length=5, replan_every=1, robot_charge=False, relocalise_above=0.5, coverage_margin=0.0
+    )
+    belief = relocalising(planner, the_problem)
+    result = planner.plan(belief, 49, the_problem)
+    assert result.details["relocalising"]
+    run, _ = planner.begun_run(belief, 49, the_problem)
+    goals, _ = planner.goals(belief, run)
+    length = planner.horizon_to(the_problem, belief, goals)
     engine = LookaheadEngine(the_problem, planner.objective)
     unseen = run.grid.points[run.grid.unseen]
     values = []
     for goal in goals:
-        path = steered_path(the_problem, belief.robot_mean, goal, 5)
+        path = steered_path(the_problem, belief.robot_mean, goal, length)
         seen = np.zeros(len(unseen), dtype=bool)
         pose = belief.robot_mean
         for index in path:
@@ -162,6 +193,29 @@ def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
         engine.evaluate(belief, result.sequence_indices), rel=EXACT_TOLERANCE
     )
     assert result.sequence_indices == values[int(np.argmin(alone))][0]
+
+
+def test_while_exploring_it_decides_as_explore_does():
+    """With a threshold never reached, a run of ``active`` is ``explore``'s, control for control."""
+    scenario = load_scenario("world-35")
+    never = simulate(scenario, get_planner("active", relocalise_above=1e6), steps=40, seed=3)
+    explored = simulate(scenario, get_planner("explore"), steps=40, seed=3)
+    np.testing.assert_array_equal(never.controls, explored.controls)
+    np.testing.assert_array_equal(never.final_belief.cov, explored.final_belief.cov)
+
+
+def test_relocalising_waits_for_the_time_to_cover_the_rest():
+    """4 of 10 nodes covered in the run's first 100 − s steps: the 6 left take 1.5 (100 − s)
+    more, and margin 2 wants s > 3 (100 − s), s > 75."""
+    planner = get_planner("active", coverage_margin=2.0)
+    run, _ = planner.begun_run(Belief.for_robot(np.array([1.0, 1.0, 0.0]), np.eye(3)), 100, problem())
+    run.grid = VirtualGrid(np.zeros((10, 2)))
+    run.grid.unseen[:4] = False
+    assert planner.time_to_relocalise(run, 76)
+    assert not planner.time_to_relocalise(run, 75)
+    assert not planner.time_to_relocalise(run, 100)  # nothing measured yet
+    run.grid.unseen[:] = False
+    assert planner.time_to_relocalise(run, 5)  # all covered: always
 
 
 def test_the_record_of_a_run_belongs_to_one_problem():
@@ -200,16 +254,15 @@ def test_relocalising_starts_above_the_threshold_and_ends_at_half_of_it():
         cov = np.diag([sigma**2 / 2, sigma**2 / 2, 0.01, 0.005, 0.005])  # the landmark's error 0.1 m
         return Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
 
-    run, _ = planner.begun_run(belief(0.5), the_problem)
-    assert not planner.update_mode(belief(0.9), the_problem, run)
-    assert planner.update_mode(belief(1.1), the_problem, run)
+    run, grid = planner.begun_run(belief(0.5), 100, the_problem)
+    grid.unseen[:] = False  # all covered: time to relocalise
+    assert not planner.update_mode(belief(0.9), the_problem, run, 90)
+    assert planner.update_mode(belief(1.1), the_problem, run, 89)
     assert run.relocalising
-    _, kinds = planner.goals(belief(1.1), run.grid.points[run.grid.unseen], run)
-    assert "frontier" not in kinds
-    assert not planner.update_mode(belief(0.6), the_problem, run)
-    assert planner.update_mode(belief(0.45), the_problem, run)
+    assert planner.goals(belief(1.1), run)[1] == ["landmark", "start"]
+    assert not planner.update_mode(belief(0.6), the_problem, run, 88)
+    assert planner.update_mode(belief(0.45), the_problem, run, 87)
     assert not run.relocalising
-    assert "frontier" in planner.goals(belief(0.45), run.grid.points[run.grid.unseen], run)[1]
 
 
 def test_relocalising_ends_near_the_best_mapped_landmarks_error():
@@ -218,9 +271,10 @@ def test_relocalising_ends_near_the_best_mapped_landmarks_error():
     the_problem = problem()
     cov = np.diag([0.25, 0.25, 0.01, 0.125, 0.125])  # robot √0.5 ≈ 0.71 m, landmark 0.5 m
     belief = Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
-    run, _ = planner.begun_run(belief, the_problem)
+    run, grid = planner.begun_run(belief, 100, the_problem)
+    grid.unseen[:] = False
     run.relocalising = True
-    assert planner.update_mode(belief, the_problem, run)
+    assert planner.update_mode(belief, the_problem, run, 90)
     assert not run.relocalising
 
 

@@ -1,37 +1,37 @@
-"""``active``: exploration that plans revisits, scoring whole candidate paths at once.
+"""``active``: ``explore`` that plans revisits to known landmarks when the robot has drifted.
 
-At each re-plan the planner builds candidate goals of two kinds:
+Exploring, it decides as ``explore`` does (:class:`~activeslam_plugins.planners.Explore`:
+``hybrid``'s search over the belief's landmarks plus virtual ones at the unseen nodes of a
+grid, heading for the nearest unseen node where the search sees none), so it covers the
+world as ``explore`` does. When the robot's position error ``√(P_xx + P_yy)`` exceeds a
+threshold (``relocalise_ratio`` single-view errors, :func:`single_view_error`) and the steps
+left can pay for it (``coverage_margin``, :meth:`Active.time_to_relocalise`), it
+relocalises (active loop closing, Stachniss, Hähnel and Burgard 2004): at each re-plan it
+builds *revisit* goals, the ``revisit_goals`` best-mapped landmarks (least position
+variance), as many nearest ones, and the start of the run; for each a path of rows of ``U``
+steered at it (:func:`~activeslam_plugins.routes.steer`, noise-free from the estimated
+pose), all of one length, long enough for every goal to come into view
+(:func:`steps_to_view`, at least ``path_length``, at most ``max_path_length``), so that the
+rollout sees each loop closure it scores; and it scores every path in one batched rollout
+of the look-ahead engine (:meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls`)
+over the belief's landmarks plus virtual ones at the unseen nodes some path sees, by the
+objective with the robot's pose variance charged once per landmark still expected
+(:class:`RobotCharged`): every landmark yet to be mapped is initialised from the robot's
+pose and inherits its error. Since every path is equally long, no normalisation by length
+is needed. It follows the chosen path for ``replan_every`` steps (``K``), then re-plans (at
+once, too, when the robot's position variance has grown ``replan_growth`` times since the
+plan), until the error has fallen to half the threshold, or to 1.5 times the best-mapped
+landmark's (no revisit brings it lower), or has not fallen for as long as a path takes.
 
-- *frontier* goals: unseen nodes of the virtual grid (the grid ``explore`` lays,
-  :class:`~activeslam_plugins.planners.VirtualGrid`), the nearest in each of
-  ``frontier_goals`` sectors around the robot, so that they point different ways;
-- *revisit* goals: the ``revisit_goals`` best-mapped landmarks of the belief (least
-  position variance) and the start of the run, places whose re-observation pulls the
-  robot's uncertainty back down (active loop closing, Stachniss, Hähnel and Burgard 2004).
-
-For each goal it steers (:func:`~activeslam_plugins.routes.steer`, noise-free from the
-estimated pose) for ``path_length`` steps, so every candidate is a path of rows of ``U``
-of the same length; once a goal is reached the path keeps steering at it, circling it.
-All candidates are scored in one batched rollout of the look-ahead engine
-(:meth:`~activeslam.lookahead.LookaheadEngine.evaluate_controls`) over the belief's
-landmarks plus virtual ones at the unseen grid nodes some candidate sees (as ``explore``:
-each with ``prior_std² I``), by the planner's objective (default trace) at that common
-horizon: since every path is equally long, no normalisation by length is needed, and a
-path that maps new ground from a drifted pose gains less than one that first relocalises,
-because the virtual landmarks it maps inherit the robot's uncertainty.
-
-The chosen path is followed for ``replan_every`` steps (``K``), then the planner re-plans;
-it also re-plans at once when the robot's position variance has grown by ``replan_growth``
-times since the plan was made. Per-run state (the engine, the grid, the start, the plan)
-lives in one :class:`ActiveRun`, made when the run starts
-(:func:`~activeslam.planning.start_run`, :class:`~activeslam.planning.PerRunState`); the
-grid and the start are taken at its first decision. Its engines are of the planner's
-``engine_class``, as every look-ahead planner's
-(:class:`~activeslam_plugins.planners.EnginePlanner`).
+Per-run state (the engine, the grid, the start, the plan, the mode) lives in one
+:class:`ActiveRun`, made when the run starts (:func:`~activeslam.planning.start_run`,
+:class:`~activeslam.planning.PerRunState`); the grid and the start are taken at its first
+decision.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -50,14 +50,7 @@ from activeslam.options import Option, integer
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
-from .planners import (
-    GRID_SPACING,
-    VIRTUAL_PRIOR_STD,
-    EnginePlanner,
-    LookaheadRun,
-    VirtualGrid,
-    virtual_prior_std,
-)
+from .planners import Explore, ExploreRun, VirtualGrid, virtual_prior_std
 from .routes import steer
 
 MAX_PATH_LENGTH = 10_000
@@ -66,18 +59,19 @@ RELOCALISED_FLOOR = 1.5
 """Relocalising ends once the robot's position error is at most this many times that of
 the best-mapped landmark (no revisit brings it much lower)."""
 MAX_GOALS = 1_000
-"""Most goals of one kind at a re-plan."""
+"""Most revisit goals of one kind at a re-plan."""
 
 
 @dataclass(eq=False)
-class ActiveRun(LookaheadRun):
-    """What ``active`` keeps through one run: the run's engine, the virtual grid, where the
-    run started, and the plan being followed."""
+class ActiveRun(ExploreRun):
+    """What ``active`` keeps through one run: ``explore``'s (the engine, the virtual grid,
+    the frontier target), where the run started, its length, the mode, and the revisit
+    path being followed."""
 
-    grid: VirtualGrid | None = None
-    """The virtual grid over the world's bounds, laid at the first decision."""
     start: Array | None = None
     """``(2,)`` the estimated position at the first decision [m]."""
+    first_steps_left: int = 0
+    """``steps_left`` at the first decision: the run's length."""
     plan: tuple[int, ...] = ()
     """Rows of ``U`` of the chosen path still to apply."""
     applied: int = 0
@@ -85,12 +79,12 @@ class ActiveRun(LookaheadRun):
     planned_variance: float = math.inf
     """The robot's position variance (trace of its x, y block) when the plan was made."""
     goal: Array | None = None
-    """The goal of the path being followed (the start, before the first plan)."""
-    kind: str = "start"
-    """The goal's kind (``frontier``, ``landmark``, ``start``)."""
+    """The goal of the path being followed."""
+    kind: str = "explore"
+    """What the decision does: ``explore``, or go to a ``landmark`` or the ``start``."""
     relocalising: bool = False
-    """Whether the robot is going back to known landmarks (only revisit goals) until its
-    position uncertainty has fallen."""
+    """Whether the robot is going back to known landmarks until its position uncertainty
+    has fallen."""
     least_error: float = math.inf
     """The least position error of the robot while relocalising [m]."""
     stalled: int = 0
@@ -157,24 +151,6 @@ def position_variance(belief: Belief) -> float:
     return float(np.trace(belief.cov[:2, :2]))
 
 
-def frontier_goals(points: Array, position: Array, sectors: int) -> Array:
-    """``(≤ sectors, 2)`` the nearest of ``points`` to ``position`` in each of ``sectors``
-    equal angular sectors around it (empty sectors give none), nearest first."""
-    if points.shape[0] == 0:
-        return points
-    offsets = points - position
-    distances = np.hypot(*offsets.T)
-    sector = np.floor((np.arctan2(offsets[:, 1], offsets[:, 0]) + math.pi) / (2 * math.pi) * sectors)
-    sector = np.minimum(sector.astype(int), sectors - 1)
-    chosen = [
-        int(members[np.argmin(distances[members])])
-        for s in range(sectors)
-        if (members := np.flatnonzero(sector == s)).size
-    ]
-    chosen.sort(key=lambda i: float(distances[i]))
-    return points[chosen]
-
-
 def revisit_goals(belief: Belief, count: int) -> Array:
     """``(≤ 2·count, 2)`` the estimated positions of the ``count`` landmarks of least
     position variance (trace of their 2 × 2 block), best first, then of the ``count``
@@ -193,52 +169,67 @@ def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int
     """``length`` rows of ``U``, each :func:`steer`'s choice towards ``goal`` from the
     noise-free prediction (:func:`~activeslam.lookahead.next_poses`) of the pose the
     previous ones reach from ``pose``."""
-    indices, poses, own = [], np.asarray(pose, dtype=float)[None, :], np.zeros(1, dtype=np.intp)
+    return steered_walk(problem, pose, goal, length)[0]
+
+
+def steered_walk(
+    problem: PlanningProblem, pose: Array, goal: Array, length: int
+) -> tuple[tuple[int, ...], Array]:
+    """:func:`steered_path` and the ``(length, 3)`` poses it reaches."""
+    indices, reached = [], []
+    poses, own = np.asarray(pose, dtype=float)[None, :], np.zeros(1, dtype=np.intp)
     for _ in range(length):
         index = steer(problem, poses[0], goal)
         indices.append(index)
         poses = next_poses(problem.motion, poses, own, problem.controls[index : index + 1])
-    return tuple(indices)
+        reached.append(poses[0])
+    return tuple(indices), np.reshape(np.asarray(reached, dtype=float), (length, -1))
 
 
-class Active(EnginePlanner):
-    """Plans paths to new ground and back to known landmarks, scored by one batched rollout.
+def steps_to_view(problem: PlanningProblem, pose: Array, goal: Array, cap: int) -> int:
+    """Steps of :func:`steered_path` from ``pose`` until the sensor sees ``goal`` (``cap``
+    if it does not within ``cap`` steps)."""
+    _, poses = steered_walk(problem, pose, goal, cap)
+    seen = np.flatnonzero(np.asarray(problem.sensor.visible(poses, goal[None, :]), dtype=bool)[:, 0])
+    return int(seen[0]) + 1 if seen.size else cap
 
-    See the module docstring for the method.
+
+class Active(Explore):
+    """``explore`` that plans revisits to known landmarks when the robot has drifted.
+
+    See the module docstring for the method; the options of ``explore`` (``horizon``,
+    ``virtual``, ``spacing``, ``prior_std``, ``frontier``, ``max_virtual``) shape its
+    exploring decisions.
 
     Parameters
     ----------
     path_length : int
-        Steps of every candidate path (the common horizon at which they are scored).
+        Least steps of every revisit path (the common horizon at which they are scored).
+    max_path_length : int
+        Most steps of a revisit path lengthened to bring its goal into view.
     replan_every : int
         ``K``: steps of the chosen path applied before re-planning.
     replan_growth : float, optional
         Re-plan before ``K`` steps when the robot's position variance exceeds this factor
         (at least 1) times its value at the plan; default never.
-    frontier_goals : int
-        Sectors around the robot, each giving its nearest unseen grid node as a goal.
     revisit_goals : int
-        Best-mapped landmarks taken as goals (the start of the run is one more).
+        Best-mapped landmarks, and as many nearest ones, taken as goals (the start of the
+        run is one more).
     robot_charge : bool
-        Also charge the robot's position variance at the end of each path once per
-        landmark expected in the unseen ground (:class:`RobotCharged`, :func:`expected_landmarks`).
+        Also charge the robot's pose variance at the end of each path once per landmark
+        expected in the unseen ground (:class:`RobotCharged`, :func:`expected_landmarks`).
     lever : float, optional
         The distance [m] at which the heading's variance is charged (``lever²`` times);
         default half the sensor's ``max_range``.
     relocalise_ratio : float
-        The robot starts relocalising (only revisit goals) when its position error exceeds
-        this many times :func:`single_view_error` at ``lever``; it stops at half that, or
-        at :data:`RELOCALISED_FLOOR` times the best-mapped landmark's error.
+        The robot starts relocalising when its position error exceeds this many times
+        :func:`single_view_error` at ``lever``; it stops at half that, or at
+        :data:`RELOCALISED_FLOOR` times the best-mapped landmark's error.
     relocalise_above : float, optional
         That threshold [m] given directly instead.
-    spacing : float, optional
-        The virtual grid's largest spacing [m]; default half the sensor's ``max_range``.
-    prior_std : float, optional
-        Standard deviation [m] per coordinate of a virtual landmark; default the problem's.
-    objective : Objective
-        What the rollout minimises at the end of each path (default trace(P)).
-    max_memory_mb, max_nodes
-        The look-ahead engine's bounds.
+    coverage_margin : float
+        Relocalise only while the steps left exceed this many times those that covering
+        the unseen grid nodes is expected to take.
     """
 
     name = "active"
@@ -246,7 +237,14 @@ class Active(EnginePlanner):
     path_length = Option(
         "integer",
         20,
-        "Steps of every candidate path (the common horizon at which they are scored).",
+        "Least steps of every revisit path (the common horizon at which they are scored).",
+        minimum=1,
+        maximum=MAX_PATH_LENGTH,
+    )
+    max_path_length = Option(
+        "integer",
+        100,
+        "Most steps of a revisit path lengthened to bring its goal into view.",
         minimum=1,
         maximum=MAX_PATH_LENGTH,
     )
@@ -262,13 +260,6 @@ class Active(EnginePlanner):
         "Re-plan before K steps once the robot's position variance is this many times its value at the plan; "
         "unset: never.",
         minimum=1.0,
-    )
-    frontier_goals = Option(
-        "integer",
-        8,
-        "Sectors around the robot, each giving its nearest unseen grid node as a goal.",
-        minimum=0,
-        maximum=MAX_GOALS,
     )
     revisit_goals = Option(
         "integer",
@@ -291,20 +282,28 @@ class Active(EnginePlanner):
     relocalise_ratio = Option(
         "number",
         5.0,
-        "Relocalise (revisit goals only) above this many single-view errors of robot position error.",
+        "Relocalise above this many single-view errors of robot position error.",
         positive=True,
     )
     relocalise_above = Option(
         "number", None, "That threshold [m] given directly; unset: from relocalise_ratio.", positive=True
     )
-    spacing = GRID_SPACING
-    prior_std = VIRTUAL_PRIOR_STD
-    objective = Option("objective", doc="What the rollout minimises at the end of each path.")
+    coverage_margin = Option(
+        "number",
+        2.0,
+        "Relocalise only while the steps left exceed this many times those expected to cover the rest.",
+        minimum=0.0,
+    )
 
     def __post_init__(self) -> None:
         if self.replan_every > self.path_length:
             raise ConfigurationError(
                 f"replan_every must be at most path_length ({self.path_length}), got {self.replan_every!r}"
+            )
+        if self.path_length > self.max_path_length:
+            raise ConfigurationError(
+                f"max_path_length must be at least path_length ({self.path_length}), "
+                f"got {self.max_path_length!r}"
             )
 
     @property
@@ -328,29 +327,49 @@ class Active(EnginePlanner):
             return self.relocalise_above
         return self.relocalise_ratio * single_view_error(problem.sensor, self.lever_for(problem))
 
-    def update_mode(self, belief: Belief, problem: PlanningProblem, run: ActiveRun) -> bool:
+    def time_to_relocalise(self, run: ActiveRun, steps_left: int) -> bool:
+        """Whether the steps left exceed ``coverage_margin`` times those that covering the
+        unseen grid nodes is expected to take, at the rate nodes were covered so far (always,
+        once every node is seen)."""
+        assert run.grid is not None  # laid by begun_run
+        unseen = int(run.grid.unseen.sum())
+        if not unseen:
+            return True
+        taken = run.first_steps_left - steps_left
+        covered = run.grid.unseen.size - unseen
+        if not covered or not taken:
+            return False
+        return steps_left > self.coverage_margin * unseen * taken / covered
+
+    def update_mode(self, belief: Belief, problem: PlanningProblem, run: ActiveRun, steps_left: int) -> bool:
         """Start relocalising when the robot's position error (``√(P_xx + P_yy)``) is above
-        the threshold, stop when it is below half of it, no more than 1.5 times that of
-        the best-mapped landmark (the most a revisit can bring it down to), or when
-        ``replan_every`` decisions have passed without bringing it lower (then it starts
-        again only above 1.5 times the least error reached, too); whether the mode changed."""
+        the threshold and there is time (:meth:`time_to_relocalise`); stop when there is no
+        time, when the error is below half the threshold or no more than 1.5 times that of
+        the best-mapped landmark (the most a revisit can bring it down to), or when as many
+        decisions as the path being followed is long (at least ``replan_every``) have
+        passed without bringing it lower (then it starts again only above 1.5 times the
+        least error reached, too); whether the mode changed."""
+        if not self.time_to_relocalise(run, steps_left):
+            changed, run.relocalising = run.relocalising, False
+            return changed
         sigma = math.sqrt(position_variance(belief))
         threshold = self.relocalise_threshold(problem)
-        if not run.relocalising and sigma > max(threshold, run.resume_above):
-            run.relocalising, run.least_error, run.stalled = True, sigma, 0
-            return True
-        if run.relocalising:
-            if sigma < run.least_error:
-                run.least_error, run.stalled = sigma, 0
-            else:
-                run.stalled += 1
-            variances = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
-            floor = RELOCALISED_FLOOR * math.sqrt(float(variances.min())) if variances.size else math.inf
-            if sigma <= max(0.5 * threshold, floor) or run.stalled > self.replan_every:
-                stalled = run.stalled > self.replan_every
-                run.relocalising = False
-                run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
+        if not run.relocalising:
+            if sigma > max(threshold, run.resume_above):
+                run.relocalising, run.least_error, run.stalled = True, sigma, 0
                 return True
+            return False
+        if sigma < run.least_error:
+            run.least_error, run.stalled = sigma, 0
+        else:
+            run.stalled += 1
+        variances = np.diag(belief.cov)[ROBOT_DIM:].reshape(-1, 2).sum(axis=1)
+        floor = RELOCALISED_FLOOR * math.sqrt(float(variances.min())) if variances.size else math.inf
+        stalled = run.stalled > max(self.replan_every, len(run.plan))
+        if sigma <= max(0.5 * threshold, floor) or stalled:
+            run.relocalising = False
+            run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
+            return True
         return False
 
     def new_run(self, problem: PlanningProblem) -> ActiveRun:
@@ -362,29 +381,32 @@ class Active(EnginePlanner):
         run: ActiveRun = self._state(problem)
         return run
 
-    def begun_run(self, belief: Belief, problem: PlanningProblem) -> tuple[ActiveRun, VirtualGrid]:
+    def begun_run(
+        self, belief: Belief, steps_left: int, problem: PlanningProblem
+    ) -> tuple[ActiveRun, VirtualGrid]:
         """The state of the run on ``problem`` and its virtual grid: at the run's first
-        decision the grid is laid over the problem's bounds and the start taken, from
-        ``belief``."""
+        decision the grid is laid over the problem's bounds (as ``explore`` lays it), and
+        the start and the run's length taken."""
         run = self.run_for(problem)
         if run.grid is None:
             run.grid = VirtualGrid.over(problem, belief, self.spacing)
-            run.start = run.goal = belief.robot_mean[:2].copy()
+            run.start = belief.robot_mean[:2].copy()
+            run.first_steps_left = steps_left
         return run, run.grid
 
-    def goals(self, belief: Belief, unseen: Array, run: ActiveRun) -> tuple[Array, list[str]]:
-        """``(g, 2)`` the candidate goals and their kinds (``frontier``, ``landmark``, ``start``)."""
-        position = belief.robot_mean[:2]
-        frontier = (
-            frontier_goals(unseen, position, self.frontier_goals)
-            if self.frontier_goals and not run.relocalising
-            else unseen[:0]
-        )
-        revisit = revisit_goals(belief, self.revisit_goals)
+    def goals(self, belief: Belief, run: ActiveRun) -> tuple[Array, list[str]]:
+        """``(g, 2)`` the revisit goals (:func:`revisit_goals`, then the start) and their
+        kinds (``landmark``, ``start``)."""
         assert run.start is not None  # taken by begun_run
-        goals = np.vstack([frontier, revisit, run.start[None]])
-        kinds = ["frontier"] * len(frontier) + ["landmark"] * len(revisit) + ["start"]
-        return goals, kinds
+        revisit = revisit_goals(belief, self.revisit_goals)
+        return np.vstack([revisit, run.start[None]]), ["landmark"] * len(revisit) + ["start"]
+
+    def horizon_to(self, problem: PlanningProblem, belief: Belief, goals: Array) -> int:
+        """Steps of every revisit path: ``path_length``, or more (up to
+        ``max_path_length``) where a goal takes longer to bring into view
+        (:func:`steps_to_view`), so that the rollout sees each loop closure it scores."""
+        reach = max(steps_to_view(problem, belief.robot_mean, goal, self.max_path_length) for goal in goals)
+        return max(self.path_length, reach)
 
     def score(
         self, belief: Belief, run: ActiveRun, grid: VirtualGrid, paths: NDArray[np.int64]
@@ -408,19 +430,27 @@ class Active(EnginePlanner):
         return engine.evaluate_controls(virtual, controls), int(seen.sum())
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
-        """The next control of the path being followed, re-planning every ``replan_every``
-        steps (or on a rise of the robot's uncertainty); ``details`` says whether this
-        decision re-planned, and then the goals' kinds, the chosen one and its scored
-        objective (``objective_with_virtual``). ``objective`` is that of the chosen path on
+        """``explore``'s decision while exploring; while relocalising, the next control of
+        the revisit path being followed, re-planning every ``replan_every`` steps (or on a
+        rise of the robot's uncertainty). ``details`` says whether the robot is
+        ``relocalising``, the decision's ``kind`` and, while relocalising, whether it
+        re-planned, the goal, and then the goals' kinds and the chosen path's scored
+        objective (``objective_with_virtual``); ``objective`` is that of the chosen path on
         the belief's own landmarks (the engine's rollout), ``None`` when following."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
-        run, grid = self.begun_run(belief, problem)
-        unseen = grid.mark_seen(belief.robot_mean, problem.sensor)
+        run, grid = self.begun_run(belief, steps_left, problem)
+        grid.mark_seen(belief.robot_mean, problem.sensor)
         grown = position_variance(belief) > self.growth_limit * run.planned_variance
-        switched = self.update_mode(belief, problem, run)
+        switched = self.update_mode(belief, problem, run, steps_left)
+        if not run.relocalising:
+            run.plan, run.kind = (), "explore"
+            explored = super().plan(belief, steps_left, problem)
+            return dataclasses.replace(
+                explored, details={**explored.details, "relocalising": False, "kind": "explore"}
+            )
         if run.plan and run.applied < self.replan_every and not grown and not switched:
-            assert run.goal is not None  # the start, or a plan's goal
+            assert run.goal is not None  # set with the plan
             run.applied += 1
             return PlanResult.from_indices(
                 problem,
@@ -429,14 +459,14 @@ class Active(EnginePlanner):
                 nodes=0,
                 seconds=time.perf_counter() - started,
                 details={
+                    "relocalising": True,
                     "replanned": False,
                     "goal": run.goal.tolist(),
                     "kind": run.kind,
-                    "relocalising": run.relocalising,
                 },
             )
-        goals, kinds = self.goals(belief, unseen, run)
-        length = min(self.path_length, steps_left)
+        goals, kinds = self.goals(belief, run)
+        length = min(self.horizon_to(problem, belief, goals), steps_left)
         paths = np.array(
             [steered_path(problem, belief.robot_mean, goal, length) for goal in goals], dtype=np.int64
         )
@@ -452,8 +482,8 @@ class Active(EnginePlanner):
             nodes=int(paths.size),
             seconds=time.perf_counter() - started,
             details={
+                "relocalising": True,
                 "replanned": True,
-                "relocalising": run.relocalising,
                 "goal": run.goal.tolist(),
                 "kind": run.kind,
                 "kinds": kinds,
@@ -470,9 +500,9 @@ def activeslam_register_planners() -> list[PlannerSpec]:
         PlannerSpec(
             "active",
             Active,
-            "candidate paths to frontier nodes and back to known landmarks, scored in one batched "
-            "rollout over real plus virtual landmarks; follows the best for K steps (options "
-            "path_length, replan_every, frontier_goals, revisit_goals)",
+            "explore, and when the robot has drifted, paths back to known landmarks scored in one "
+            "batched rollout, followed K steps at a time (options relocalise_ratio, revisit_goals, "
+            "path_length, replan_every, coverage_margin)",
             PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True),
         )
     ]
