@@ -10,6 +10,8 @@ of runs whose landmark NEES (:func:`activeslam.metrics.landmark_nees`, χ² with
 degrees of freedom for a consistent filter) lies inside its two-sided 95 % interval, the
 mean NEES per degree of freedom, and the means of the map RMSE and the robot RMSE [m]. The consistency bar it
 checks (``meets_bar``): at least 80 % of the runs inside and a mean NEES/dof of at most 2.
+Rows of planners not run this time are kept from an existing ``--json`` file (same
+scenario, steps and seeds), so planners can be measured one at a time.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ PLANNERS: dict[str, dict[str, Any]] = {
     "hybrid(horizon=3)": {"name": "hybrid", "options": {"horizon": 3}},
     "lawnmower": {"name": "lawnmower"},
     "explore(horizon=3)": {"name": "explore", "options": {"horizon": 3}},
+    "active": {"name": "active"},
 }
 FILTERS = ("standard", "invariant")
 INSIDE_BAR = 0.8
@@ -130,7 +133,18 @@ def main() -> None:
                 f"| {row['robot_rmse']:.3g} | {row['mapped']:.1f} | {'yes' if row['meets_bar'] else 'no'} |"
             )
     if args.json:
-        setup = {"scenario": args.scenario, "steps": args.steps, "seeds": args.seeds, "seconds": seconds}
+        setup = {"scenario": args.scenario, "steps": args.steps, "seeds": args.seeds}
+        seconds_by_planner = {planner: seconds for planner in chosen}
+        if args.json.exists():
+            earlier = json.loads(args.json.read_text())
+            if {k: earlier["setup"].get(k) for k in setup} == setup:
+                kept = [row for row in earlier["rows"] if row["planner"] not in chosen]
+                rows = sorted(kept + rows, key=lambda row: list(PLANNERS).index(row["planner"]))
+                run_before = ",".join(dict.fromkeys(row["planner"] for row in kept))
+                earlier_seconds = {run_before: earlier["setup"].get("seconds")}
+                before = earlier["setup"].get("seconds_by_planner", earlier_seconds)
+                seconds_by_planner = before | seconds_by_planner
+        setup["seconds_by_planner"] = seconds_by_planner
         bar = {"fraction_inside_95": INSIDE_BAR, "mean_nees_per_dof": NEES_PER_DOF_BAR}
         args.json.write_text(json.dumps({"setup": setup, "bar": bar, "rows": rows}, indent=2) + "\n")
 
