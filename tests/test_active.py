@@ -285,3 +285,11 @@ def test_the_built_in_active_slam_sweep():
     assert {s.seed for s in sweep.runs} == set(range(20))
     assert {(s.scenario, s.steps) for s in sweep.runs} >= {("world-35 [invariant]", 500), ("em-40", 1000)}
     assert (sweep.baseline, sweep.metric) == ("lawnmower", "world_error")
+
+
+def test_the_built_in_world_35_comparison():
+    sweep = load_sweep("active-world-35")
+    assert len(sweep.runs) == 3 * 20
+    assert {s.planner for s in sweep.runs} == {"lawnmower", "explore", "active"}
+    assert {(s.scenario, s.steps) for s in sweep.runs} == {("world-35", 500)}
+    assert (sweep.baseline, sweep.metric) == ("lawnmower", "world_error")

@@ -249,7 +249,7 @@ def test_a_bad_sweep_file_is_one_clear_line_and_nothing_is_made(tmp_path, capsys
 
 def test_a_missing_sweep_names_the_built_in_ones(capsys, tmp_path):
     assert main(["sweep", "no-such-sweep", "--db", str(tmp_path / "x.sqlite")]) == 2
-    built_in = "active-slam, continuous, exploration, lookahead-value, table1"
+    built_in = "active-slam, active-world-35, continuous, exploration, lookahead-value, table1"
     expected = f"no built-in sweep of that name; built-in: {built_in}"
     assert expected in capsys.readouterr().err
     with pytest.raises(SweepError, match="no built-in sweep 'nope'"):
