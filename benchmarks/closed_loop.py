@@ -22,7 +22,10 @@ Three measurements, ratios beside the times:
    1500 steps against one of 400, for each checkout.
 
 BLAS is pinned to one thread in every child (as the study workers pin it), so that both
-sides do the same arithmetic on a shared machine.
+sides do the same arithmetic on a shared machine; the load average at the start and the
+end is recorded. To keep edits made while it runs out of the measurement, run it from a
+snapshot of the checkout with ``PYTHONPATH`` pointing at the snapshot's ``toolkit`` and
+``plugins`` (the baseline's children do not see it).
 """
 
 from __future__ import annotations
@@ -332,6 +335,7 @@ def main() -> None:
         return
     steps, repeats = (30, 1) if args.quick else (args.steps, args.repeats)
     record: dict[str, Any] = {
+        "load_average_at_start": os.getloadavg(),
         "steps": steps,
         "repeats": repeats,
         "baseline": args.baseline is not None,
@@ -340,6 +344,7 @@ def main() -> None:
     }
     if not (args.quick or args.no_studies):
         record["studies"] = study_times(sys.executable, args.baseline, 1)
+    record["load_average_at_end"] = os.getloadavg()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(record, indent=1) + "\n")
     print(f"wrote {args.json}")

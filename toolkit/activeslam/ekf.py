@@ -237,10 +237,12 @@ class _MotionModelEKF(ExtendedKalmanFilter):
     """filterpy's EKF holding ``mean`` and ``cov``, its state prediction the motion model's.
 
     ``predict_x`` is the method filterpy's documentation says to override for a nonlinear
-    prediction; everything else is filterpy's own.
+    prediction; everything else is filterpy's own. It takes the next pose from
+    ``next_pose`` when the caller has it already (set before ``predict``, used once).
     """
 
     x: Array
+    next_pose: Array | None = None
 
     def __init__(self, motion: MotionModel, mean: Array, cov: Array, dim_z: int = 0) -> None:
         super().__init__(dim_x=mean.shape[0], dim_z=dim_z)
@@ -250,7 +252,8 @@ class _MotionModelEKF(ExtendedKalmanFilter):
 
     def predict_x(self, u: Array) -> None:
         x = self.x[:, 0].copy()
-        x[ROBOT] = self.motion.step(x[ROBOT], u)
+        x[ROBOT] = self.motion.step(x[ROBOT], u) if self.next_pose is None else self.next_pose
+        self.next_pose = None
         self.x = x[:, None]
 
 
@@ -346,12 +349,15 @@ class SlamEKF:
             raise ControlError(str(exc)) from None
         self.predict_checked(u)
 
-    def predict_checked(self, u: Array) -> None:
+    def predict_checked(self, u: Array, next_pose: Array | None = None) -> None:
         """:meth:`predict` with a control already checked (a row of the problem's ``U`` or
-        a point of its box): what the closed loop calls every step."""
+        a point of its box): what the closed loop calls every step, with ``next_pose``
+        the motion model's step of the estimated pose when it has it (it steps the truth
+        and the estimate in one call)."""
         with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
             f1, f2 = self.motion.jacobians(self._mean[ROBOT], u)
             kf = self._filter()
+            kf.next_pose = next_pose
             self._transition[ROBOT, ROBOT] = f1  # the identity elsewhere
             self._process_noise[ROBOT, ROBOT] = f2 @ self.motion.noise_cov @ f2.T  # zero elsewhere
             kf.F, kf.Q = self._transition, self._process_noise

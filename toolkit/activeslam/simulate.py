@@ -408,6 +408,7 @@ class ClosedLoop:
         for row, control in enumerate(self.problem.controls.tolist()):
             self._rows.setdefault(tuple(control), row)
         self._noise = RunNoise(scenario, horizon, seed)
+        self._no_noise = np.zeros(scenario.motion.noise_dim)
         self._truth = scenario.pose.copy()
         with AtStep(0):
             self._ekf = initial_filter(scenario, *sensed(scenario, self._truth, self._sensor_noise()))
@@ -479,10 +480,12 @@ class ClosedLoop:
         scenario = self.scenario
         k = self.k
         try:
-            noise = self._noise.process[k] if scenario.truth_noise else None
-            previous, self._truth = self._truth, scenario.motion.step(self._truth, u, noise)
+            # the truth and the estimate stepped in one call of the motion model
+            poses = np.stack([self._truth, self._ekf.belief.robot_mean])
+            noise = np.stack([self._noise.process[k], self._no_noise]) if scenario.truth_noise else None
+            previous, (self._truth, estimated) = self._truth, scenario.motion.step(poses, u, noise)
             with AtStep(k + 1):
-                self._ekf.predict_checked(u)
+                self._ekf.predict_checked(u, estimated)
                 self._ekf.update_checked(*sensed(scenario, self._truth, self._sensor_noise()))
         except BaseException as exc:
             self._ended = f"step {k + 1} failed: {exc}"
