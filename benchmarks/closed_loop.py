@@ -2,6 +2,7 @@
 with an earlier checkout.
 
     python benchmarks/closed_loop.py [--baseline PYTHON] [--json FILE] [--quick] [--no-studies]
+    python benchmarks/closed_loop.py --markdown FILE     # the tables of docs/performance.md
 
 Three measurements, ratios beside the times:
 
@@ -314,6 +315,44 @@ def memory(python: str, baseline: str | None) -> list[dict[str, Any]]:
     return rows
 
 
+def markdown(record: dict[str, Any]) -> str:
+    """The tables of docs/performance.md from a record of this benchmark."""
+    lines = [
+        "| scenario | planner | this checkout ms | lean loop ms | lean / this "
+        "| baseline ms | baseline / this |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in record["step_times"]:
+        lean = f"{row['lean_ms']:.3f} | {row['lean_over_kit']:.2f}×" if "lean_ms" in row else "— | —"
+        base = (
+            f"{row['baseline_ms']:.3f} | {row['baseline_over_kit']:.2f}×" if "baseline_ms" in row else "— | —"
+        )
+        lines.append(f"| {row['scenario']} | {row['planner']} | {row['kit_ms']:.3f} | {lean} | {base} |")
+    lines += [
+        "",
+        "| checkout | peak MiB, 400 steps | peak MiB, 1500 steps | ratio |",
+        "| --- | --- | --- | --- |",
+    ]
+    for row in record["memory"]:
+        short, long = MEMORY_STEPS
+        peaks = f"{row[f'peak_mib_{short}']:.0f} | {row[f'peak_mib_{long}']:.0f}"
+        lines.append(f"| {row['side']} | {peaks} | {row['ratio']:.2f}× |")
+    if "studies" in record:
+        lines += [
+            "",
+            "| study | this checkout s | baseline s | this / baseline |",
+            "| --- | --- | --- | --- |",
+        ]
+        for row in record["studies"]:
+            base = (
+                f"{row['baseline_s']:.0f} | {row['kit_over_baseline']:.0%}"
+                if "baseline_s" in row
+                else "— | —"
+            )
+            lines.append(f"| `activeslam {row['study']}` | {row['kit_s']:.0f} | {base} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--baseline", help="the python of an earlier checkout's environment, to compare with")
@@ -322,8 +361,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of each case and side")
     parser.add_argument("--quick", action="store_true", help="30 steps, one repeat, no studies")
     parser.add_argument("--no-studies", action="store_true", help="skip table1 and the exploration sweep")
+    parser.add_argument("--markdown", type=Path, help="print the tables of a record written before, and stop")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return
     if args.child:
         mode, *rest = args.child
         if mode == "steps":
