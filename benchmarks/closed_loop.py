@@ -45,6 +45,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -211,11 +212,18 @@ def in_child(python: str, *arguments: str) -> dict[str, Any]:
 # --- the measurements ------------------------------------------------------------------------
 
 
-def step_times(python: str, baseline: str | None, steps: int, repeats: int) -> list[dict[str, Any]]:
+def step_times(
+    python: str,
+    baseline: str | None,
+    steps: int,
+    repeats: int,
+    scenarios: Sequence[str] = SCENARIOS,
+    planners: Sequence[str] = tuple(PLANNERS),
+) -> list[dict[str, Any]]:
     """Time per step of every scenario × planner, the sides taking turns."""
     rows = []
-    for scenario in SCENARIOS:
-        for planner in PLANNERS:
+    for scenario in scenarios:
+        for planner in planners:
             sides = {"kit": python, **({"baseline": baseline} if baseline else {})}
             if planner in LEAN_PLANNERS:
                 sides["lean"] = python
@@ -361,6 +369,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of each case and side")
     parser.add_argument("--quick", action="store_true", help="30 steps, one repeat, no studies")
     parser.add_argument("--no-studies", action="store_true", help="skip table1 and the exploration sweep")
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    parser.add_argument("--planners", nargs="+", default=list(PLANNERS), choices=list(PLANNERS))
+    parser.add_argument("--no-memory", action="store_true", help="skip the peak memory")
     parser.add_argument("--markdown", type=Path, help="print the tables of a record written before, and stop")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -382,9 +393,12 @@ def main() -> None:
         "steps": steps,
         "repeats": repeats,
         "baseline": args.baseline is not None,
-        "step_times": step_times(sys.executable, args.baseline, steps, repeats),
-        "memory": memory(sys.executable, args.baseline),
+        "step_times": step_times(
+            sys.executable, args.baseline, steps, repeats, args.scenarios, args.planners
+        ),
     }
+    if not args.no_memory:
+        record["memory"] = memory(sys.executable, args.baseline)
     if not (args.quick or args.no_studies):
         record["studies"] = study_times(sys.executable, args.baseline, 1)
     record["load_average_at_end"] = os.getloadavg()
