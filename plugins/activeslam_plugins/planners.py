@@ -41,35 +41,84 @@ from activeslam.models import Array, SensorModel
 from activeslam.options import Configurable, Option, integer
 from activeslam.planning import Objective, PerRunState, PlannerRun, PlanningProblem, PlanResult
 from activeslam.refine import refine
+from activeslam.scenario import MAX_CONTROL
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
 from .routes import Approach, steer
 
 
 class Circular(Configurable):
-    """The baseline path: the same control from ``U`` at every step (a circle for a unicycle)."""
+    """The baseline path: the same control at every step (a circle for a unicycle), a row
+    of ``U`` or a control given outright."""
 
     name = "circular"
-    index = Option("integer", 0, "Row of U driven at every step (negative counts from the end).")
+    index = Option(
+        "integer",
+        None,
+        "Row of U driven at every step (negative counts from the end); unset: row 0, or the control given.",
+    )
+    control = Option(
+        "array",
+        None,
+        "Control driven at every step instead of a row of U, e.g. [1.0, 0.2]: one number per entry "
+        "of the motion model's control, a row of U or inside the box of controls.",
+        shape=(None,),
+        magnitude=MAX_CONTROL,
+    )
+
+    def __post_init__(self) -> None:
+        if self.index is not None and self.control is not None:
+            raise ConfigurationError("give index or control, not both")
 
     def check_problem(self, problem: PlanningProblem) -> None:
-        """:class:`ConfigurationError` unless ``index`` is a row of the problem's ``U``
-        (the sweep reader calls this for each scenario before anything runs)."""
-        count = problem.controls.shape[0]
-        if not -count <= self.index < count:
-            raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
+        """:class:`ConfigurationError` unless ``index`` is a row of the problem's ``U``, or
+        ``control`` has the motion model's control dimension and is a row of ``U`` or lies in
+        the problem's box of controls (a control that is no row of ``U`` needs one: it declares what the robot
+        can drive); the sweep reader calls this for each scenario before anything runs."""
+        if self.control is None:
+            count = problem.controls.shape[0]
+            if not -count <= self.row < count:
+                raise ConfigurationError(f"circular: index {self.index} is outside the {count} controls of U")
+            return
+        dim = problem.motion.control_dim
+        if self.control.shape != (dim,):
+            raise ConfigurationError(
+                f"circular: control must have {dim} entries for motion model {problem.motion.name!r}, "
+                f"got {self.control.tolist()}"
+            )
+        if np.any(np.all(problem.controls == self.control, axis=-1)) or problem.in_box(self.control):
+            return
+        box = problem.box
+        raise ConfigurationError(
+            f"circular: control {self.control.tolist()} is no row of U and "
+            + (
+                "the problem has no box of controls to lie in (give [controls] lower and upper)"
+                if box is None
+                else f"lies outside the box controls.lower = {box[0].tolist()}, "
+                f"controls.upper = {box[1].tolist()}"
+            )
+        )
+
+    @property
+    def row(self) -> int:
+        """The row of ``U`` driven when no ``control`` is given."""
+        return 0 if self.index is None else self.index
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
-        """Always row ``index`` of ``U`` (negative indices count from the end)."""
+        """Always ``control``, else row ``index`` of ``U`` (negative indices count from the end)."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
         self.check_problem(problem)
-        return PlanResult.from_indices(
-            problem,
-            (self.index % problem.controls.shape[0],),
-            objective=None,
-            nodes=0,
-            seconds=time.perf_counter() - started,
+        if self.control is None:
+            return PlanResult.from_indices(
+                problem,
+                (self.row % problem.controls.shape[0],),
+                objective=None,
+                nodes=0,
+                seconds=time.perf_counter() - started,
+            )
+        return PlanResult(
+            self.control.copy(), self.control[np.newaxis].copy(), None, None, 0, time.perf_counter() - started
         )
 
 
@@ -595,7 +644,7 @@ def activeslam_register_planners() -> list[PlannerSpec]:
         PlannerSpec(
             "circular",
             Circular,
-            "baseline: one constant control from U (option index)",
+            "baseline: one constant control, a row of U (option index) or given (option control)",
             PlannerCapabilities(looks_ahead=False, stochastic=False),
         ),
         PlannerSpec("greedy", Greedy, "one-step look-ahead at every step, eq. (13)", LOOKS_AHEAD),

@@ -458,16 +458,18 @@ def _open_store(path: str) -> Any:
 
 
 def command_table1(args: argparse.Namespace, registry: Registry) -> int:
-    """Table I with Fig. 1: the built-in ``table1`` sweep, then its table and figures."""
+    """Table I with Fig. 1: the built-in ``table1`` sweep (or ``--sweep``), then its table
+    and figures."""
     from . import experiments
 
     try:
-        steps = [int(s) for s in args.steps.split(",")]
+        steps = None if args.steps is None else [int(s) for s in args.steps.split(",")]
     except ValueError:
         raise ConfigurationError(
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
-    experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
+    # bad input fails before a store is made
+    experiments.table1_sweep(args.seeds, steps, sweep=args.sweep, registry=registry)
     if args.out:
         _check_writable("--out", Path(args.out), files=TABLE1_FILES)
     timeout = _run_timeout(args)
@@ -477,6 +479,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
             table = experiments.table1(
                 seeds=args.seeds,
                 steps=steps,
+                sweep=args.sweep,
                 executor=executor,
                 workers=workers,
                 progress=_progress_wanted(args),
@@ -499,7 +502,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
     print(_json(table.to_dict()) if args.json else text, flush=True)  # shown even if --out fails
     if args.out:
         with _writing("--out", Path(args.out)):
-            _write_table1_outputs(table, text, Path(args.out), steps)
+            _write_table1_outputs(table, text, Path(args.out))
         if not args.json:
             print(f"table, figures and JSON written to {args.out}")
     return 0
@@ -512,13 +515,14 @@ REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png", "c
 landmarks mapped per step)."""
 
 
-def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
+def _write_table1_outputs(table: Any, text: str, out: Path) -> None:
     from . import experiments
     from .plot import save_figure, table1_paths_figure, trace_band_figure
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "table1.txt").write_text(text + "\n", encoding="utf-8")
     (out / "table1.json").write_text(_json(table.to_dict(), indent=2), encoding="utf-8")
+    steps = [cell.steps for cell in table.cells]
     shortest, longest = min(steps), max(steps)
     runs = {
         key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
@@ -789,8 +793,16 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(handler=command_info_example)
 
     table = commands.add_parser("table1", help="reproduce Table I and Fig. 1 of the paper")
-    table.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
-    table.add_argument("--steps", default="50,500", help="run lengths, comma-separated (default 50,500)")
+    table.add_argument(
+        "--sweep",
+        default="table1",
+        help="the Table I sweep, a built-in name or a sweep file (default table1; table1-all-cells: "
+        "the regime where every cell of the paper's table appears)",
+    )
+    table.add_argument("--seeds", type=int, default=None, help="seeds per cell (default: the sweep's, 20)")
+    table.add_argument(
+        "--steps", default=None, help="run lengths, comma-separated (default: the sweep's, 50,500)"
+    )
     _add_executor_arguments(table)
     table.add_argument("--db", metavar="FILE.sqlite", help="keep the runs in this results store (and resume)")
     table.add_argument("--out", metavar="DIR", help="write table1.txt, table1.json, fig1.png, trace.png")

@@ -2,9 +2,11 @@
 
 Table I is the built-in sweep ``table1`` (``activeslam/sweeps/table1.toml``): every
 planner runs on the same seeds (common random numbers), so planners are compared pair by
-pair. It runs like any sweep, over a process pool or a Dask cluster, into a results store
-(in memory unless one is given, so a stored Table I resumes), and the table is built from
-the stored runs. The run-level API lives in :mod:`activeslam.runs`, the executor loop in
+pair. The built-in sweep ``table1-all-cells`` is Table I in the regime where every one of
+the paper's orderings appears (``activeslam table1 --sweep table1-all-cells``). Either runs
+like any sweep, over a process pool or a Dask cluster, into a results store (in memory
+unless one is given, so a stored Table I resumes), and the table is built from the stored
+runs. The run-level API lives in :mod:`activeslam.runs`, the executor loop in
 :mod:`activeslam.executors` and the statistics in :mod:`activeslam.report`; the names below
 are re-exported for convenience.
 """
@@ -15,17 +17,19 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import ConfigurationError
+from .errors import ConfigurationError, SweepError
 from .executors import run_all, run_sweep, summaries_or_error
+from .files import read_toml
 from .registry import Registry
 from .report import group_outcomes, mean_ci, paired
 from .runs import RunSpec, RunSummary, full_run, planner_label, run_spec
 from .store import ResultStore
-from .sweepfile import Sweep, builtin_sweep_tables, sweep_from_tables
+from .sweepfile import Sweep, sweep_from_tables
 
 __all__ = [
     "PAPER_TABLE1",
@@ -53,22 +57,64 @@ PAPER_TABLE1: dict[tuple[int, int, int], float] = {
 """The paper's Table I, keyed by (Sim, Loop, Mrk), for comparison only."""
 
 
-def table1_sweep(
-    seeds: int = 20, steps: Sequence[int] = (50, 500), *, registry: Registry | None = None
-) -> Sweep:
-    """The built-in ``table1`` sweep with seeds ``0 … seeds − 1`` and run lengths ``steps``.
+TABLE1_SWEEP = "table1"
+"""The built-in sweep ``activeslam table1`` runs unless told another (``--sweep``)."""
 
-    Raises :class:`ConfigurationError` for fewer than 2 seeds (no interval) or a run length
-    that is not a positive integer.
+
+def table1_sweep(
+    seeds: int | None = 20,
+    steps: Sequence[int] | None = (50, 500),
+    *,
+    sweep: str | Path = TABLE1_SWEEP,
+    registry: Registry | None = None,
+) -> Sweep:
+    """The Table I sweep ``sweep`` (a built-in name or a sweep file) with seeds
+    ``0 … seeds − 1`` and run lengths ``steps``; ``None`` keeps the sweep's own.
+
+    A Table I sweep has three planners in each grid (Sims 0, 1, 2: circular, greedy, MPC)
+    and two scenarios, the table's two halves: the built-in ``table1`` and
+    ``table1-all-cells`` are.
+
+    Raises :class:`ConfigurationError` for fewer than 2 seeds (no interval), a run length
+    that is not a positive integer, or a sweep not shaped like Table I.
     """
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2:
+    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2):
         raise ConfigurationError(f"seeds must be an integer of at least 2 (for a CI), got {seeds!r}")
-    if not steps or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in steps):
+    if steps is not None and (
+        not steps or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in steps)
+    ):
         raise ConfigurationError(f"steps must be positive integers, got {list(steps)!r}")
-    tables = builtin_sweep_tables("table1")
-    tables["seeds"] = seeds
-    tables["steps"] = list(steps)
-    return sweep_from_tables(tables, source="built-in sweep table1", name="table1", registry=registry)
+    document = read_toml(sweep, folder="sweeps", kind="sweep", error=SweepError)
+    tables = dict(document.tables)
+    if seeds is not None:
+        tables["seeds"] = seeds
+    if steps is not None:
+        tables["steps"] = list(steps)
+    built = sweep_from_tables(
+        tables, source=document.source, name=document.name, folder=document.folder, registry=registry
+    )
+    check_table1_shape(built)
+    return built
+
+
+def check_table1_shape(sweep: Sweep) -> None:
+    """:class:`ConfigurationError` unless every grid of ``sweep`` has three planners (Sims
+    0, 1, 2) and its runs cover two scenarios (the table's halves) with two seeds or more."""
+    for i, planners in enumerate(sweep.grid_planners):
+        if len(planners) != 3:
+            raise ConfigurationError(
+                f"{sweep.source}: grid[{i}] has {len(planners)} planners; a Table I sweep has three "
+                "in each grid (Sim 0, 1, 2: circular, greedy, MPC)"
+            )
+    scenarios = sorted({spec.scenario for spec in sweep.runs})
+    if len(scenarios) != 2:
+        raise ConfigurationError(
+            f"{sweep.source}: a Table I sweep has two scenarios (the table's two halves), "
+            f"got {len(scenarios)}: {', '.join(scenarios)}"
+        )
+    seeds = {spec.seed for spec in sweep.runs}
+    if len(seeds) < 2:
+        raise ConfigurationError(f"{sweep.source}: a Table I sweep needs 2 seeds or more (for a CI)")
 
 
 @dataclass(frozen=True)
@@ -136,6 +182,8 @@ class Table1:
     """The Sim number of each planner (by its label with options)."""
     labels: dict[int, str]
     """What each Sim is called (Sim 0, 1, 2: circular, greedy, MPC in the paper)."""
+    sweep: str = TABLE1_SWEEP
+    """The name of the sweep behind the table."""
 
     def sim_of(self, summary: RunSummary) -> int:
         """The Sim whose planner made ``summary``."""
@@ -156,32 +204,68 @@ class Table1:
         return next(c for c in self.cells if (c.sim, c.scenario, c.steps) == (sim, scenario, steps))
 
     def comparisons(self) -> list[dict[str, Any]]:
-        """Paired statistics per scenario and run length: MPC vs greedy, each vs circular."""
+        """Paired statistics per scenario and run length: MPC vs greedy, each vs circular,
+        with the mean per-seed ratio ``a / b`` and its 95 % interval (below 1: ``a`` wins)."""
         rows = []
         for scenario, steps in dict.fromkeys((c.scenario, c.steps) for c in self.cells):
             values = {sim: self.cell(sim, scenario, steps).values for sim in sorted(self.labels)}
             for better, baseline in ((2, 1), (1, 0), (2, 0)):
                 name = f"{self.labels[better]} vs {self.labels[baseline]}"
-                rows.append(
-                    {"scenario": scenario, "steps": steps, **paired(name, values[better], values[baseline])}
+                ratio, low, high = mean_ci(
+                    [a / b for a, b in zip(values[better], values[baseline], strict=True)]
                 )
+                rows.append(
+                    {
+                        "scenario": scenario,
+                        "steps": steps,
+                        **paired(name, values[better], values[baseline]),
+                        "mean_ratio": ratio,
+                        "ratio_ci95": [low, high],
+                    }
+                )
+        return rows
+
+    def falls(self) -> list[dict[str, Any]]:
+        """How many times each Sim's mean trace(P)/M falls from the shortest run length to
+        the longest, per scenario, with the paper's fall where it has both cells (none for
+        a table of one run length)."""
+        shortest, longest = min(c.steps for c in self.cells), max(c.steps for c in self.cells)
+        if shortest == longest:
+            return []
+        rows = []
+        for short in (c for c in self.cells if c.steps == shortest):
+            long = self.cell(short.sim, short.scenario, longest)
+            first, last = (PAPER_TABLE1.get((short.sim, n, short.landmarks)) for n in (shortest, longest))
+            rows.append(
+                {
+                    "scenario": short.scenario,
+                    "sim": short.sim,
+                    "from_steps": shortest,
+                    "to_steps": longest,
+                    "fall": float(np.mean(short.values) / np.mean(long.values)),
+                    "paper": None if first is None or last is None else first / last,
+                }
+            )
         return rows
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON object of ``activeslam table1 --json``."""
         return {
+            "sweep": self.sweep,
             "metric": "trace(P)/M at the last step",
             "sims": {str(sim): name for sim, name in self.sim_names.items()},
             "rows": [c.row() for c in self.cells],
             "paired": self.comparisons(),
+            "falls": self.falls(),
             "seconds": self.seconds,
         }
 
 
 def table1(
     *,
-    seeds: int = 20,
-    steps: Sequence[int] = (50, 500),
+    seeds: int | None = 20,
+    steps: Sequence[int] | None = (50, 500),
+    sweep: str | Path = TABLE1_SWEEP,
     executor: Executor | None = None,
     workers: int | None = None,
     progress: bool = False,
@@ -190,15 +274,20 @@ def table1(
     timeout: float | None = None,
     in_process: bool = False,
 ) -> Table1:
-    """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep into
-    ``store`` (default: one in memory), skipping the runs it holds, then the table.
+    """Run Table I with seeds ``0 … seeds − 1`` for every planner: the ``table1`` sweep (or
+    ``sweep``) into ``store`` (default: one in memory), skipping the runs it holds, then the
+    table.
 
     Parameters
     ----------
     seeds
-        Seeds per cell, at least 2 (for a confidence interval).
+        Seeds per cell, at least 2 (for a confidence interval); ``None``: the sweep's own.
     steps
-        The run lengths, Table I's columns.
+        The run lengths, Table I's columns; ``None``: the sweep's own.
+    sweep
+        The Table I sweep, a built-in name or a sweep file (see :func:`table1_sweep`):
+        ``table1``, or ``table1-all-cells``, the regime where every cell of the paper's
+        table appears.
     executor
         Where the runs run (a process pool, a Dask client's executor); default: a local
         pool of ``workers`` processes (see :func:`activeslam.executors.execute`).
@@ -224,17 +313,17 @@ def table1(
     Raises
     ------
     ConfigurationError
-        If ``seeds`` or ``steps`` is not valid.
+        If ``seeds``, ``steps`` or ``sweep`` is not valid.
     ActiveSlamError
         If any run failed; the message names how many and the first failure.
     """
-    sweep = table1_sweep(seeds, steps, registry=registry)
+    built = table1_sweep(seeds, steps, sweep=sweep, registry=registry)
     started = time.perf_counter()
     own = store is None
     target = ResultStore(":memory:") if store is None else store
     try:
         run_sweep(
-            sweep,
+            built,
             target,
             executor=executor,
             workers=workers,
@@ -242,12 +331,12 @@ def table1(
             timeout=timeout,
             in_process=in_process,
         )
-        outcomes = target.outcomes(spec.key for spec in sweep.runs)
+        outcomes = target.outcomes(spec.key for spec in built.runs)
     finally:
         if own:
             target.close()
     summaries = summaries_or_error(outcomes, "Table I")
-    table = Table1([], summaries, 0.0, sim_numbers(sweep), sim_labels(sweep))
+    table = Table1([], summaries, 0.0, sim_numbers(built), sim_labels(built), built.name)
     cells = []
     for group in group_outcomes(summaries):
         scenario = group.summaries[0].spec.load_scenario(registry)
@@ -279,7 +368,8 @@ def format_table1(table: Table1) -> str:
 
     header = "Loop  Mrk  Ctr  Result mean [95 % CI]          (paper)"
     lines = [
-        f"Table I: trace(P)/M at the end of the run, {seeds} seeds per cell (same seeds for all);",
+        f"Table I (sweep {table.sweep}): trace(P)/M at the end of the run, {seeds} seeds per cell "
+        "(same seeds for all);",
         "; ".join(table.sim_names.values()) + ".",
         "",
         f"Sim  {header}  |  {header}",
@@ -288,24 +378,45 @@ def format_table1(table: Table1) -> str:
     right = sorted(halves[1], key=lambda c: (c.sim, c.steps))
     for a, b in zip(left, right, strict=True):
         lines.append(f"{a.sim:>3}  {text(a)}  |  {text(b)}")
-    lines += ["", "Paired on common seeds (a vs b: a wins when its trace(P)/M is lower):"]
+    lines += ["", "Paired on common seeds (a vs b: a wins when its trace(P)/M is lower; ratio a/b per seed):"]
     for row in table.comparisons():
         low, high = row["ci95"]
+        ratio_low, ratio_high = row["ratio_ci95"]
         lines.append(
             f"  {row['scenario']:<8} {row['steps']:>4} steps  {row['comparison']:<19} wins "
-            f"{100 * row['win_rate']:5.1f} %, mean difference {row['mean_difference']:+.2e} "
-            f"[{low:+.2e}, {high:+.2e}] ({100 * row['mean_relative_difference']:+.1f} %)"
+            f"{100 * row['win_rate']:5.1f} %, ratio {row['mean_ratio']:.3f} "
+            f"[{ratio_low:.3f}, {ratio_high:.3f}], mean difference {row['mean_difference']:+.2e} "
+            f"[{low:+.2e}, {high:+.2e}]"
+        )
+    falls = table.falls()
+    if falls:
+        lines += [
+            "",
+            f"The mean falls from {falls[0]['from_steps']} to {falls[0]['to_steps']} steps by "
+            "(the paper's in parentheses):",
+        ]
+    for scenario in dict.fromkeys(row["scenario"] for row in falls):
+        lines.append(
+            f"  {scenario:<8} "
+            + ", ".join(
+                f"{table.labels[row['sim']]} {row['fall']:.1f}×"
+                + ("" if row["paper"] is None else f" ({row['paper']:.1f}×)")
+                for row in falls
+                if row["scenario"] == scenario
+            )
         )
     lines.append(f"\n{len(table.summaries)} runs in {table.seconds:.1f} s")
     return "\n".join(lines)
 
 
-def figure_specs(table: Table1, steps: int, seed: int = 0) -> dict[tuple[str, int], RunSpec]:
-    """Specs of the runs drawn in Fig. 1: one seed, each scenario and Sim."""
+def figure_specs(table: Table1, steps: int, seed: int | None = None) -> dict[tuple[str, int], RunSpec]:
+    """Specs of the runs drawn in Fig. 1: one seed (default the table's first), each
+    scenario and Sim."""
+    drawn = min(s.spec.seed for s in table.summaries) if seed is None else seed
     return {
         (s.spec.scenario, table.sim_of(s)): s.spec
         for s in table.summaries
-        if s.spec.steps == steps and s.spec.seed == seed
+        if s.spec.steps == steps and s.spec.seed == drawn
     }
 
 
