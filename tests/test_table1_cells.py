@@ -11,7 +11,16 @@ import pytest
 
 from activeslam import ConfigurationError, get_planner, load_scenario, simulate
 from activeslam.cli import main
-from activeslam.experiments import PAPER_TABLE1, Cell, Table1, mean_ci, sim_labels, table1_sweep
+from activeslam.experiments import (
+    PAPER_TABLE1,
+    Cell,
+    Table1,
+    figure_specs,
+    mean_ci,
+    sim_labels,
+    table1,
+    table1_sweep,
+)
 from activeslam.models import max_range_of
 from activeslam.runs import planner_label
 from activeslam.sweepfile import builtin_sweeps, load_sweep
@@ -68,7 +77,7 @@ def test_the_default_table1_sweep_is_the_built_in_table1_with_its_own_seeds_and_
     assert [spec.key for spec in table1_sweep(None, None).runs] == keys
 
 
-def test_a_sweep_file_keeps_its_own_seeds_for_held_out_runs(tmp_path, capsys):
+def test_a_sweep_file_keeps_its_own_seeds_for_held_out_runs(tmp_path):
     path = tmp_path / "held-out.toml"
     path.write_text(
         'seeds = { start = 20, count = 2 }\nsteps = [4, 8]\n[[grid]]\nscenarios = ["table1-cells-3", '
@@ -76,13 +85,12 @@ def test_a_sweep_file_keeps_its_own_seeds_for_held_out_runs(tmp_path, capsys):
         '"greedy", { name = "hybrid", options = { horizon = 2 } }]\n',
         encoding="utf-8",
     )
-    out = tmp_path / "out"
-    assert main(["table1", "--sweep", str(path), "--in-process", "--json", "--out", str(out)]) == 0
-    result = json.loads(capsys.readouterr().out)
-    assert result["sweep"] == "held-out"
-    assert {(row["seeds"], row["steps"]) for row in result["rows"]} == {(2, 4), (2, 8)}
-    for name in ("table1.txt", "table1.json", "fig1.png", "trace.png"):  # Fig. 1 draws seed 20
-        assert (out / name).is_file()
+    table = table1(seeds=None, steps=None, sweep=path, in_process=True)
+    assert table.sweep == "held-out"
+    assert {(len(c.values), c.steps) for c in table.cells} == {(2, 4), (2, 8)}
+    drawn = figure_specs(table, 4)  # Fig. 1 draws the table's first seed
+    assert len(drawn) == 6
+    assert {spec.seed for spec in drawn.values()} == {20}
 
 
 @pytest.mark.parametrize(
