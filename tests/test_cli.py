@@ -37,7 +37,8 @@ def test_plugins_table_for_people(capsys):
     assert code == 0
     assert out.splitlines()[0].split() == ["kind", "name", "/", "option", "origin", "description"]
     assert "circular" in out
-    assert "index = 0" in out  # each option with its default and its declared doc
+    assert "horizon = 3" in out  # each option with its default and its declared doc
+    assert "index (unset)" in out  # an option without a default says so
     assert "Row of U driven at every step" in out
     predictor = next(line for line in out.splitlines() if line.split()[:1] == ["predictor"])
     assert "one of margin, spread, agreement, robot_share, bearing_ratio, edge" in predictor
