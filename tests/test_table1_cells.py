@@ -5,6 +5,9 @@ table1 --sweep``, and ``circular``'s ``control`` option that drives its circle."
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -223,3 +226,19 @@ def test_a_sweep_refuses_a_circle_control_outside_the_box_before_anything_runs(t
     )
     with pytest.raises(ConfigurationError, match=r"planners\[0\]: with scenario 'table1-cells-3'.*outside"):
         load_sweep(path)
+
+
+def test_the_held_out_sweep_file_of_the_docs_is_table1_all_cells_on_seeds_20_to_39(tmp_path):
+    page = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```toml\n(.*?)```", page, re.S)
+    path = tmp_path / "held-out.toml"
+    path.write_text(block, encoding="utf-8")
+    held_out = table1_sweep(None, None, sweep=path)
+    built_in = table1_sweep(None, None, sweep="table1-all-cells")
+    assert {r.seed for r in held_out.runs} == set(range(20, 40))
+
+    def without_seed(sweep):
+        return {replace(r, seed=0).key for r in sweep.runs}
+
+    assert without_seed(held_out) == without_seed(built_in)
+    assert sim_labels(held_out) == sim_labels(built_in)
