@@ -28,6 +28,7 @@ from .runs import planner_takes_objective
 from .scenario import Scenario, builtin_scenarios, load_scenario, with_filter_update
 from .simulate import Run, simulate
 from .sweepfile import MAX_SEED
+from .trajectories import TRAJECTORY_FILES
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -192,6 +193,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     _check_seeds(args)
     if args.plot:
         _check_writable("--plot", Path(args.plot))
+    if args.trajectory:
+        _check_writable("--trajectory", Path(args.trajectory), files=TRAJECTORY_FILES)
     observers: list[Observer] = []
     if args.regret_horizon is not None:
         observers.append(RegretRecorder(integer("--regret-horizon", args.regret_horizon, minimum=1)))
@@ -203,6 +206,9 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
             given = "bounds" in scenario.document.get("world", {})
             figure = run_figure(run, sensor=scenario.sensor, bounds=scenario.bounds if given else None)
             save_figure(figure, args.plot)
+    if args.trajectory:
+        with _writing("--trajectory", Path(args.trajectory)):
+            run.write_tum(args.trajectory)
     if args.json:
         print(_json(run.to_dict()))
         return 0
@@ -224,6 +230,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         )
     if args.plot:
         print(f"figure written to   {args.plot}")
+    if args.trajectory:
+        print(f"trajectories in     {args.trajectory}: {', '.join(TRAJECTORY_FILES)}")
     return 0
 
 
@@ -745,6 +753,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
+    sim.add_argument(
+        "--trajectory",
+        metavar="DIR",
+        help="write the estimated and true paths (TUM, as evo reads them) and the landmarks (CSV) to DIR",
+    )
     sim.add_argument(
         "--regret-horizon",
         type=int,

@@ -173,3 +173,24 @@ def field_of_view_of(sensor: SensorModel) -> float | None:
     if isinstance(sensor, FieldOfViewSensor) and sensor.field_of_view is not None:
         return float(sensor.field_of_view)
     return None
+
+
+@runtime_checkable
+class SampledMotion(Protocol):
+    """Optional capability of a :class:`MotionModel`: one step lasts ``dt`` [s]. What a
+    run's trajectory files stamp their poses with reads it through :func:`sample_time_of`."""
+
+    dt: float
+
+
+DEFAULT_SAMPLE_TIME = 1.0
+"""The time of one step [s] of a motion model that states none (one that moves by
+increments, say): a trajectory then counts its time in steps."""
+
+
+def sample_time_of(motion: MotionModel) -> float:
+    """The motion model's ``dt`` [s] (:class:`SampledMotion`), or
+    :data:`DEFAULT_SAMPLE_TIME` for a model that has none."""
+    if isinstance(motion, SampledMotion):
+        return float(motion.dt)
+    return DEFAULT_SAMPLE_TIME

@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
@@ -27,10 +28,11 @@ from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
-from .models import Array
+from .models import DEFAULT_SAMPLE_TIME, Array, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
 from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
+from .trajectories import TrajectoryFiles, write_trajectories
 
 if TYPE_CHECKING:
     from .lookahead_value import DecisionRegret
@@ -64,6 +66,9 @@ class Run:
     prior_std: float = metrics.DEFAULT_PRIOR_STD
     """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty` and
     :attr:`world_error`."""
+    sample_time: float = DEFAULT_SAMPLE_TIME
+    """The time of one step [s] (:func:`~activeslam.models.sample_time_of` the scenario's
+    motion model), for the timestamps of :meth:`write_tum`."""
 
     @property
     def true_poses(self) -> Array:
@@ -202,6 +207,19 @@ class Run:
             value = getattr(self, name)
             values[name] = None if value is None or not math.isfinite(value) else float(value)
         return values
+
+    def write_tum(self, folder: str | Path) -> TrajectoryFiles:
+        """Write the estimated and true paths in the TUM format, which ``evo`` reads, and
+        the final landmark estimates beside their truth as CSV, into ``folder``
+        (:func:`~activeslam.trajectories.write_trajectories`, poses stamped ``k ·``
+        :attr:`sample_time`).
+
+        Returns
+        -------
+        TrajectoryFiles
+            The paths written: ``estimated.tum``, ``true.tum`` and ``landmarks.csv``.
+        """
+        return write_trajectories(self, folder, self.sample_time)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready record of the run."""
@@ -425,4 +443,5 @@ def simulate(
         final_belief=ekf.belief,
         series=MappingProxyType(collected(watching)),
         prior_std=scenario.prior_std,
+        sample_time=sample_time_of(motion),
     )
