@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 from matplotlib.patches import Rectangle, Wedge
 from matplotlib.ticker import MaxNLocator, PercentFormatter
+from numpy.typing import NDArray
 
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
@@ -680,6 +681,17 @@ def distribution_figure(values: Mapping[str, Mapping[str, Sequence[float]]], yla
         ax.set_title(panel, fontsize="medium")
         ax.grid(True, axis="y", lw=0.3)
     return figure
+
+
+def figure_pixels(figure: Figure, dpi: float = 80.0) -> NDArray[np.uint8]:
+    """``figure`` drawn at ``dpi`` as an RGB image, ``(height, width, 3)``: a frame as
+    :func:`animate` writes it (at its default ``dpi``), in memory."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figure.set_dpi(dpi)
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()
+    return np.array(canvas.buffer_rgba())[:, :, :3]
 
 
 def save_figure(figure: Figure, path: str | Path) -> Path:

@@ -31,7 +31,7 @@ from .ekf import SlamEKF
 from .errors import ConfigurationError, ControlError, FilterError
 from .models import DEFAULT_SAMPLE_TIME, Array, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
-from .planning import Planner, PlanResult, start_run
+from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
 from .trajectories import TrajectoryFiles, write_trajectories
 
@@ -323,6 +323,42 @@ def at_step(k: int) -> Iterator[None]:
         raise FilterError(f"step {k}: {exc}") from None
 
 
+class ControlRows:
+    """Where a control sits in a problem's ``U``: its rows by value, in a table built once
+    (no comparison with every row at every step)."""
+
+    def __init__(self, problem: PlanningProblem) -> None:
+        self.problem = problem
+        self._rows: dict[tuple[float, ...], int] = {}
+        for row, control in enumerate(problem.controls.tolist()):
+            self._rows.setdefault(tuple(control), row)
+        self.where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
+        """Where a control must lie, for an error message."""
+
+    def row(self, control: Array) -> int | None:
+        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
+        no row of ``U``, ``None`` for neither."""
+        if control.shape != self.problem.controls.shape[1:]:
+            return None
+        row = self._rows.get(tuple(control.tolist()))
+        if row is not None:
+            return row
+        return -1 if self.problem.in_box(control) else None
+
+    def row_of(self, result: PlanResult, planner: str) -> int:
+        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
+        problem's box that is no row of ``U`` (a continuous planner's); a
+        :class:`ConfigurationError` naming ``planner`` for any other."""
+        control = np.asarray(result.control)
+        row = self.row(control)
+        if row is None:
+            raise ConfigurationError(
+                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
+                f"set {self.where}"
+            )
+        return row
+
+
 class ClosedLoop:
     """The closed loop of one run, a step at a time: what :func:`simulate` drives with a
     planner, and what an agent outside (a Gymnasium environment) can drive control by control.
@@ -383,9 +419,8 @@ class ClosedLoop:
         """The run's ``planner`` in its :class:`Run`."""
         if self.planner is not None:
             start_run(self.planner, self.problem, run_stream(seed, PLANNER_STREAM))
-        self._rows: dict[tuple[float, ...], int] = {}
-        for row, control in enumerate(self.problem.controls.tolist()):
-            self._rows.setdefault(tuple(control), row)
+        self.rows = ControlRows(self.problem)
+        """Where a control sits in ``U``."""
         self._process_noise, self._sensor_noise = draw_noise(scenario, horizon, seed)
         self._truth = scenario.pose.copy()
         with at_step(0):
@@ -477,8 +512,12 @@ class ClosedLoop:
         return self._record()
 
     def finish(self) -> Run:
-        """The record of the run so far (its steps ``k = 0 … k``); the run is over after."""
+        """The record of the run so far (:meth:`record`); the run is over after."""
         self._ended = self._ended or "finished"
+        return self.record()
+
+    def record(self) -> Run:
+        """The record of the run so far, its steps ``k = 0 … k`` (the run goes on)."""
         return Run(
             scenario=self.scenario.name,
             planner=self.planner_name,
@@ -494,19 +533,6 @@ class ClosedLoop:
             sample_time=sample_time_of(self.scenario.motion),
         )
 
-    def row_of(self, result: PlanResult, planner: str) -> int:
-        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
-        problem's box that is no row of ``U`` (a continuous planner's); a
-        :class:`ConfigurationError` naming ``planner`` for any other."""
-        control = np.asarray(result.control)
-        row = self._row(control)
-        if row is None:
-            raise ConfigurationError(
-                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
-                f"set {self._where()}"
-            )
-        return row
-
     def _chosen(self, control: int | ArrayLike) -> tuple[int, Array]:
         """``(row of U or -1, control)`` of what :meth:`step` was given, or :class:`ControlError`."""
         controls = self.problem.controls
@@ -518,24 +544,10 @@ class ClosedLoop:
             u = np.array(control, dtype=float)
         except (TypeError, ValueError):
             raise ControlError(f"control must be a row index of U or a control, got {control!r}") from None
-        row = self._row(u)
+        row = self.rows.row(u)
         if row is None:
-            raise ControlError(f"control {u.tolist()} is not in the control set {self._where()}")
+            raise ControlError(f"control {u.tolist()} is not in the control set {self.rows.where}")
         return row, u if row < 0 else controls[row]
-
-    def _row(self, control: Array) -> int | None:
-        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
-        no row of ``U``, ``None`` for neither."""
-        if control.shape != self.problem.controls.shape[1:]:
-            return None
-        row = self._rows.get(tuple(control.tolist()))
-        if row is not None:
-            return row
-        return -1 if self.problem.in_box(control) else None
-
-    def _where(self) -> str:
-        """Where a control must lie, for an error message."""
-        return "U" if self.problem.box is None else "U nor in its box [controls] lower/upper"
 
     def _record(self) -> Step:
         """Show every observer the run at :attr:`k`."""
@@ -607,7 +619,7 @@ def simulate(
         started = time.perf_counter()
         result = chooser.plan(loop.belief, loop.steps_left, problem)
         seconds = time.perf_counter() - started
-        index = loop.row_of(result, name)
+        index = loop.rows.row_of(result, name)
         loop.step(index if index >= 0 else result.control, seconds=seconds, nodes=result.nodes)
         if loop.done:
             break
