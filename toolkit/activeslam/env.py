@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -55,6 +56,9 @@ scenario's prior (so that mapping a new landmark pays)."""
 RESET_OPTIONS = ("steps",)
 """What ``reset(options=...)`` takes: ``steps``, the episode's run length (default: the
 environment's)."""
+
+AGENT = "agent"
+"""Who drives an episode, as its frames name the planner."""
 
 FINITE = float(np.finfo(np.float64).max)
 """The bound of every real entry of an observation: any finite number (a belief is finite)."""
@@ -259,15 +263,8 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
         loop = self._loop
         if loop is None or loop.done:
             raise ControlError("the episode has not started or has ended: call reset() first")
-        if not self.action_space.contains(action):
-            raise ControlError(f"action {action!r} is not in the action space {self.action_space}")
-        if isinstance(self.action_space, spaces.Discrete):
-            row = int(action)
-            control = self.problem.controls[row].copy()
-            step = loop.step(row)
-        else:
-            control = np.array(action, dtype=float)
-            step = loop.step(control)
+        row, control = self._checked_action(action)
+        step = loop.step(control if row is None else row)
         value = self.measure(step.belief)
         reward, self._value, self._step = self._value - value, value, step
         info = self._info(step)
@@ -283,10 +280,26 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
             raise ControlError("nothing to render before reset()")
         from .plot import animation_title, figure_pixels, metric_label, run_figure
 
-        run = self._loop.record()
+        run = replace(self._loop.record(), planner=AGENT)
         label = metric_label(self.objective_name, self.registry)
-        title = animation_title(run, self._step.k, label, self._value)
+        title = animation_title(run, self._step.k, label, self._value, self._loop.steps)
         return figure_pixels(run_figure(run, sensor=self.scenario.sensor, title=title))
+
+    def _checked_action(self, action: Any) -> tuple[int | None, NDArray[np.float64]]:
+        """``(row of U, control)`` of a ``Discrete`` action, ``(None, control)`` of a
+        ``Box`` one; :class:`ControlError` for an action outside the space."""
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            if space.contains(action):
+                return int(action), self.problem.controls[int(action)].copy()
+        elif isinstance(action, int | float | np.number | np.ndarray | list | tuple):
+            try:
+                control = np.array(action, dtype=float)
+            except (TypeError, ValueError):
+                control = np.empty(0)
+            if space.contains(control):
+                return None, control
+        raise ControlError(f"action {action!r} is not in the action space {space}")
 
     def _info(self, step: Step) -> dict[str, Any]:
         belief = step.belief

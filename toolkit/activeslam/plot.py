@@ -315,11 +315,12 @@ def check_animation_settings(path: str | Path, *, fps: int = 8, dpi: float = 80.
     return writer
 
 
-def animation_title(run: Run, k: int, label: str, value: float) -> str:
-    """The title of frame ``k`` of :func:`animate`: the run, its step, and the objective."""
+def animation_title(run: Run, k: int, label: str, value: float, steps: int | None = None) -> str:
+    """The title of frame ``k`` of :func:`animate`: the run, its step of ``steps`` (default:
+    the run's length; a run under way gives the length it will have), and the objective."""
     return (
-        f"{run.planner} on {run.scenario}, seed {run.seed}, step {k} of {len(run.controls)}\n"
-        f"{label} = {value:.4g}"
+        f"{run.planner} on {run.scenario}, seed {run.seed}, "
+        f"step {k} of {len(run.controls) if steps is None else steps}\n{label} = {value:.4g}"
     )
 
 
