@@ -155,22 +155,23 @@ def test_two_environments_run_under_gymnasium_vector_as_two_runs():
 
 
 @pytest.mark.parametrize(
-    ("objective", "final"),
+    ("scenario", "objective", "final"),
     [
-        ("trace", lambda run: run.final_trace),
-        ("logdet", lambda run: float(np.linalg.slogdet(run.final_belief.cov)[1])),
-        (WORLD_UNCERTAINTY, lambda run: run.final_world_uncertainty),
+        ("world-35", "trace", lambda run: run.final_trace),
+        ("world-35", WORLD_UNCERTAINTY, lambda run: run.final_world_uncertainty),
+        # world-35 starts from the exact pose: log det(P_0) is -inf there (docs/gymnasium.md)
+        ("paper-7", "logdet", lambda run: float(np.linalg.slogdet(run.final_belief.cov)[1])),
     ],
 )
-def test_the_reward_is_the_objectives_decrease_and_info_holds_the_terminal_value(objective, final):
-    env = ActiveSlamEnv("world-35", objective=objective, steps=15)
+def test_the_reward_is_the_objectives_decrease_and_info_holds_the_terminal_value(scenario, objective, final):
+    env = ActiveSlamEnv(scenario, objective=objective, steps=15)
     planner = get_planner("greedy")
     _, info, rewards, _ = episode(env, planner_policy(planner), seed=1)
     run = simulate(env.scenario, planner, steps=15, seed=1)
     assert info["objective"] == final(run)
     _, first = env.reset(seed=1)
     assert sum(rewards) == pytest.approx(first["objective"] - final(run), rel=EXACT_TOLERANCE)
-    assert all(isinstance(r, float) for r in rewards)
+    assert all(isinstance(r, float) and np.isfinite(r) for r in rewards)
 
 
 def test_an_episode_ends_at_max_distance_as_the_run_does(tmp_path):
