@@ -249,24 +249,23 @@ def test_a_scenario_that_does_not_exist_is_one_line():
     assert "paper-9" in one_line(excinfo)
 
 
-@pytest.mark.parametrize("action", [3, -1, 1.0, "1", None, [0]])
-def test_an_action_outside_a_discrete_space_is_one_line(action):
-    env = gymnasium.make(ENV_ID, scenario="paper-3", steps=5)
+def outside_actions():
+    for action in (3, -1, 1.0, "1", None, [0]):
+        yield pytest.param("paper-3", action, "Discrete(3)", id=f"paper-3-{action!r}")
+    for action in ([1.0, 0.5], [0.9, 0.0], [1.0, np.nan], [1.0], 2, "1", None, {"v": 1}):
+        yield pytest.param(
+            "paper-3-box", action, "Box", id=f"paper-3-box-{action!r}", marks=BOX_ACTION_WARNINGS
+        )
+
+
+@pytest.mark.parametrize(("scenario", "action", "space"), list(outside_actions()))
+def test_an_action_outside_the_space_is_one_line_and_changes_nothing(scenario, action, space):
+    env = gymnasium.make(ENV_ID, scenario=scenario, steps=5)
     env.reset(seed=0)
     with pytest.raises(ControlError) as excinfo:
         env.step(action)
-    assert "is not in the action space Discrete(3)" in one_line(excinfo)
-    assert env.step(0)[4]["k"] == 1  # the episode goes on, unchanged by the refused action
-
-
-@BOX_ACTION_WARNINGS[0]
-@pytest.mark.parametrize("action", [[1.0, 0.5], [0.9, 0.0], [1.0, np.nan], [1.0], 2, "1", None, {"v": 1}])
-def test_an_action_outside_a_box_is_one_line(action):
-    env = gymnasium.make(ENV_ID, scenario="paper-3-box", steps=5)
-    env.reset(seed=0)
-    with pytest.raises(ControlError) as excinfo:
-        env.step(action)
-    assert "is not in the action space Box" in one_line(excinfo)
+    assert f"is not in the action space {space}" in one_line(excinfo)
+    assert env.step(env.action_space.sample())[4]["k"] == 1  # the episode goes on from k = 0
 
 
 @pytest.mark.parametrize(
