@@ -115,7 +115,7 @@ def test_the_mask_follows_the_map_as_world_35_is_discovered():
 
 
 def test_check_env_passes_for_a_discrete_scenario():
-    env = gymnasium.make(ENV_ID, scenario="paper-3", steps=10)
+    env = gymnasium.make(f"activeslam.env:{ENV_ID}", scenario="paper-3", steps=10)  # the module named
     assert env.action_space == gymnasium.spaces.Discrete(3)
     check_env(env.unwrapped)
 
@@ -246,7 +246,7 @@ def one_line(excinfo) -> str:
 def test_a_scenario_that_does_not_exist_is_one_line():
     with pytest.raises(ScenarioError) as excinfo:
         gymnasium.make(ENV_ID, scenario="paper-9")
-    assert "paper-9" in one_line(excinfo)
+    assert one_line(excinfo).startswith("paper-9: no such file, and no built-in scenario of that name")
 
 
 def outside_actions():
