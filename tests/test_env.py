@@ -331,3 +331,14 @@ def test_a_planner_policy_needs_a_planner_and_an_episodes_start():
     observation, _, _, _, info = env.step(0)
     with pytest.raises(ActiveSlamError, match="starts at an episode's first step"):
         planner_policy(get_planner("greedy"))(observation, info)
+
+
+def test_a_planner_policy_checks_a_belief_that_was_written():
+    env = ActiveSlamEnv("paper-3", steps=3)
+    observation, info = env.reset(seed=0)
+    assert not info["belief"]["cov"].flags.writeable  # the filter's own, taken as it is
+    policy = planner_policy(get_planner("greedy"))
+    edited = {**info, "belief": {**info["belief"], "cov": -np.array(info["belief"]["cov"])}}
+    with pytest.raises(ActiveSlamError, match="info's belief: belief cov must be positive semi-definite"):
+        policy(observation, edited)
+    assert policy(observation, info) in range(3)

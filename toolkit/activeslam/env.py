@@ -107,18 +107,19 @@ def observation_space(num_landmarks: int) -> spaces.Dict:
 def encode(belief: Belief, num_landmarks: int) -> dict[str, NDArray[Any]]:
     """The observation of ``belief`` in a world of ``num_landmarks`` landmarks
     (:func:`observation_space`): new arrays, the caller's to keep."""
-    ids = list(belief.landmark_ids)
-    slots = ROBOT_DIM + LANDMARK_DIM * np.arange(len(ids))
-    block = np.arange(LANDMARK_DIM)
+    ids = np.array(belief.landmark_ids, dtype=np.intp)
     means = np.zeros((num_landmarks, LANDMARK_DIM))
     covs = np.zeros((num_landmarks, LANDMARK_DIM, LANDMARK_DIM))
     mask = np.zeros(num_landmarks, dtype=np.int8)
-    means[ids] = belief.landmark_means
-    covs[ids] = belief.cov[slots[:, None, None] + block[:, None], slots[:, None, None] + block]
-    mask[ids] = 1
+    if ids.size:
+        slots = np.arange(ids.size)
+        landmarks = belief.cov[ROBOT_DIM:, ROBOT_DIM:].reshape(ids.size, LANDMARK_DIM, ids.size, LANDMARK_DIM)
+        means[ids] = belief.landmark_means
+        covs[ids] = landmarks[slots, :, slots, :]  # the 2×2 block of each slot with itself
+        mask[ids] = 1
     return {
-        "robot_mean": np.array(belief.robot_mean),
-        "robot_cov": np.array(belief.robot_cov),
+        "robot_mean": belief.robot_mean.copy(),
+        "robot_cov": belief.robot_cov.copy(),
         "landmark_means": means,
         "landmark_covs": covs,
         "landmark_mask": mask,
@@ -184,9 +185,10 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
 
     **Info**, at reset and every step: ``k``; ``steps_left`` (``N − k``); ``objective``,
     ``f`` of the belief at ``k`` (at the last step, the terminal value); ``belief``, the
-    whole belief as arrays (``mean`` ``(M,)``, ``cov`` ``(M, M)``, ``landmark_ids``, in
-    state slot order), what a planner plans from; ``true_pose``. At a step also ``control``,
-    the control applied. At reset also ``seed``, the episode's, and ``problem``, the
+    whole belief as arrays (``mean`` ``(M,)``, ``cov`` ``(M, M)``, the filter's own,
+    read-only; ``landmark_ids``; in state slot order), what a planner plans from;
+    ``true_pose``. At a step also ``control``, the control applied. At reset also
+    ``seed``, the episode's, and ``problem``, the
     :class:`~activeslam.planning.PlanningProblem` (what :func:`planner_policy` starts a
     planner for).
 
@@ -290,8 +292,10 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
         ``Box`` one; :class:`ControlError` for an action outside the space."""
         space = self.action_space
         if isinstance(space, spaces.Discrete):
-            if space.contains(action):
-                return int(action), self.problem.controls[int(action)].copy()
+            if isinstance(action, np.ndarray | np.generic) and action.shape == ():
+                action = action.item()  # a 0-d integer array, as vector environments pass
+            if isinstance(action, int) and not isinstance(action, bool) and 0 <= action < space.n:
+                return action, self.problem.controls[action].copy()
         elif isinstance(action, int | float | np.number | np.ndarray | list | tuple):
             try:
                 control = np.array(action, dtype=float)
@@ -307,9 +311,9 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
             "k": step.k,
             "steps_left": step.steps_left,
             "objective": self._value,
-            "belief": {
-                "mean": np.array(belief.mean),
-                "cov": np.array(belief.cov),
+            "belief": {  # the filter's own arrays, read-only: fresh every step, never written
+                "mean": belief.mean,
+                "cov": belief.cov,
                 "landmark_ids": np.array(belief.landmark_ids, dtype=np.int64),
             },
             "true_pose": np.array(step.true_pose),
@@ -372,8 +376,11 @@ class PlannerPolicy:
         Raises
         ------
         ActiveSlamError
-            If no episode was started (the first call must pass ``reset``'s ``info``), or
-            ``info`` is not an :class:`ActiveSlamEnv`'s.
+            If no episode was started (the first call must pass ``reset``'s ``info``),
+            ``info`` is not an :class:`ActiveSlamEnv`'s, or its belief is invalid
+            (:func:`shown_belief`).
+        ConfigurationError
+            If the planner returns a control that is not in ``U`` (nor in its box).
         """
         if "problem" in info:
             problem = info["problem"]
@@ -382,17 +389,30 @@ class PlannerPolicy:
         if self._chooser is None or self._rows is None:
             raise ActiveSlamError("a planner policy starts at an episode's first step: pass reset()'s info")
         try:
-            shown = info["belief"]
-            belief = Belief(shown["mean"], shown["cov"], tuple(shown["landmark_ids"].tolist()))
+            belief = shown_belief(info["belief"])
             steps_left = int(info["steps_left"])
         except (KeyError, TypeError, AttributeError):
             raise ActiveSlamError("info must be an ActiveSlamEnv's (belief and steps_left)") from None
+        except ValueError as exc:
+            raise ActiveSlamError(f"info's belief: {exc}") from None
         problem = self._rows.problem
         result = self._chooser.plan(belief, steps_left, problem)
         row = self._rows.row_of(result, self.name)
         if problem.box is None:
             return row
         return problem.controls[row].copy() if row >= 0 else np.array(result.control, dtype=float)
+
+
+def shown_belief(shown: Mapping[str, Any]) -> Belief:
+    """The :class:`~activeslam.belief.Belief` of ``info["belief"]``: taken as it is when its
+    arrays are the read-only ones the environment hands out (the filter's own estimate,
+    checked by the filter), checked again (a ``ValueError`` naming what is wrong) when
+    they are arrays that can have been written."""
+    mean, cov, ids = shown["mean"], shown["cov"], tuple(shown["landmark_ids"].tolist())
+    arrays = isinstance(mean, np.ndarray) and isinstance(cov, np.ndarray)
+    if arrays and not (mean.flags.writeable or cov.flags.writeable):
+        return Belief.trusted(mean, cov, ids)
+    return Belief(mean, cov, ids)
 
 
 def planner_policy(planner: Planner) -> PlannerPolicy:
