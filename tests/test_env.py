@@ -183,6 +183,13 @@ def test_an_episode_ends_at_max_distance_as_the_run_does(tmp_path):
     assert info["steps_left"] == 45
 
 
+def test_gymnasiums_time_limit_truncates_and_the_environment_never_does():
+    env = gymnasium.make(ENV_ID, scenario="paper-3", steps=10, max_episode_steps=3)
+    env.reset(seed=0)
+    ends = [env.step(0)[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]
+
+
 def test_reset_with_a_seed_is_simulates_seed_and_without_one_follows_the_first():
     env = ActiveSlamEnv("paper-3", steps=4)
     _, info = env.reset(seed=12)
