@@ -12,7 +12,8 @@ Three measurements, ratios beside the times:
    checks, a Python loop over the visible landmarks; greedy as a one-step search over
    ``U`` with the same loop), taking turns in one run. Each side runs in a fresh child
    process: one short run to warm up, then ``--repeats`` runs of ``--steps`` steps, the
-   median time per step reported. The lean loop has no counterpart of ``hybrid``'s
+   median time per step reported (the child's CPU time, which a loaded machine disturbs
+   less than the wall clock). The lean loop has no counterpart of ``hybrid``'s
    three-step search and is left out there.
 2. **Wall time of the studies as a user runs them**: ``activeslam table1 --seeds 20`` and
    ``activeslam sweep exploration --workers 2`` with each checkout's command, alternating
@@ -159,12 +160,12 @@ def child_steps(side: str, scenario_name: str, planner: str, steps: int, repeats
     scenario = slam.load_scenario(scenario_name)
 
     def once(length: int) -> float:
-        started = time.perf_counter()
+        started = time.process_time()
         if side == "kit":
             slam.simulate(scenario, slam.get_planner(planner, **PLANNERS[planner]), steps=length, seed=0)
         else:
             lean_run(scenario, planner, length, 0)
-        return (time.perf_counter() - started) / length
+        return (time.process_time() - started) / length
 
     once(5)
     times = [once(steps) for _ in range(repeats)]
@@ -179,10 +180,23 @@ def child_memory(steps: int) -> dict[str, Any]:
     return {"peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
+def environment_for(python: str) -> dict[str, str]:
+    """The environment of a child of ``python``: this one's, but an interpreter other than
+    this one (the baseline's) does not see this one's ``PYTHONPATH`` (which may point at a
+    snapshot of this checkout, so that edits made while the benchmark runs do not leak in)."""
+    if python == sys.executable:
+        return dict(os.environ)
+    return {name: value for name, value in os.environ.items() if name != "PYTHONPATH"}
+
+
 def in_child(python: str, *arguments: str) -> dict[str, Any]:
     """Run this file's child mode with ``python``; its JSON answer."""
     done = subprocess.run(
-        [python, str(HERE), "--child", *arguments], capture_output=True, text=True, check=False
+        [python, str(HERE), "--child", *arguments],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=environment_for(python),
     )
     if done.returncode != 0:
         raise RuntimeError(f"child {arguments} of {python} failed:\n{done.stderr}")
@@ -250,7 +264,10 @@ def study_times(python: str, baseline: str | None, repeats: int) -> list[dict[st
                 try:
                     started = time.perf_counter()
                     subprocess.run(
-                        [*command_of(interpreter), *arguments(out)], check=True, capture_output=True
+                        [*command_of(interpreter), *arguments(out)],
+                        check=True,
+                        capture_output=True,
+                        env=environment_for(interpreter),
                     )
                     times[side].append(time.perf_counter() - started)
                 finally:
