@@ -9,8 +9,10 @@ circular, seed=s)``, and ``gymnasium.make("activeslam/ActiveSlam-v0", ...)`` res
 from the step's ``info`` and plans, as ``simulate`` plans). Each side's time covers the
 whole episode (``reset`` and the steps; ``simulate``'s setup and steps) over its steps,
 as the process's CPU time (BLAS pinned to one thread, so the wall time of an idle
-machine; on a shared one the wall time mostly measures the neighbours). Sides
-interleaved, medians of ``R`` repetitions, their ratios to ``simulate``.
+machine; on a shared one the wall time mostly measures the neighbours). In each of ``R``
+repetitions the three sides run back to back, each first in turn; each side's median
+time per step, and the median and quartiles of its ratio to ``simulate`` within a
+repetition (paired, so that a stretch of heavy load on the machine slows both).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -38,6 +41,8 @@ CASES = [("paper-3", 50), ("paper-7", 50), ("world-35", 200)]
 INDEX = 2
 """The row of ``U`` that ``circular`` applies at every step."""
 SEED = 0
+KEYS = {"simulate": "simulate", "env": "env", "env + policy": "env_policy"}
+"""Each side's name in the JSON rows."""
 
 
 def simulate_seconds(scenario_name: str, steps: int) -> tuple[float, np.ndarray]:
@@ -59,7 +64,7 @@ def env_seconds(env: gymnasium.Env, choose: Callable[[object, dict], object]) ->
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="write the rows to this file")
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=31)
     args = parser.parse_args()
     rows = []
     for name, steps in CASES:
@@ -75,24 +80,25 @@ def main() -> int:
             if not np.array_equal(final, finals["simulate"]):
                 raise SystemExit(f"{name}: the {side} episode is not simulate's run")
         times: dict[str, list[float]] = {side: [] for side in sides}
-        for _ in range(args.repeats):
-            for side, measure in sides.items():
-                times[side].append(measure()[0] / steps)
+        order = list(sides)
+        for repeat in range(args.repeats):
+            for side in order[repeat % 3 :] + order[: repeat % 3]:  # each side first in turn
+                times[side].append(sides[side]()[0] / steps)
         per_step = {side: statistics.median(values) for side, values in times.items()}
-        row = {
-            "scenario": name,
-            "steps": steps,
-            "simulate_step_us": 1e6 * per_step["simulate"],
-            "env_step_us": 1e6 * per_step["env"],
-            "env_policy_step_us": 1e6 * per_step["env + policy"],
-            "env_ratio": per_step["env"] / per_step["simulate"],
-            "env_policy_ratio": per_step["env + policy"] / per_step["simulate"],
-        }
+        row: dict[str, Any] = {"scenario": name, "steps": steps}
+        row |= {f"{KEYS[side]}_step_us": 1e6 * per_step[side] for side in sides}
+        for side in ("env", "env + policy"):
+            paired = [t / s for t, s in zip(times[side], times["simulate"], strict=True)]
+            quartiles = statistics.quantiles(paired, n=4)
+            row[f"{KEYS[side]}_ratio"] = statistics.median(paired)
+            row[f"{KEYS[side]}_ratio_quartiles"] = [quartiles[0], quartiles[2]]
         rows.append(row)
         print(
             f"{name:<9} {steps:>4} steps: simulate {row['simulate_step_us']:.0f} µs/step, "
-            f"env {row['env_step_us']:.0f} µs/step (ratio {row['env_ratio']:.2f}), "
-            f"env + policy {row['env_policy_step_us']:.0f} µs/step (ratio {row['env_policy_ratio']:.2f})"
+            f"env {row['env_step_us']:.0f} µs/step (ratio {row['env_ratio']:.2f}, quartiles "
+            f"{'-'.join(f'{q:.2f}' for q in row['env_ratio_quartiles'])}), env + policy "
+            f"{row['env_policy_step_us']:.0f} µs/step (ratio {row['env_policy_ratio']:.2f}, quartiles "
+            f"{'-'.join(f'{q:.2f}' for q in row['env_policy_ratio_quartiles'])})"
         )
     if args.json:
         document = {"repeats": args.repeats, "seed": SEED, "circular_index": INDEX, "rows": rows}
