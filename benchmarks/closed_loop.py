@@ -2,6 +2,7 @@
 with an earlier checkout.
 
     python benchmarks/closed_loop.py [--baseline PYTHON] [--json FILE] [--quick] [--no-studies]
+    python benchmarks/closed_loop.py --markdown FILE     # the tables of docs/performance.md
 
 Three measurements, ratios beside the times:
 
@@ -22,7 +23,10 @@ Three measurements, ratios beside the times:
    1500 steps against one of 400, for each checkout.
 
 BLAS is pinned to one thread in every child (as the study workers pin it), so that both
-sides do the same arithmetic on a shared machine.
+sides do the same arithmetic on a shared machine; the load average at the start and the
+end is recorded. To keep edits made while it runs out of the measurement, run it from a
+snapshot of the checkout with ``PYTHONPATH`` pointing at the snapshot's ``toolkit`` and
+``plugins`` (the baseline's children do not see it).
 """
 
 from __future__ import annotations
@@ -311,6 +315,44 @@ def memory(python: str, baseline: str | None) -> list[dict[str, Any]]:
     return rows
 
 
+def markdown(record: dict[str, Any]) -> str:
+    """The tables of docs/performance.md from a record of this benchmark."""
+    lines = [
+        "| scenario | planner | this checkout ms | lean loop ms | lean / this "
+        "| baseline ms | baseline / this |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in record["step_times"]:
+        lean = f"{row['lean_ms']:.3f} | {row['lean_over_kit']:.2f}×" if "lean_ms" in row else "— | —"
+        base = (
+            f"{row['baseline_ms']:.3f} | {row['baseline_over_kit']:.2f}×" if "baseline_ms" in row else "— | —"
+        )
+        lines.append(f"| {row['scenario']} | {row['planner']} | {row['kit_ms']:.3f} | {lean} | {base} |")
+    lines += [
+        "",
+        "| checkout | peak MiB, 400 steps | peak MiB, 1500 steps | ratio |",
+        "| --- | --- | --- | --- |",
+    ]
+    for row in record["memory"]:
+        short, long = MEMORY_STEPS
+        peaks = f"{row[f'peak_mib_{short}']:.0f} | {row[f'peak_mib_{long}']:.0f}"
+        lines.append(f"| {row['side']} | {peaks} | {row['ratio']:.2f}× |")
+    if "studies" in record:
+        lines += [
+            "",
+            "| study | this checkout s | baseline s | this / baseline |",
+            "| --- | --- | --- | --- |",
+        ]
+        for row in record["studies"]:
+            base = (
+                f"{row['baseline_s']:.0f} | {row['kit_over_baseline']:.0%}"
+                if "baseline_s" in row
+                else "— | —"
+            )
+            lines.append(f"| `activeslam {row['study']}` | {row['kit_s']:.0f} | {base} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--baseline", help="the python of an earlier checkout's environment, to compare with")
@@ -319,8 +361,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs of each case and side")
     parser.add_argument("--quick", action="store_true", help="30 steps, one repeat, no studies")
     parser.add_argument("--no-studies", action="store_true", help="skip table1 and the exploration sweep")
+    parser.add_argument("--markdown", type=Path, help="print the tables of a record written before, and stop")
     parser.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return
     if args.child:
         mode, *rest = args.child
         if mode == "steps":
@@ -332,6 +378,7 @@ def main() -> None:
         return
     steps, repeats = (30, 1) if args.quick else (args.steps, args.repeats)
     record: dict[str, Any] = {
+        "load_average_at_start": os.getloadavg(),
         "steps": steps,
         "repeats": repeats,
         "baseline": args.baseline is not None,
@@ -340,6 +387,7 @@ def main() -> None:
     }
     if not (args.quick or args.no_studies):
         record["studies"] = study_times(sys.executable, args.baseline, 1)
+    record["load_average_at_end"] = os.getloadavg()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(record, indent=1) + "\n")
     print(f"wrote {args.json}")
