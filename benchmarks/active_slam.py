@@ -12,6 +12,9 @@ interval (Student's t; common random numbers make the pairs). The cost of a deci
 timed on the beliefs of one closed-loop run of the first planner (seed 0), CPU time per
 decision: its own, and ``hybrid`` (``N0 = 3``)'s on the same beliefs, medians and their ratio.
 
+``--filter-update invariant`` runs every run with that ``[filter] update``
+(docs/consistency.md); the journal keeps each run's, and a summary takes one.
+
 Each run is appended to ``--journal`` (JSON lines) as it ends, seed by seed over the
 worlds and planners, and runs already there are not made again: a comparison stopped part
 way resumes, and ``--no-runs`` summarises what the journal holds (paired over the seeds
@@ -35,21 +38,26 @@ from scipy import stats
 
 from activeslam import get_planner, load_scenario, metrics, simulate
 from activeslam.belief import Belief
+from activeslam.ekf import DEFAULT_UPDATE
 from activeslam.observers import OnStep
+from activeslam.scenario import with_filter_update
 
 WORLDS = ("world-35", "random-20m", "grid-100", "em-40")
 PLANNERS = ("active", "lawnmower", "explore")
 
 
-def one_run(world_name: str, planner: str, seed: int, steps: int) -> dict[str, Any]:
-    """The truth-scored metrics of one closed-loop run."""
-    scenario = load_scenario(world_name)
+def one_run(
+    world_name: str, planner: str, seed: int, steps: int, update: str = DEFAULT_UPDATE
+) -> dict[str, Any]:
+    """The truth-scored metrics of one closed-loop run, the filter updating by ``update``."""
+    scenario = with_filter_update(load_scenario(world_name), update)
     run = simulate(scenario, get_planner(planner), steps=None if scenario.max_distance else steps, seed=seed)
     belief = run.final_belief
     nees = metrics.landmark_nees(belief, scenario.landmarks)
     dof = 2 * len(belief.landmark_ids)
     return {
         "world": world_name,
+        "filter_update": update,
         "planner": planner,
         "seed": seed,
         "steps": int(run.controls.shape[0]),
@@ -164,6 +172,9 @@ def main() -> int:
     parser.add_argument("--planners", nargs="+", default=list(PLANNERS))
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--first-seed", type=int, default=0)
+    parser.add_argument(
+        "--filter-update", default=DEFAULT_UPDATE, help="[filter] update of every run (e.g. invariant)"
+    )
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-cost", action="store_true", help="skip the decision-cost measurement")
@@ -175,11 +186,11 @@ def main() -> int:
     )
     args = parser.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    done = read_journal(args.journal)
+    done = [r for r in read_journal(args.journal) if update_of(r) == args.filter_update]
     keys = {(r["world"], r["planner"], r["seed"]) for r in done}
     # seed by seed, so that a run stopped part way leaves every world and planner alike
     jobs = [
-        (w, p, s, args.steps)
+        (w, p, s, args.steps, args.filter_update)
         for s in seeds
         for w in args.worlds
         for p in args.planners
@@ -194,7 +205,10 @@ def main() -> int:
     runs = [
         r
         for r in read_journal(args.journal)
-        if r["world"] in args.worlds and r["planner"] in args.planners and r["seed"] in seeds
+        if update_of(r) == args.filter_update
+        and r["world"] in args.worlds
+        and r["planner"] in args.planners
+        and r["seed"] in seeds
     ]
     summary = summarise(runs, args.planners)
     cost = [] if args.cost_journal is None else read_journal(args.cost_journal)
@@ -211,6 +225,7 @@ def main() -> int:
     report = {
         "command": "python benchmarks/active_slam.py "
         + " ".join(Path(a).name if "/" in a else a for a in sys.argv[1:]),
+        "filter_update": args.filter_update,
         "seeds": sorted({r["seed"] for r in runs}),
         "steps": args.steps,
         "planners": args.planners,
@@ -223,6 +238,11 @@ def main() -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=1) + "\n")
     return 0
+
+
+def update_of(row: dict[str, Any]) -> str:
+    """The filter update of a journal's run (rows from before the option: the default)."""
+    return str(row.get("filter_update", DEFAULT_UPDATE))
 
 
 def read_journal(path: Path) -> list[dict[str, Any]]:
