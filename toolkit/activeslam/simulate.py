@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
@@ -27,10 +28,11 @@ from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
-from .models import Array
+from .models import DEFAULT_SAMPLE_TIME, Array, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
-from .planning import Planner, PlanResult, start_run
+from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
+from .trajectories import TrajectoryFiles, write_trajectories
 
 if TYPE_CHECKING:
     from .lookahead_value import DecisionRegret
@@ -64,6 +66,9 @@ class Run:
     prior_std: float = metrics.DEFAULT_PRIOR_STD
     """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty` and
     :attr:`world_error`."""
+    sample_time: float = DEFAULT_SAMPLE_TIME
+    """The time of one step [s] (:func:`~activeslam.models.sample_time_of` the scenario's
+    motion model), for the timestamps of :meth:`write_tum`."""
 
     @property
     def true_poses(self) -> Array:
@@ -202,6 +207,19 @@ class Run:
             value = getattr(self, name)
             values[name] = None if value is None or not math.isfinite(value) else float(value)
         return values
+
+    def write_tum(self, folder: str | Path) -> TrajectoryFiles:
+        """Write the estimated and true paths in the TUM format, which ``evo`` reads, and
+        the final landmark estimates beside their truth as CSV, into ``folder``
+        (:func:`~activeslam.trajectories.write_trajectories`, poses stamped ``k ·``
+        :attr:`sample_time`).
+
+        Returns
+        -------
+        TrajectoryFiles
+            The paths written: ``estimated.tum``, ``true.tum`` and ``landmarks.csv``.
+        """
+        return write_trajectories(self, folder, self.sample_time)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready record of the run."""
@@ -344,6 +362,42 @@ class AtStep:
             raise FilterError(f"step {self.k}: {error}") from None
 
 
+class ControlRows:
+    """Where a control sits in a problem's ``U``: its rows by value, in a table built once
+    (no comparison with every row at every step)."""
+
+    def __init__(self, problem: PlanningProblem) -> None:
+        self.problem = problem
+        self._rows: dict[tuple[float, ...], int] = {}
+        for row, control in enumerate(problem.controls.tolist()):
+            self._rows.setdefault(tuple(control), row)
+        self.where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
+        """Where a control must lie, for an error message."""
+
+    def row(self, control: Array) -> int | None:
+        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
+        no row of ``U``, ``None`` for neither."""
+        if control.shape != self.problem.controls.shape[1:]:
+            return None
+        row = self._rows.get(tuple(control.tolist()))
+        if row is not None:
+            return row
+        return -1 if self.problem.in_box(control) else None
+
+    def row_of(self, result: PlanResult, planner: str) -> int:
+        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
+        problem's box that is no row of ``U`` (a continuous planner's); a
+        :class:`ConfigurationError` naming ``planner`` for any other."""
+        control = np.asarray(result.control)
+        row = self.row(control)
+        if row is None:
+            raise ConfigurationError(
+                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
+                f"set {self.where}"
+            )
+        return row
+
+
 class ClosedLoop:
     """The closed loop of one run, a step at a time: what :func:`simulate` drives with a
     planner, and what an agent outside (a Gymnasium environment) can drive control by control.
@@ -404,9 +458,8 @@ class ClosedLoop:
         """The run's ``planner`` in its :class:`Run`."""
         if self.planner is not None:
             start_run(self.planner, self.problem, run_stream(seed, PLANNER_STREAM))
-        self._rows: dict[tuple[float, ...], int] = {}
-        for row, control in enumerate(self.problem.controls.tolist()):
-            self._rows.setdefault(tuple(control), row)
+        self.rows = ControlRows(self.problem)
+        """Where a control sits in ``U``."""
         self._noise = RunNoise(scenario, horizon, seed)
         self._no_noise = np.zeros(scenario.motion.noise_dim)
         self._truth = scenario.pose.copy()
@@ -501,8 +554,12 @@ class ClosedLoop:
         return self._record()
 
     def finish(self) -> Run:
-        """The record of the run so far (its steps ``k = 0 … k``); the run is over after."""
+        """The record of the run so far (:meth:`record`); the run is over after."""
         self._ended = self._ended or "finished"
+        return self.record()
+
+    def record(self) -> Run:
+        """The record of the run so far, its steps ``k = 0 … k`` (the run goes on)."""
         return Run(
             scenario=self.scenario.name,
             planner=self.planner_name,
@@ -515,20 +572,8 @@ class ClosedLoop:
             final_belief=self._ekf.belief,
             series=MappingProxyType(collected(self._watching)),
             prior_std=self.scenario.prior_std,
+            sample_time=sample_time_of(self.scenario.motion),
         )
-
-    def row_of(self, result: PlanResult, planner: str) -> int:
-        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
-        problem's box that is no row of ``U`` (a continuous planner's); a
-        :class:`ConfigurationError` naming ``planner`` for any other."""
-        control = np.asarray(result.control)
-        row = self._row(control)
-        if row is None:
-            raise ConfigurationError(
-                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
-                f"set {self._where()}"
-            )
-        return row
 
     def _chosen(self, control: int | ArrayLike) -> tuple[int, Array]:
         """``(row of U or -1, control)`` of what :meth:`step` was given, or :class:`ControlError`."""
@@ -541,24 +586,10 @@ class ClosedLoop:
             u = np.array(control, dtype=float)
         except (TypeError, ValueError):
             raise ControlError(f"control must be a row index of U or a control, got {control!r}") from None
-        row = self._row(u)
+        row = self.rows.row(u)
         if row is None:
-            raise ControlError(f"control {u.tolist()} is not in the control set {self._where()}")
+            raise ControlError(f"control {u.tolist()} is not in the control set {self.rows.where}")
         return row, u if row < 0 else controls[row]
-
-    def _row(self, control: Array) -> int | None:
-        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
-        no row of ``U``, ``None`` for neither."""
-        if control.shape != self.problem.controls.shape[1:]:
-            return None
-        row = self._rows.get(tuple(control.tolist()))
-        if row is not None:
-            return row
-        return -1 if self.problem.in_box(control) else None
-
-    def _where(self) -> str:
-        """Where a control must lie, for an error message."""
-        return "U" if self.problem.box is None else "U nor in its box [controls] lower/upper"
 
     def _sensor_noise(self) -> Array | None:
         """The sensor noise of the next step, ``None`` when the truth is exact (then none is drawn)."""
@@ -634,7 +665,7 @@ def simulate(
         started = time.perf_counter()
         result = chooser.plan(loop.belief, loop.steps_left, problem)
         seconds = time.perf_counter() - started
-        index = loop.row_of(result, name)
+        index = loop.rows.row_of(result, name)
         loop.step(index if index >= 0 else result.control, seconds=seconds, nodes=result.nodes)
         if loop.done:
             break
