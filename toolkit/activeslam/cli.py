@@ -8,26 +8,29 @@ import math
 import os
 import signal
 import sys
+import tempfile
 import threading
-from collections.abc import Iterator, Sequence
+import warnings
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
 from . import __version__
-from .errors import ActiveSlamError, ConfigurationError
+from ._compiled import kernels_in_use
+from .errors import ActiveSlamError, ActiveSlamWarning, ConfigurationError
 from .lookahead_value import RegretRecorder
 from .metrics import nees_interval
 from .observers import Observer, OnStep
-from .options import Option, integer, parse_option, real_number
+from .options import ANIMATION_DPI, ANIMATION_FPS, Option, integer, parse_option
 from .registry import Registry, default_registry
 from .runs import planner_takes_objective
-from .scenario import Scenario, builtin_scenarios, load_scenario, with_filter_update
+from .scenario import RUN_STEPS, Scenario, builtin_scenarios, load_scenario, with_filter_update
 from .simulate import Run, simulate
-from .sweepfile import MAX_SEED
+from .sweepfile import MAX_SEED, RUN_TIMEOUT, SEED, SEED_COUNT
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -53,25 +56,40 @@ def _check_seeds(args: argparse.Namespace, count: int = 1) -> None:
 
 
 def _check_writable(option: str, target: Path, *, files: Sequence[str] = ()) -> None:
-    """Fail before the work, not after it: ``option``'s ``target`` can be written, a file or,
-    given the ``files`` it gets, a folder (created with its parents where missing)."""
+    """Fail before the work, not after it: ``option``'s ``target`` can be written, a file
+    in a folder that exists or, given the ``files`` it gets, a folder (made, with its
+    parents, where missing). Tried, not inferred from permissions: a file is made and
+    removed in the folder that would hold the outputs (``/proc`` lets no one, root
+    included, make one)."""
     if files:
         if target.exists() and not target.is_dir():
             raise ConfigurationError(f"{option} {target}: not a folder")
-        for name in files:
-            file = target / name
-            if file.is_dir() or (file.exists() and not os.access(file, os.W_OK)):
-                raise ConfigurationError(f"{option} {target}: {file} cannot be written")
-        folder = target
+        outputs = [target / name for name in files]
+        folder = next(p for p in [target, *target.parents] if p.exists())
+        if not folder.is_dir():
+            raise ConfigurationError(f"{option} {target}: {folder} is a file, not a folder")
     else:
-        if target.is_dir() or (target.exists() and not os.access(target, os.W_OK)):
-            raise ConfigurationError(f"{option} {target}: cannot be written (a folder, or read-only)")
-        folder = target.parent
-    existing = next(p for p in [folder, *folder.parents] if p.exists())
-    if not existing.is_dir():
-        raise ConfigurationError(f"{option} {target}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigurationError(f"{option} {target}: cannot write in {existing}")
+        if target.is_dir():
+            raise ConfigurationError(f"{option} {target}: a folder, not a file")
+        outputs, folder = [target], target.parent
+        if not folder.is_dir():
+            what = "is a file, not a folder" if folder.exists() else "does not exist (make it first)"
+            raise ConfigurationError(f"{option} {target}: the folder {folder} {what}")
+    for output in outputs:
+        if output.is_dir():
+            raise ConfigurationError(f"{option} {target}: {output} is a folder, not a file")
+        if output.exists():
+            try:
+                output.open("r+b").close()
+            except OSError as exc:
+                raise ConfigurationError(
+                    f"{option} {target}: {output} cannot be written ({exc.strerror})"
+                ) from None
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ConfigurationError(f"{option} {target}: cannot write in {folder} ({exc.strerror})") from None
 
 
 @contextmanager
@@ -191,17 +209,22 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
     _check_seeds(args)
     if args.plot:
+        from .plot import check_figure_path
+
+        try:
+            check_figure_path(args.plot)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"--plot {exc}") from None
         _check_writable("--plot", Path(args.plot))
     observers: list[Observer] = []
     if args.regret_horizon is not None:
-        observers.append(RegretRecorder(integer("--regret-horizon", args.regret_horizon, minimum=1)))
+        observers.append(RegretRecorder(args.regret_horizon))
     scenario, run = _simulated(args, registry, observers=observers)
     if args.plot:
         from .plot import run_figure, save_figure
 
         with _writing("--plot", Path(args.plot)):
-            given = "bounds" in scenario.document.get("world", {})
-            figure = run_figure(run, sensor=scenario.sensor, bounds=scenario.bounds if given else None)
+            figure = run_figure(run, sensor=scenario.sensor, bounds=_drawn_bounds(scenario))
             save_figure(figure, args.plot)
     if args.json:
         print(_json(run.to_dict()))
@@ -227,11 +250,21 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+def _drawn_bounds(scenario: Scenario) -> Any:
+    """The world's bounds a run's figure draws: the scenario's ``[world] bounds`` if it
+    gives them (the default bounds are no wall, so not drawn)."""
+    return scenario.bounds if "bounds" in scenario.document.get("world", {}) else None
+
+
 def command_animate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation and write it as an animation, one frame per step."""
     from .plot import animate, check_animation_settings
 
-    check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)  # before the run
+    try:  # all before the run
+        check_animation_settings(args.out, fps=args.fps, dpi=args.dpi, every=args.every)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"--out {exc}") from None
+    _check_writable("--out", Path(args.out))
     _check_seeds(args)
     beliefs: list[Any] = []
     scenario, run = _simulated(args, registry, observers=[OnStep(lambda k, belief: beliefs.append(belief))])
@@ -240,6 +273,7 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
         beliefs,
         args.out,
         sensor=scenario.sensor,
+        bounds=_drawn_bounds(scenario),
         objective=args.objective or _options(args.option).get("objective"),
         registry=registry,
         fps=args.fps,
@@ -263,10 +297,11 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     from .simulate import initial_belief
 
     if args.horizon is not None:
-        print(
-            "activeslam plan: warning: --horizon is deprecated and will be removed in 0.3; "
+        warnings.warn(
+            "--horizon is deprecated and will be removed in 0.3; "
             "it means --steps-left (a planner's N0 is -o horizon=N)",
-            file=sys.stderr,
+            ActiveSlamWarning,
+            stacklevel=1,
         )
         if args.steps_left is not None:
             raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
@@ -275,8 +310,6 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     planner = _planner(args, registry)
     given = args.steps_left if args.steps_left is not None else args.horizon
     steps_left = scenario.steps if given is None else given
-    if steps_left < 1:
-        raise ConfigurationError(f"--steps-left must be at least 1, got {steps_left}")
     result = planner.plan(initial_belief(scenario, args.seed), steps_left, scenario.problem)
     record = {
         "scenario": scenario.name,
@@ -401,13 +434,6 @@ def _executor(args: argparse.Namespace) -> Iterator[tuple[Executor | None, int |
         yield executor, None
 
 
-def _run_timeout(args: argparse.Namespace) -> float | None:
-    """``--run-timeout``, checked (``None`` when not given)."""
-    if args.run_timeout is None:
-        return None
-    return real_number("--run-timeout", args.run_timeout, strictly_positive=True)
-
-
 class Interrupted(KeyboardInterrupt):
     """SIGTERM, raised in the driver as SIGINT raises :class:`KeyboardInterrupt`."""
 
@@ -442,12 +468,15 @@ def _interrupted(args: argparse.Namespace, stored: str, exc: KeyboardInterrupt) 
 
 
 def _failed(args: argparse.Namespace, message: str, code: int) -> int:
-    """Say on stderr why the command ends, in one line (one JSON object under ``--json``),
-    and return its exit code."""
+    """Say on stderr why the command ends, in one line (one JSON object under ``--json``,
+    with the warnings it kept), and return its exit code."""
     if getattr(args, "json", False):
-        print(_json({"error": message, "command": args.command, "exit_code": code}), file=sys.stderr)
+        record = {"error": message, "command": args.command, "exit_code": code}
+        kept = getattr(args, "warnings", [])
+        print(_json(record | ({"warnings": kept} if kept else {})), file=sys.stderr)
     else:
-        print(f"activeslam {args.command}: {_one_line(message)}", file=sys.stderr)
+        prefix = "activeslam" if args.command is None else f"activeslam {args.command}"
+        print(f"{prefix}: {_one_line(message)}", file=sys.stderr)
     return code
 
 
@@ -470,7 +499,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
     experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
     if args.out:
         _check_writable("--out", Path(args.out), files=TABLE1_FILES)
-    timeout = _run_timeout(args)
+    timeout = args.run_timeout
     store = _open_store(args.db) if args.db else None
     try:
         with _interruptible(), _executor(args) as (executor, workers):
@@ -496,12 +525,15 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         if store is not None:
             store.close()
     text = experiments.format_table1(table)
-    print(_json(table.to_dict()) if args.json else text, flush=True)  # shown even if --out fails
+    if not args.json:
+        print(text, flush=True)  # shown even if --out fails
     if args.out:
         with _writing("--out", Path(args.out)):
             _write_table1_outputs(table, text, Path(args.out), steps)
-        if not args.json:
-            print(f"table, figures and JSON written to {args.out}")
+    if args.json:  # printed once the outputs are written: a failure leaves stdout empty
+        print(_json(table.to_dict()))
+    elif args.out:
+        print(f"table, figures and JSON written to {args.out}")
     return 0
 
 
@@ -538,7 +570,7 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
     if args.db == ":memory:":
         raise ConfigurationError("--db :memory: would keep no result; give a file (created if new)")
     sweep = load_sweep(args.sweep, registry=registry)  # a bad file fails before the store is touched
-    timeout = _run_timeout(args)
+    timeout = args.run_timeout
     with _interruptible(), _executor(args) as (executor, workers), _open_store(args.db) as store:
         try:
             result = run_sweep(
@@ -556,7 +588,7 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
             return _interrupted(args, kept, exc)
     if args.json:
         print(_json({**result.to_dict(), "source": sweep.source, "db": args.db}))
-        return 0
+        return _runs_failed(args, result.failed_in_store, result.runs)
     merged = f" ({sweep.duplicates} listed twice, run once)" if sweep.duplicates else ""
     print(f"sweep {sweep.name} ({sweep.source}): {result.runs} runs{merged}")
     print(
@@ -572,11 +604,28 @@ def command_sweep(args: argparse.Namespace, registry: Registry) -> int:
             f"store {args.db}: {result.runs - sum(result.left_to_others.values())} of the {result.runs} "
             f"runs stored{note}; the others are being run by another sweep on this store ({others})"
         )
-        return 0
+        return _runs_failed(args, result.failed_in_store, result.runs)
     print(
         f"store {args.db}: all {result.runs} runs of the sweep stored{note}; see: activeslam report {args.db}"
     )
-    return 0
+    return _runs_failed(args, result.failed_in_store, result.runs)
+
+
+RUNS_FAILED = 1
+"""The exit code of a sweep that stored every run it could but some of them as failed (2 is
+bad input, refused before any run)."""
+
+
+def _runs_failed(args: argparse.Namespace, failed: int, runs: int) -> int:
+    """The exit code of a finished sweep: 0, or :data:`RUNS_FAILED` with one line saying
+    how many of its runs the store holds as failed."""
+    if not failed:
+        return 0
+    message = (
+        f"{failed} of the sweep's {runs} runs are stored as failed; see activeslam report {args.db} "
+        "(its failed runs with their errors), --retry-failed runs them again"
+    )
+    return _failed(args, message, RUNS_FAILED)
 
 
 def command_report(args: argparse.Namespace, registry: Registry) -> int:
@@ -615,9 +664,42 @@ def command_report(args: argparse.Namespace, registry: Registry) -> int:
     return 0
 
 
+WORKERS = Option("integer", None, "Worker processes.", minimum=1, maximum=4096, name="workers")
+"""``--workers``: at least one process, and no more than a machine runs."""
+
+
+def _bounded(flag: str, option: Option) -> Callable[[str], Any]:
+    """How argparse reads ``flag``: its text as the number ``option`` declares, checked by
+    it (one declaration bounds the flag and the field of a file it stands for)."""
+    whole = option.kind == "integer"
+
+    def read(text: str) -> Any:
+        try:
+            value = int(text) if whole else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be {'an integer' if whole else 'a number'}, got {text!r}"
+            ) from None
+        try:
+            return option.check(value, flag)
+        except ConfigurationError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{flag} ")) from None
+
+    return read
+
+
+def _add_bounded(
+    parser: argparse.ArgumentParser, flag: str, option: Option, default: Any, help: str, **more: Any
+) -> None:
+    """Add the numeric ``flag``, read and bounded by ``option`` (its bounds close the help)."""
+    parser.add_argument(
+        flag, type=_bounded(flag, option), default=default, help=f"{help}; {option.describe()}", **more
+    )
+
+
 def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
     """--workers, --dask, --in-process and --run-timeout, shared by the commands that run studies."""
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    _add_bounded(parser, "--workers", WORKERS, None, "worker processes (default: CPU count)")
     parser.add_argument(
         "--dask",
         metavar="ADDRESS",
@@ -631,13 +713,14 @@ def _add_executor_arguments(parser: argparse.ArgumentParser) -> None:
         help="run every run in this process, one after another, for debugging (e.g. under pdb); "
         "a run that exits or crashes ends the command",
     )
-    parser.add_argument(
+    _add_bounded(
+        parser,
         "--run-timeout",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="seconds one run may take, from its own start; a run over it is stored as failed "
+        RUN_TIMEOUT,
+        None,
+        "seconds one run may take, from its own start; a run over it is stored as failed "
         "(RunTimeout) and its worker replaced (default: the sweep file's timeout, else no limit)",
+        metavar="SECONDS",
     )
 
 
@@ -725,14 +808,14 @@ JSON_HELP = (
 """What every command's ``--json`` promises, in ``activeslam --help``."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> _Parser:
     """The argument parser of the ``activeslam`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="activeslam",
         description="Active EKF-SLAM: simulate and plan robot trajectories.",
         epilog=JSON_HELP,
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--version", action=_VersionAction)
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     plugins = commands.add_parser("plugins", help="list planners, models and objectives")
@@ -741,46 +824,41 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = commands.add_parser("simulate", help="run one closed-loop simulation")
     _add_run_arguments(sim)
-    sim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
-    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    _add_bounded(sim, "--steps", RUN_STEPS, None, "steps (default: the scenario's)")
+    _add_bounded(sim, "--seed", SEED, 0, "random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
-    sim.add_argument(
+    _add_bounded(
+        sim,
         "--regret-horizon",
-        type=int,
-        default=None,
+        RUN_STEPS,
+        None,
+        "record at each decision greedy's regret against the exhaustive N-step optimum",
         metavar="N",
-        help="record at each decision greedy's regret against the exhaustive N-step optimum",
     )
     sim.set_defaults(handler=command_simulate)
 
     anim = commands.add_parser("animate", help="run one closed-loop simulation and write it as an animation")
     _add_run_arguments(anim)
-    anim.add_argument("--steps", type=int, default=None, help="steps (default: the scenario's)")
-    anim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    _add_bounded(anim, "--steps", RUN_STEPS, None, "steps (default: the scenario's)")
+    _add_bounded(anim, "--seed", SEED, 0, "random seed (default 0)")
     anim.add_argument(
         "--out",
         required=True,
         metavar="FILE.gif",
         help="the animation: .gif, or .mp4 when ffmpeg is installed",
     )
-    anim.add_argument("--fps", type=int, default=8, help="frames per second (default 8)")
-    anim.add_argument(
-        "--dpi", type=float, default=80.0, help="dots per inch of the 8.6 x 5.6 in frames (default 80)"
-    )
-    anim.add_argument(
-        "--every", type=int, default=1, help="draw every N-th step, and the last (default 1: every step)"
-    )
+    _add_bounded(anim, "--fps", ANIMATION_FPS, 8, "frames per second (default 8)")
+    _add_bounded(anim, "--dpi", ANIMATION_DPI, 80.0, "dots per inch of the 8.6 x 5.6 in frames (default 80)")
+    _add_bounded(anim, "--every", RUN_STEPS, 1, "draw every N-th step, and the last (default 1: every step)")
     anim.add_argument("--json", action="store_true", help="print the run as JSON")
     anim.set_defaults(handler=command_animate)
 
     plan = commands.add_parser("plan", help="one planning decision from a scenario's initial belief")
     _add_run_arguments(plan)
-    plan.add_argument(
-        "--steps-left", type=int, default=None, help="steps left N (default: the scenario's steps)"
-    )
-    plan.add_argument("--horizon", type=int, default=None, help="deprecated alias of --steps-left")
-    plan.add_argument("--seed", type=int, default=0, help="seed of the first observation (default 0)")
+    _add_bounded(plan, "--steps-left", RUN_STEPS, None, "steps left N (default: the scenario's steps)")
+    _add_bounded(plan, "--horizon", RUN_STEPS, None, "deprecated alias of --steps-left")
+    _add_bounded(plan, "--seed", SEED, 0, "seed of the first observation (default 0)")
     plan.add_argument("--json", action="store_true", help="print the decision as JSON")
     plan.set_defaults(handler=command_plan)
 
@@ -789,7 +867,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(handler=command_info_example)
 
     table = commands.add_parser("table1", help="reproduce Table I and Fig. 1 of the paper")
-    table.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
+    _add_bounded(table, "--seeds", SEED_COUNT, 20, "seeds per cell (default 20)")
     table.add_argument("--steps", default="50,500", help="run lengths, comma-separated (default 50,500)")
     _add_executor_arguments(table)
     table.add_argument("--db", metavar="FILE.sqlite", help="keep the runs in this results store (and resume)")
@@ -823,11 +901,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     nees = commands.add_parser("nees", help="Monte Carlo consistency (NEES) of the robot pose")
     _add_run_arguments(nees)
-    nees.add_argument("--runs", type=int, default=50, help="Monte Carlo runs (default 50)")
-    nees.add_argument("--steps", type=int, default=30, help="steps per run (default 30)")
-    nees.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    _add_bounded(nees, "--runs", SEED_COUNT, 50, "Monte Carlo runs (default 50)")
+    _add_bounded(nees, "--steps", RUN_STEPS, 30, "steps per run (default 30)")
+    _add_bounded(nees, "--seed", SEED, 0, "first seed (default 0)")
     nees.add_argument("--json", action="store_true", help="print JSON")
     nees.set_defaults(handler=command_nees)
+    parser.commands = tuple(commands.choices)
     return parser
 
 
@@ -841,14 +920,82 @@ def _one_line(message: str) -> str:
     return "".join(repr(c)[1:-1] if c in LINE_BREAKS else c for c in message)
 
 
+class UsageError(ConfigurationError):
+    """The command line itself is wrong (a flag's value, a missing argument): argparse's
+    message, shown as every other error is."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, its errors raised (:class:`UsageError`) rather than printed with
+    the usage, so that :func:`main` says them in its one line (one JSON object under
+    ``--json``)."""
+
+    commands: tuple[str, ...] = ()
+    """The commands (``build_parser`` sets them on the top parser)."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the version and which kernels the look-ahead engine loads."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="print the version and the kernels in use")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: Any, **kwargs: Any) -> NoReturn:
+        print(f"activeslam {__version__}\nkernels: {kernels_in_use()}")
+        parser.exit()
+
+
+def _context(parser: _Parser, argv: Sequence[str]) -> argparse.Namespace:
+    """What an error before the arguments are parsed is said with: the command named in
+    ``argv`` (``None`` if none is) and whether ``--json`` (or an abbreviation) was given."""
+    command = next((a for a in argv if a in parser.commands), None)
+    as_json = any(a.startswith("--j") and "--json".startswith(a) for a in argv)
+    return argparse.Namespace(command=command, json=as_json, warnings=[])
+
+
+@contextmanager
+def _warnings_kept(args: argparse.Namespace) -> Iterator[None]:
+    """While the command runs, every warning (numpy's, scipy's, activeslam's own) is one
+    line: on stderr as it happens, or under ``--json`` kept in ``args.warnings`` for the
+    one JSON line that ends the command."""
+
+    def show(message: Warning | str, category: type[Warning], *rest: Any, **more: Any) -> None:
+        text = _one_line(f"{message}" if category is ActiveSlamWarning else f"{category.__name__}: {message}")
+        if args.json:
+            args.warnings.append(text)
+        else:
+            print(f"activeslam {args.command}: warning: {text}", file=sys.stderr, flush=True)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", ActiveSlamWarning)
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (2 for bad input, with a one-line message)."""
+    """Entry point; returns the exit status (2 for bad input, with a one-line message; 1 for a
+    sweep that stored failed runs)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.handler(args, default_registry()))
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        context = _context(parser, argv)
+        usage = "activeslam" if context.command is None else f"activeslam {context.command}"
+        message = f"{exc} (see: {usage} --help)"
+        return _failed(context, message if context.json else f"error: {message}", 2)
+    args.warnings = []
+    try:
+        with _warnings_kept(args):
+            code = int(args.handler(args, default_registry()))
     except ActiveSlamError as exc:
-        return _failed(args, str(exc) if getattr(args, "json", False) else f"error: {exc}", 2)
+        return _failed(args, str(exc) if args.json else f"error: {exc}", 2)
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    if args.json and args.warnings and code == 0:
+        print(_json({"warnings": args.warnings, "command": args.command}), file=sys.stderr)
+    return code

@@ -68,3 +68,9 @@ class ExecutorError(ActiveSlamError):
 
     Every run finished before it is stored; running the study again resumes it.
     """
+
+
+class ActiveSlamWarning(UserWarning):
+    """Something that works but costs more than it should say nothing of: the kernels
+    compiled just in time, a virtual grid of many points. ``activeslam`` shows each as one
+    line on stderr (under ``--json``, in its one JSON line there)."""

@@ -38,7 +38,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from ._compiled import ahead_of_time_kernels
+from ._compiled import ahead_of_time_kernels, just_in_time_kernels
 from .belief import Belief
 from .errors import ConfigurationError, SearchTooLargeError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel
@@ -234,8 +234,9 @@ numba, needed only without it, takes a third of a second to start."""
 @cache
 def compiled_kernels() -> ModuleType:
     """The kernels of the ``numba`` backend: the build made ahead of time from the current
-    source if it is installed, else ``activeslam._kernels`` compiled by numba."""
-    return _AHEAD_OF_TIME_KERNELS or importlib.import_module("._kernels", __package__)
+    source if it is installed, else ``activeslam._kernels`` compiled by numba (with a
+    warning that says why)."""
+    return _AHEAD_OF_TIME_KERNELS or just_in_time_kernels()
 
 
 def _c_array(array: NDArray[Any], dtype: type = float) -> NDArray[Any]:

@@ -216,10 +216,12 @@ class Option:
         """Whether the option has no default."""
         return self.default is REQUIRED
 
-    def check(self, value: Any) -> Any:
+    def check(self, value: Any, name: str | None = None) -> Any:
         """``value`` checked and converted (an ``array`` as a read-only float array, a
-        mapped ``choice`` as what it maps to), or :class:`ConfigurationError` naming the option."""
-        name = self.name
+        mapped ``choice`` as what it maps to), or :class:`ConfigurationError` naming the
+        option (or ``name``: where the value was given, a file's field or a flag, when one
+        declaration bounds several)."""
+        name = self.name if name is None else name
         if value is None and self.default is None:
             return None
         if self.kind == "integer":
@@ -368,3 +370,12 @@ class Configurable:
 
     def __post_init__(self) -> None:
         """What the options imply, once they are set (nothing, unless a subclass says)."""
+
+
+ANIMATION_FPS = Option("integer", 8, "Frames per second.", minimum=1, maximum=100, name="fps")
+"""``fps`` of :func:`activeslam.plot.animate`, and ``activeslam animate --fps``."""
+ANIMATION_DPI = Option(
+    "number", 80.0, "Dots per inch of the 8.6 x 5.6 in frames.", minimum=10.0, maximum=300.0, name="dpi"
+)
+"""``dpi`` of :func:`activeslam.plot.animate`, and ``activeslam animate --dpi``: from 86 × 56
+pixels a frame to 2580 × 1680, every frame held in memory until the file is written."""

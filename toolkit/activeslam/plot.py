@@ -5,7 +5,7 @@ the spread of a final metric per planner."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -22,9 +22,10 @@ from matplotlib.ticker import MaxNLocator, PercentFormatter
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
 from .models import Array, SensorModel, field_of_view_of, max_range_of
-from .options import integer
+from .options import ANIMATION_DPI, ANIMATION_FPS
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC
+from .scenario import RUN_STEPS
 from .simulate import Run
 
 TRUTH_COLOR = "black"
@@ -307,10 +308,9 @@ def check_animation_settings(path: str | Path, *, fps: int = 8, dpi: float = 80.
         raise ConfigurationError(
             f"{target}: writing {target.suffix} needs {writer} on the PATH; write a .gif"
         )
-    integer("fps", fps, minimum=1)
-    integer("every", every, minimum=1)
-    if not (isinstance(dpi, int | float) and not isinstance(dpi, bool) and math.isfinite(dpi) and dpi > 0):
-        raise ConfigurationError(f"dpi must be a positive number, got {dpi!r}")
+    ANIMATION_FPS.check(fps)
+    RUN_STEPS.check(every, "every")
+    ANIMATION_DPI.check(dpi)
     return writer
 
 
@@ -320,6 +320,60 @@ def animation_title(run: Run, k: int, label: str, value: float) -> str:
         f"{run.planner} on {run.scenario}, seed {run.seed}, step {k} of {len(run.controls)}\n"
         f"{label} = {value:.4g}"
     )
+
+
+def animation_frames(
+    run: Run,
+    beliefs: Sequence[Belief],
+    *,
+    sensor: SensorModel | None = None,
+    objective: str | None = None,
+    registry: Registry | None = None,
+    confidence: float = 0.95,
+    bounds: Array | None = None,
+) -> tuple[Figure, Callable[[int], None]]:
+    """The figure of :func:`animate` and what draws its frame of step ``k`` on it.
+
+    The view is fixed: the limits of the last frame (:func:`run_figure` of the whole run,
+    the world's ``bounds`` included), so the map does not move while the paths grow.
+
+    Parameters
+    ----------
+    run, beliefs, sensor, objective, registry, confidence, bounds
+        As :func:`animate` takes them.
+
+    Returns
+    -------
+    tuple
+        The figure, drawn as its last frame, and ``draw(k)``, which draws the frame of
+        step ``k`` (``0 … N``) in its place.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    steps = len(run.controls)
+    if len(beliefs) != steps + 1:
+        raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
+    cost = (registry or default_registry()).objective(objective)
+    label = metric_label(cost.name, registry)
+
+    def frame(k: int) -> tuple[Run, str]:
+        return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))
+
+    last, last_title = frame(steps)
+    figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title, bounds=bounds)
+    FigureCanvasAgg(figure)
+    figure.draw_without_rendering()  # the layout and the equal aspect settle the view
+    (ax,) = figure.axes
+    view = ax.get_xlim(), ax.get_ylim()
+
+    def draw(k: int) -> None:
+        ax.clear()
+        shown, title = frame(k)
+        draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title, bounds=bounds)
+        ax.set_xlim(view[0])
+        ax.set_ylim(view[1])
+
+    return figure, draw
 
 
 def animate(
@@ -335,6 +389,7 @@ def animate(
     dpi: float = 80.0,
     every: int = 1,
     progress: bool = False,
+    bounds: Array | None = None,
 ) -> int:
     """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N`` (or per
     ``every`` steps).
@@ -342,9 +397,10 @@ def animate(
     Each frame is :func:`draw_run` of the run as it stood at step ``k``
     (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
     ellipses, the landmarks estimated so far (each appears when first seen) and the
-    sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
-    axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
-    run (``activeslam simulate --plot``) with that title.
+    sensor's footprint and the world's bounds, titled with the value of ``objective`` on the
+    belief at ``k``. Every frame has the view of the last (:func:`animation_frames`), so the
+    last frame is :func:`run_figure` of the run (``activeslam simulate --plot``) with that
+    title.
 
     Parameters
     ----------
@@ -366,14 +422,17 @@ def animate(
     confidence
         The probability mass inside each ellipse.
     fps
-        Frames per second, at least 1.
+        Frames per second, 1 to 100 (:data:`~activeslam.options.ANIMATION_FPS`).
     dpi
-        Dots per inch of the frames (the figure is 8.6 × 5.6 inches), positive.
+        Dots per inch of the frames (the figure is 8.6 × 5.6 inches), 10 to 300
+        (:data:`~activeslam.options.ANIMATION_DPI`).
     every
         Draw every ``every``-th step, and always the last: fewer frames for a long run (the
         frames are held in memory until the file is written).
     progress
         Show a progress bar (tqdm) while the frames render.
+    bounds
+        The world's bounds, drawn as a dotted rectangle in every frame (see :func:`draw_run`).
 
     Returns
     -------
@@ -388,35 +447,27 @@ def animate(
         registered, or ``fps``, ``dpi`` or ``every`` is out of range.
     """
     from matplotlib.animation import FuncAnimation
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from tqdm.auto import tqdm
 
     target = Path(path)
     writer = check_animation_settings(target, fps=fps, dpi=dpi, every=every)
     steps = len(run.controls)
-    if len(beliefs) != steps + 1:
-        raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
     shown_steps = sorted({*range(0, steps, every), steps})
-    cost = (registry or default_registry()).objective(objective)
-    label = metric_label(cost.name, registry)
+    figure, draw = animation_frames(
+        run,
+        beliefs,
+        sensor=sensor,
+        objective=objective,
+        registry=registry,
+        confidence=confidence,
+        bounds=bounds,
+    )
 
-    def frame(k: int) -> tuple[Run, str]:
-        return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))
-
-    last, last_title = frame(steps)
-    figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title)
-    FigureCanvasAgg(figure)
-    (ax,) = figure.axes
-    extent = ax.dataLim.frozen()
-
-    def draw(k: int) -> list[Artist]:
-        ax.clear()
-        shown, title = frame(k)
-        draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title)
-        ax.dataLim.set(extent)  # every frame autoscales to the last frame's data: one view
+    def drawn(k: int) -> list[Artist]:
+        draw(k)
         return []
 
-    movie = FuncAnimation(figure, draw, frames=shown_steps, blit=False, repeat=False, cache_frame_data=False)
+    movie = FuncAnimation(figure, drawn, frames=shown_steps, blit=False, repeat=False, cache_frame_data=False)
     target.parent.mkdir(parents=True, exist_ok=True)
     with tqdm(
         total=len(shown_steps), desc=target.name, unit="frame", disable=not progress, leave=False
@@ -680,6 +731,27 @@ def distribution_figure(values: Mapping[str, Mapping[str, Sequence[float]]], yla
         ax.set_title(panel, fontsize="medium")
         ax.grid(True, axis="y", lw=0.3)
     return figure
+
+
+def check_figure_path(path: str | Path) -> str:
+    """The file type of a figure to ``path``, by its suffix, if matplotlib writes it (what
+    ``simulate --plot`` checks before its run).
+
+    Raises
+    ------
+    ConfigurationError
+        If the suffix is missing or no type matplotlib writes.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    types = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = Path(path).suffix.lower().removeprefix(".")
+    if suffix not in types:
+        given = f"not {Path(path).suffix!r}" if suffix else "and it has none"
+        raise ConfigurationError(
+            f"{path}: a figure's type is its suffix, one of {', '.join('.' + t for t in types)}; {given}"
+        )
+    return suffix
 
 
 def save_figure(figure: Figure, path: str | Path) -> Path:

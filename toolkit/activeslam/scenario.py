@@ -23,7 +23,7 @@ from .geometry import default_bounds
 from .metrics import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
-from .options import integer, real_array, real_number
+from .options import Option, integer, real_array, real_number
 from .planning import PlanningProblem, check_box, checked_bounds
 from .registry import Registry, default_registry
 
@@ -54,6 +54,12 @@ DEFAULT_FILTER = FilterSettings()
 """The filter of a scenario without a ``[filter]`` table: the standard EKF."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
+DEFAULT_STEPS = 50
+"""``[run] steps`` of a scenario that does not give it."""
+RUN_STEPS = Option("integer", DEFAULT_STEPS, "Steps of a run.", minimum=1, maximum=MAX_STEPS, name="steps")
+"""How long a run may be, declared once: ``[run] steps``, a sweep file's ``steps`` and
+``regret_horizon``, and the command line's ``--steps``, ``--steps-left``,
+``--regret-horizon`` and ``animate --every`` are each bounded by it."""
 MAX_DISTANCE = MAX_STEPS * MAX_CONTROL
 """Largest ``[run] max_distance`` [m]: about the most a run of :data:`MAX_STEPS` steps can
 travel at controls of :data:`MAX_CONTROL` (for the built-in models, 1 s steps)."""
@@ -174,11 +180,7 @@ def scenario_from_tables(
     controls = _read_controls(document["controls"], motion.control_dim, source)
     control_box = _read_control_box(document["controls"], controls, source)
     run = document.get("run", {})
-    steps = (
-        field("run", "steps", lambda k, v: integer(k, v, minimum=1, maximum=MAX_STEPS))
-        if "steps" in run
-        else 50
-    )
+    steps = field("run", "steps", lambda k, v: RUN_STEPS.check(v, k)) if "steps" in run else DEFAULT_STEPS
     max_distance = (
         field(
             "run",

@@ -15,11 +15,11 @@ from typing import Any
 
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
-from .options import integer, real_number
+from .options import Option
 from .planning import Planner, ProblemCheckingPlanner
 from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
-from .scenario import MAX_STEPS, Scenario, load_scenario, with_filter_update
+from .scenario import RUN_STEPS, Scenario, load_scenario, with_filter_update
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon", "filter_update"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths", "timeout"}
@@ -29,6 +29,24 @@ MAX_SEEDS = 1_000_000
 """Most seeds of one grid."""
 MAX_SEED = 2**63 - 1
 """The largest seed: a results store keeps seeds as SQLite integers (64-bit, signed)."""
+SEED = Option("integer", 0, "A run's seed.", minimum=0, maximum=MAX_SEED, name="seed")
+"""A seed, declared once: each of a sweep file's ``seeds`` and the command line's ``--seed``."""
+SEED_COUNT = Option("integer", 1, "How many seeds.", minimum=1, maximum=MAX_SEEDS, name="count")
+"""How many seeds one grid (a sweep file's ``seeds``) or one study (``nees --runs``,
+``table1 --seeds``) runs."""
+MAX_RUN_TIMEOUT = 1e6
+"""The longest time limit of one run [s], about 11.6 days: the pool waits on its workers
+with a timeout in milliseconds that the operating system holds in 32 bits (2³¹ ms is
+about 24.9 days)."""
+RUN_TIMEOUT = Option(
+    "number",
+    None,
+    "Seconds one run may take.",
+    positive=True,
+    maximum=MAX_RUN_TIMEOUT,
+    name="timeout",
+)
+"""A sweep file's ``timeout`` and ``--run-timeout``, declared once."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,7 +141,7 @@ class _Reader:
         timeout = document.get("timeout")
         if timeout is not None:
             try:
-                timeout = real_number("timeout", timeout, strictly_positive=True)
+                timeout = RUN_TIMEOUT.check(timeout)
             except ConfigurationError as exc:
                 raise self.fail("", f"{exc} (seconds one run may take)") from None
         runs: dict[str, RunSpec] = {}
@@ -302,9 +320,7 @@ class _Reader:
             if not values:
                 raise ConfigurationError(f"{where} must not be empty")
             return [
-                integer(
-                    f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1, maximum=MAX_STEPS
-                )
+                RUN_STEPS.check(v, f"{where}[{i}]" if isinstance(value, list) else where)
                 for i, v in enumerate(values)
             ]
         except ConfigurationError as exc:
@@ -315,7 +331,7 @@ class _Reader:
         if where == "":
             return 0
         try:
-            return integer(where, value, minimum=1, maximum=MAX_STEPS)
+            return int(RUN_STEPS.check(value, where))
         except ConfigurationError as exc:
             raise SweepError(f"{self.source}: {exc}") from None
 
@@ -323,8 +339,8 @@ class _Reader:
         try:
             if isinstance(value, Mapping):
                 self.check_keys(value, {"start", "count"}, where)
-                start = integer(f"{where}.start", value.get("start", 0), minimum=0, maximum=MAX_SEED)
-                count = integer(f"{where}.count", value.get("count"), minimum=1, maximum=MAX_SEEDS)
+                start = SEED.check(value.get("start", 0), f"{where}.start")
+                count = SEED_COUNT.check(value.get("count"), f"{where}.count")
                 if start + count - 1 > MAX_SEED:
                     raise ConfigurationError(
                         f"{where}: the last seed, start + count - 1 = {start + count - 1}, "
@@ -332,13 +348,11 @@ class _Reader:
                     )
                 return list(range(start, start + count))
             if isinstance(value, list):
-                seeds = [
-                    integer(f"{where}[{i}]", v, minimum=0, maximum=MAX_SEED) for i, v in enumerate(value)
-                ]
+                seeds = [SEED.check(v, f"{where}[{i}]") for i, v in enumerate(value)]
                 if not seeds or len(set(seeds)) != len(seeds):
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
-            return list(range(integer(where, value, minimum=1, maximum=MAX_SEEDS)))
+            return list(range(SEED_COUNT.check(value, where)))
         except SweepError:
             raise
         except ConfigurationError as exc:
