@@ -97,7 +97,7 @@ def test_every_nth_step_keeps_the_first_and_the_last(recorded, tmp_path):
     [
         ({"fps": 0}, "fps must be at least 1, got 0"),
         ({"every": 0}, "every must be at least 1, got 0"),
-        ({"dpi": -5.0}, "dpi must be a positive number, got -5.0"),
+        ({"dpi": -5.0}, "dpi must be at least 10.0, got -5.0"),
     ],
 )
 def test_animate_refuses_options_out_of_range(recorded, tmp_path, option, says):
@@ -127,7 +127,7 @@ def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, c
     assert main([*argv, "--out", str(tmp_path / "run.mp4")]) == 2
     error = capsys.readouterr().err
     needs = "writing .mp4 needs ffmpeg on the PATH; write a .gif"
-    assert error.strip().splitlines() == [f"activeslam animate: error: {tmp_path / 'run.mp4'}: {needs}"]
+    assert error.strip().splitlines() == [f"activeslam animate: error: --out {tmp_path / 'run.mp4'}: {needs}"]
 
 
 def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_running(
@@ -148,5 +148,5 @@ def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_runnin
     assert main(argv) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1
-    assert error[0].startswith("activeslam animate: error: --seed must be at most ")
+    assert error[0].startswith("activeslam animate: error: argument --seed: must be at most ")
     assert not list(tmp_path.iterdir())

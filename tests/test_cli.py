@@ -78,13 +78,21 @@ def test_plugins_json_lists_options_with_defaults(capsys):
     assert entries[("objective", "trace")]["options"] == []
 
 
-def test_version(capsys):
+def test_version_names_the_kernels_in_use(capsys):
     from activeslam import __version__
+    from activeslam._compiled import compiled_module_name
+    from activeslam.lookahead import compiled_kernels
 
     with pytest.raises(SystemExit) as stopped:
         main(["--version"])
     assert stopped.value.code == 0
-    assert capsys.readouterr().out.strip() == f"activeslam {__version__}"
+    version, kernels = capsys.readouterr().out.splitlines()
+    assert version == f"activeslam {__version__}"
+    loaded = compiled_kernels().__name__.rpartition(".")[2]
+    if loaded.startswith(compiled_module_name(b"")[:20]):  # the build: named, by its file
+        assert kernels.startswith(f"kernels: ahead-of-time build {loaded}.")
+    else:
+        assert kernels.startswith("kernels: numba's just-in-time compilation (")
 
 
 def test_simulate_json_has_the_documented_fields(capsys):
@@ -144,7 +152,7 @@ def test_the_same_command_twice_prints_the_same_result():
             (["simulate", "paper-3", "--planner", "circular", "-o", f"{name}=1"], f"argument {name!r}; it")
             for name in ("name", "kind", "spec")
         ],
-        (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "steps must be"),
+        (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "argument --steps: must be at least 1"),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(capsys, argv, message):

@@ -93,9 +93,12 @@ def test_simulate_json_has_the_final_belief(capsys):
 
 
 def test_nees_needs_a_planner_and_explains_the_target(capsys):
-    with pytest.raises(SystemExit):
-        main(["nees", "paper-3"])
-    capsys.readouterr()
+    code, _, err = run(capsys, "nees", "paper-3")
+    assert code == 2
+    assert err.splitlines() == [
+        "activeslam nees: error: the following arguments are required: --planner "
+        "(see: activeslam nees --help)"
+    ]
     code, out, _ = run(capsys, "nees", "paper-3", "--planner", "circular", "--runs", "3", "--steps", "3")
     assert code == 0
     assert "a consistent filter averages 3, the pose's dimension" in out

@@ -226,7 +226,7 @@ def test_simulate_plot_writes_a_png_with_the_sensor_footprint(capsys, tmp_path, 
     drawn = []
     save = plot.save_figure
     monkeypatch.setattr(plot, "save_figure", lambda figure, path: drawn.append(figure) or save(figure, path))
-    target = tmp_path / "figures" / "run.png"
+    target = tmp_path / "run.png"
     scenario = scenario_with_a_limited_sensor(tmp_path)
     argv = [
         "simulate",

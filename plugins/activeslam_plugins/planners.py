@@ -18,6 +18,7 @@ planner               horizon searched with ``s`` steps left            paper
 from __future__ import annotations
 
 import time
+import warnings
 from abc import abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -26,7 +27,7 @@ import numpy as np
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
-from activeslam.errors import ConfigurationError
+from activeslam.errors import ActiveSlamWarning, ConfigurationError
 from activeslam.geometry import (
     NOMINAL_RANGE,
     bounds_of,
@@ -129,6 +130,11 @@ class LookaheadPlanner(EnginePlanner):
     @abstractmethod
     def horizon_for(self, steps_left: int) -> int:
         """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
+
+    def check_run(self, problem: PlanningProblem, steps: int) -> None:
+        """:class:`~activeslam.errors.SearchTooLargeError` if the search of a run's first
+        decision, the deepest it makes (``steps`` left), is over the engine's ``max_nodes``."""
+        self.engine_for(problem).checked_node_count(self.horizon_for(integer("steps", steps, minimum=1)))
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over the chosen horizon."""
@@ -289,6 +295,9 @@ class Continuous(Hybrid):
         )
 
 
+MANY_GRID_POINTS = 100_000
+"""A virtual grid of more points than this costs seconds a decision: laying one warns."""
+
 SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
@@ -335,8 +344,30 @@ class VirtualGrid:
         """The grid (:func:`~activeslam.geometry.grid_points`) over
         :func:`~activeslam.geometry.bounds_of` the problem, at most ``spacing`` apart
         (default half :func:`~activeslam.geometry.range_or_nominal`)."""
-        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
-        return cls(grid_points(bounds_of(problem, belief), spacing))
+        return cls(cls.lay(problem, bounds_of(problem, belief), spacing))
+
+    @staticmethod
+    def lay(problem: PlanningProblem, bounds: Array, spacing: float | None) -> Array:
+        """The grid's nodes over ``bounds``, at most ``spacing`` apart (unset: half the
+        sensor's range); a warning where they are more than :data:`MANY_GRID_POINTS`."""
+        given, spacing = spacing, spacing or 0.5 * range_or_nominal(problem.sensor)
+        try:
+            points = grid_points(bounds, spacing)
+        except ConfigurationError as exc:
+            if given is not None:
+                raise
+            raise ConfigurationError(
+                f"{exc} (the option spacing is unset: half the sensor's max_range, {spacing:g} m)"
+            ) from None
+        if len(points) > MANY_GRID_POINTS:
+            warnings.warn(
+                f"spacing {spacing:g} m lays {len(points):,} grid points over the bounds "
+                f"{np.asarray(bounds).tolist()}; each decision checks which of them the "
+                "search sees: expect seconds a step and a large memory (a larger spacing is faster)",
+                ActiveSlamWarning,
+                stacklevel=2,
+            )
+        return points
 
     def mark_seen(self, pose: Array, sensor: SensorModel) -> Array:
         """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
@@ -417,6 +448,13 @@ class Explore(Hybrid):
         "Most virtual landmarks in one search (the state grows by two per landmark).",
         minimum=1,
     )
+
+    def check_run(self, problem: PlanningProblem, steps: int) -> None:
+        """The first search's size (:meth:`LookaheadPlanner.check_run`), and the grid's
+        over the problem's bounds (where it has them)."""
+        super().check_run(problem, steps)
+        if self.virtual == "grid" and problem.bounds is not None:
+            VirtualGrid.lay(problem, problem.bounds, self.spacing)
 
     def new_run(self, problem: PlanningProblem) -> ExploreRun:
         """No grid yet: it is laid at the first decision, from the belief."""

@@ -286,6 +286,23 @@ class ProblemCheckingPlanner(Planner, Protocol):
 
 
 @runtime_checkable
+class RunCheckingPlanner(Planner, Protocol):
+    """A planner that can tell from the problem and the run's length alone that every run
+    would fail: a search at the first decision over the engine's ``max_nodes``, a grid too
+    fine for the world.
+
+    Optional part of the protocol, as :class:`ProblemCheckingPlanner` is: a sweep file's
+    reader calls :meth:`check_run` for each scenario and run length, so that a combination
+    that can only fail is refused in one line before anything runs.
+    """
+
+    def check_run(self, problem: PlanningProblem, steps: int) -> None:
+        """Raise :class:`~activeslam.errors.ConfigurationError` if a run of ``steps`` steps
+        on ``problem`` cannot but fail."""
+        ...
+
+
+@runtime_checkable
 class StartingPlanner(Planner, Protocol):
     """A planner that keeps state between the decisions of one run.
 

@@ -16,7 +16,7 @@ from typing import Any
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
 from .options import Option
-from .planning import Planner, ProblemCheckingPlanner
+from .planning import Planner, ProblemCheckingPlanner, RunCheckingPlanner
 from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
 from .scenario import RUN_STEPS, Scenario, load_scenario, with_filter_update
@@ -229,6 +229,7 @@ class _Reader:
             lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
             tables = canonical_json(dict(scenario.document))
             for length in lengths:
+                self.check_runs(where, built, scenario, length)
                 for objective in objectives:
                     for planner, options in planners:
                         for seed in seeds:
@@ -256,6 +257,23 @@ class _Reader:
                 planner.check_problem(scenario.problem)
             except ConfigurationError as exc:
                 raise self.fail(f"{where}[{i}]", f"with scenario {scenario.name!r}: {exc}") from None
+
+    def check_runs(
+        self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario, steps: int
+    ) -> None:
+        """Planners that can tell that a run of ``steps`` steps on a scenario cannot but
+        fail (:class:`~activeslam.planning.RunCheckingPlanner`: a first search over
+        ``max_nodes``, a grid too fine) are refused for that scenario and length."""
+        for i, (_, _, planner) in enumerate(planners):
+            if not isinstance(planner, RunCheckingPlanner):
+                continue
+            try:
+                planner.check_run(scenario.problem, steps)
+            except ConfigurationError as exc:
+                raise self.fail(
+                    f"{where}[{i}]",
+                    f"with scenario {scenario.name!r} and {steps} steps, every run fails: {exc}",
+                ) from None
 
     def strings(self, where: str, value: Any) -> list[str]:
         values = [value] if isinstance(value, str) else value
