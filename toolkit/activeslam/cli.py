@@ -631,17 +631,18 @@ def _runs_failed(args: argparse.Namespace, failed: int, runs: int) -> int:
 def command_report(args: argparse.Namespace, registry: Registry) -> int:
     """Statistics of a results store, and with ``--out`` its figures."""
     from .report import Report, format_report, report_figures
-    from .runs import OWN_METRIC
     from .store import ResultStore
+    from .sweepfile import recorded_labels
 
     if args.out:
         _check_writable("--out", Path(args.out), files=REPORT_FILES)
     with ResultStore(args.db, read_only=True) as store:
         defaults = store.report_defaults()
+        labels = recorded_labels(store.sweep_documents())
         outcomes = store.outcomes()
-    metric = args.metric or defaults.get("metric") or OWN_METRIC
+    metric = args.metric or defaults.get("metric")
     baseline = args.baseline or defaults.get("baseline")
-    report = Report.of(outcomes, metric=metric, baseline=baseline)
+    report = Report.of(outcomes, metric=metric, baseline=baseline, labels=labels)
     text = format_report(report, title=args.db)
     if args.out:
         from .plot import save_figure
@@ -888,12 +889,17 @@ def build_parser() -> _Parser:
     report = commands.add_parser("report", help="statistics and figures of a results store")
     report.add_argument("db", metavar="FILE.sqlite", help="a results store")
     report.add_argument(
-        "--baseline", default=None, help="planner to compare with (default: the sweep's [report] baseline)"
+        "--baseline",
+        default=None,
+        help="planner to compare with: its sweep file's label, its name with options as the tables "
+        "show it, or its name (default: the sweep's [report] baseline)",
     )
     report.add_argument(
         "--metric",
         default=None,
-        help="'objective' (each run's own) or an objective name (default: the sweep's [report] metric)",
+        help="'objective' (each run's own), an objective name or a whole-world metric (default: the "
+        "sweep's [report] metric, else each run's own objective, or where some runs left landmarks "
+        "unmapped world_error, else world_uncertainty)",
     )
     report.add_argument("--out", metavar="DIR", help="write report.txt, report.json and figures")
     report.add_argument("--json", action="store_true", help="print JSON")

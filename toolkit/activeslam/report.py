@@ -6,14 +6,16 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from scipy import stats
 
-from .errors import ConfigurationError
+from .errors import ActiveSlamError, ConfigurationError
+from .planning import DiagonalObjective
+from .registry import Registry, default_registry
 from .runs import (
     OWN_METRIC,
     STORED_SINCE,
@@ -23,6 +25,7 @@ from .runs import (
     RunSpec,
     RunSummary,
     planner_label,
+    planner_takes_objective,
 )
 
 
@@ -94,9 +97,13 @@ class Group:
     steps: int
     objective: str
     planner: str
-    """The planner's label: its name, with its options if it has any."""
+    """How the report names the planner: its sweep file's ``label``, else
+    :attr:`configured`."""
     name: str
     """The planner's registered name."""
+    configured: str = ""
+    """The planner's :func:`~activeslam.runs.planner_label`: its name, with its options
+    if it has any (``hybrid(horizon=2)``)."""
     summaries: list[RunSummary] = field(default_factory=list)
     failures: list[RunFailure] = field(default_factory=list)
 
@@ -227,20 +234,32 @@ def _kept(name: str) -> Callable[[RunSummary], list[float | None] | None]:
     return lambda summary: summary.series.get(name)
 
 
-def group_outcomes(outcomes: Iterable[Outcome]) -> list[Group]:
+def group_outcomes(outcomes: Iterable[Outcome], labels: Mapping[str, str] | None = None) -> list[Group]:
     """Outcomes grouped by scenario (its content, not its name: see :func:`scenario_labels`),
-    steps, objective and planner label, sorted in that order."""
+    steps, objective and planner (its :func:`~activeslam.runs.planner_label`), sorted in
+    that order; each planner named by its label in ``labels`` (a sweep file's ``label``,
+    by planner label) where it has one."""
     listed = list(outcomes)
-    labels = scenario_labels(o.spec for o in listed)
+    scenarios = scenario_labels(o.spec for o in listed)
+    named = labels or {}
     groups: dict[tuple[str, int, str, str], Group] = {}
     for outcome in listed:
         spec = outcome.spec
-        label = planner_label(spec.planner, spec.options)
+        configured = planner_label(spec.planner, spec.options)
         digest = tables_digest(spec.tables)
-        scenario = labels[spec.scenario, digest]
-        key = (scenario, spec.steps, spec.objective, label)
+        scenario = scenarios[spec.scenario, digest]
+        key = (scenario, spec.steps, spec.objective, configured)
         group = groups.setdefault(
-            key, Group(scenario, digest, spec.steps, spec.objective, label, spec.planner)
+            key,
+            Group(
+                scenario,
+                digest,
+                spec.steps,
+                spec.objective,
+                named.get(configured, configured),
+                spec.planner,
+                configured,
+            ),
         )
         if isinstance(outcome, RunSummary):
             group.summaries.append(outcome)
@@ -260,19 +279,32 @@ class Report:
     groups: list[Group]
     metric: str
     baseline: str | None
+    why_metric: str = ""
+    """Why the report ranks by :attr:`metric` when it was not asked for (:func:`default_metric`)."""
 
     @classmethod
     def of(
-        cls, outcomes: Iterable[Outcome], *, metric: str = OWN_METRIC, baseline: str | None = None
+        cls,
+        outcomes: Iterable[Outcome],
+        *,
+        metric: str | None = OWN_METRIC,
+        baseline: str | None = None,
+        labels: Mapping[str, str] | None = None,
     ) -> Report:
-        """The report of ``outcomes``; ``baseline`` is a planner label or a planner name."""
-        groups = group_outcomes(outcomes)
-        if baseline is not None and not any(baseline in (g.planner, g.name) for g in groups):
-            known = sorted({g.planner for g in groups} | {g.name for g in groups})
+        """The report of ``outcomes`` by ``metric`` (``None``: :func:`default_metric`);
+        ``baseline`` is a planner's label (its sweep file's, from ``labels``), its
+        :func:`~activeslam.runs.planner_label` or its name."""
+        listed = list(outcomes)
+        groups = group_outcomes(listed, labels)
+        if baseline is not None and not any(baseline in (g.planner, g.configured, g.name) for g in groups):
+            known = sorted({n for g in groups for n in (g.planner, g.configured, g.name)})
             raise ConfigurationError(
                 f"baseline {baseline!r} is none of the stored planners: {', '.join(known)}"
             )
-        report = cls(groups, metric, baseline)
+        why = ""
+        if metric is None:
+            metric, why = default_metric(listed)
+        report = cls(groups, metric, baseline, why)
         for group in groups:
             group.values(metric)  # an unknown metric fails here, before anything is printed
         return report
@@ -283,6 +315,8 @@ class Report:
         for group in self.groups:
             values = list(group.values(self.metric).values())
             mean, low, high = mean_ci(values) if values else (math.nan, math.nan, math.nan)
+            if cannot_be_negative(self.metric_of(group)):
+                low = max(low, 0.0)  # NaN (one run) stays NaN
             rows.append(
                 {
                     "scenario": group.scenario,
@@ -290,6 +324,7 @@ class Report:
                     "steps": group.steps,
                     "objective": group.objective,
                     "planner": group.planner,
+                    "configured": group.configured,
                     "runs": len(group.summaries),
                     "failed": len(group.failures),
                     "mean": _number(mean),
@@ -300,6 +335,10 @@ class Report:
                 }
             )
         return rows
+
+    def metric_of(self, group: Group) -> str:
+        """The metric ``group`` is scored by: its runs' objective for :data:`OWN_METRIC`."""
+        return group.objective if self.metric == OWN_METRIC else self.metric
 
     def regret_rows(self) -> list[dict[str, Any]]:
         """One row per group whose runs recorded greedy's regret (:meth:`Group.regret_row`)."""
@@ -317,7 +356,7 @@ class Report:
         if self.baseline is None:
             return None
         candidates = [g for g in self.groups if g.key == key]
-        exact = [g for g in candidates if g.planner == self.baseline]
+        exact = [g for g in candidates if self.baseline in (g.planner, g.configured)]
         named = [g for g in candidates if g.name == self.baseline]
         if exact:
             return exact[0]
@@ -375,6 +414,8 @@ class Report:
         """The JSON object of ``activeslam report --json``."""
         return {
             "metric": self.metric,
+            "why_metric": self.why_metric,
+            "intervals": INTERVALS,
             "baseline": self.baseline,
             "runs": sum(len(g.summaries) + len(g.failures) for g in self.groups),
             "failed": sum(len(g.failures) for g in self.groups),
@@ -384,6 +425,12 @@ class Report:
             "regret": self.regret_rows(),
         }
 
+
+INTERVALS = (
+    "95 % Student-t intervals of the mean over seeds; of a metric that cannot be negative "
+    "(the whole-world metrics, the trace family) the lower end is cut at 0"
+)
+"""How the report's intervals are made, as its header and ``--json`` say."""
 
 OF_THE_WHOLE_RUN = frozenset({"steps_to_90", "distance_to_90"})
 """The report metrics that are of the whole run, not of its last step."""
@@ -408,11 +455,14 @@ def format_report(report: Report, *, title: str = "") -> str:
     """The report as text tables for people."""
     data = report.to_dict()
     metric = "each run's own objective" if report.metric == OWN_METRIC else report.metric
+    why = f" ({report.why_metric})" if report.why_metric else ""
     lines = [
         f"{title}{': ' if title else ''}{data['runs']} runs, {data['failed']} failed; "
-        f"metric: {metric}{when(report.metric)}",
+        f"metric: {metric}{when(report.metric)}{why}",
+        f"{INTERVALS}.",
         "",
     ]
+    minimises = {g.planner: _minimises(g.name) for g in report.groups}
     header = [
         "scenario",
         "steps",
@@ -429,7 +479,7 @@ def format_report(report: Report, *, title: str = "") -> str:
         [
             r["scenario"],
             str(r["steps"]),
-            r["objective"],
+            r["objective"] if minimises[r["planner"]] else "—",
             r["planner"],
             str(r["runs"]),
             str(r["failed"]),
@@ -466,7 +516,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             [
                 p["scenario"],
                 str(p["steps"]),
-                p["objective"],
+                p["objective"] if minimises[p["planner"]] else "—",
                 p["planner"],
                 str(p["seeds"]),
                 f"{100 * p['win_rate']:.1f} %",
@@ -510,6 +560,15 @@ def format_report(report: Report, *, title: str = "") -> str:
         if len(data["failures"]) > 20:
             lines.append(f"  … and {len(data['failures']) - 20} more (see --json)")
     return "\n".join(lines)
+
+
+def _minimises(planner: str) -> bool:
+    """Whether planner ``planner`` minimises the objective it is given (a planner no
+    longer registered is taken to)."""
+    try:
+        return planner_takes_objective(planner)
+    except ActiveSlamError:
+        return True
 
 
 def _columns(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -601,3 +660,53 @@ def report_figures(report: Report) -> dict[str, Any]:
     if by_distance:
         figures["distance.png"] = distance_band_figure(by_distance)
     return figures
+
+
+def _unmapped(summary: RunSummary) -> bool:
+    """Whether the run ended with some of its world's landmarks not mapped."""
+    return summary.mapped is not None and summary.landmarks is not None and summary.mapped < summary.landmarks
+
+
+DEFAULT_WORLD_METRICS = ("world_error", "world_uncertainty")
+"""What a report ranks by when some runs left landmarks unmapped, the first stored with
+every run: the truth-scored metric, else the filter's own."""
+
+
+def default_metric(outcomes: Iterable[Outcome]) -> tuple[str, str]:
+    """The metric a report ranks by when none is asked for, and why.
+
+    Each run's own objective (:data:`~activeslam.runs.OWN_METRIC`) where every run mapped
+    every landmark of its world. Where some did not, that objective (the trace of the
+    belief) is smaller the fewer landmarks the belief holds, so it ranks a planner that
+    leaves the world unmapped ahead (docs/exploration.md): the report ranks instead by
+    the first of :data:`DEFAULT_WORLD_METRICS` that every run has stored, which counts an
+    unmapped landmark at the prior.
+    """
+    summaries = [o for o in outcomes if isinstance(o, RunSummary)]
+    if not any(_unmapped(s) for s in summaries):
+        return OWN_METRIC, ""
+    for metric in DEFAULT_WORLD_METRICS:
+        witness = STORED_SINCE[metric][1]
+        if all(getattr(s, witness) is not None for s in summaries):
+            mapped = sum(not _unmapped(s) for s in summaries)
+            return metric, (
+                f"the default, as {len(summaries) - mapped} of the {len(summaries)} runs left "
+                "landmarks unmapped, which each run's own objective would rank ahead; "
+                "--metric objective ranks by it"
+            )
+    return OWN_METRIC, ""
+
+
+def cannot_be_negative(metric: str, registry: Registry | None = None) -> bool:
+    """Whether ``metric`` (a whole-world metric or an objective's name) is never below 0:
+    the whole-world metrics, and the objectives of the trace family (a
+    :class:`~activeslam.planning.DiagonalObjective` with weights that are not negative,
+    ``w · diag(P)`` of a covariance)."""
+    if metric in WORLD_METRICS:
+        return True
+    try:
+        objective = (registry or default_registry()).objective(metric)
+    except ActiveSlamError:
+        return False
+    weights = objective.diagonal_weights(7) if isinstance(objective, DiagonalObjective) else None
+    return weights is not None and bool(np.all(np.asarray(weights) >= 0))

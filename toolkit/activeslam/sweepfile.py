@@ -7,7 +7,7 @@ Every error names the file and the field. Running a sweep is :mod:`activeslam.ex
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -74,6 +74,34 @@ class Sweep:
     timeout: float | None = None
     """``timeout``: seconds one run may take (``None``: no limit); a run over it is
     stored as failed (``RunTimeout``)."""
+
+
+def recorded_labels(documents: Iterable[Any]) -> dict[str, str]:
+    """The ``label`` each of the sweep ``documents`` (as a store records them) gives a
+    planner, by its :func:`~activeslam.runs.planner_label` (a later sweep's first). Entries
+    not of a sweep file's form are passed over: a document was checked when its sweep ran."""
+    labels: dict[str, str] = {}
+    for document in documents:
+        if not isinstance(document, Mapping):
+            continue
+        grids = document.get("grid")
+        tables = (
+            [document, *(g for g in grids if isinstance(g, Mapping))]
+            if isinstance(grids, list)
+            else [document]
+        )
+        for table in tables:
+            planners = table.get("planners")
+            for planner in planners if isinstance(planners, list) else []:
+                if not isinstance(planner, Mapping):
+                    continue
+                name, options, label = planner.get("name"), planner.get("options", {}), planner.get("label")
+                if isinstance(name, str) and isinstance(options, Mapping) and isinstance(label, str):
+                    spec = RunSpec(
+                        "", name, tuple((str(k), v) for k, v in options.items() if k != "objective")
+                    )
+                    labels[planner_label(name, spec.options)] = label
+    return labels
 
 
 def builtin_sweeps() -> list[str]:
@@ -156,7 +184,7 @@ class _Reader:
                 planners.update({spec.planner, planner_label(spec.planner, spec.options)})
                 runs.setdefault(spec.key, spec)
             grid_planners.append(tuple(self.grid_labels))
-        baseline, metric = self.report(planners)
+        baseline, metric = self.report(planners | set(self.labels.values()))
         return Sweep(
             name=name,
             source=self.source,

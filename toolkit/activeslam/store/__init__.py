@@ -313,15 +313,18 @@ class ResultStore:
         with suppress(StoreError), self._transaction("the claims were not released"):
             give_up(self._db, self._claimant)
 
+    def sweep_documents(self) -> list[Any]:
+        """The documents of the sweeps started on this store, oldest first, as recorded."""
+        with self._reading():
+            rows = self._db.execute("SELECT document FROM sweeps ORDER BY id").fetchall()
+        try:
+            return [json.loads(row[0]) for row in rows]
+        except (TypeError, ValueError) as exc:
+            raise StoreError(f"{self.path}: a sweep's document is malformed ({exc})") from None
+
     def report_defaults(self) -> dict[str, Any]:
         """The ``[report]`` table of the latest sweep started on this store (may be empty)."""
-        with self._reading():
-            row = self._db.execute("SELECT document FROM sweeps ORDER BY id DESC LIMIT 1").fetchone()
-        if row is None:
-            return {}
-        try:
-            document = json.loads(row[0])
-        except ValueError as exc:
-            raise StoreError(f"{self.path}: the latest sweep's document is malformed ({exc})") from None
+        documents = self.sweep_documents()
+        document = documents[-1] if documents else {}
         report = document.get("report", {}) if isinstance(document, dict) else {}
         return dict(report) if isinstance(report, dict) else {}
