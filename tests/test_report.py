@@ -253,9 +253,10 @@ def test_the_truth_metrics_are_report_metrics_with_the_same_statistics():
     report = Report.of(runs, metric="world_error", baseline="circular")
     rows = {r["planner"]: r for r in report.rows()}
     mean, low, high = mean_ci([2.0, 4.0])
+    assert low < 0  # the t-interval reaches below 0; a squared error cannot
     assert (rows["greedy"]["mean"], rows["greedy"]["ci95"]) == (
         pytest.approx(mean),
-        pytest.approx([low, high]),
+        pytest.approx([0.0, high]),
     )
     (row,) = report.comparisons()
     assert row["mean_difference"] == pytest.approx(np.mean([2.0 - 5.0, 4.0 - 9.0]))
