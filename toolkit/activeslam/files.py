@@ -64,6 +64,8 @@ def read_toml(
         return TomlDocument(parse_toml(text, str(path), error), str(path), path.stem, path.parent)
     name = str(name_or_path)
     known = builtin_names(folder)
+    if path.is_dir():
+        raise error(f"{path}: a folder, not a {kind} file; give a {kind} TOML file or a built-in name")
     if name not in known:
         raise error(
             f"{name}: no such file, and no built-in {kind} of that name; built-in: {', '.join(known)}"

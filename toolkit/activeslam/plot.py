@@ -60,16 +60,24 @@ def metric_label(name: str, registry: Registry | None = None) -> str:
 
 
 def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:
+    """``ellipse``, edged and lightly filled, above the markers (a final ellipse of a short
+    run is a few decimetres across: the size of a marker, which would hide it)."""
     ax.add_patch(
         EllipsePatch(
             tuple(ellipse.center),
             ellipse.width,
             ellipse.height,
             angle=ellipse.angle_deg,
-            fill=False,
-            color=color,
+            facecolor=to_rgba(color, 0.2),
+            edgecolor=color,
+            lw=1.3,
+            zorder=ELLIPSE_ZORDER,
         )
     )
+
+
+ELLIPSE_ZORDER = 3
+"""Ellipses are drawn above the lines and markers of a run (matplotlib's default 2)."""
 
 
 def _legend_marker(ax: Axes, label: str, **style: Any) -> None:
@@ -161,7 +169,7 @@ def draw_run(
         mfc="none",
         mec=TRUTH_COLOR,
         mew=0.9,
-        ms=12,
+        ms=9,
         label="true landmarks",
     )
     if belief.num_landmarks:
@@ -171,7 +179,12 @@ def draw_run(
         for ellipse in belief.landmark_ellipses(confidence):
             _draw_ellipse(ax, ellipse, LANDMARK_COLOR)
         _legend_marker(
-            ax, f"{percent} ellipses of the landmarks", marker="o", mfc="none", mec=LANDMARK_COLOR, ms=11
+            ax,
+            f"{percent} ellipses of the landmarks",
+            marker="o",
+            mfc="none",
+            mec=LANDMARK_COLOR,
+            ms=11,
         )
     if sensor is not None:
         final = run.true_poses[-1]
@@ -536,23 +549,43 @@ def _panels(data: PanelData, width: float, height: float) -> tuple[Figure, list[
     return figure, axes[: len(data)], {label: f"C{index % 10}" for index, label in enumerate(labels)}
 
 
-def _draw_band(ax: Axes, x: Array, values: Array, color: str, label: str) -> None:
+def _draw_band(
+    ax: Axes, x: Array, values: Array, color: str, label: str, limits: tuple[float, float] | None = None
+) -> None:
     """The mean over the rows of ``values`` (``(runs, len(x))``) against ``x``, and its 95 %
-    t-interval (none for one row)."""
+    t-interval (none for one row), cut to ``limits`` (a share: ``(0, 1)``); where the
+    runs agree (the interval has no width) no band is drawn."""
     from scipy import stats
 
     mean = values.mean(axis=0)
     ax.plot(x, mean, color=color, lw=1.3, label=label)
     if values.shape[0] > 1:
         half = stats.t.ppf(0.975, values.shape[0] - 1) * values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
-        ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.3, lw=0)
+        low, high = mean - half, mean + half
+        if limits is not None:
+            low, high = np.clip(low, *limits), np.clip(high, *limits)
+        wide = high > low
+        if np.any(wide):
+            ax.fill_between(x, low, high, where=wide, color=color, alpha=0.3, lw=0, interpolate=True)
 
 
-def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str], first: int) -> None:
-    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``."""
+def _draw_bands(
+    ax: Axes,
+    curves: Mapping[str, Array],
+    colors: Mapping[str, str],
+    first: int,
+    limits: tuple[float, float] | None = None,
+) -> None:
+    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``
+    (cut to ``limits``, see :func:`_draw_band`)."""
     for label, values in curves.items():
         _draw_band(
-            ax, np.arange(first, values.shape[1], dtype=float), values[:, first:], colors[label], label
+            ax,
+            np.arange(first, values.shape[1], dtype=float),
+            values[:, first:],
+            colors[label],
+            label,
+            limits,
         )
     ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.grid(True, which="both", lw=0.3)
@@ -571,14 +604,16 @@ def _legend_below(figure: Figure, axes: Iterable[Axes]) -> None:
     figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
 
 
-def _band_figure(histories: Mapping[str, Mapping[str, Array]], ylabel: str) -> tuple[Figure, dict[str, str]]:
+def _band_figure(
+    histories: Mapping[str, Mapping[str, Array]], ylabel: str, limits: tuple[float, float] | None = None
+) -> tuple[Figure, dict[str, str]]:
     """One panel per key of ``histories`` with a band (:func:`_draw_bands`) per curve over
     all the steps, its title saying over how many seeds, and one legend below the panels
     (what :func:`trace_band_figure` and :func:`coverage_band_figure` share); and the colour
     of each label."""
     figure, axes, colors = _panels(histories, 6.0, 4.4)
     for ax, (panel, curves) in zip(axes, histories.items(), strict=True):
-        _draw_bands(ax, curves, colors, 0)
+        _draw_bands(ax, curves, colors, 0, limits)
         ax.set_xlabel("step k")
         ax.set_ylabel(ylabel)
         _band_title(ax, panel, (v.shape[0] for v in curves.values()))
@@ -618,8 +653,9 @@ def trace_band_figure(histories: Mapping[str, Mapping[str, Array]]) -> Figure:
 
 def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
     """The mapped fraction (landmarks mapped / landmarks in the world) against time: the
-    mean and its 95 % t-interval over seeds, one panel per key of ``coverage``, one curve
-    per inner key, on a linear scale from 0 to 100 %; one legend below the panels. It
+    mean and its 95 % t-interval over seeds (cut to 0 … 100 %, and not drawn where the runs
+    agree), one panel per key of ``coverage``, one curve per inner key, on a linear scale
+    from 0 to 100 %; one legend below the panels. It
     shows what trace(P)/M hides: how much of the world each planner discovered, and when.
 
     Parameters
@@ -634,12 +670,15 @@ def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
     Figure
         One axes per panel.
     """
-    figure, _ = _band_figure(coverage, "mapped fraction")
+    figure, _ = _band_figure(coverage, "mapped fraction", SHARE)
     for ax in figure.axes:
         ax.set_ylim(-0.02, 1.02)
         ax.yaxis.set_major_formatter(PercentFormatter(1.0))
     return figure
 
+
+SHARE = (0.0, 1.0)
+"""Where a share lies: a band of the mapped fraction is cut to it."""
 
 MAPPED_FRACTION = "mapped fraction"
 """The name of the quantity :func:`distance_band_figure` draws as a share, 0 to 100 %."""
@@ -680,8 +719,9 @@ def distance_band_figure(panels: Mapping[str, DistanceBands]) -> Figure:
         logged: list[Axes] = []
         for quantity, curves in quantities.items():
             ax = next(places)
+            share = SHARE if quantity == MAPPED_FRACTION else None
             for label, (distances, values) in curves.items():
-                _draw_band(ax, distances, values, colors[label], label)
+                _draw_band(ax, distances, values, colors[label], label, share)
             ax.grid(True, which="both", lw=0.3)
             ax.set_xlabel("distance travelled [m]")
             ax.set_ylabel(quantity)

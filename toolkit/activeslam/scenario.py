@@ -171,11 +171,15 @@ def scenario_from_tables(
         if "pose_std" in robot
         else np.zeros(ROBOT_DIM)
     )
-    landmarks = field(
-        "landmarks", "positions", lambda k, v: real_array(k, v, (None, 2), magnitude=MAX_COORDINATE)
+    positions = document["landmarks"]["positions"]
+    no_landmarks = isinstance(positions, list) and not positions  # `[]`: a world without any
+    landmarks = (
+        np.empty((0, 2))
+        if no_landmarks
+        else field(
+            "landmarks", "positions", lambda k, v: real_array(k, v, (None, 2), magnitude=MAX_COORDINATE)
+        )
     )
-    if landmarks.size == 0:
-        landmarks = landmarks.reshape(0, 2)
     _check_landmarks(landmarks, pose, source)
     controls = _read_controls(document["controls"], motion.control_dim, source)
     control_box = _read_control_box(document["controls"], controls, source)
