@@ -116,6 +116,7 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
     "only_warn_on_example_error": False,
     "reset_modules": ("matplotlib",),
+    "capture_repr": (),  # a block that ends on a call (ax.legend()) shows its figure, not its repr
     "copyfile_regex": "",
 }
 

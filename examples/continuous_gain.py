@@ -12,6 +12,8 @@ controls that are not rows of ``U``.
     python examples/continuous_gain.py --seeds 5 --steps 50 --json gain.json
 """
 
+# sphinx_gallery_thumbnail_path = "figures/fig1.png"
+
 from __future__ import annotations
 
 import argparse

@@ -11,6 +11,8 @@ planners on the same seeds (common random numbers, truth noise on) and counts::
     python examples/lemma1.py --seeds 100 --json lemma1.json
 """
 
+# sphinx_gallery_thumbnail_path = "figures/trace.png"
+
 from __future__ import annotations
 
 import argparse

@@ -11,6 +11,8 @@ observations at the edge of its sensor's range; the filter still uses every obse
 the sensor makes. The planner is ``hybrid`` given this engine class as its ``engine_class``.
 """
 
+# sphinx_gallery_thumbnail_path = "figures/exploration-world-35-hybrid.png"
+
 from __future__ import annotations
 
 import numpy as np

@@ -7,6 +7,8 @@ Circular, greedy and MPC outside the built-in scenarios' regime, paired on commo
     python examples/outside_regime.py examples/scenarios/noisy-odometry.toml --seeds 20 --steps 50
 """
 
+# sphinx_gallery_thumbnail_path = "figures/simulate-paper-7-circular.png"
+
 from __future__ import annotations
 
 import argparse

@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 import warnings
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -448,6 +449,14 @@ class Explore(Hybrid):
         "Most virtual landmarks in one search (the state grows by two per landmark).",
         minimum=1,
     )
+
+    details_doc: ClassVar[Mapping[str, str]] = {
+        "virtual_landmarks": "unseen grid points the search could see, planned with",
+        "frontier": "whether it headed for the nearest unseen point, the search seeing none",
+        "target": "that point [m]",
+        "objective_with_virtual": "the objective searched, the virtual landmarks included",
+    }
+    """What each entry of a decision's ``details`` says (``activeslam plan`` prints it)."""
 
     def check_run(self, problem: PlanningProblem, steps: int) -> None:
         """The first search's size (:meth:`LookaheadPlanner.check_run`), and the grid's

@@ -335,10 +335,21 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
         print(f"planned indices      {record['sequence_indices']}")
     objective = "not predicted" if result.objective is None else f"{result.objective:.6g}"
     print(f"predicted objective  {objective}")
+    explained = getattr(planner, "details_doc", {})
     for key, value in result.details.items():
-        print(f"{key.replace('_', ' '):<20} {value:.6g}")
+        why = f"  ({explained[key]})" if key in explained else ""
+        print(f"{key.replace('_', ' '):<22} {_detail(value)}{why}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
+
+
+def _detail(value: Any) -> str:
+    """An entry of a decision's ``details`` for people: yes or no, a number, or as JSON."""
+    if isinstance(value, bool | np.bool_):
+        return "yes" if value else "no"
+    if isinstance(value, int | float | np.integer | np.floating):
+        return f"{value:.6g}"
+    return _json(value)
 
 
 def command_nees(args: argparse.Namespace, registry: Registry) -> int:

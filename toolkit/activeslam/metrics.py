@@ -17,7 +17,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .belief import Belief
-from .models import LANDMARK_DIM, ROBOT_DIM, Array
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, IntArray
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
@@ -67,7 +67,7 @@ MAPPED_SHARE = 0.9
 count the world as mapped."""
 
 
-def steps_to_90(mapped_per_step: Array, landmarks: int) -> int | None:
+def steps_to_90(mapped_per_step: IntArray, landmarks: int) -> int | None:
     """The first step ``k`` at which at least 90 % (:data:`MAPPED_SHARE`) of the world's
     ``landmarks`` are in the belief, from ``mapped_per_step`` (``(N+1,)``, ``k = 0 … N``);
     ``None`` if that never happens."""
@@ -82,7 +82,7 @@ def travelled(poses: Array) -> Array:
     return np.concatenate([[0.0], np.cumsum(steps)])
 
 
-def distance_to_90(mapped_per_step: Array, poses: Array, landmarks: int) -> float | None:
+def distance_to_90(mapped_per_step: IntArray, poses: Array, landmarks: int) -> float | None:
     """The distance [m] travelled along ``poses`` (``(N+1, 3)``, the true path) by the step
     :func:`steps_to_90` gives; ``None`` if 90 % of the landmarks are never mapped."""
     step = steps_to_90(mapped_per_step, landmarks)

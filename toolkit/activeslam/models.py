@@ -13,6 +13,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+"""An array of real numbers: poses, covariances, controls."""
+IntArray = NDArray[np.int64]
+"""An array of whole numbers: indices into ``U``, counts."""
 
 ROBOT_DIM = 3
 """Robot state ``[x, y, φ]``."""

@@ -27,7 +27,7 @@ from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, FilterError
-from .models import Array
+from .models import Array, IntArray
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
 from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
@@ -35,8 +35,12 @@ from .scenario import Scenario
 if TYPE_CHECKING:
     from .lookahead_value import DecisionRegret
 
-PROCESS_STREAM, SENSOR_STREAM, PLANNER_STREAM = range(3)
-"""The independent random streams of a run, each derived from its seed alone."""
+PROCESS_STREAM = 0
+"""The random stream of a run's process noise, the true motion's (derived from the seed alone)."""
+SENSOR_STREAM = 1
+"""The random stream of a run's measurement noise (derived from the seed alone)."""
+PLANNER_STREAM = 2
+"""The random stream a stochastic planner draws from (derived from the seed alone)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,11 +52,11 @@ class Run:
     seed: int
     controls: Array
     """``(N, control_dim)`` controls applied."""
-    control_indices: Array
+    control_indices: IntArray
     """``(N,)`` their rows in ``U``; ``-1`` for a control of the box that is no row of ``U``."""
     planning_seconds: Array
     """``(N,)`` time of each decision."""
-    nodes: Array
+    nodes: IntArray
     """``(N,)`` predicted filter steps each decision evaluated (its ``PlanResult.nodes``)."""
     landmarks: Array
     """``(m, 2)`` true landmark positions."""
@@ -86,12 +90,12 @@ class Run:
         return np.asarray(self.series["trace"])
 
     @property
-    def states(self) -> Array:
+    def states(self) -> IntArray:
         """``(N+1,)`` number of states ``M`` at each step."""
         return np.asarray(self.series["states"])
 
     @property
-    def mapped_per_step(self) -> Array:
+    def mapped_per_step(self) -> IntArray:
         """``(N+1,)`` landmarks in the belief at each step ``k = 0 … N``: how the map grew,
         for coverage over time."""
         return np.asarray(self.series["mapped_per_step"])
