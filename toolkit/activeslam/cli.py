@@ -338,7 +338,7 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     explained = getattr(planner, "details_doc", {})
     for key, value in result.details.items():
         why = f"  ({explained[key]})" if key in explained else ""
-        print(f"{key.replace('_', ' '):<22} {_detail(value)}{why}")
+        print(f"{key.replace('_', ' '):<20} {_detail(value)}{why}")
     print(f"nodes evaluated      {result.nodes} in {result.seconds:.3g} s")
     return 0
 
