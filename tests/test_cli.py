@@ -152,7 +152,10 @@ def test_the_same_command_twice_prints_the_same_result():
             (["simulate", "paper-3", "--planner", "circular", "-o", f"{name}=1"], f"argument {name!r}; it")
             for name in ("name", "kind", "spec")
         ],
-        (["simulate", "paper-3", "--planner", "circular", "--steps", "0"], "argument --steps: must be at least 1"),
+        (
+            ["simulate", "paper-3", "--planner", "circular", "--steps", "0"],
+            "argument --steps: must be at least 1",
+        ),
     ],
 )
 def test_bad_input_is_one_clear_line_and_exit_2(capsys, argv, message):

@@ -33,6 +33,7 @@ from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine, next_poses, one
 from activeslam.models import Array, wrap_angle
 from activeslam.options import Configurable, Option, integer
 from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult
+from activeslam.scenario import MAX_COORDINATE
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
 LANE_TOLERANCE = 1e-9
@@ -181,7 +182,10 @@ class Waypoints(RouteFollower):
 
     name = "waypoints"
     waypoints = Option(
-        "array", doc="The [x, y] points [m] to visit, in order (at least one).", shape=(None, 2)
+        "array",
+        doc="The [x, y] points [m] to visit, in order (at least one).",
+        shape=(None, 2),
+        magnitude=MAX_COORDINATE,
     )
 
     def __post_init__(self) -> None:
