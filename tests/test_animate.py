@@ -150,3 +150,43 @@ def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_runnin
     assert len(error) == 1
     assert error[0].startswith("activeslam animate: error: argument --seed: must be at most ")
     assert not list(tmp_path.iterdir())
+
+
+def test_every_frame_has_the_last_frames_view_and_the_worlds_bounds():
+    """The view does not jump while the paths grow (paper-7's did, from -13…19 m to -10…12 m)."""
+    from matplotlib.patches import Rectangle
+
+    from activeslam.plot import animation_frames
+
+    scenario = load_scenario("paper-7")
+    beliefs = []
+    run = simulate(
+        scenario,
+        get_planner("circular", index=4),
+        steps=30,
+        seed=0,
+        observers=[OnStep(lambda k, b: beliefs.append(b))],
+    )
+    bounds = np.array([[-30.0, -25.0], [30.0, 25.0]])
+    figure, draw = animation_frames(run, beliefs, sensor=scenario.sensor, bounds=bounds)
+    views = []
+    for k in (0, 1, 10, 30):
+        draw(k)
+        figure.draw_without_rendering()
+        (ax,) = figure.axes
+        views.append((ax.get_xlim(), ax.get_ylim()))
+        (wall,) = [p for p in ax.patches if isinstance(p, Rectangle)]
+        assert (wall.get_x(), wall.get_y()) == (-30.0, -25.0)
+    assert all(view == views[-1] for view in views)
+    (x_low, x_high), (y_low, y_high) = views[-1]
+    assert x_low <= -30 and x_high >= 30 and y_low <= -25 and y_high >= 25
+
+
+def test_the_ellipses_are_drawn_above_the_markers(recorded):
+    from matplotlib.patches import Ellipse
+
+    _, run, _ = recorded
+    (ax,) = run_figure(run).axes
+    ellipses = [p for p in ax.patches if isinstance(p, Ellipse)]
+    assert ellipses
+    assert min(e.get_zorder() for e in ellipses) > max(line.get_zorder() for line in ax.lines)

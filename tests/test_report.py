@@ -272,3 +272,97 @@ def test_the_truth_metrics_are_report_metrics_with_the_same_statistics():
 def test_a_truth_metric_of_runs_stored_before_version_8_is_a_clear_error():
     with pytest.raises(ConfigurationError, match=r"metric 'world_error' is not stored .*schema version 8"):
         Report.of([mapped_summary("greedy", 0, 4, 1.0)], metric="world_error")
+
+
+# --- issue 25: labels, the default metric, intervals, the objective column ---------------
+
+
+def test_the_sweep_files_labels_name_the_planners_and_the_baseline(tmp_path, capsys):
+    sweep = tmp_path / "labelled.toml"
+    sweep.write_text(
+        'scenarios = ["paper-3"]\nseeds = 2\nsteps = 3\n'
+        'planners = [{ name = "hybrid", options = { horizon = 2 }, label = "N0 = 2" }, '
+        '{ name = "circular", options = { index = 1 } }]\n',
+        encoding="utf-8",
+    )
+    db = tmp_path / "r.sqlite"
+    assert main(["sweep", str(sweep), "--db", str(db), "--in-process"]) == 0
+    capsys.readouterr()
+    assert main(["report", str(db), "--baseline", "N0 = 2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert {r["planner"] for r in data["rows"]} == {"N0 = 2", "circular(index=1)"}
+    assert {r["configured"] for r in data["rows"]} == {"hybrid(horizon=2)", "circular(index=1)"}
+    assert [(p["planner"], p["baseline"]) for p in data["paired"]] == [("circular(index=1)", "N0 = 2")]
+    assert main(["report", str(db), "--baseline", "hybrid(horizon=2)"]) == 0  # its own label too
+    text = capsys.readouterr().out
+    assert "Paired against hybrid(horizon=2)" in text
+    assert "N0 = 2" in text
+    assert "hybrid(horizon=2)  " not in text  # the table names it by its label
+
+
+def test_a_sweep_files_report_baseline_may_be_a_label():
+    tables = {
+        "scenarios": ["paper-3"],
+        "seeds": 1,
+        "planners": [{"name": "hybrid", "options": {"horizon": 2}, "label": "N0 = 2"}, "greedy"],
+        "report": {"baseline": "N0 = 2"},
+    }
+    assert sweep_from_tables(tables).baseline == "N0 = 2"
+
+
+def test_the_default_metric_is_a_whole_world_one_when_some_runs_left_landmarks_unmapped():
+    def mapping(planner, seed, trace, mapped, world_uncertainty):
+        return replace(
+            summary(planner, seed, trace),
+            mapped=mapped,
+            landmarks=4,
+            final_world_uncertainty=world_uncertainty,
+        )
+
+    runs = [mapping("greedy", s, 2.0 + s, 1, 302.0 + s) for s in range(2)]  # 1 of 4 mapped: a small trace
+    runs += [mapping("explore", s, 10.0 + s, 4, 10.0 + s) for s in range(2)]
+    report = Report.of(runs, metric=None)
+    assert report.metric == "world_uncertainty"  # world_error is not stored with these runs
+    assert "2 of the 4 runs left landmarks unmapped" in report.why_metric
+    assert "metric: world_uncertainty at the last step (the default, as 2 of the 4" in format_report(report)
+    scored = [replace(r, world_error=r.final_world_uncertainty) for r in runs]
+    assert Report.of(scored, metric=None).metric == "world_error"  # the truth-scored one where stored
+    everything = [mapping("explore", s, 10.0, 4, 10.0) for s in range(2)]
+    assert Report.of(everything, metric=None).metric == "objective"  # all mapped: each run's own
+    by_own = {r["planner"]: r["mean"] for r in Report.of(runs).rows()}
+    assert by_own["greedy"] < by_own["explore"]  # the trap: the own objective ranks greedy first
+    by_world = {r["planner"]: r["mean"] for r in report.rows()}
+    assert by_world["explore"] < by_world["greedy"]
+
+
+def test_intervals_of_metrics_that_cannot_be_negative_stop_at_0_and_the_report_says_so():
+    runs = [summary("greedy", s, v) for s, v in enumerate([0.1, 0.2, 4.0])]
+    _, low, _ = mean_ci([0.1, 0.2, 4.0])
+    assert low < 0
+    for metric in ("trace", "trace_per_state", "objective"):
+        (row,) = Report.of(runs, metric=metric).rows()
+        assert row["ci95"][0] == 0.0, metric
+    (row,) = Report.of(runs, metric="logdet").rows()  # a log-determinant may be negative
+    assert row["ci95"][0] < 0
+    report = Report.of(runs)
+    assert report.to_dict()["intervals"] in format_report(report)
+
+
+def test_a_planner_that_minimises_no_objective_has_none_in_the_table():
+    text = format_report(Report.of(outcomes(), baseline="circular"))
+    rows = [line.split() for line in text.splitlines() if line.startswith("s ")]
+    assert {row[3]: row[2] for row in rows} == {"circular(index=2)": "—", "greedy": "trace"}
+
+
+def test_a_band_of_a_share_stays_within_0_and_100_percent_and_is_not_drawn_where_runs_agree():
+    from activeslam.plot import coverage_band_figure
+
+    spread = np.array([[0.0, 0.1, 1.0, 1.0], [0.0, 0.9, 0.95, 1.0], [0.0, 0.5, 1.0, 1.0]])
+    (ax,) = coverage_band_figure({"panel": {"a": spread}}).axes
+    (band,) = ax.collections
+    ys = np.concatenate([path.vertices[:, 1] for path in band.get_paths()])
+    assert ys.min() >= 0.0
+    assert ys.max() <= 1.0
+    agree = np.array([[0.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
+    (ax,) = coverage_band_figure({"panel": {"a": agree}}).axes
+    assert not ax.collections  # flat: the runs agree at every step, no band at all

@@ -60,15 +60,15 @@ def metric_label(name: str, registry: Registry | None = None) -> str:
 
 
 def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:
-    """``ellipse``, edged and lightly filled, above the markers (a final ellipse of a short
-    run is a few decimetres across: the size of a marker, which would hide it)."""
+    """``ellipse``'s outline, above the markers (a final ellipse of a short run is a few
+    decimetres across: the size of a marker, which would hide it)."""
     ax.add_patch(
         EllipsePatch(
             tuple(ellipse.center),
             ellipse.width,
             ellipse.height,
             angle=ellipse.angle_deg,
-            facecolor=to_rgba(color, 0.2),
+            fill=False,
             edgecolor=color,
             lw=1.3,
             zorder=ELLIPSE_ZORDER,
