@@ -179,7 +179,10 @@ def test_every_frame_has_the_last_frames_view_and_the_worlds_bounds():
         assert (wall.get_x(), wall.get_y()) == (-30.0, -25.0)
     assert all(view == views[-1] for view in views)
     (x_low, x_high), (y_low, y_high) = views[-1]
-    assert x_low <= -30 and x_high >= 30 and y_low <= -25 and y_high >= 25
+    assert x_low <= -30
+    assert y_low <= -25
+    assert x_high >= 30
+    assert y_high >= 25
 
 
 def test_the_ellipses_are_drawn_above_the_markers(recorded):

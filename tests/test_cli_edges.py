@@ -375,3 +375,24 @@ def test_the_fallback_says_once_why_it_is_slower(capsys, monkeypatch):
     finally:
         _compiled.just_in_time_kernels.cache_clear()
         compiled_kernels.cache_clear()
+
+
+# --- item 9: the smaller ones -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("planner", ["greedy", "explore", "lawnmower"])
+def test_a_world_without_landmarks_runs(capsys, tmp_path, planner):
+    scenario = tmp_path / "empty.toml"
+    text = (Path(__file__).parent / "test_scenario.py").read_text(encoding="utf-8")
+    scenario.write_text(text.split('MINIMAL = """')[1].split('"""')[0].replace("[[5.0, 5.0]]", "[]"))
+    code, out, err = run(capsys, "simulate", scenario, "--planner", planner, "--steps", "3")
+    assert (code, err) == (0, "")
+    assert "mapped              0 of 0 landmarks" in out
+
+
+def test_plan_says_what_a_decisions_details_mean(capsys):
+    code, out, _ = run(capsys, "plan", "world-35", "--planner", "explore", "--steps-left", "2")
+    assert code == 0
+    frontier = next(line for line in out.splitlines() if line.startswith("frontier "))
+    assert frontier.split()[1] in ("yes", "no")
+    assert "(whether it headed for the nearest unseen point" in frontier

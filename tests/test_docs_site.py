@@ -74,3 +74,17 @@ def test_every_gallery_script_says_what_it_shows():
         assert len(lines) > 2, script.name
         assert set(lines[1]) == {"="}, script.name
         assert len(lines[1]) >= len(lines[0]), script.name
+
+
+def test_every_unrun_gallery_script_has_a_thumbnail_and_no_block_shows_a_repr():
+    """A script that does not run when the site is built draws nothing: its thumbnail is a
+    figure of the docs (not the gallery's placeholder); a block that ends on a call such as
+    ``ax.legend()`` shows its figure, not the returned object's repr."""
+    conf = (ROOT / "docs" / "conf.py").read_text(encoding="utf-8")
+    assert '"capture_repr": ()' in conf
+    for script in sorted((ROOT / "examples").glob("*.py")):
+        found = re.search(r'^# sphinx_gallery_thumbnail_path = "(.+)"$', script.read_text("utf-8"), re.M)
+        if script.name.startswith("plot_"):
+            continue
+        assert found, script.name
+        assert (ROOT / "docs" / found[1]).is_file(), script.name

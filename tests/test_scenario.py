@@ -241,3 +241,46 @@ def test_invalid_toml_and_missing_files_are_clear(tmp_path):
 def test_builtin_files_are_packaged():
     folder = resources.files("activeslam") / "scenarios"
     assert (folder / "paper-3.toml").is_file()
+
+
+MINIMAL = """
+[motion]
+model = "unicycle"
+[sensor]
+model = "range_bearing"
+[robot]
+pose = [0.0, 0.0, 0.0]
+[landmarks]
+positions = [[5.0, 5.0]]
+[controls]
+speed = 1.0
+turn_rates = [-0.5, 0.0, 0.5]
+"""
+
+
+def test_a_model_option_not_given_takes_the_default_the_format_docs_state():
+    """A [sensor] without noise_std measures with the declared default, which scenarios.md says."""
+    from pathlib import Path
+
+    from activeslam import get_plugin_manager
+    from activeslam.registry import Registry
+
+    scenario = parse_scenario(MINIMAL)
+    registry = Registry(get_plugin_manager(autoload=False))
+    options = {o.name: o for o in registry.options(registry.spec("sensor_model", "range_bearing"))}
+    default = list(options["noise_std"].default)
+    np.testing.assert_array_equal(np.sqrt(np.diag(scenario.sensor.noise_cov)), default)
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    assert f"measures with `noise_std = {default}`" in docs
+    assert f"optional, default {default}" in docs
+
+
+def test_an_empty_list_of_landmarks_is_a_world_without_any():
+    scenario = parse_scenario(MINIMAL.replace("[[5.0, 5.0]]", "[]"))
+    assert scenario.landmarks.shape == (0, 2)
+    assert scenario.num_landmarks == 0
+
+
+def test_a_folder_given_as_a_scenario_is_named_a_folder(tmp_path):
+    with pytest.raises(ScenarioError, match=f"{tmp_path}: a folder, not a scenario file"):
+        load_scenario(tmp_path)
