@@ -1,8 +1,11 @@
 """Fuzz of the command line: valid scenario files, sweep files and results stores, mutated
 (values of other types, NaN, ±inf, huge and negative numbers, missing, extra and renamed
-keys, truncated text, flipped bytes, dropped tables, garbled rows), run through
-``activeslam`` in process. Every outcome is a success, or a one-line error (one JSON
-object under ``--json``) naming the file, with exit code 2; a refused store is unchanged.
+keys, truncated text, flipped bytes, dropped tables, garbled rows), and valid command
+lines with a flag's value replaced (numbers at and beyond the bounds each flag declares,
+text that is no number, paths that cannot be written), run through ``activeslam`` in
+process. Every outcome is a success, or a one-line error (one JSON object under
+``--json``) naming the file or flag, with exit code 2 (a sweep that stored failed runs:
+exit code 1, and one line saying so); a refused store is unchanged.
 
 Cases per test: ``QUICK_EXAMPLES`` by default, more under hypothesis's ``ci`` profile and
 several thousand in all under the ``thorough`` one (``ACTIVESLAM_HYPOTHESIS_PROFILE=thorough``,
@@ -179,26 +182,37 @@ def strict_json(text: str) -> Any:
 
 
 def check(result: CliResult, *, names: str) -> None:
-    """A success (strict JSON under ``--json``, nothing on stderr), or exit code 2 with one
-    line on stderr that names ``names`` (one JSON object under ``--json``); no traceback."""
+    """A success (strict JSON under ``--json``; on stderr nothing, or its warnings: one line
+    each, one JSON line under ``--json``), or exit code 2 with one line on stderr that names
+    ``names`` (one JSON object under ``--json``), or for a sweep that stored failed runs exit
+    code 1 with its result and one line saying so; no traceback."""
     command, as_json = result.argv[0], "--json" in result.argv
     event(f"{command} exit {result.code}")
     assert "Traceback" not in result.out + result.err, result
+    lines = result.err.splitlines()
     if result.code == 0:
-        assert result.err == "", result
         if as_json:
             strict_json(result.out)
+            assert not lines or (len(lines) == 1 and set(strict_json(lines[0])) == {"warnings", "command"})
+        else:
+            assert all(line.startswith(f"activeslam {command}: warning: ") for line in lines), result
         return
-    assert result.code == 2, result
-    lines = result.err.splitlines()
+    assert result.code == 2 or (command == "sweep" and result.code == 1), result
     assert len(lines) == 1, result
     if as_json:
         error = strict_json(lines[0])
-        assert error == {"error": error["error"], "command": command, "exit_code": 2}, result
+        assert error.keys() - {"warnings"} == {"error", "command", "exit_code"}, result
+        assert (error["command"], error["exit_code"]) == (command, result.code), result
         message = error["error"]
     else:
-        assert lines[0].startswith(f"activeslam {command}: error: "), result
+        status = "error: " if result.code == 2 else ""
+        assert lines[0].startswith(f"activeslam {command}: {status}"), result
         message = lines[0]
+    if result.code == 1:
+        assert "runs are stored as failed" in message, result
+        if as_json:
+            strict_json(result.out)
+        return
     assert names in message, result
 
 
@@ -313,7 +327,7 @@ def test_mutated_sweep_files_give_a_result_or_one_line(full_store, data):
         before = snapshot(Path(folder))
         outcome = run_cli("sweep", path, "--db", store, "--workers", "1", *(["--json"] if as_json else []))
         check(outcome, names=str(path))
-        if outcome.code != 0:
+        if outcome.code == 2:
             assert not changes(before, snapshot(Path(folder))), outcome
         elif as_json:  # how often a fuzzed sweep runs anything (the rest are stored already)
             event("sweep ran runs" if strict_json(outcome.out)["ran"] else "sweep ran none")
@@ -422,5 +436,112 @@ def test_mutated_stores_give_a_result_or_one_line_and_stay_unchanged_when_refuse
         argv = ("report", store) if command == "report" else ("sweep", sweep, "--db", store, "--workers", "1")
         outcome = run_cli(*argv, *(["--json"] if as_json else []))
         check(outcome, names=str(store))
-        if outcome.code != 0:
+        if outcome.code == 2:
             assert not changes(before, snapshot(Path(folder))), outcome
+
+
+# --- command-line flags -------------------------------------------------------------------
+
+FLAG_EXAMPLES = {"ci": 25, "thorough": 2000}
+"""Cases of the flag fuzz by profile (each runs a command of a second at most)."""
+
+flag_fuzz = settings(fuzz, max_examples=FLAG_EXAMPLES.get(hypothesis_profile(), QUICK_EXAMPLES))
+
+COMMAND_LINES = {
+    "simulate": ["simulate", "paper-3", "--planner", "circular", "--steps", "2", "--seed", "1"],
+    "plan": ["plan", "paper-3", "--planner", "greedy", "--steps-left", "1", "--seed", "1"],
+    "nees": ["nees", "paper-3", "--planner", "circular", "--runs", "2", "--steps", "2", "--seed", "1"],
+    "animate": [
+        "animate", "paper-3", "--planner", "circular", "--steps", "1", "--dpi", "10", "--fps", "2",
+        "--every", "1", "--out", "{folder}/run.gif",
+    ],
+    "table1": ["table1", "--seeds", "2", "--steps", "2", "--in-process", "--run-timeout", "60"],
+    "sweep": ["sweep", "{sweep}", "--db", "{store}", "--in-process", "--run-timeout", "60"],
+    "report": ["report", "{store}"],
+}  # fmt: skip
+"""A valid, quick command line of each command, its numeric flags given so that a case
+replaces one (``{folder}`` a scratch folder, ``{sweep}`` and ``{store}`` the shrunk sweep
+and its full store)."""
+EXPENSIVE_AT_THE_TOP = {"--steps", "--runs", "--seeds", "--workers", "--regret-horizon"}
+"""Flags whose largest value asks for a long study (a million steps, runs or seeds, a
+search of ``U`` to a million steps, thousands of processes): given beyond it, not at it."""
+PATH_FLAGS = {"simulate": "--plot", "animate": "--out", "table1": "--out", "report": "--out"}
+"""Each command's output path, which a case may replace."""
+NOT_NUMBERS = ["", "abc", "nan", "inf", "-inf", "1e400", "0x10", "1.5", "--", "٣"]
+"""Flag values that are no number of the flag's kind, or none that is finite."""
+
+
+def numeric_flags(command: str) -> dict[str, Any]:
+    """The numeric flags of ``command``, by flag, with the declaration that bounds each."""
+    from activeslam.cli import BoundedFlag, build_parser
+
+    (commands,) = [a for a in build_parser()._actions if a.dest == "command"]
+    parser = commands.choices[command]  # type: ignore[index]
+    return {a.option_strings[0]: a.type.option for a in parser._actions if isinstance(a.type, BoundedFlag)}
+
+
+@st.composite
+def flag_value(draw: st.DrawFn, flag: str, option: Any) -> str:
+    """A value of ``flag``: at or beyond a bound its declaration gives, or no number."""
+    whole = option.kind == "integer"
+    low = option.minimum if option.minimum is not None else (0 if option.positive else -(10**9))
+    edges: list[float] = [low, low - (1 if whole else 1e-9), -1, 0]
+    if option.maximum is not None:
+        edges += [option.maximum + (1 if whole else option.maximum * 1e-9), 10 * option.maximum]
+        if flag not in EXPENSIVE_AT_THE_TOP:
+            edges.append(option.maximum)
+    edges += [2**63, 10**30] if whole else [1e300, -1e300, 5e-324]
+    kind = draw(st.sampled_from(["edge", "edge", "edge", "text"]))
+    if kind == "text":
+        return draw(st.sampled_from(NOT_NUMBERS))
+    value = draw(st.sampled_from(edges))
+    return str(int(value)) if whole and float(value).is_integer() else repr(float(value))
+
+
+def unwritable_path(draw: st.DrawFn, folder: Path, suffix: str) -> str:
+    """An output path that cannot be written, or one of the wrong type, or a valid one."""
+    (folder / "file").write_text("x")
+    (folder / f"folder{suffix}").mkdir()
+    return draw(
+        st.sampled_from(
+            [
+                f"{folder}/file/x{suffix}",
+                f"{folder}/folder{suffix}",
+                f"/proc/x{suffix}",
+                f"{folder}/nowhere/x{suffix}",
+                f"{folder}/x.xyz",
+                f"{folder}/x",
+                f"{folder}/x{suffix}",
+            ]
+        )
+    )
+
+
+@flag_fuzz
+@given(st.data())
+def test_mutated_flags_give_a_result_or_one_line(full_store, data):
+    """One flag of a valid command line replaced: a number at or beyond its bounds, text that
+    is no number, or an output path that cannot be written."""
+    command = data.draw(st.sampled_from(sorted(COMMAND_LINES)))
+    as_json = data.draw(st.booleans())
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(scratch)
+        sweep, store = folder / "small.toml", folder / "runs.sqlite"
+        sweep.write_text(tomli_w.dumps(shrunk_sweep()), encoding="utf-8")
+        shutil.copyfile(full_store, store)
+        argv = [a.format(folder=folder, sweep=sweep, store=store) for a in COMMAND_LINES[command]]
+        flags = numeric_flags(command)
+        if command in PATH_FLAGS and data.draw(st.booleans()):
+            flag = PATH_FLAGS[command]
+            suffix = ".gif" if command == "animate" else "" if command in ("table1", "report") else ".png"
+            value = unwritable_path(data.draw, folder, suffix)
+        else:
+            flag = data.draw(st.sampled_from(sorted(flags)))
+            value = data.draw(flag_value(flag, flags[flag]))
+        if flag in argv:
+            argv[argv.index(flag) + 1] = value
+        else:
+            argv += [flag, value]
+        event(f"{command} {flag}")
+        outcome = run_cli(*argv, *(["--json"] if as_json else []))
+        check(outcome, names=value if flag in PATH_FLAGS.values() and outcome.code == 2 else flag)

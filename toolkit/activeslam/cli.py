@@ -11,9 +11,10 @@ import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -680,12 +681,16 @@ WORKERS = Option("integer", None, "Worker processes.", minimum=1, maximum=4096, 
 """``--workers``: at least one process, and no more than a machine runs."""
 
 
-def _bounded(flag: str, option: Option) -> Callable[[str], Any]:
-    """How argparse reads ``flag``: its text as the number ``option`` declares, checked by
-    it (one declaration bounds the flag and the field of a file it stands for)."""
-    whole = option.kind == "integer"
+@dataclass(frozen=True)
+class BoundedFlag:
+    """How argparse reads a numeric flag: its text as the number ``option`` declares,
+    checked by it (one declaration bounds the flag and the field of a file it stands for)."""
 
-    def read(text: str) -> Any:
+    flag: str
+    option: Option
+
+    def __call__(self, text: str) -> Any:
+        whole = self.option.kind == "integer"
         try:
             value = int(text) if whole else float(text)
         except ValueError:
@@ -693,11 +698,9 @@ def _bounded(flag: str, option: Option) -> Callable[[str], Any]:
                 f"must be {'an integer' if whole else 'a number'}, got {text!r}"
             ) from None
         try:
-            return option.check(value, flag)
+            return self.option.check(value, self.flag)
         except ConfigurationError as exc:
-            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{flag} ")) from None
-
-    return read
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{self.flag} ")) from None
 
 
 def _add_bounded(
@@ -705,7 +708,7 @@ def _add_bounded(
 ) -> None:
     """Add the numeric ``flag``, read and bounded by ``option`` (its bounds close the help)."""
     parser.add_argument(
-        flag, type=_bounded(flag, option), default=default, help=f"{help}; {option.describe()}", **more
+        flag, type=BoundedFlag(flag, option), default=default, help=f"{help}; {option.describe()}", **more
     )
 
 
