@@ -14,6 +14,7 @@ from activeslam.cli import main
 from activeslam.errors import ConfigurationError
 from activeslam.observers import OnStep
 from activeslam.plot import animate, animation_title, metric_label, run_figure, run_until
+from tolerances import GIF_PALETTE_SHARE
 
 STEPS = 4
 DPI = 80
@@ -67,7 +68,7 @@ def test_an_animation_has_one_frame_per_step_and_ends_on_the_run_figure(recorded
     assert frames[0].shape == (round(FIGURE_INCHES[1] * DPI), round(FIGURE_INCHES[0] * DPI), 3)
     title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
     simulate_plot = picture(run_figure(run, sensor=scenario.sensor, title=title))
-    assert changed_pixels(frames[-1], simulate_plot) == 0
+    assert changed_pixels(frames[-1], simulate_plot) <= GIF_PALETTE_SHARE
     assert changed_pixels(frames[0], simulate_plot) > 0.001
 
 
@@ -89,7 +90,8 @@ def test_every_nth_step_keeps_the_first_and_the_last(recorded, tmp_path):
     frames = frames_of(path)
     assert len(frames) == 3
     title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
-    assert changed_pixels(frames[-1], picture(run_figure(run, sensor=scenario.sensor, title=title))) == 0
+    last = picture(run_figure(run, sensor=scenario.sensor, title=title))
+    assert changed_pixels(frames[-1], last) <= GIF_PALETTE_SHARE
 
 
 @pytest.mark.parametrize(
@@ -193,3 +195,19 @@ def test_the_ellipses_are_drawn_above_the_markers(recorded):
     ellipses = [p for p in ax.patches if isinstance(p, Ellipse)]
     assert ellipses
     assert min(e.get_zorder() for e in ellipses) > max(line.get_zorder() for line in ax.lines)
+
+
+def test_drawing_the_frames_logs_no_warning(recorded, caplog):
+    """matplotlib logs a warning (on stderr, beside the command's one line) where an axes with
+    an equal aspect is given both limits; the frames avoid that."""
+    import logging
+
+    from activeslam.plot import animation_frames
+
+    scenario, run, beliefs = recorded
+    figure, draw = animation_frames(run, beliefs, sensor=scenario.sensor)
+    with caplog.at_level(logging.WARNING):
+        for k in range(STEPS + 1):
+            draw(k)
+            figure.draw_without_rendering()
+    assert not caplog.records

@@ -531,7 +531,7 @@ def test_mutated_flags_give_a_result_or_one_line(full_store, data):
         shutil.copyfile(full_store, store)
         argv = [a.format(folder=folder, sweep=sweep, store=store) for a in COMMAND_LINES[command]]
         flags = numeric_flags(command)
-        if command in PATH_FLAGS and data.draw(st.booleans()):
+        if command in PATH_FLAGS and (not flags or data.draw(st.booleans())):
             flag = PATH_FLAGS[command]
             suffix = ".gif" if command == "animate" else "" if command in ("table1", "report") else ".png"
             value = unwritable_path(data.draw, folder, suffix)

@@ -3,7 +3,12 @@
 Those the conformance kit uses are its own (:mod:`activeslam.testing.numerics`).
 """
 
-__all__ = ["EXACT_TOLERANCE"]
+__all__ = ["EXACT_TOLERANCE", "GIF_PALETTE_SHARE"]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""
+
+GIF_PALETTE_SHARE = 1e-4
+"""The share of a GIF frame's pixels (about 40 of an 80-dpi frame) that may differ from the
+same picture drawn directly: the GIF's palette of 256 colours, which depends on the other
+frames, may shade a few anti-aliased edge pixels another way."""

@@ -344,6 +344,7 @@ def animation_frames(
     registry: Registry | None = None,
     confidence: float = 0.95,
     bounds: Array | None = None,
+    dpi: float = 80.0,
 ) -> tuple[Figure, Callable[[int], None]]:
     """The figure of :func:`animate` and what draws its frame of step ``k`` on it.
 
@@ -352,8 +353,9 @@ def animation_frames(
 
     Parameters
     ----------
-    run, beliefs, sensor, objective, registry, confidence, bounds
-        As :func:`animate` takes them.
+    run, beliefs, sensor, objective, registry, confidence, bounds, dpi
+        As :func:`animate` takes them (the view is settled at the frames' ``dpi``, which
+        the layout depends on).
 
     Returns
     -------
@@ -375,6 +377,7 @@ def animation_frames(
     last, last_title = frame(steps)
     figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title, bounds=bounds)
     FigureCanvasAgg(figure)
+    figure.set_dpi(dpi)
     figure.draw_without_rendering()  # the layout and the equal aspect settle the view
     (ax,) = figure.axes
     view = ax.get_xlim(), ax.get_ylim()
@@ -383,6 +386,7 @@ def animation_frames(
         ax.clear()
         shown, title = frame(k)
         draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title, bounds=bounds)
+        ax.set_aspect("auto")  # the view is the last frame's, equal already for this box
         ax.set_xlim(view[0])
         ax.set_ylim(view[1])
 
@@ -474,6 +478,7 @@ def animate(
         registry=registry,
         confidence=confidence,
         bounds=bounds,
+        dpi=dpi,
     )
 
     def drawn(k: int) -> list[Artist]:
