@@ -396,3 +396,19 @@ def test_plan_says_what_a_decisions_details_mean(capsys):
     frontier = next(line for line in out.splitlines() if line.startswith("frontier "))
     assert frontier.split()[1] in ("yes", "no")
     assert "(whether it headed for the nearest unseen point" in frontier
+
+
+def test_every_option_help_is_whole_plain_text(capsys):
+    """``plugins`` shows each option's doc whole: sentences, no reST markup, the choices
+    of a choice named."""
+    code, out, _ = run(capsys, "plugins", "--json")
+    assert code == 0
+    for entry in json.loads(out):
+        for option in entry["options"]:
+            doc = option["description"]
+            if option["type"] == "any":
+                continue
+            assert doc.endswith("."), (entry["name"], option["name"], doc)
+            assert "``" not in doc
+            assert ":data:" not in doc
+            assert ":class:" not in doc
