@@ -188,6 +188,21 @@ def test_report_out_in_a_file_is_refused_before_reading(capsys, tmp_path):
     assert "is a file, not a folder" in err
 
 
+def test_a_disk_that_fills_while_animate_writes_is_one_line(capsys, tmp_path, monkeypatch):
+    def full(*args: object, **kwargs: object) -> int:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("activeslam.plot.animate", full)
+    target = tmp_path / "run.gif"
+    code, out, err = run(
+        capsys, "animate", "paper-3", "--planner", "circular", "--steps", "1", "--out", target
+    )
+    assert (code, out) == (2, "")
+    assert err.splitlines() == [
+        f"activeslam animate: error: --out {target}: cannot be written: [Errno 28] No space left on device"
+    ]
+
+
 # --- item 3: a sweep whose runs fail ------------------------------------------------------
 
 

@@ -93,15 +93,22 @@ def test_table1_is_a_built_in_sweep_kept_in_a_store_and_reported(capsys, tmp_pat
     assert main(["report", str(db), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert (report["metric"], report["runs"]) == ("trace_per_state", 12)
-    means = {(r["scenario"], r["planner"].split("(")[0]): r["mean"] for r in report["rows"]}
+    means = {(r["scenario"], r["configured"].split("(")[0]): r["mean"] for r in report["rows"]}
     assert {(r["scenario"], r["planner"]): r["mean"] for r in first["rows"]} == pytest.approx(means)
-    assert {p["baseline"] for p in report["paired"]} == {"circular(index=2)", "circular(index=4)"}
+    labels = {r["configured"]: r["planner"] for r in report["rows"]}  # the sweep file's labels
+    assert labels == {
+        "circular(index=2)": "circular",
+        "circular(index=4)": "circular",
+        "greedy": "greedy",
+        "hybrid(horizon=3)": "mpc",
+    }
+    assert {p["baseline"] for p in report["paired"]} == {"circular"}
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["table1", "--workers", "0"], "--workers must be at least 1"),
+        (["table1", "--workers", "0"], "argument --workers: must be at least 1"),
         (["table1", "--dask", "tcp://127.0.0.1:9", "--workers", "2"], "an existing Dask cluster has its own"),
     ],
 )

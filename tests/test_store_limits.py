@@ -110,7 +110,7 @@ def test_the_largest_seed_is_stored_and_one_more_is_refused_before_the_run(tmp_p
     one_line_error(capsys, "seeds[0] must be at most")
     for command in (["simulate"], ["plan"], ["nees", "--runs", "2"]):
         assert main([*command, "paper-3", "--planner", "greedy", "--seed", str(MAX_SEED + 1)]) == 2
-        one_line_error(capsys, "--seed must be at most")
+        one_line_error(capsys, "argument --seed: must be at most")
     assert main(["nees", "paper-3", "--planner", "greedy", "--runs", "2", "--seed", str(MAX_SEED)]) == 2
     one_line_error(capsys, "--seed must be at most")
 
@@ -145,11 +145,14 @@ def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path, ca
     one_line_error(capsys, "not a folder")
     (tmp_path / "out" / "table1.json").mkdir(parents=True)  # a folder where a file goes
     assert main(["table1", "--seeds", "2", "--steps", "2", "--out", str(tmp_path / "out")]) == 2
-    one_line_error(capsys, "table1.json cannot be written")
+    one_line_error(capsys, "table1.json is a folder, not a file")
     assert main(["simulate", "paper-3", "--planner", "greedy", "--plot", str(a_file / "x.png")]) == 2
     one_line_error(capsys, "--plot", "is a file, not a folder")
     assert main(["simulate", "paper-3", "--planner", "greedy", "--plot", str(tmp_path)]) == 2
-    one_line_error(capsys, "--plot", "cannot be written")
+    one_line_error(capsys, "--plot", "a figure's type is its suffix")
+    (tmp_path / "x.png").mkdir()
+    assert main(["simulate", "paper-3", "--planner", "greedy", "--plot", str(tmp_path / "x.png")]) == 2
+    one_line_error(capsys, "--plot", "a folder, not a file")
 
 
 def test_report_outputs_are_checked_before_the_store_is_read(tmp_path, capsys):
@@ -158,7 +161,7 @@ def test_report_outputs_are_checked_before_the_store_is_read(tmp_path, capsys):
         store.put(attempt(RunSpec("paper-3", "greedy", steps=3).resolved()))
     (tmp_path / "out" / "trace.png").mkdir(parents=True)
     assert main(["report", str(db), "--out", str(tmp_path / "out")]) == 2
-    one_line_error(capsys, "trace.png cannot be written")
+    one_line_error(capsys, "trace.png is a folder, not a file")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["trace.png"]  # nothing half-written
     assert main(["report", str(db), "--out", str(tmp_path / "fine"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["runs"] == 1

@@ -269,19 +269,20 @@ def command_animate(args: argparse.Namespace, registry: Registry) -> int:
     _check_seeds(args)
     beliefs: list[Any] = []
     scenario, run = _simulated(args, registry, observers=[OnStep(lambda k, belief: beliefs.append(belief))])
-    frames = animate(
-        run,
-        beliefs,
-        args.out,
-        sensor=scenario.sensor,
-        bounds=_drawn_bounds(scenario),
-        objective=args.objective or _options(args.option).get("objective"),
-        registry=registry,
-        fps=args.fps,
-        dpi=args.dpi,
-        every=args.every,
-        progress=_progress_wanted(args),
-    )
+    with _writing("--out", Path(args.out)):  # a disk that fills while the frames are written
+        frames = animate(
+            run,
+            beliefs,
+            args.out,
+            sensor=scenario.sensor,
+            bounds=_drawn_bounds(scenario),
+            objective=args.objective or _options(args.option).get("objective"),
+            registry=registry,
+            fps=args.fps,
+            dpi=args.dpi,
+            every=args.every,
+            progress=_progress_wanted(args),
+        )
     if args.json:
         print(_json({"out": args.out, "frames": frames, **run.to_dict()}))
         return 0
