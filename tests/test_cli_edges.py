@@ -427,3 +427,15 @@ def test_every_option_help_is_whole_plain_text(capsys):
             assert "``" not in doc
             assert ":data:" not in doc
             assert ":class:" not in doc
+
+
+def test_simulate_prints_every_whole_world_metric_the_docs_name(capsys):
+    """README and docs/scenarios.md name them; a diverged filter shows in the NEES line."""
+    code, out, _ = run(capsys, "simulate", "paper-7", "--planner", "lawnmower", "--steps", "20")
+    assert code == 0
+    labels = [line[:20].strip() for line in out.splitlines()]
+    for label in ("mapped", "world uncertainty", "world error", "map RMSE", "robot RMSE"):
+        assert label in labels
+    assert "path length" in labels
+    assert "landmark NEES" in labels
+    assert "90 % mapped at step" in out or "never 90 % mapped" in out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import itertools
+import shutil
 import subprocess
 import sys
 
@@ -12,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import activeslam
 from activeslam import (
     Belief,
     ConfigurationError,
@@ -288,21 +288,27 @@ def test_a_nan_objective_of_a_kernel_build_is_passed_over_by_the_running_optimum
 
 
 def test_a_build_of_other_kernel_source_is_never_loaded(tmp_path, monkeypatch):
-    """The build is found inside the package, by the digest of the source it was made from."""
-    source = tmp_path / "_kernels.py"
-    source.write_text("# kernels, version 1\n", encoding="utf-8")
-    name = _compiled.compiled_module_name(source.read_bytes())
+    """The build is found in the package's folder (here a copy of it), by the digest of the
+    source it was made from: an extension module of that name, not one on ``sys.path``."""
+    name = _compiled.compiled_module_name(_compiled.KERNEL_SOURCE.read_bytes())
+    installed = [p for p in _compiled.PACKAGE_FOLDER.glob(f"{name}.*") if p.suffix in (".so", ".pyd")]
+    if not installed:
+        pytest.skip("no ahead-of-time build installed")
+    folder = tmp_path / "package"
+    folder.mkdir()
+    shutil.copyfile(installed[0], folder / installed[0].name)
     (tmp_path / f"{name}.py").write_text("BUILT_FROM = 1\n", encoding="utf-8")
-    monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
     monkeypatch.syspath_prepend(str(tmp_path))
-    assert _compiled.ahead_of_time_kernels() is None  # not at the top level: only in the package
-    monkeypatch.setattr(activeslam, "__path__", [*activeslam.__path__, str(tmp_path)])
-    found = _compiled.ahead_of_time_kernels()
+    assert _compiled.ahead_of_time_kernels(tmp_path) is None  # a .py of that name is no build
+    found = _compiled.ahead_of_time_kernels(folder)
     assert found is not None
     del sys.modules[found.__name__]  # a module of this test only
-    assert (found.__name__, found.BUILT_FROM) == (f"activeslam.{name}", 1)
+    assert callable(found.leaf_values)
+    source = tmp_path / "_kernels.py"
     source.write_text("# kernels, version 2\n", encoding="utf-8")
-    assert _compiled.ahead_of_time_kernels() is None
+    monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
+    assert _compiled.ahead_of_time_kernels(folder) is None
+    assert "is of another version of _kernels.py" in _compiled.why_just_in_time(folder)
 
 
 @pytest.mark.process

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from activeslam.cli import main
+from activeslam.cli import RUNS_FAILED, main
 from activeslam.executors import run_sweep
 from activeslam.executors.pool import _RunQueue
 from activeslam.registry import default_registry
@@ -138,7 +138,7 @@ def test_with_one_worker_any_exception_or_death_of_a_run_is_a_recorded_failure(
     (one sweep of every misbehaviour, so that the worker starts once, not once a mode)."""
     sweep_file = sweep_file_of(tmp_path, *(misbehaving(mode) for mode in MISBEHAVIOURS))
     db = tmp_path / "results.sqlite"
-    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1", "--json"]) == 0
+    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "1", "--json"]) == RUNS_FAILED
     result = json.loads(capsys.readouterr().out)
     assert (result["ran"], result["failed"]) == (len(SEEDS) * len(MISBEHAVIOURS), len(MISBEHAVIOURS))
     with ResultStore(db) as store:
@@ -244,7 +244,10 @@ def test_the_local_dask_cluster_admits_no_client_without_its_credentials(dask_lo
 def test_run_timeout_on_the_command_line_overrides_the_file(plugin_environment, tmp_path, capsys):
     sweep_file = sweep_file_of(tmp_path, misbehaving("hang"), top="timeout = 3600\n")
     db = tmp_path / "results.sqlite"
-    assert main(["sweep", str(sweep_file), "--db", str(db), "--workers", "2", "--run-timeout", "1"]) == 0
+    assert (
+        main(["sweep", str(sweep_file), "--db", str(db), "--workers", "2", "--run-timeout", "1"])
+        == RUNS_FAILED
+    )
     capsys.readouterr()
     with ResultStore(db) as store:
         (error,) = failures(store).values()
@@ -252,7 +255,10 @@ def test_run_timeout_on_the_command_line_overrides_the_file(plugin_environment, 
     assert error.endswith("(limit 1 s)")
     for bad, message in [("0", "must be positive"), ("nan", "must be finite")]:
         assert main(["sweep", str(sweep_file), "--db", str(db), "--run-timeout", bad]) == 2
-        expected = f"activeslam sweep: error: --run-timeout {message}, got {float(bad)!r}\n"
+        expected = (
+            f"activeslam sweep: error: argument --run-timeout: {message}, got {float(bad)!r} "
+            "(see: activeslam sweep --help)\n"
+        )
         assert capsys.readouterr().err == expected
 
 
@@ -280,7 +286,7 @@ def test_a_dask_sweep_whose_run_kills_its_workers_ends_with_that_run_stored_as_k
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
-    assert process.returncode == 0
+    assert process.returncode == RUNS_FAILED  # the sweep ran; one of its runs is stored as failed
     assert json.loads(out)["failed"] == 1
     with ResultStore(db) as store:
         (error,) = failures(store).values()
