@@ -32,6 +32,7 @@ from .runs import planner_takes_objective
 from .scenario import RUN_STEPS, Scenario, builtin_scenarios, load_scenario, with_filter_update
 from .simulate import Run, simulate
 from .sweepfile import MAX_SEED, RUN_TIMEOUT, SEED, SEED_COUNT
+from .trajectories import TRAJECTORY_FILES
 
 
 def _options(pairs: Sequence[str]) -> dict[str, Any]:
@@ -217,6 +218,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         except ConfigurationError as exc:
             raise ConfigurationError(f"--plot {exc}") from None
         _check_writable("--plot", Path(args.plot))
+    if args.trajectory:
+        _check_writable("--trajectory", Path(args.trajectory), files=TRAJECTORY_FILES)
     observers: list[Observer] = []
     if args.regret_horizon is not None:
         observers.append(RegretRecorder(args.regret_horizon))
@@ -227,6 +230,9 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         with _writing("--plot", Path(args.plot)):
             figure = run_figure(run, sensor=scenario.sensor, bounds=_drawn_bounds(scenario))
             save_figure(figure, args.plot)
+    if args.trajectory:
+        with _writing("--trajectory", Path(args.trajectory)):
+            run.write_tum(args.trajectory)
     if args.json:
         print(_json(run.to_dict()))
         return 0
@@ -248,6 +254,8 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         )
     if args.plot:
         print(f"figure written to   {args.plot}")
+    if args.trajectory:
+        print(f"trajectories in     {args.trajectory}: {', '.join(TRAJECTORY_FILES)}")
     return 0
 
 
@@ -500,16 +508,18 @@ def _open_store(path: str) -> Any:
 
 
 def command_table1(args: argparse.Namespace, registry: Registry) -> int:
-    """Table I with Fig. 1: the built-in ``table1`` sweep, then its table and figures."""
+    """Table I with Fig. 1: the built-in ``table1`` sweep (or ``--sweep``), then its table
+    and figures."""
     from . import experiments
 
     try:
-        steps = [int(s) for s in args.steps.split(",")]
+        steps = None if args.steps is None else [int(s) for s in args.steps.split(",")]
     except ValueError:
         raise ConfigurationError(
             f"--steps must be a comma-separated list of integers, got {args.steps!r}"
         ) from None
-    experiments.table1_sweep(args.seeds, steps, registry=registry)  # bad input fails before a store is made
+    # bad input fails before a store is made
+    experiments.table1_sweep(args.seeds, steps, sweep=args.sweep, registry=registry)
     if args.out:
         _check_writable("--out", Path(args.out), files=TABLE1_FILES)
     timeout = args.run_timeout
@@ -519,6 +529,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
             table = experiments.table1(
                 seeds=args.seeds,
                 steps=steps,
+                sweep=args.sweep,
                 executor=executor,
                 workers=workers,
                 progress=_progress_wanted(args),
@@ -542,7 +553,7 @@ def command_table1(args: argparse.Namespace, registry: Registry) -> int:
         print(text, flush=True)  # shown even if --out fails
     if args.out:
         with _writing("--out", Path(args.out)):
-            _write_table1_outputs(table, text, Path(args.out), steps)
+            _write_table1_outputs(table, text, Path(args.out))
     if args.json:  # printed once the outputs are written: a failure leaves stdout empty
         print(_json(table.to_dict()))
     elif args.out:
@@ -557,13 +568,14 @@ REPORT_FILES = ("report.txt", "report.json", "distribution.png", "trace.png", "c
 landmarks mapped per step)."""
 
 
-def _write_table1_outputs(table: Any, text: str, out: Path, steps: list[int]) -> None:
+def _write_table1_outputs(table: Any, text: str, out: Path) -> None:
     from . import experiments
     from .plot import save_figure, table1_paths_figure, trace_band_figure
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "table1.txt").write_text(text + "\n", encoding="utf-8")
     (out / "table1.json").write_text(_json(table.to_dict(), indent=2), encoding="utf-8")
+    steps = [cell.steps for cell in table.cells]
     shortest, longest = min(steps), max(steps)
     runs = {
         key: experiments.full_run(spec) for key, spec in experiments.figure_specs(table, shortest).items()
@@ -844,6 +856,11 @@ def build_parser() -> _Parser:
     _add_bounded(sim, "--seed", SEED, 0, "random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
+    sim.add_argument(
+        "--trajectory",
+        metavar="DIR",
+        help="write the estimated and true paths (TUM, as evo reads them) and the landmarks (CSV) to DIR",
+    )
     _add_bounded(
         sim,
         "--regret-horizon",
@@ -883,8 +900,16 @@ def build_parser() -> _Parser:
     info.set_defaults(handler=command_info_example)
 
     table = commands.add_parser("table1", help="reproduce Table I and Fig. 1 of the paper")
-    _add_bounded(table, "--seeds", SEED_COUNT, 20, "seeds per cell (default 20)")
-    table.add_argument("--steps", default="50,500", help="run lengths, comma-separated (default 50,500)")
+    table.add_argument(
+        "--sweep",
+        default="table1",
+        help="the Table I sweep, a built-in name or a sweep file (default table1; table1-all-cells: "
+        "the regime where every cell of the paper's table appears)",
+    )
+    _add_bounded(table, "--seeds", SEED_COUNT, None, "seeds per cell (default: the sweep's, 20)")
+    table.add_argument(
+        "--steps", default=None, help="run lengths, comma-separated (default: the sweep's, 50,500)"
+    )
     _add_executor_arguments(table)
     table.add_argument("--db", metavar="FILE.sqlite", help="keep the runs in this results store (and resume)")
     table.add_argument("--out", metavar="DIR", help="write table1.txt, table1.json, fig1.png, trace.png")

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse as EllipsePatch
 from matplotlib.patches import Rectangle, Wedge
 from matplotlib.ticker import MaxNLocator, PercentFormatter
+from numpy.typing import NDArray
 
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
@@ -327,11 +328,12 @@ def check_animation_settings(path: str | Path, *, fps: int = 8, dpi: float = 80.
     return writer
 
 
-def animation_title(run: Run, k: int, label: str, value: float) -> str:
-    """The title of frame ``k`` of :func:`animate`: the run, its step, and the objective."""
+def animation_title(run: Run, k: int, label: str, value: float, steps: int | None = None) -> str:
+    """The title of frame ``k`` of :func:`animate`: the run, its step of ``steps`` (default:
+    the run's length; a run under way gives the length it will have), and the objective."""
     return (
-        f"{run.planner} on {run.scenario}, seed {run.seed}, step {k} of {len(run.controls)}\n"
-        f"{label} = {value:.4g}"
+        f"{run.planner} on {run.scenario}, seed {run.seed}, "
+        f"step {k} of {len(run.controls) if steps is None else steps}\n{label} = {value:.4g}"
     )
 
 
@@ -797,6 +799,17 @@ def check_figure_path(path: str | Path) -> str:
             f"{path}: a figure's type is its suffix, one of {', '.join('.' + t for t in types)}; {given}"
         )
     return suffix
+
+
+def figure_pixels(figure: Figure, dpi: float = 80.0) -> NDArray[np.uint8]:
+    """``figure`` drawn at ``dpi`` as an RGB image, ``(height, width, 3)``: a frame as
+    :func:`animate` writes it (at its default ``dpi``), in memory."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    figure.set_dpi(dpi)
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()
+    return np.array(canvas.buffer_rgba())[:, :, :3]
 
 
 def save_figure(figure: Figure, path: str | Path) -> Path:
