@@ -5,7 +5,8 @@ lines with a flag's value replaced (numbers at and beyond the bounds each flag d
 text that is no number, paths that cannot be written), run through ``activeslam`` in
 process. Every outcome is a success, or a one-line error (one JSON object under
 ``--json``) naming the file or flag, with exit code 2 (a sweep that stored failed runs:
-exit code 1, and one line saying so); a refused store is unchanged.
+exit code 1, and one line saying so), after any warnings (one line each; under ``--json``
+inside the one JSON line); a refused store is unchanged.
 
 Cases per test: ``QUICK_EXAMPLES`` by default, more under hypothesis's ``ci`` profile and
 several thousand in all under the ``thorough`` one (``ACTIVESLAM_HYPOTHESIS_PROFILE=thorough``,
@@ -198,6 +199,9 @@ def check(result: CliResult, *, names: str) -> None:
             assert all(line.startswith(f"activeslam {command}: warning: ") for line in lines), result
         return
     assert result.code == 2 or (command == "sweep" and result.code == 1), result
+    if not as_json:  # the warnings said as they came (one line each), then the one line
+        warned = f"activeslam {command}: warning: "
+        lines = [line for line in lines if not line.startswith(warned)]
     assert len(lines) == 1, result
     if as_json:
         error = strict_json(lines[0])

@@ -307,14 +307,14 @@ def command_plan(args: argparse.Namespace, registry: Registry) -> int:
     from .simulate import initial_belief
 
     if args.horizon is not None:
+        if args.steps_left is not None:
+            raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
         warnings.warn(
             "--horizon is deprecated and will be removed in 0.3; "
             "it means --steps-left (a planner's N0 is -o horizon=N)",
             ActiveSlamWarning,
             stacklevel=1,
         )
-        if args.steps_left is not None:
-            raise ConfigurationError("give --steps-left only (--horizon is its deprecated alias)")
     _check_seeds(args)
     scenario = _scenario(args, registry)
     planner = _planner(args, registry)
