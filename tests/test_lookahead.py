@@ -25,6 +25,7 @@ from activeslam import (
 from activeslam.ekf import UPDATES, FilterSettings
 from activeslam.lookahead import (
     TIE_TOLERANCE,
+    Children,
     LookaheadEngine,
     NumbaAlgebra,
     NumpyAlgebra,
@@ -221,8 +222,9 @@ KERNEL_BUILDS = {
 @settings(max_examples=20)
 @given(belief=beliefs(max_landmarks=4), controls=control_sets(max_size=3), data=st.data())
 def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, data):
-    """Children's covariances, leaf and grandchild leaf objectives; the models' arrays are
-    handed over in Fortran order, which the kernels' callers must make C-contiguous."""
+    """Children's covariances, leaf objectives and the leaf objectives of whole subtrees one
+    to three levels deep; the models' arrays are handed over in Fortran order, which the
+    kernels' callers must make C-contiguous."""
     sensor_range = data.draw(st.sampled_from([None, 6.0]))
     sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.03], max_range=sensor_range)
     problem = PlanningProblem(load_scenario("paper-3").motion, sensor, controls)
@@ -233,29 +235,29 @@ def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, d
     poses = np.stack([belief.robot_mean, belief.robot_mean + np.array([0.3, -0.2, 0.1])])
     covs = np.asfortranarray(np.stack([belief.cov, 1.5 * belief.cov]))
     engine = LookaheadEngine(problem, get_objective("trace"))
-    mid = engine.children(poses, landmarks, parents, np.tile(controls, (2, 1)))
-    mid = type(mid)(*(np.asfortranarray(value) for value in vars(mid).values()))
-    leaf = engine.children(
-        mid.poses,
-        landmarks,
-        np.repeat(np.arange(2 * count), count),
-        np.tile(controls, (2 * count, 1)),
-    )
+    kids = fortran_order(engine.children(poses, landmarks, parents, np.tile(controls, (2, 1))))
     weights = np.linspace(1.0, 2.0, belief.num_states)
     assert (
-        relative_error(compiled.child_covariances(covs, mid), reference.child_covariances(covs, mid))
+        relative_error(compiled.child_covariances(covs, kids), reference.child_covariances(covs, kids))
         <= EXACT_TOLERANCE
     )
     np.testing.assert_allclose(
-        compiled.leaf_values(covs, mid, weights),
-        reference.leaf_values(covs, mid, weights),
+        compiled.leaf_values(covs, kids, weights),
+        reference.leaf_values(covs, kids, weights),
         rtol=EXACT_TOLERANCE,
     )
-    np.testing.assert_allclose(
-        compiled.grandchild_leaf_values(covs, mid, leaf, weights),
-        reference.grandchild_leaf_values(covs, mid, leaf, weights),
-        rtol=EXACT_TOLERANCE,
-    )
+    for depth in (1, 2, 3):
+        tree = fortran_order(engine.subtree(poses, landmarks, depth))
+        np.testing.assert_allclose(
+            compiled.subtree_leaf_values(covs, tree, weights, count, depth),
+            reference.subtree_leaf_values(covs, tree, weights, count, depth),
+            rtol=EXACT_TOLERANCE,
+        )
+
+
+def fortran_order(kids: Children) -> Children:
+    """``kids`` with every array in Fortran order."""
+    return Children(*(np.asfortranarray(value) for value in vars(kids).values()))
 
 
 @pytest.mark.parametrize("build", KERNEL_BUILDS)

@@ -36,7 +36,7 @@ value is NaN or infinite: a NaN objective stays NaN, which the search's running 
 
 SIGNATURES = {
     "leaf_values": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_1D, _F8_1D),
-    "grandchild_leaf_values": types.void(_F8_3D, _CHILDREN, _CHILDREN, _NOISES, _F8_1D, types.int64, _F8_1D),
+    "subtree_leaf_values": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_1D, types.int64, types.int64, _F8_1D),
     "child_covariances": types.void(_F8_3D, _CHILDREN, _NOISES, _F8_3D),
 }
 """The entry points and the types they are compiled for ahead of time."""
@@ -180,75 +180,120 @@ def leaf_values(covs, kids, noises, weights, out):  # type: ignore[no-untyped-de
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def grandchild_leaf_values(covs, mid, leaves, noises, weights, count, out):  # type: ignore[no-untyped-def]
-    """Leaf objectives two levels down. Of each middle node only the rows its ``count``
-    children read (robot, and the landmarks any of them sees) and the diagonal are formed:
-    ``P⁺[i, :] = P⁻[i, :] − V[:, i]ᵀ V``."""
-    n = covs.shape[1]
-    work = _workspace(n, mid)
+def _mid_rows(p, identity, kids, node, first_leaf, count, noises, work, row_of, part, diagonal):  # type: ignore[no-untyped-def]
+    """Of middle node ``node`` (a child of ``p``; ``identity`` is ``0 … n−1``) only what its
+    ``count`` children ``first_leaf …`` read: the robot rows and the rows of the landmarks
+    any of them sees, into ``part`` (row ``i`` at ``part[row_of[i]]``), and the whole
+    diagonal: ``P⁺[i, :] = P⁻[i, :] − V[:, i]ᵀ V``."""
+    n = p.shape[1]
+    leaf_seen = kids[3]
     robot, hp = work[0], work[1]
-    leaf_seen = leaves[3]
-    identity = np.arange(n)
-    row_of = np.zeros(n, dtype=np.int64)
-    part = np.empty((n, n))
-    diagonal = np.empty(n)
-    parent_of = mid[0]
-    for node in range(parent_of.shape[0]):
-        p = covs[parent_of[node]]
-        size = _whiten(p, identity, mid, node, noises, work)
-        wanted = 0
-        for i in range(n):
-            needed = i < 3
-            if not needed:
-                landmark = (i - 3) // 2
-                for leaf in range(node * count, (node + 1) * count):
-                    if leaf_seen[leaf, landmark]:
-                        needed = True
-                        break
-            if needed:
-                row_of[i] = wanted
-                for col in range(n):
-                    if i < 3:
-                        part[wanted, col] = robot[i, col]
-                    elif col < 3:
-                        part[wanted, col] = robot[col, i]
-                    else:
-                        part[wanted, col] = p[i, col]
-                for a in range(size):
-                    factor = hp[a, i]
-                    for col in range(n):
-                        part[wanted, col] -= factor * hp[a, col]
-                wanted += 1
-            diagonal[i] = robot[i, i] if i < 3 else p[i, i]
+    size = _whiten(p, identity, kids, node, noises, work)
+    wanted = 0
+    for i in range(n):
+        needed = i < 3
+        if not needed:
+            landmark = (i - 3) // 2
+            for leaf in range(first_leaf, first_leaf + count):
+                if leaf_seen[leaf, landmark]:
+                    needed = True
+                    break
+        if needed:
+            row_of[i] = wanted
+            for col in range(n):
+                if i < 3:
+                    part[wanted, col] = robot[i, col]
+                elif col < 3:
+                    part[wanted, col] = robot[col, i]
+                else:
+                    part[wanted, col] = p[i, col]
             for a in range(size):
-                diagonal[i] -= hp[a, i] * hp[a, i]
-        for leaf in range(node * count, (node + 1) * count):
-            out[leaf] = _leaf_value(part, row_of, diagonal, leaves, leaf, noises, weights, work)
+                factor = hp[a, i]
+                for col in range(n):
+                    part[wanted, col] -= factor * hp[a, col]
+            wanted += 1
+        diagonal[i] = robot[i, i] if i < 3 else p[i, i]
+        for a in range(size):
+            diagonal[i] -= hp[a, i] * hp[a, i]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _child_covariance(p, identity, kids, node, noises, work, child):  # type: ignore[no-untyped-def]
+    """``P⁺`` of child ``node`` of ``p`` (``identity`` is ``0 … n−1``), into ``child``."""
+    n = p.shape[1]
+    robot, hp = work[0], work[1]
+    size = _whiten(p, identity, kids, node, noises, work)
+    for i in range(n):
+        for j in range(n):
+            child[i, j] = p[i, j]
+    for i in range(3):
+        for j in range(n):
+            child[i, j] = robot[i, j]
+            child[j, i] = robot[i, j]
+    for a in range(size):
+        for i in range(n):
+            factor = hp[a, i]
+            for j in range(i + 1):
+                child[i, j] -= factor * hp[a, j]
+    for i in range(n):
+        for j in range(i):
+            child[j, i] = child[i, j]
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def child_covariances(covs, kids, noises, out):  # type: ignore[no-untyped-def]
-    n = covs.shape[1]
-    work = _workspace(n, kids)
-    robot, hp = work[0], work[1]
-    identity = np.arange(n)
+    work = _workspace(covs.shape[1], kids)
+    identity = np.arange(covs.shape[1])
     parent_of = kids[0]
     for node in range(parent_of.shape[0]):
-        p = covs[parent_of[node]]
-        size = _whiten(p, identity, kids, node, noises, work)
-        child = out[node]
-        for i in range(n):
-            for j in range(n):
-                child[i, j] = p[i, j]
-        for i in range(3):
-            for j in range(n):
-                child[i, j] = robot[i, j]
-                child[j, i] = robot[i, j]
-        for a in range(size):
-            for i in range(n):
-                factor = hp[a, i]
-                for j in range(i + 1):
-                    child[i, j] -= factor * hp[a, j]
-        for i in range(n):
-            for j in range(i):
-                child[j, i] = child[i, j]
+        _child_covariance(covs[parent_of[node]], identity, kids, node, noises, work, out[node])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def subtree_leaf_values(covs, kids, noises, weights, count, depth, out):  # type: ignore[no-untyped-def]
+    """Leaf objectives of the whole trees of ``depth`` levels below each of ``covs``, in one call.
+
+    ``kids`` holds the children of every level, level after level (all of level 1, then
+    all of level 2, …; within a level, by parent, lexicographic): node ``i`` of a level is
+    the parent of nodes ``count·i … count·i + count − 1`` of the next. ``out`` gets the
+    leaves (the last level) in that order. Depth first, one covariance per level alive:
+    the nodes above the last two levels form their whole ``P⁺``, those just above the
+    leaves only the rows their children read (:func:`_mid_rows`).
+    """
+    roots, n = covs.shape[0], covs.shape[1]
+    work = _workspace(n, kids)
+    identity = np.arange(n)
+    diagonal = np.empty(n)
+    if depth == 1:
+        for leaf in range(roots * count):
+            p = covs[leaf // count]
+            for col in range(n):
+                diagonal[col] = p[col, col]
+            out[leaf] = _leaf_value(p, identity, diagonal, kids, leaf, noises, weights, work)
+        return
+    start = np.zeros(depth + 1, dtype=np.int64)  # index in ``kids`` of each level's first node
+    width = roots
+    for level in range(1, depth + 1):
+        start[level] = start[level - 1] + (width if level > 1 else 0)
+        width *= count
+    path = np.empty((depth, n, n))  # path[level]: P⁺ of the current node of that level
+    formed = np.full(depth, -1, dtype=np.int64)
+    row_of = np.zeros(n, dtype=np.int64)
+    part = np.empty((n, n))
+    span = count ** (depth - 1)  # middle nodes below each root
+    for mid in range(roots * span):
+        p = covs[mid // span]
+        below = span
+        for level in range(1, depth - 1):
+            below //= count
+            index = mid // below
+            if formed[level] != index:
+                _child_covariance(p, identity, kids, start[level] + index, noises, work, path[level])
+                formed[level] = index
+            p = path[level]
+        first = mid * count
+        _mid_rows(
+            p, identity, kids, start[depth - 1] + mid, start[depth] + first, count, noises, work, row_of, part, diagonal
+        )
+        for leaf in range(first, first + count):
+            out[leaf] = _leaf_value(part, row_of, diagonal, kids, start[depth] + leaf, noises, weights, work)

@@ -78,6 +78,11 @@ MAX_NODES = Option(
 )
 """The engine's ``max_nodes``, declared once, as :data:`MAX_MEMORY_MB` is."""
 
+LEVEL_CACHE_ROWS = 4096
+"""Levels of the tree (:meth:`LookaheadEngine.level`) of at most this many nodes are kept
+by the engine from one search to the next: a small search spends more on building its
+index arrays than on keeping them."""
+
 BACKENDS = ("numpy", "numba")
 
 Indices = NDArray[np.integer[Any]]
@@ -103,6 +108,20 @@ class Children:
     h_landmark: Array
     """``(B, m, k, 2)``."""
 
+    def rows(self, start: int, stop: int) -> Children:
+        """Children ``start … stop − 1``, their parents counted from the first one's (one
+        level of a batch that holds several, level after level)."""
+        parent_of = self.parent_of[start:stop]
+        return Children(
+            parent_of - parent_of[0],
+            self.poses[start:stop],
+            self.f1[start:stop],
+            self.f2[start:stop],
+            self.seen[start:stop],
+            self.h_robot[start:stop],
+            self.h_landmark[start:stop],
+        )
+
 
 def next_poses(motion: MotionModel, poses: Array, parent_of: Indices, controls: Array) -> Array:
     """The one stepping primitive: ``(B, 3)`` the noise-free motion of each ``poses[parent_of[i]]``
@@ -123,6 +142,8 @@ class NumpyAlgebra:
     """The reference covariance algebra, vectorised over the batch with numpy."""
 
     name = "numpy"
+    inner_covariances = 4
+    """``n × n`` arrays per inner node of a subtree (:meth:`subtree_leaf_values`) alive at once."""
 
     def __init__(self, motion_noise: Array, sensor_noise: Array) -> None:
         self.motion_noise = motion_noise
@@ -187,9 +208,15 @@ class NumpyAlgebra:
             children -= np.swapaxes(whitened, -1, -2) @ whitened
         return 0.5 * (children + np.swapaxes(children, -1, -2))
 
-    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
-        """``w · diag(P⁺)`` two levels down, through the middle nodes' full covariances."""
-        return self.leaf_values(self.child_covariances(covs, mid), leaf, weights)
+    def subtree_leaf_values(self, covs: Array, c: Children, weights: Array, count: int, depth: int) -> Array:
+        """``w · diag(P⁺)`` of the leaves ``depth`` levels below ``covs``, level by level
+        through every inner node's full covariance."""
+        start, width = 0, covs.shape[0]
+        for _ in range(depth - 1):
+            width *= count
+            covs = self.child_covariances(covs, c.rows(start, start + width))
+            start += width
+        return self.leaf_values(covs, c.rows(start, start + width * count), weights)
 
 
 def forward_substitute(lower: Array, rhs: Array) -> Array:
@@ -211,6 +238,8 @@ class Algebra(Protocol):
     """What a backend computes for a batch of children."""
 
     name: str
+    inner_covariances: int
+    """``n × n`` arrays per inner node of a subtree (:meth:`subtree_leaf_values`) alive at once."""
 
     def leaf_values(self, covs: Array, c: Children, weights: Array) -> Array:
         """``w · diag(P⁺)`` of every child."""
@@ -220,9 +249,11 @@ class Algebra(Protocol):
         """``P⁺`` of every child."""
         ...
 
-    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
-        """``w · diag(P⁺)`` of the children ``leaf`` of the children ``mid`` (``count`` each,
-        in order) of the nodes ``covs``."""
+    def subtree_leaf_values(self, covs: Array, c: Children, weights: Array, count: int, depth: int) -> Array:
+        """``w · diag(P⁺)`` of the leaves of the trees of ``depth`` levels below each of
+        ``covs``: ``c`` holds every level's children, level after level, node ``i`` of a
+        level the parent of nodes ``count·i … count·i + count − 1`` of the next; the leaves
+        in that order."""
         ...
 
 
@@ -260,6 +291,8 @@ class NumbaAlgebra:
     :func:`compiled_kernels`)."""
 
     name = "numba"
+    inner_covariances = 0
+    """None: the kernels keep one covariance per level of a subtree."""
 
     def __init__(self, motion_noise: Array, sensor_noise: Array, kernels: ModuleType | None = None) -> None:
         self.noises = (_c_array(motion_noise), _c_array(sensor_noise))
@@ -279,18 +312,12 @@ class NumbaAlgebra:
         self.kernels.leaf_values(_c_array(covs), _kernel_children(c), self.noises, _c_array(weights), out)
         return out
 
-    def grandchild_leaf_values(self, covs: Array, mid: Children, leaf: Children, weights: Array) -> Array:
-        """``w · diag(P⁺)`` of ``leaf``, the children of ``mid``, themselves children of ``covs``."""
-        out = np.empty(leaf.parent_of.shape[0])
-        count = leaf.parent_of.shape[0] // max(mid.parent_of.shape[0], 1)
-        self.kernels.grandchild_leaf_values(
-            _c_array(covs),
-            _kernel_children(mid),
-            _kernel_children(leaf),
-            self.noises,
-            _c_array(weights),
-            count,
-            out,
+    def subtree_leaf_values(self, covs: Array, c: Children, weights: Array, count: int, depth: int) -> Array:
+        """``w · diag(P⁺)`` of the leaves ``depth`` levels below ``covs``, in one call of the
+        kernels: depth first, one covariance per level alive."""
+        out = np.empty(covs.shape[0] * count**depth)
+        self.kernels.subtree_leaf_values(
+            _c_array(covs), _kernel_children(c), self.noises, _c_array(weights), count, depth, out
         )
         return out
 
@@ -381,11 +408,17 @@ class LookaheadEngine:
         self.max_nodes: int = MAX_NODES.check(max_nodes)
         self.backend = backend
         self.algebra = algebra(problem, backend)
+        self._diagonal = isinstance(objective, DiagonalObjective)
+        self._weights_of: dict[int, Array | None] = {}
+        self._levels: dict[int, tuple[Indices, Array]] = {}
 
     def _weights(self, num_states: int) -> Array | None:
-        if not isinstance(self.objective, DiagonalObjective):
-            return None
-        return self.objective.diagonal_weights(num_states)
+        """The objective's diagonal weights for ``num_states`` states (kept per size), or
+        ``None`` where it has none."""
+        if num_states not in self._weights_of:
+            weights = self.objective.diagonal_weights(num_states) if self._diagonal else None
+            self._weights_of[num_states] = None if weights is None else np.asarray(weights, dtype=float)
+        return self._weights_of[num_states]
 
     def node_count(self, horizon: int) -> int:
         """Tree nodes below the root of a search of ``U^horizon``: ``Σ_{d=1..N} |U|^d``."""
@@ -399,8 +432,37 @@ class LookaheadEngine:
 
     def level(self, parents: int) -> tuple[Indices, Array]:
         """``(parent_of, controls)`` of every row of ``U`` after each of ``parents`` nodes
-        (:func:`one_level`)."""
-        return one_level(parents, self.problem.controls)
+        (:func:`one_level`), read-only; kept up to :data:`LEVEL_CACHE_ROWS` nodes."""
+        kept = self._levels.get(parents)
+        if kept is not None:
+            return kept
+        level = one_level(parents, self.problem.controls)
+        for array in level:
+            array.flags.writeable = False
+        if level[0].shape[0] <= LEVEL_CACHE_ROWS:
+            self._levels[parents] = level
+        return level
+
+    def subtree(self, poses: Array, landmarks: Array, depth: int) -> Children:
+        """The children of every level of the trees of ``depth`` levels below ``poses``, level
+        after level (as :meth:`Algebra.subtree_leaf_values` reads them): the inner nodes'
+        poses by :meth:`step`, a level at a time, then every node by one :meth:`children`."""
+        inner = [poses]
+        for _ in range(depth - 1):
+            inner.append(self.step(inner[-1], *self.level(inner[-1].shape[0])))
+        parents = np.concatenate(inner) if depth > 1 else poses
+        return self.children(parents, landmarks, *self.level(parents.shape[0]))
+
+    def _subtree_bytes(self, num_states: int, num_landmarks: int, depth: int) -> int:
+        """Working memory of :meth:`subtree` and its leaf objectives below one node: the
+        model quantities of every node (with what the sensor builds per landmark) and the
+        backend's covariances of the inner nodes."""
+        count = self.problem.controls.shape[0]
+        k, q = self.problem.sensor.obs_dim, self.problem.motion.noise_cov.shape[0]
+        inner = sum(count**d for d in range(depth))
+        per_node = 8 * (4 * ROBOT_DIM + 9 + 3 * q + (5 * k + VISIBILITY_ARRAYS) * num_landmarks) + num_landmarks
+        per_inner = 8 * self.algebra.inner_covariances * num_states**2
+        return (inner * count) * per_node + inner * per_inner
 
     def children(
         self,
@@ -666,8 +728,8 @@ class LookaheadEngine:
             If ``horizon`` is not a positive integer.
         """
         horizon = integer("horizon", horizon, minimum=1)
-        count = self.problem.controls.shape[0]
         self.checked_node_count(horizon)
+        count = self.problem.controls.shape[0]
         n, m = belief.num_states, belief.num_landmarks
         child_bytes = 8 * (2 * n * n + 6 * m * n + 4 * m * m + 64)
         chunk = max(int(self.max_bytes // (child_bytes * horizon * count)), 1)
@@ -678,26 +740,22 @@ class LookaheadEngine:
 
         def visit(poses: Array, covs: Array, prefixes: Array, depth: int) -> None:
             nonlocal evaluated
-            parents = poses.shape[0]
-            parent_of, controls = self.level(parents)
-            leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
-            if weights is not None and depth + 2 == horizon:
-                # The last two levels at once: a backend may then form of each middle node
-                # only the rows its children read.
-                piece = max(chunk // count, 1)
-                if parents > piece:
-                    for start in range(0, parents, piece):
-                        part = slice(start, start + piece)
-                        visit(poses[part], covs[part], prefixes[part], depth)
-                    return
-                mid = self.children(poses, landmarks, parent_of, controls)
-                leaf = self.children(mid.poses, landmarks, *self.level(parent_of.shape[0]))
-                evaluated += parent_of.shape[0] + leaf.parent_of.shape[0]
-                values = self.algebra.grandchild_leaf_values(covs, mid, leaf, weights)
-                best.offer(values, (leaves[:, None] * count + np.arange(count)).ravel())
+            levels = horizon - depth
+            roots = int(self.max_bytes // self._subtree_bytes(n, m, levels)) if weights is not None else 0
+            if roots:
+                # The whole subtree at once: one call of the models per kind and of the backend.
+                below = count**levels
+                for start in range(0, poses.shape[0], roots):
+                    part = slice(start, start + roots)
+                    kids = self.subtree(poses[part], landmarks, levels)
+                    evaluated += kids.parent_of.shape[0]
+                    values = self.algebra.subtree_leaf_values(covs[part], kids, weights, count, levels)
+                    best.offer(values, (prefixes[part, None] * below + np.arange(below)).ravel())
                 return
+            parent_of, controls = self.level(poses.shape[0])
+            leaves = (prefixes[:, None] * count + np.arange(count)).ravel()
             evaluated += parent_of.shape[0]
-            last = depth + 1 == horizon
+            last = levels == 1
             c, result = self._expand(poses, covs, landmarks, parent_of, controls, leaf=last, weights=weights)
             if last:
                 best.offer(result, leaves)
