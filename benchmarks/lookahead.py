@@ -111,16 +111,25 @@ Decision = tuple[tuple[int, ...], float, int]
 """The optimal sequence, its objective and the tree nodes evaluated."""
 
 
-def engine_decision(case: Problem, horizon: int, backend: str = "numba") -> Decision:
-    """One decision as a planner makes it: a new engine over the problem, one search."""
-    engine = LookaheadEngine(case.problem, TRACE, backend=backend)
+def engine_for(case: Problem, backend: str = "numba") -> LookaheadEngine:
+    """The engine a look-ahead planner builds for a run (once, at the run's first decision)."""
+    return LookaheadEngine(case.problem, TRACE, backend=backend)
+
+
+def engine_decision(engine: LookaheadEngine, case: Problem, horizon: int) -> Decision:
+    """One decision as a planner makes it: one search with the run's engine."""
     found = engine.search(case.belief, horizon)
     return found.indices, found.objective, found.nodes
 
 
+def first_decision(case: Problem, horizon: int, backend: str = "numba") -> Decision:
+    """A run's first decision: the engine built, then one search."""
+    return engine_decision(engine_for(case, backend), case, horizon)
+
+
 def peak_mb(case: Problem, horizon: int) -> float:
     tracemalloc.start()
-    engine_decision(case, horizon)
+    first_decision(case, horizon)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 2**20
@@ -135,6 +144,7 @@ def timed(function, *args):
 def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int) -> dict:
     count = case.problem.controls.shape[0]
     run_baseline = estimate_s is None or estimate_s <= BASELINE_LIMIT_S
+    engine = engine_for(case)
     baseline_times, engine_times = [], []
     baseline_result = engine_result = None
     # Fast cases get more repetitions (their medians are noisier), slow ones three.
@@ -145,7 +155,7 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
         if run_baseline:
             seconds, baseline_result = timed(naive_search, case.belief, case.problem, horizon)
             baseline_times.append(seconds)
-        seconds, engine_result = timed(engine_decision, case, horizon)
+        seconds, engine_result = timed(engine_decision, engine, case, horizon)
         engine_times.append(seconds)
     assert engine_result is not None
     indices, objective, nodes = engine_result
@@ -183,7 +193,7 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
 def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
     rows = []
     for case, horizons in cases:
-        engine_decision(case, 1)  # compile / warm caches outside the timings
+        first_decision(case, 1)  # compile / warm caches outside the timings
         per_step = None
         for horizon in horizons:
             count = case.problem.controls.shape[0]
@@ -194,6 +204,54 @@ def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
             rows.append(row)
             print(format_row(row), flush=True)
     return rows
+
+
+SMALL_SEARCH = ("paper-7", 7, 3, 5)
+"""(problem, |U|, small N, large N): hybrid's decision (N0 = 3) on paper-7 against the
+large search on the same belief, per node."""
+PER_NODE_GOAL = 1.2
+"""The small search may cost at most this many times the large one's cost per node."""
+
+
+def small_against_large(rounds: int = 15) -> dict:
+    """The cost per node of :data:`SMALL_SEARCH`'s small and large searches, warm, with one
+    engine, interleaved: in each round as many small searches as take about the time of
+    one large one, then the large one; medians over the rounds."""
+    problem, controls, small, large = SMALL_SEARCH
+    case = paper_problem(int(problem.split("-")[1]), controls)
+    engine = engine_for(case)
+    nodes = {horizon: engine_decision(engine, case, horizon)[2] for horizon in (small, large)}
+    batch = max(nodes[large] // nodes[small], 1)
+    per_node: dict[int, list[float]] = {small: [], large: []}
+    for _ in range(rounds):
+        started = time.perf_counter()
+        for _ in range(batch):
+            engine_decision(engine, case, small)
+        per_node[small].append((time.perf_counter() - started) / (batch * nodes[small]))
+        seconds, _ = timed(engine_decision, engine, case, large)
+        per_node[large].append(seconds / nodes[large])
+    small_s, large_s = (statistics.median(per_node[h]) for h in (small, large))
+    return {
+        "problem": problem,
+        "controls": controls,
+        "small_horizon": small,
+        "large_horizon": large,
+        "small_nodes": nodes[small],
+        "large_nodes": nodes[large],
+        "small_s_per_node": small_s,
+        "large_s_per_node": large_s,
+        "ratio": small_s / large_s,
+        "rounds": rounds,
+        "small_searches_per_round": batch,
+    }
+
+
+def format_small_against_large(row: dict) -> str:
+    return (
+        f"{row['problem']}, |U|={row['controls']}: N={row['small_horizon']} ({row['small_nodes']} nodes) "
+        f"{row['small_s_per_node'] * 1e6:.2f} µs/node, N={row['large_horizon']} ({row['large_nodes']} nodes) "
+        f"{row['large_s_per_node'] * 1e6:.2f} µs/node: ratio {row['ratio']:.2f}"
+    )
 
 
 COLD_SIDES = ("naive", "engine", "engine-jit", "engine-numpy")
@@ -228,7 +286,7 @@ def cold_child(side: str, case: ColdCase) -> dict:
         kernels = None
     else:
         backend = "numpy" if side == "engine-numpy" else "numba"
-        seconds, (indices, objective, _) = timed(engine_decision, problem, case.horizon, backend)
+        seconds, (indices, objective, _) = timed(first_decision, problem, case.horizon, backend)
         kernels = compiled_kernels().__name__ if backend == "numba" else None
     return {
         "seconds": seconds,
@@ -322,7 +380,7 @@ def find(rows: list[dict], problem: str, controls: int, horizon: int) -> dict:
 
 
 RATIO_GOALS = {
-    ("paper-7", 7, 5): (200, 100),
+    ("paper-7", 7, 5): (400, 300),
     ("paper-3", 7, 5): (300, 150),
     ("paper-7", 7, 1): (20, 5),
     ("map-50 (9 m range)", 3, 4): (100, 50),
@@ -347,7 +405,20 @@ def ratio_goals(rows: list[dict], column: str, cold: bool) -> list[dict]:
     return results
 
 
-def goals(rows: list[dict]) -> list[dict]:
+def small_against_large_goal(row: dict) -> dict:
+    """The per-node goal of :data:`SMALL_SEARCH`, met or not by ``row``."""
+    return {
+        "goal": (
+            f"warm: {row['problem']}, |U|={row['controls']}: cost per node of N={row['small_horizon']} "
+            f"<= {PER_NODE_GOAL}x that of N={row['large_horizon']}"
+        ),
+        "target": PER_NODE_GOAL,
+        "measured": row["ratio"],
+        "met": row["ratio"] <= PER_NODE_GOAL,
+    }
+
+
+def goals(rows: list[dict], per_node: dict) -> list[dict]:
     results = ratio_goals(rows, "ratio", cold=False)
     small = find(rows, "paper-7", 3, 4)
     for label in ("map-50 (9 m range)", "map-50"):
@@ -372,6 +443,7 @@ def goals(rows: list[dict]) -> list[dict]:
             "met": deep["peak_mb"] <= DEFAULT_MEMORY_MB,
         }
     )
+    results.append(small_against_large_goal(per_node))
     compared = [r for r in rows if r["same_optimum"] is not None]
     results.append(
         {
@@ -433,6 +505,17 @@ def markdown(path: str) -> str:
                 f"{r['engine_jit_cold_ratio']:.1f}× | {r['engine_numpy_cold_ratio']:.1f}× | "
                 f"{'yes' if r['same_optimum'] else 'no'} |"
             )
+    if result.get("small_against_large"):
+        r = result["small_against_large"]
+        lines += [
+            "",
+            "| problem | U | N | nodes | engine µs per node | ratio to the large search |",
+            "| --- | --- | --- | --- | --- | --- |",
+            f"| {r['problem']} | {r['controls']} | {r['small_horizon']} | {r['small_nodes']} | "
+            f"{r['small_s_per_node'] * 1e6:.2f} | {r['ratio']:.2f} |",
+            f"| {r['problem']} | {r['controls']} | {r['large_horizon']} | {r['large_nodes']} | "
+            f"{r['large_s_per_node'] * 1e6:.2f} | 1 |",
+        ]
     if result.get("goals"):
         lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
         lines += [
@@ -442,18 +525,30 @@ def markdown(path: str) -> str:
     return "\n".join(lines)
 
 
-def cold_cases(quick: bool) -> list[ColdCase]:
-    """The decisions timed cold: every cold goal's (:data:`RATIO_GOALS`), and N = 1 … 5 at m = 7, |U| = 7."""
-    if quick:
+def cold_cases(scope: str) -> list[ColdCase]:
+    """The decisions timed cold: every cold goal's (:data:`RATIO_GOALS`), and (in full) N = 1 … 5
+    at m = 7, |U| = 7."""
+    if scope == "quick":
         return [ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3)]
     return [
-        *(ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3, 4, 5)),
+        *(ColdCase("paper", 7, 7, horizon) for horizon in ((1, 5) if scope == "goals" else (1, 2, 3, 4, 5))),
         ColdCase("paper", 3, 7, 5),
         ColdCase("map", 50, 3, 4, 9.0),
     ]
 
 
-def warm_cases(quick: bool) -> list[tuple[Problem, list[int]]]:
+def warm_cases(scope: str) -> list[tuple[Problem, list[int]]]:
+    """The decisions timed warm: in full every problem at N = 1 … 6 (and 7 on paper-7);
+    with ``goals`` only those the goals read."""
+    if scope == "goals":
+        return [
+            (paper_problem(7, 7), [1, 3, 5, 7]),
+            (paper_problem(3, 7), [5]),
+            (paper_problem(7, 3), [4]),
+            (map_problem(50, 3, 9.0), [4]),
+            (map_problem(50, 3, None), [4]),
+        ]
+    quick = scope == "quick"
     horizons = [1, 2, 3] if quick else [1, 2, 3, 4, 5, 6]
     cases: list[tuple[Problem, list[int]]] = []
     for controls in (3, 7):
@@ -469,6 +564,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
     parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
+    parser.add_argument("--goals", action="store_true", help="only the cases the goals read")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
     parser.add_argument("--cold-runs", type=int, default=5, help="fresh processes per cold side (default 5)")
     parser.add_argument("--cold-only", action="store_true", help="only the cold table (no warm ratios)")
@@ -483,6 +579,7 @@ def main() -> None:
     if args.markdown:
         print(markdown(args.markdown))
         return
+    scope = "quick" if args.quick else "goals" if args.goals else "full"
     result: dict = {
         "backend": "numba",
         "kernels": compiled_kernels().__name__,
@@ -496,17 +593,22 @@ def main() -> None:
             f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
             f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
         )
-        result["rows"] = sweep(warm_cases(args.quick), args.repeats)
+        result["rows"] = sweep(warm_cases(scope), args.repeats)
+        result["small_against_large"] = small_against_large()
+        print(
+            "\ncost per node, small search against large, interleaved: "
+            + format_small_against_large(result["small_against_large"])
+        )
     print(f"\nfirst decision of a fresh process (medians of {args.cold_runs} processes per side)")
     print(
         f"{'problem':<20} {'U':>2} {'N':>2} {'naive s':>10} {'engine s':>10} {'cold':>10} {'warm':>9} "
         f"{'numba JIT':>10} {'numpy':>10} {'same':>5}"
     )
-    result["cold"] = cold_sweep(cold_cases(args.quick), args.cold_runs, result["rows"])
+    result["cold"] = cold_sweep(cold_cases(scope), args.cold_runs, result["rows"])
     if not args.quick:
         result["goals"] = ratio_goals(result["cold"], "engine_cold_ratio", cold=True)
         if result["rows"]:
-            result["goals"] = goals(result["rows"]) + result["goals"]
+            result["goals"] = goals(result["rows"], result["small_against_large"]) + result["goals"]
         print()
         for goal in result["goals"]:
             print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")

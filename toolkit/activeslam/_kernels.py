@@ -292,8 +292,8 @@ def subtree_leaf_values(covs, kids, noises, weights, count, depth, out):  # type
                 formed[level] = index
             p = path[level]
         first = mid * count
-        _mid_rows(
-            p, identity, kids, start[depth - 1] + mid, start[depth] + first, count, noises, work, row_of, part, diagonal
-        )
-        for leaf in range(first, first + count):
-            out[leaf] = _leaf_value(part, row_of, diagonal, kids, start[depth] + leaf, noises, weights, work)
+        node = start[depth] + first  # the first leaf's
+        above = start[depth - 1] + mid
+        _mid_rows(p, identity, kids, above, node, count, noises, work, row_of, part, diagonal)
+        for leaf in range(count):
+            out[first + leaf] = _leaf_value(part, row_of, diagonal, kids, node + leaf, noises, weights, work)

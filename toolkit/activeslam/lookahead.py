@@ -408,7 +408,7 @@ class LookaheadEngine:
         self.max_nodes: int = MAX_NODES.check(max_nodes)
         self.backend = backend
         self.algebra = algebra(problem, backend)
-        self._diagonal = isinstance(objective, DiagonalObjective)
+        self._diagonal = objective if isinstance(objective, DiagonalObjective) else None
         self._weights_of: dict[int, Array | None] = {}
         self._levels: dict[int, tuple[Indices, Array]] = {}
 
@@ -416,7 +416,7 @@ class LookaheadEngine:
         """The objective's diagonal weights for ``num_states`` states (kept per size), or
         ``None`` where it has none."""
         if num_states not in self._weights_of:
-            weights = self.objective.diagonal_weights(num_states) if self._diagonal else None
+            weights = None if self._diagonal is None else self._diagonal.diagonal_weights(num_states)
             self._weights_of[num_states] = None if weights is None else np.asarray(weights, dtype=float)
         return self._weights_of[num_states]
 
@@ -460,7 +460,8 @@ class LookaheadEngine:
         count = self.problem.controls.shape[0]
         k, q = self.problem.sensor.obs_dim, self.problem.motion.noise_cov.shape[0]
         inner = sum(count**d for d in range(depth))
-        per_node = 8 * (4 * ROBOT_DIM + 9 + 3 * q + (5 * k + VISIBILITY_ARRAYS) * num_landmarks) + num_landmarks
+        per_landmark = 8 * (5 * k + VISIBILITY_ARRAYS) + 1
+        per_node = 8 * (4 * ROBOT_DIM + 9 + 3 * q) + per_landmark * num_landmarks
         per_inner = 8 * self.algebra.inner_covariances * num_states**2
         return (inner * count) * per_node + inner * per_inner
 
@@ -741,8 +742,8 @@ class LookaheadEngine:
         def visit(poses: Array, covs: Array, prefixes: Array, depth: int) -> None:
             nonlocal evaluated
             levels = horizon - depth
-            roots = int(self.max_bytes // self._subtree_bytes(n, m, levels)) if weights is not None else 0
-            if roots:
+            roots = 0 if weights is None else int(self.max_bytes // self._subtree_bytes(n, m, levels))
+            if weights is not None and roots:
                 # The whole subtree at once: one call of the models per kind and of the backend.
                 below = count**levels
                 for start in range(0, poses.shape[0], roots):
