@@ -6,6 +6,7 @@ import importlib
 import itertools
 import subprocess
 import sys
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -144,6 +145,25 @@ def test_chunked_search_equals_one_batch():
     assert tiny.indices == whole.indices
     assert tiny.objective == pytest.approx(whole.objective, rel=EXACT_TOLERANCE)
     assert tiny.nodes == whole.nodes
+
+
+@pytest.mark.parametrize("max_memory_mb", [2.0, 8.0])
+def test_a_search_stays_within_its_memory_bound(max_memory_mb):
+    """paper-7, |U| = 7, N = 5 needs about 23 MB in one batch: under a smaller bound its
+    subtrees come in chunks, one chunk's arrays alive at a time, and the optimum is the same."""
+    scenario = load_scenario("paper-7")
+    belief = initial_belief(scenario)
+    whole = LookaheadEngine(scenario.problem, TRACE).search(belief, 5)
+    bounded = LookaheadEngine(scenario.problem, TRACE, max_memory_mb=max_memory_mb)
+    tracemalloc.start()
+    try:
+        found = bounded.search(belief, 5)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= max_memory_mb * 2**20
+    assert (found.indices, found.nodes) == (whole.indices, whole.nodes)
+    assert found.objective == pytest.approx(whole.objective, rel=EXACT_TOLERANCE)
 
 
 def test_zero_landmarks_and_bad_sequences():

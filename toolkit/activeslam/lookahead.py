@@ -5,10 +5,13 @@ landmarks in the state that the sensor's ``visible`` says are seen from the *pre
 pose are used, and the covariance is updated with zero innovation, so the mean moves by
 prediction only (eq. 15). Landmarks not yet in the state are not predicted.
 
-The engine evaluates the whole tree of control sequences over ``U`` level by level: each
-node once, from its parent (prefix sharing), all the children of a chunk of parents in
-one batch, and no more nodes at a time than the memory budget allows. The models' own
-vectorised methods give poses, Jacobians and visibility, as in
+The engine evaluates the whole tree of control sequences over ``U``: each node once,
+from its parent (prefix sharing), and no more nodes at a time than the memory budget
+allows. For the trace family every subtree that fits the budget (the whole tree, for the
+searches planners make in closed loop) is one batch: the models are called once per kind
+for all its levels (:meth:`LookaheadEngine.subtree`) and the backend evaluates it in one
+call, depth first; larger trees are expanded level by level down to subtrees that fit. The
+models' own vectorised methods give poses, Jacobians and visibility, as in
 :class:`~activeslam.ekf.SlamEKF`; the covariance algebra uses the structure of the
 problem:
 
@@ -453,6 +456,15 @@ class LookaheadEngine:
         parents = np.concatenate(inner) if depth > 1 else poses
         return self.children(parents, landmarks, *self.level(parents.shape[0]))
 
+    def _subtree_values(
+        self, poses: Array, covs: Array, landmarks: Array, weights: Array, depth: int
+    ) -> Array:
+        """The leaf objectives of the subtrees of ``depth`` levels below ``poses`` (with
+        covariances ``covs``); their model quantities are let go on return, before the next
+        chunk's are built."""
+        kids = self.subtree(poses, landmarks, depth)
+        return self.algebra.subtree_leaf_values(covs, kids, weights, self.problem.controls.shape[0], depth)
+
     def _subtree_bytes(self, num_states: int, num_landmarks: int, depth: int) -> int:
         """Working memory of :meth:`subtree` and its leaf objectives below one node: the
         model quantities of every node (with what the sensor builds per landmark) and the
@@ -748,9 +760,8 @@ class LookaheadEngine:
                 below = count**levels
                 for start in range(0, poses.shape[0], roots):
                     part = slice(start, start + roots)
-                    kids = self.subtree(poses[part], landmarks, levels)
-                    evaluated += kids.parent_of.shape[0]
-                    values = self.algebra.subtree_leaf_values(covs[part], kids, weights, count, levels)
+                    values = self._subtree_values(poses[part], covs[part], landmarks, weights, levels)
+                    evaluated += self.node_count(levels) * values.shape[0] // below
                     best.offer(values, (prefixes[part, None] * below + np.arange(below)).ravel())
                 return
             parent_of, controls = self.level(poses.shape[0])
