@@ -1,6 +1,7 @@
 """Per-decision time of the look-ahead engine against the naive filterpy enumeration.
 
-    python benchmarks/lookahead.py --json bench.json [--quick] [--cold-only] [--cold-runs K] [--closed-loop]
+    python benchmarks/lookahead.py --json bench.json [--quick | --goals] [--cold-only | --per-node-only]
+                                   [--cold-runs K] [--closed-loop]
 
 For each case (landmarks m, controls |U|, horizon N) the naive search (naive.py: deep-copy
 a filterpy EKF per sequence and step it N times) and the engine make the same decision
@@ -23,6 +24,11 @@ compiled ahead of time when the build could), the engine with numba compiling th
 just in time (from numba's on-disk cache), or the engine's numpy backend. The sides take
 turns, after one discarded round that fills numba's cache and the OS's file cache. The
 cold ratio is naive cold / engine cold; the warm ratio of the same case stands beside it.
+
+The small search against the large: hybrid's decision (N0 = 3) and the N = 5 search on the
+same paper-7 belief with one engine, interleaved, cost per node in CPU time (the goal) and
+in wall time. ``--goals`` runs only the cases the goals read; ``--per-node-only`` only that
+comparison.
 """
 
 from __future__ import annotations
@@ -215,22 +221,25 @@ PER_NODE_GOAL = 1.2
 
 def small_against_large(rounds: int = 15) -> dict:
     """The cost per node of :data:`SMALL_SEARCH`'s small and large searches, warm, with one
-    engine, interleaved: in each round as many small searches as take about the time of
-    one large one, then the large one; medians over the rounds."""
+    engine, interleaved: in each round as many small searches as make about the nodes of
+    one large one, then the large one; medians over the rounds, of the process's CPU time
+    (what the searches cost, whatever else the shared machine runs; the goal reads it) and
+    of wall time."""
     problem, controls, small, large = SMALL_SEARCH
     case = paper_problem(int(problem.split("-")[1]), controls)
     engine = engine_for(case)
     nodes = {horizon: engine_decision(engine, case, horizon)[2] for horizon in (small, large)}
     batch = max(nodes[large] // nodes[small], 1)
-    per_node: dict[int, list[float]] = {small: [], large: []}
+    clocks = {"cpu": time.process_time, "wall": time.perf_counter}
+    per_node: dict[tuple[str, int], list[float]] = {(c, h): [] for c in clocks for h in (small, large)}
     for _ in range(rounds):
-        started = time.perf_counter()
-        for _ in range(batch):
-            engine_decision(engine, case, small)
-        per_node[small].append((time.perf_counter() - started) / (batch * nodes[small]))
-        seconds, _ = timed(engine_decision, engine, case, large)
-        per_node[large].append(seconds / nodes[large])
-    small_s, large_s = (statistics.median(per_node[h]) for h in (small, large))
+        for horizon, searches in ((small, batch), (large, 1)):
+            started = {c: clock() for c, clock in clocks.items()}
+            for _ in range(searches):
+                engine_decision(engine, case, horizon)
+            for c, clock in clocks.items():
+                per_node[c, horizon].append((clock() - started[c]) / (searches * nodes[horizon]))
+    median = {key: statistics.median(values) for key, values in per_node.items()}
     return {
         "problem": problem,
         "controls": controls,
@@ -238,9 +247,12 @@ def small_against_large(rounds: int = 15) -> dict:
         "large_horizon": large,
         "small_nodes": nodes[small],
         "large_nodes": nodes[large],
-        "small_s_per_node": small_s,
-        "large_s_per_node": large_s,
-        "ratio": small_s / large_s,
+        "small_s_per_node": median["cpu", small],
+        "large_s_per_node": median["cpu", large],
+        "ratio": median["cpu", small] / median["cpu", large],
+        "small_wall_s_per_node": median["wall", small],
+        "large_wall_s_per_node": median["wall", large],
+        "wall_ratio": median["wall", small] / median["wall", large],
         "rounds": rounds,
         "small_searches_per_round": batch,
     }
@@ -250,7 +262,9 @@ def format_small_against_large(row: dict) -> str:
     return (
         f"{row['problem']}, |U|={row['controls']}: N={row['small_horizon']} ({row['small_nodes']} nodes) "
         f"{row['small_s_per_node'] * 1e6:.2f} µs/node, N={row['large_horizon']} ({row['large_nodes']} nodes) "
-        f"{row['large_s_per_node'] * 1e6:.2f} µs/node: ratio {row['ratio']:.2f}"
+        f"{row['large_s_per_node'] * 1e6:.2f} µs/node (CPU time): ratio {row['ratio']:.2f}; "
+        f"wall time {row['small_wall_s_per_node'] * 1e6:.2f} and {row['large_wall_s_per_node'] * 1e6:.2f} "
+        f"µs/node: ratio {row['wall_ratio']:.2f}"
     )
 
 
@@ -509,12 +523,13 @@ def markdown(path: str) -> str:
         r = result["small_against_large"]
         lines += [
             "",
-            "| problem | U | N | nodes | engine µs per node | ratio to the large search |",
+            "| problem | U | N | nodes | µs per node, CPU / wall | against the large search, CPU / wall |",
             "| --- | --- | --- | --- | --- | --- |",
             f"| {r['problem']} | {r['controls']} | {r['small_horizon']} | {r['small_nodes']} | "
-            f"{r['small_s_per_node'] * 1e6:.2f} | {r['ratio']:.2f} |",
+            f"{r['small_s_per_node'] * 1e6:.2f} / {r['small_wall_s_per_node'] * 1e6:.2f} | "
+            f"{r['ratio']:.2f} / {r['wall_ratio']:.2f} |",
             f"| {r['problem']} | {r['controls']} | {r['large_horizon']} | {r['large_nodes']} | "
-            f"{r['large_s_per_node'] * 1e6:.2f} | 1 |",
+            f"{r['large_s_per_node'] * 1e6:.2f} / {r['large_wall_s_per_node'] * 1e6:.2f} | 1 |",
         ]
     if result.get("goals"):
         lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
@@ -543,7 +558,7 @@ def warm_cases(scope: str) -> list[tuple[Problem, list[int]]]:
     if scope == "goals":
         return [
             (paper_problem(7, 7), [1, 3, 5, 7]),
-            (paper_problem(3, 7), [5]),
+            (paper_problem(3, 7), [3, 5]),  # N = 3 for the estimate that sets N = 5's repetitions
             (paper_problem(7, 3), [4]),
             (map_problem(50, 3, 9.0), [4]),
             (map_problem(50, 3, None), [4]),
@@ -560,34 +575,9 @@ def warm_cases(scope: str) -> list[tuple[Problem, list[int]]]:
     return cases
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
-    parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
-    parser.add_argument("--goals", action="store_true", help="only the cases the goals read")
-    parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
-    parser.add_argument("--cold-runs", type=int, default=5, help="fresh processes per cold side (default 5)")
-    parser.add_argument("--cold-only", action="store_true", help="only the cold table (no warm ratios)")
-    parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
-    parser.add_argument("--markdown", metavar="FILE", help="print a JSON result as Markdown tables, and stop")
-    parser.add_argument("--cold-child", nargs=2, metavar=("SIDE", "CASE"), help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.cold_child:
-        side, case = args.cold_child
-        print(json.dumps(cold_child(side, ColdCase(**json.loads(case)))))
-        return
-    if args.markdown:
-        print(markdown(args.markdown))
-        return
-    scope = "quick" if args.quick else "goals" if args.goals else "full"
-    result: dict = {
-        "backend": "numba",
-        "kernels": compiled_kernels().__name__,
-        "cores": os.cpu_count(),
-        "load_average_at_start": os.getloadavg(),
-        "rows": [],
-    }
-    print(f"engine backend: numba, kernels {result['kernels']}; medians of interleaved repetitions")
+def measure_all(args: argparse.Namespace, scope: str, result: dict) -> None:
+    """The warm table (unless ``--cold-only``), the small search against the large, the cold
+    table and the goals, into ``result``."""
     if not args.cold_only:
         print(
             f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
@@ -610,8 +600,52 @@ def main() -> None:
         if result["rows"]:
             result["goals"] = goals(result["rows"], result["small_against_large"]) + result["goals"]
         print()
-        for goal in result["goals"]:
-            print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
+    parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
+    parser.add_argument("--goals", action="store_true", help="only the cases the goals read")
+    parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
+    parser.add_argument("--cold-runs", type=int, default=5, help="fresh processes per cold side (default 5)")
+    parser.add_argument("--cold-only", action="store_true", help="only the cold table (no warm ratios)")
+    parser.add_argument(
+        "--per-node-only",
+        action="store_true",
+        help="only the small search's cost per node against the large's",
+    )
+    parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
+    parser.add_argument("--markdown", metavar="FILE", help="print a JSON result as Markdown tables, and stop")
+    parser.add_argument("--cold-child", nargs=2, metavar=("SIDE", "CASE"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.cold_child:
+        side, case = args.cold_child
+        print(json.dumps(cold_child(side, ColdCase(**json.loads(case)))))
+        return
+    if args.markdown:
+        print(markdown(args.markdown))
+        return
+    scope = "quick" if args.quick else "goals" if args.goals else "full"
+    result: dict = {
+        "backend": "numba",
+        "kernels": compiled_kernels().__name__,
+        "cores": os.cpu_count(),
+        "load_average_at_start": os.getloadavg(),
+        "rows": [],
+    }
+    print(f"engine backend: numba, kernels {result['kernels']}; medians of interleaved repetitions")
+    if args.per_node_only:
+        result["small_against_large"] = small_against_large()
+        result["goals"] = [small_against_large_goal(result["small_against_large"])]
+        print(
+            "cost per node, small search against large: "
+            + format_small_against_large(result["small_against_large"])
+        )
+    else:
+        measure_all(args, scope, result)
+    for goal in result.get("goals", []):
+        print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")
     if args.closed_loop:
         result["closed_loop"] = closed_loop()
         print(f"\n{result['closed_loop']['command']}: {result['closed_loop']['seconds']:.1f} s")
