@@ -1,9 +1,9 @@
 """The closed loop: truth, noise, sensing, filter and planner, step by step.
 
-One step: the planner picks ``u_k`` from the belief at ``k``; the truth moves with
+One step (:class:`ClosedLoop`): the planner picks ``u_k`` from the belief at ``k``; the truth moves with
 ``u_k``; the sensor observes from the new true pose; the filter predicts with ``u_k`` and
-updates. Noise is drawn from the seed before the loop, the same whatever the planner
-does (common random numbers), so planners compare pair by pair on one seed.
+updates. Noise comes from the seed alone (:class:`RunNoise`), the same whatever the
+planner does (common random numbers), so planners compare pair by pair on one seed.
 
 What a run records of each step is up to its observers (:mod:`activeslam.observers`):
 the standard series of every run, and any the caller adds.
@@ -14,23 +14,25 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
 
 from . import metrics
 from .belief import Belief
 from .ekf import SlamEKF
-from .errors import ConfigurationError, FilterError
-from .models import Array
+from .errors import ConfigurationError, ControlError, FilterError, ObservationError
+from .models import DEFAULT_SAMPLE_TIME, Array, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
 from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
+from .trajectories import TrajectoryFiles, write_trajectories
 
 if TYPE_CHECKING:
     from .lookahead_value import DecisionRegret
@@ -64,6 +66,9 @@ class Run:
     prior_std: float = metrics.DEFAULT_PRIOR_STD
     """The scenario's ``[world] prior_std`` [m], for :attr:`final_world_uncertainty` and
     :attr:`world_error`."""
+    sample_time: float = DEFAULT_SAMPLE_TIME
+    """The time of one step [s] (:func:`~activeslam.models.sample_time_of` the scenario's
+    motion model), for the timestamps of :meth:`write_tum`."""
 
     @property
     def true_poses(self) -> Array:
@@ -203,6 +208,19 @@ class Run:
             values[name] = None if value is None or not math.isfinite(value) else float(value)
         return values
 
+    def write_tum(self, folder: str | Path) -> TrajectoryFiles:
+        """Write the estimated and true paths in the TUM format, which ``evo`` reads, and
+        the final landmark estimates beside their truth as CSV, into ``folder``
+        (:func:`~activeslam.trajectories.write_trajectories`, poses stamped ``k ·``
+        :attr:`sample_time`).
+
+        Returns
+        -------
+        TrajectoryFiles
+            The paths written: ``estimated.tum``, ``true.tum`` and ``landmarks.csv``.
+        """
+        return write_trajectories(self, folder, self.sample_time)
+
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready record of the run."""
         return {
@@ -233,40 +251,51 @@ def noise_factor(cov: Array) -> Array:
     return np.asarray(eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None)))
 
 
-def control_index(result: PlanResult, problem: PlanningProblem, planner: str) -> int:
-    """Row of ``U`` that the planner chose, ``-1`` for a control inside the problem's box
-    that is no row of ``U`` (a continuous planner's); a clear error for any other."""
-    control = np.asarray(result.control)
-    matches = np.flatnonzero(np.all(problem.controls == control, axis=-1))
-    if matches.size:
-        return int(matches[0])
-    if control.ndim == 1 and problem.in_box(control):
-        return -1
-    where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
-    raise ConfigurationError(
-        f"planner {planner!r} returned control {control.tolist()}, which is not in the control set {where}"
-    )
+def checked_planner(planner: Any) -> Planner:
+    """``planner`` if it is a :class:`~activeslam.planning.Planner`, else a
+    :class:`ConfigurationError`."""
+    if not isinstance(planner, Planner):
+        raise ConfigurationError(
+            f"planner must be a Planner (build one by name with activeslam.get_planner), got {planner!r}"
+        )
+    return planner
 
 
-def observations(scenario: Scenario, pose: Array, noise: Array) -> dict[int, Array]:
-    """What the sensor reports from the true ``pose``: ``{id: z}`` for each visible landmark,
-    with ``noise`` (``(m, obs_dim)``) added when the scenario's truth is noisy."""
+def sensed(scenario: Scenario, pose: Array, noise: Array | None) -> tuple[list[int], Array]:
+    """What the sensor reports from the true ``pose``: the ids of the visible landmarks,
+    ascending, and their ``z`` (``(seen, obs_dim)``), with ``noise`` (``(m, obs_dim)``)
+    added, ``None`` when the scenario's truth is exact.
+
+    The sensor model's output is checked here, where it comes in: an
+    :class:`ObservationError` names a seen landmark whose ``z`` is not finite.
+    """
     sensor, landmarks = scenario.sensor, scenario.landmarks
     z = sensor.observe(pose, landmarks)
-    if scenario.truth_noise:
+    if z.shape != (landmarks.shape[0], sensor.obs_dim):
+        raise ObservationError(
+            f"sensor {sensor.name!r} observed {landmarks.shape[0]} landmarks as an array of shape "
+            f"{z.shape}, not ({landmarks.shape[0]}, {sensor.obs_dim})"
+        )
+    if noise is not None:
         z = z + noise
-    return {int(i): z[i] for i in np.flatnonzero(sensor.visible(pose, landmarks))}
+    seen = np.flatnonzero(sensor.visible(pose, landmarks))
+    z = z[seen]
+    finite = np.isfinite(z).all(axis=1)
+    if not finite.all():
+        landmark, row = seen[~finite][0], z[~finite][0]
+        raise ObservationError(f"observation of landmark {landmark} must be finite, got {row.tolist()}")
+    return seen.tolist(), z
 
 
 def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
     """The belief at ``k = 0`` of a run with ``seed``: what a planner sees first."""
-    _, sensor_noise = draw_noise(scenario, 0, seed)
-    return initial_filter(scenario, observations(scenario, scenario.pose, sensor_noise[0])).belief
+    first = RunNoise(scenario, 0, seed).sensor() if scenario.truth_noise else None
+    return initial_filter(scenario, *sensed(scenario, scenario.pose, first)).belief
 
 
-def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> SlamEKF:
+def initial_filter(scenario: Scenario, seen: list[int], z: Array) -> SlamEKF:
     """The filter at ``k = 0``: the scenario's ``[belief]`` exactly, or else the true pose
-    with ``pose_std`` and the landmarks of ``first_observations`` added."""
+    with ``pose_std`` and the landmarks ``seen`` added from their first observations ``z``."""
     if scenario.belief is not None:
         return SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
     ekf = SlamEKF(
@@ -275,24 +304,41 @@ def initial_filter(scenario: Scenario, first_observations: dict[int, Array]) -> 
         scenario.sensor,
         scenario.filter,
     )
-    ekf.update(first_observations)
+    ekf.update_checked(seen, z)
     return ekf
 
 
-def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
+class RunNoise:
     """The run's noise, fixed by the seed alone: common random numbers for every planner.
 
-    Returns process noise ``(steps, noise_dim)`` and sensor noise ``(steps + 1, m,
-    obs_dim)`` for every landmark at every step, seen or not.
+    The process noise of every step is drawn at once, ``(steps, noise_dim)``: no more than
+    the controls the run records. The sensor noise, ``(m, obs_dim)`` for every landmark at
+    every step, seen or not, is drawn step by step as it is used (:meth:`sensor`), so a
+    run of many steps in a large world never holds it whole; the numbers are those of
+    drawing ``(steps + 1, m, obs_dim)`` at once, in the same order from the same stream.
     """
-    motion, sensor = scenario.motion, scenario.sensor
-    process_rng, sensor_rng = run_stream(seed, PROCESS_STREAM), run_stream(seed, SENSOR_STREAM)
-    process = process_rng.standard_normal((steps, motion.noise_dim)) @ noise_factor(motion.noise_cov).T
-    sensed = (
-        sensor_rng.standard_normal((steps + 1, scenario.num_landmarks, sensor.obs_dim))
-        @ noise_factor(sensor.noise_cov).T
-    )
-    return process, sensed
+
+    def __init__(self, scenario: Scenario, steps: int, seed: int) -> None:
+        motion, sensor = scenario.motion, scenario.sensor
+        self.process = (
+            run_stream(seed, PROCESS_STREAM).standard_normal((steps, motion.noise_dim))
+            @ noise_factor(motion.noise_cov).T
+        )
+        """``(steps, noise_dim)`` the process noise of each step."""
+        self._sensor_rng = run_stream(seed, SENSOR_STREAM)
+        self._sensor_factor = noise_factor(sensor.noise_cov).T
+        self._sensor_shape = (scenario.num_landmarks, sensor.obs_dim)
+
+    def sensor(self) -> Array:
+        """``(m, obs_dim)`` the sensor noise of the next step (``k = 0`` first)."""
+        return np.asarray(self._sensor_rng.standard_normal(self._sensor_shape) @ self._sensor_factor)
+
+
+def draw_noise(scenario: Scenario, steps: int, seed: int) -> tuple[Array, Array]:
+    """The whole noise of a run of ``steps`` with ``seed`` at once (:class:`RunNoise`):
+    process noise ``(steps, noise_dim)`` and sensor noise ``(steps + 1, m, obs_dim)``."""
+    noise = RunNoise(scenario, steps, seed)
+    return noise.process, np.array([noise.sensor() for _ in range(steps + 1)])
 
 
 def run_stream(seed: int, stream: int) -> np.random.Generator:
@@ -300,13 +346,261 @@ def run_stream(seed: int, stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
 
 
-@contextmanager
-def at_step(k: int) -> Iterator[None]:
-    """Prefix a :class:`FilterError` raised inside with ``step k:``."""
-    try:
-        yield
-    except FilterError as exc:
-        raise FilterError(f"step {k}: {exc}") from None
+class AtStep:
+    """Prefix a :class:`FilterError` raised inside with ``step k:`` (a class: entered every step)."""
+
+    __slots__ = ("k",)
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+
+    def __enter__(self) -> None:
+        """Nothing to do."""
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None, _: Any) -> None:
+        if isinstance(error, FilterError):
+            raise FilterError(f"step {self.k}: {error}") from None
+
+
+class ControlRows:
+    """Where a control sits in a problem's ``U``: its rows by value, in a table built once
+    (no comparison with every row at every step)."""
+
+    def __init__(self, problem: PlanningProblem) -> None:
+        self.problem = problem
+        self._rows: dict[tuple[float, ...], int] = {}
+        for row, control in enumerate(problem.controls.tolist()):
+            self._rows.setdefault(tuple(control), row)
+        self.where = "U" if problem.box is None else "U nor in its box [controls] lower/upper"
+        """Where a control must lie, for an error message."""
+
+    def row(self, control: Array) -> int | None:
+        """The first row of ``U`` equal to ``control``, ``-1`` for a point of the box that is
+        no row of ``U``, ``None`` for neither."""
+        if control.shape != self.problem.controls.shape[1:]:
+            return None
+        row = self._rows.get(tuple(control.tolist()))
+        if row is not None:
+            return row
+        return -1 if self.problem.in_box(control) else None
+
+    def row_of(self, result: PlanResult, planner: str) -> int:
+        """Row of ``U`` that a planner's ``result`` chose, ``-1`` for a control inside the
+        problem's box that is no row of ``U`` (a continuous planner's); a
+        :class:`ConfigurationError` naming ``planner`` for any other."""
+        control = np.asarray(result.control)
+        row = self.row(control)
+        if row is None:
+            raise ConfigurationError(
+                f"planner {planner!r} returned control {control.tolist()}, which is not in the control "
+                f"set {self.where}"
+            )
+        return row
+
+
+class ClosedLoop:
+    """The closed loop of one run, a step at a time: what :func:`simulate` drives with a
+    planner, and what an agent outside (a Gymnasium environment) can drive control by control.
+
+    Built from the scenario and the seed, it holds the truth, the run's noise (common
+    random numbers: the same whatever the controls), the filter at ``k = 0`` and the
+    run's observers, already shown the run and step 0. Each :meth:`step` applies one
+    control: the truth moves, the sensor observes from the new true pose, the filter
+    predicts and updates, the observers see step ``k + 1``. :meth:`finish` makes the
+    :class:`Run`. A step that raises ends the run (the error names the step).
+
+    Parameters
+    ----------
+    scenario
+        Models, truth, landmarks, the control set ``U`` and the run length.
+    steps
+        The run length ``N`` (default: the scenario's ``[run] steps``).
+    seed
+        Fixes the run's noise.
+    observers
+        Watch the run besides the standard series (as :func:`simulate`'s).
+    planner
+        The planner that chooses the controls: the loop keeps a private copy, started for
+        the run as :func:`simulate` starts it, at :attr:`planner` (``None``: the controls
+        come from outside, and the run's ``planner`` is ``"none"``).
+
+    Raises
+    ------
+    ConfigurationError
+        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps`` or
+        ``seed`` is not a valid integer, an observer is no
+        :class:`~activeslam.observers.Observer`.
+    FilterError
+        If the filter at ``k = 0`` would be invalid.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        steps: int | None = None,
+        seed: int = 0,
+        observers: Sequence[Observer] = (),
+        planner: Planner | None = None,
+    ) -> None:
+        if planner is not None:
+            checked_planner(planner)
+        horizon = scenario.steps if steps is None else steps
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+        self.scenario, self.problem, self.steps, self.seed = scenario, scenario.problem, horizon, seed
+        self._watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
+        self.planner = None if planner is None else copy.deepcopy(planner)
+        """The run's private copy of the planner, started for the run (``None``: none)."""
+        self.planner_name = "none" if planner is None else getattr(planner, "name", type(planner).__name__)
+        """The run's ``planner`` in its :class:`Run`."""
+        if self.planner is not None:
+            start_run(self.planner, self.problem, run_stream(seed, PLANNER_STREAM))
+        self.rows = ControlRows(self.problem)
+        """Where a control sits in ``U``."""
+        self._noise = RunNoise(scenario, horizon, seed)
+        self._no_noise = np.zeros(scenario.motion.noise_dim)
+        self._truth = scenario.pose.copy()
+        with AtStep(0):
+            self._ekf = initial_filter(scenario, *sensed(scenario, self._truth, self._sensor_noise()))
+        self._controls: list[Array] = []
+        self._indices: list[int] = []
+        self._seconds: list[float] = []
+        self._nodes: list[int] = []
+        self._distance = 0.0  # travelled along the true path, for the scenario's max_distance
+        self._ended: str | None = None
+        self.k = 0
+        """The step the loop is at: the belief is ``P_k|k``."""
+        started = RunStart(scenario, self.problem, self.planner, horizon, seed)
+        for observer in self._watching:
+            observer.start(started)
+        self._record()
+
+    @property
+    def belief(self) -> Belief:
+        """The filter's estimate at :attr:`k`."""
+        return self._ekf.belief
+
+    @property
+    def true_pose(self) -> Array:
+        """``(3,)`` the robot's true pose at :attr:`k` (read-only)."""
+        pose = self._truth.view()
+        pose.flags.writeable = False
+        return pose
+
+    @property
+    def steps_left(self) -> int:
+        """``N − k``: the decisions still to come."""
+        return self.steps - self.k
+
+    @property
+    def done(self) -> bool:
+        """Whether the run is over: ``N`` steps made, the scenario's ``max_distance``
+        travelled, a step failed or the run finished."""
+        return self._ended is not None or self.k >= self.steps
+
+    def step(self, control: int | ArrayLike, *, seconds: float = 0.0, nodes: int = 0) -> Step:
+        """Apply ``control`` and move the run to step ``k + 1``.
+
+        Parameters
+        ----------
+        control
+            A row index of ``U``, or a control (``(control_dim,)``): a row of ``U`` or, for
+            a scenario with a box of controls, a point of the box.
+        seconds
+            The decision's time, recorded in :attr:`Run.planning_seconds`.
+        nodes
+            The decision's predicted filter steps, recorded in :attr:`Run.nodes`.
+
+        Returns
+        -------
+        Step
+            The run at the new step, as the observers saw it.
+
+        Raises
+        ------
+        ControlError
+            If ``control`` is no row index of ``U``, no row of ``U`` and not in its box, or
+            the run is over; nothing was changed.
+        FilterError
+            If the filter step would leave an invalid estimate (the run ends).
+        """
+        if self.done:
+            raise ControlError(f"the run is over at step {self.k} of {self.steps}; no control can be applied")
+        index, u = self._chosen(control)
+        scenario = self.scenario
+        k = self.k
+        try:
+            # the truth and the estimate stepped in one call of the motion model
+            poses = np.stack([self._truth, self._ekf.belief.robot_mean])
+            noise = np.stack([self._noise.process[k], self._no_noise]) if scenario.truth_noise else None
+            previous, (self._truth, estimated) = self._truth, scenario.motion.step(poses, u, noise)
+            with AtStep(k + 1):
+                self._ekf.predict_checked(u, estimated)
+                self._ekf.update_checked(*sensed(scenario, self._truth, self._sensor_noise()))
+        except BaseException as exc:
+            self._ended = f"step {k + 1} failed: {exc}"
+            raise
+        self._controls.append(u)
+        self._indices.append(index)
+        self._seconds.append(float(seconds))
+        self._nodes.append(int(nodes))
+        self._distance += float(np.hypot(self._truth[0] - previous[0], self._truth[1] - previous[1]))
+        self.k = k + 1
+        if scenario.max_distance is not None and self._distance >= scenario.max_distance:
+            self._ended = f"max_distance {scenario.max_distance:g} m travelled"
+        return self._record()
+
+    def finish(self) -> Run:
+        """The record of the run so far (:meth:`record`); the run is over after."""
+        self._ended = self._ended or "finished"
+        return self.record()
+
+    def record(self) -> Run:
+        """The record of the run so far, its steps ``k = 0 … k`` (the run goes on)."""
+        return Run(
+            scenario=self.scenario.name,
+            planner=self.planner_name,
+            seed=self.seed,
+            controls=np.array(self._controls).reshape(-1, self.problem.controls.shape[1]),
+            control_indices=np.array(self._indices, dtype=int),
+            planning_seconds=np.array(self._seconds),
+            nodes=np.array(self._nodes, dtype=np.int64),
+            landmarks=self.scenario.landmarks.copy(),
+            final_belief=self._ekf.belief,
+            series=MappingProxyType(collected(self._watching)),
+            prior_std=self.scenario.prior_std,
+            sample_time=sample_time_of(self.scenario.motion),
+        )
+
+    def _chosen(self, control: int | ArrayLike) -> tuple[int, Array]:
+        """``(row of U or -1, control)`` of what :meth:`step` was given, or :class:`ControlError`."""
+        controls = self.problem.controls
+        if isinstance(control, int | np.integer) and not isinstance(control, bool):
+            if not 0 <= control < controls.shape[0]:
+                raise ControlError(f"control index must be in 0 … {controls.shape[0] - 1}, got {control}")
+            return int(control), controls[control]
+        try:
+            u = np.array(control, dtype=float)
+        except (TypeError, ValueError):
+            raise ControlError(f"control must be a row index of U or a control, got {control!r}") from None
+        row = self.rows.row(u)
+        if row is None:
+            raise ControlError(f"control {u.tolist()} is not in the control set {self.rows.where}")
+        return row, u if row < 0 else controls[row]
+
+    def _sensor_noise(self) -> Array | None:
+        """The sensor noise of the next step, ``None`` when the truth is exact (then none is drawn)."""
+        return self._noise.sensor() if self.scenario.truth_noise else None
+
+    def _record(self) -> Step:
+        """Show every observer the run at :attr:`k`."""
+        step = Step(self.k, self.steps - self.k, self._ekf.belief, self._truth)
+        for observer in self._watching:
+            observer.observe(step)
+        return step
 
 
 def simulate(
@@ -362,67 +656,17 @@ def simulate(
         If a filter step would leave an invalid estimate; the message names the step ``k``
         it would have produced.
     """
-    if not isinstance(planner, Planner):
-        raise ConfigurationError(
-            f"planner must be a Planner (build one by name with activeslam.get_planner), got {planner!r}"
-        )
-    horizon = scenario.steps if steps is None else steps
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-        raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
-    watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
-    chooser = copy.deepcopy(planner)
-    motion, problem = scenario.motion, scenario.problem
-    start_run(chooser, problem, run_stream(seed, PLANNER_STREAM))
-    process_noise, sensor_noise = draw_noise(scenario, horizon, seed)
-
-    truth = scenario.pose.copy()
-    with at_step(0):
-        ekf = initial_filter(scenario, observations(scenario, truth, sensor_noise[0]))
-    controls, indices, seconds, nodes = [], [], [], []
-    started_run = RunStart(scenario, problem, chooser, horizon, seed)
-    for observer in watching:
-        observer.start(started_run)
-
-    def record(k: int) -> None:
-        step = Step(k, horizon - k, ekf.belief, truth)
-        for observer in watching:
-            observer.observe(step)
-
-    record(0)
-    distance = 0.0  # travelled along the true path, for the scenario's max_distance
-    name = getattr(chooser, "name", type(chooser).__name__)
-    for k in tqdm(
-        range(horizon), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
+    loop = ClosedLoop(scenario, steps=steps, seed=seed, observers=observers, planner=checked_planner(planner))
+    chooser, problem, name = loop.planner, loop.problem, loop.planner_name
+    assert chooser is not None
+    for _ in tqdm(
+        range(loop.steps), desc=f"{scenario.name} · {name}", unit="step", disable=not progress, leave=False
     ):
         started = time.perf_counter()
-        result = chooser.plan(ekf.belief, horizon - k, problem)
-        seconds.append(time.perf_counter() - started)
-        index = control_index(result, problem, name)
-        nodes.append(int(result.nodes))
-        u = problem.controls[index] if index >= 0 else np.array(result.control, dtype=float)
-        previous, truth = truth, motion.step(truth, u, process_noise[k] if scenario.truth_noise else None)
-        with at_step(k + 1):
-            ekf.predict(u)
-            ekf.update(observations(scenario, truth, sensor_noise[k + 1]))
-        controls.append(u)
-        indices.append(index)
-        distance += float(np.hypot(*(truth[:2] - previous[:2])))
-        record(k + 1)
-        if scenario.max_distance is not None and distance >= scenario.max_distance:
+        result = chooser.plan(loop.belief, loop.steps_left, problem)
+        seconds = time.perf_counter() - started
+        index = loop.rows.row_of(result, name)
+        loop.step(index if index >= 0 else result.control, seconds=seconds, nodes=result.nodes)
+        if loop.done:
             break
-
-    return Run(
-        scenario=scenario.name,
-        planner=name,
-        seed=seed,
-        controls=np.array(controls),
-        control_indices=np.array(indices, dtype=int),
-        planning_seconds=np.array(seconds),
-        nodes=np.array(nodes, dtype=np.int64),
-        landmarks=scenario.landmarks.copy(),
-        final_belief=ekf.belief,
-        series=MappingProxyType(collected(watching)),
-        prior_std=scenario.prior_std,
-    )
+    return loop.finish()
