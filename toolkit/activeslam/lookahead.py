@@ -295,7 +295,7 @@ class NumbaAlgebra:
 
     name = "numba"
     inner_covariances = 0
-    """None: the kernels keep one covariance per level of a subtree."""
+    """None per node: the kernels keep one covariance per level of a subtree."""
 
     def __init__(self, motion_noise: Array, sensor_noise: Array, kernels: ModuleType | None = None) -> None:
         self.noises = (_c_array(motion_noise), _c_array(sensor_noise))
