@@ -111,7 +111,7 @@ def test_without_the_option_no_regret_is_recorded_and_a_bad_horizon_is_refused(c
     with pytest.raises(ConfigurationError, match="regret_horizon"):
         simulate(load_scenario("paper-3"), get_planner("greedy"), steps=2, observers=[RegretRecorder(0)])
     assert main(["simulate", "paper-3", "--planner", "greedy", "--steps", "2", "--regret-horizon", "0"]) == 2
-    assert "--regret-horizon must be at least 1" in capsys.readouterr().err
+    assert "argument --regret-horizon: must be at least 1" in capsys.readouterr().err
 
 
 def test_simulate_json_gives_one_regret_entry_per_decision(capsys):
