@@ -145,6 +145,24 @@ def test_where_the_search_sees_no_unseen_point_it_heads_for_the_nearest_and_keep
     assert kept.details["frontier"] is False
 
 
+def test_giving_up_the_last_unseen_point_leaves_the_search_to_decide():
+    """The target circled for longer than routes.PATIENCE decisions without coming nearer is
+    given up; when it was the last unseen point, the decision is the search's (no crash)."""
+    problem = unicycle_problem(np.array([[0.0, 4.0], [30.0, 6.0]]), max_range=2.0)
+    planner = get_planner("explore", spacing=10.0)
+    belief = Belief.for_robot(np.array([0.0, 5.0, 0.0]), 0.01 * np.eye(3))
+    planner.plan(belief, 50, problem)
+    run = planner.run_for(problem)
+    run.grid.unseen[:] = False
+    run.grid.unseen[run.target] = True  # the target is all that is left unseen
+    pose = np.array([5.0, 5.0, 0.0])
+    for _ in range(PATIENCE + 1):
+        assert planner.frontier_target(pose, run) is not None
+    assert planner.frontier_target(pose, run) is None
+    assert not run.grid.unseen.any()
+    assert planner.plan(Belief.for_robot(pose, 0.01 * np.eye(3)), 40, problem).details["frontier"] is False
+
+
 def test_without_bounds_the_grid_covers_the_default_bounds():
     problem = unicycle_problem(max_range=4.0)
     belief = Belief(np.array([0.0, 0.0, 0.0, 6.0, 2.0]), 0.1 * np.eye(5), (0,))

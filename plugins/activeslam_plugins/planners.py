@@ -537,17 +537,19 @@ class Explore(Hybrid):
         return virtual_prior_std(problem, self.prior_std)
 
     @staticmethod
-    def frontier_target(pose: Array, run: ExploreRun) -> Array:
+    def frontier_target(pose: Array, run: ExploreRun) -> Array | None:
         """The unseen grid point the robot heads for when its search sees none: the last
         one while it is unseen and the robot keeps coming nearer to it (so that the robot
         does not dither between points at equal distance, nor circle one for ever), else
-        the nearest to ``pose``."""
+        the nearest to ``pose``; ``None`` once the last unseen point has been given up."""
         assert run.grid is not None  # laid by virtual_landmarks, before any target
         points, unseen = run.grid.points, run.grid.unseen
         if run.target is not None and run.approach.stalls(float(np.hypot(*(points[run.target] - pose[:2])))):
             unseen[run.target] = False  # given up: out of the steering's reach
         if run.target is None or not unseen[run.target]:
             left = np.flatnonzero(unseen)
+            if not left.size:
+                return None
             run.target = int(left[np.argmin(np.hypot(*(points[left] - pose[:2]).T))])
             run.approach = Approach()
         return points[run.target]
@@ -571,8 +573,10 @@ class Explore(Hybrid):
                 np.argsort(np.hypot(*(in_view - pose[:2]).T), kind="stable")[: self.max_virtual]
             ]
         details: dict[str, Any] = {"virtual_landmarks": len(in_view), "frontier": False}
-        if self.frontier and len(unseen) and not len(in_view):
-            target = self.frontier_target(pose, run)
+        target = (
+            self.frontier_target(pose, run) if self.frontier and len(unseen) and not len(in_view) else None
+        )
+        if target is not None:
             index = steer(problem, pose, target)
             return PlanResult.from_indices(
                 problem,
