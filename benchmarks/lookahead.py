@@ -1,6 +1,7 @@
 """Per-decision time of the look-ahead engine against the naive filterpy enumeration.
 
-    python benchmarks/lookahead.py --json bench.json [--quick] [--cold-only] [--cold-runs K] [--closed-loop]
+    python benchmarks/lookahead.py --json bench.json [--quick | --goals] [--cold-only | --per-node-only]
+                                   [--cold-runs K] [--closed-loop]
 
 For each case (landmarks m, controls |U|, horizon N) the naive search (naive.py: deep-copy
 a filterpy EKF per sequence and step it N times) and the engine make the same decision
@@ -23,6 +24,11 @@ compiled ahead of time when the build could), the engine with numba compiling th
 just in time (from numba's on-disk cache), or the engine's numpy backend. The sides take
 turns, after one discarded round that fills numba's cache and the OS's file cache. The
 cold ratio is naive cold / engine cold; the warm ratio of the same case stands beside it.
+
+The small search against the large: hybrid's decision (N0 = 3) and the N = 5 search on the
+same paper-7 belief with one engine, interleaved, cost per node in CPU time (the goal) and
+in wall time. ``--goals`` runs only the cases the goals read; ``--per-node-only`` only that
+comparison.
 """
 
 from __future__ import annotations
@@ -111,16 +117,25 @@ Decision = tuple[tuple[int, ...], float, int]
 """The optimal sequence, its objective and the tree nodes evaluated."""
 
 
-def engine_decision(case: Problem, horizon: int, backend: str = "numba") -> Decision:
-    """One decision as a planner makes it: a new engine over the problem, one search."""
-    engine = LookaheadEngine(case.problem, TRACE, backend=backend)
+def engine_for(case: Problem, backend: str = "numba") -> LookaheadEngine:
+    """The engine a look-ahead planner builds for a run (once, at the run's first decision)."""
+    return LookaheadEngine(case.problem, TRACE, backend=backend)
+
+
+def engine_decision(engine: LookaheadEngine, case: Problem, horizon: int) -> Decision:
+    """One decision as a planner makes it: one search with the run's engine."""
     found = engine.search(case.belief, horizon)
     return found.indices, found.objective, found.nodes
 
 
+def first_decision(case: Problem, horizon: int, backend: str = "numba") -> Decision:
+    """A run's first decision: the engine built, then one search."""
+    return engine_decision(engine_for(case, backend), case, horizon)
+
+
 def peak_mb(case: Problem, horizon: int) -> float:
     tracemalloc.start()
-    engine_decision(case, horizon)
+    first_decision(case, horizon)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak / 2**20
@@ -135,6 +150,7 @@ def timed(function, *args):
 def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int) -> dict:
     count = case.problem.controls.shape[0]
     run_baseline = estimate_s is None or estimate_s <= BASELINE_LIMIT_S
+    engine = engine_for(case)
     baseline_times, engine_times = [], []
     baseline_result = engine_result = None
     # Fast cases get more repetitions (their medians are noisier), slow ones three.
@@ -145,7 +161,7 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
         if run_baseline:
             seconds, baseline_result = timed(naive_search, case.belief, case.problem, horizon)
             baseline_times.append(seconds)
-        seconds, engine_result = timed(engine_decision, case, horizon)
+        seconds, engine_result = timed(engine_decision, engine, case, horizon)
         engine_times.append(seconds)
     assert engine_result is not None
     indices, objective, nodes = engine_result
@@ -183,7 +199,7 @@ def measure(case: Problem, horizon: int, estimate_s: float | None, repeats: int)
 def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
     rows = []
     for case, horizons in cases:
-        engine_decision(case, 1)  # compile / warm caches outside the timings
+        first_decision(case, 1)  # compile / warm caches outside the timings
         per_step = None
         for horizon in horizons:
             count = case.problem.controls.shape[0]
@@ -194,6 +210,62 @@ def sweep(cases: list[tuple[Problem, list[int]]], repeats: int) -> list[dict]:
             rows.append(row)
             print(format_row(row), flush=True)
     return rows
+
+
+SMALL_SEARCH = ("paper-7", 7, 3, 5)
+"""(problem, |U|, small N, large N): hybrid's decision (N0 = 3) on paper-7 against the
+large search on the same belief, per node."""
+PER_NODE_GOAL = 1.2
+"""The small search may cost at most this many times the large one's cost per node."""
+
+
+def small_against_large(rounds: int = 15) -> dict:
+    """The cost per node of :data:`SMALL_SEARCH`'s small and large searches, warm, with one
+    engine, interleaved: in each round as many small searches as make about the nodes of
+    one large one, then the large one; medians over the rounds, of the process's CPU time
+    (what the searches cost, whatever else the shared machine runs; the goal reads it) and
+    of wall time."""
+    problem, controls, small, large = SMALL_SEARCH
+    case = paper_problem(int(problem.split("-")[1]), controls)
+    engine = engine_for(case)
+    nodes = {horizon: engine_decision(engine, case, horizon)[2] for horizon in (small, large)}
+    batch = max(nodes[large] // nodes[small], 1)
+    clocks = {"cpu": time.process_time, "wall": time.perf_counter}
+    per_node: dict[tuple[str, int], list[float]] = {(c, h): [] for c in clocks for h in (small, large)}
+    for _ in range(rounds):
+        for horizon, searches in ((small, batch), (large, 1)):
+            started = {c: clock() for c, clock in clocks.items()}
+            for _ in range(searches):
+                engine_decision(engine, case, horizon)
+            for c, clock in clocks.items():
+                per_node[c, horizon].append((clock() - started[c]) / (searches * nodes[horizon]))
+    median = {key: statistics.median(values) for key, values in per_node.items()}
+    return {
+        "problem": problem,
+        "controls": controls,
+        "small_horizon": small,
+        "large_horizon": large,
+        "small_nodes": nodes[small],
+        "large_nodes": nodes[large],
+        "small_s_per_node": median["cpu", small],
+        "large_s_per_node": median["cpu", large],
+        "ratio": median["cpu", small] / median["cpu", large],
+        "small_wall_s_per_node": median["wall", small],
+        "large_wall_s_per_node": median["wall", large],
+        "wall_ratio": median["wall", small] / median["wall", large],
+        "rounds": rounds,
+        "small_searches_per_round": batch,
+    }
+
+
+def format_small_against_large(row: dict) -> str:
+    return (
+        f"{row['problem']}, |U|={row['controls']}: N={row['small_horizon']} ({row['small_nodes']} nodes) "
+        f"{row['small_s_per_node'] * 1e6:.2f} µs/node, N={row['large_horizon']} ({row['large_nodes']} nodes) "
+        f"{row['large_s_per_node'] * 1e6:.2f} µs/node (CPU time): ratio {row['ratio']:.2f}; "
+        f"wall time {row['small_wall_s_per_node'] * 1e6:.2f} and {row['large_wall_s_per_node'] * 1e6:.2f} "
+        f"µs/node: ratio {row['wall_ratio']:.2f}"
+    )
 
 
 COLD_SIDES = ("naive", "engine", "engine-jit", "engine-numpy")
@@ -228,7 +300,7 @@ def cold_child(side: str, case: ColdCase) -> dict:
         kernels = None
     else:
         backend = "numpy" if side == "engine-numpy" else "numba"
-        seconds, (indices, objective, _) = timed(engine_decision, problem, case.horizon, backend)
+        seconds, (indices, objective, _) = timed(first_decision, problem, case.horizon, backend)
         kernels = compiled_kernels().__name__ if backend == "numba" else None
     return {
         "seconds": seconds,
@@ -322,7 +394,7 @@ def find(rows: list[dict], problem: str, controls: int, horizon: int) -> dict:
 
 
 RATIO_GOALS = {
-    ("paper-7", 7, 5): (200, 100),
+    ("paper-7", 7, 5): (400, 300),
     ("paper-3", 7, 5): (300, 150),
     ("paper-7", 7, 1): (20, 5),
     ("map-50 (9 m range)", 3, 4): (100, 50),
@@ -347,7 +419,20 @@ def ratio_goals(rows: list[dict], column: str, cold: bool) -> list[dict]:
     return results
 
 
-def goals(rows: list[dict]) -> list[dict]:
+def small_against_large_goal(row: dict) -> dict:
+    """The per-node goal of :data:`SMALL_SEARCH`, met or not by ``row``."""
+    return {
+        "goal": (
+            f"warm: {row['problem']}, |U|={row['controls']}: cost per node of N={row['small_horizon']} "
+            f"<= {PER_NODE_GOAL}x that of N={row['large_horizon']}"
+        ),
+        "target": PER_NODE_GOAL,
+        "measured": row["ratio"],
+        "met": row["ratio"] <= PER_NODE_GOAL,
+    }
+
+
+def goals(rows: list[dict], per_node: dict) -> list[dict]:
     results = ratio_goals(rows, "ratio", cold=False)
     small = find(rows, "paper-7", 3, 4)
     for label in ("map-50 (9 m range)", "map-50"):
@@ -372,6 +457,7 @@ def goals(rows: list[dict]) -> list[dict]:
             "met": deep["peak_mb"] <= DEFAULT_MEMORY_MB,
         }
     )
+    results.append(small_against_large_goal(per_node))
     compared = [r for r in rows if r["same_optimum"] is not None]
     results.append(
         {
@@ -433,6 +519,18 @@ def markdown(path: str) -> str:
                 f"{r['engine_jit_cold_ratio']:.1f}× | {r['engine_numpy_cold_ratio']:.1f}× | "
                 f"{'yes' if r['same_optimum'] else 'no'} |"
             )
+    if result.get("small_against_large"):
+        r = result["small_against_large"]
+        lines += [
+            "",
+            "| problem | U | N | nodes | µs per node, CPU / wall | against the large search, CPU / wall |",
+            "| --- | --- | --- | --- | --- | --- |",
+            f"| {r['problem']} | {r['controls']} | {r['small_horizon']} | {r['small_nodes']} | "
+            f"{r['small_s_per_node'] * 1e6:.2f} / {r['small_wall_s_per_node'] * 1e6:.2f} | "
+            f"{r['ratio']:.2f} / {r['wall_ratio']:.2f} |",
+            f"| {r['problem']} | {r['controls']} | {r['large_horizon']} | {r['large_nodes']} | "
+            f"{r['large_s_per_node'] * 1e6:.2f} / {r['large_wall_s_per_node'] * 1e6:.2f} | 1 |",
+        ]
     if result.get("goals"):
         lines += ["", "| goal | measured | met |", "| --- | --- | --- |"]
         lines += [
@@ -442,18 +540,30 @@ def markdown(path: str) -> str:
     return "\n".join(lines)
 
 
-def cold_cases(quick: bool) -> list[ColdCase]:
-    """The decisions timed cold: every cold goal's (:data:`RATIO_GOALS`), and N = 1 … 5 at m = 7, |U| = 7."""
-    if quick:
+def cold_cases(scope: str) -> list[ColdCase]:
+    """The decisions timed cold: every cold goal's (:data:`RATIO_GOALS`), and (in full) N = 1 … 5
+    at m = 7, |U| = 7."""
+    if scope == "quick":
         return [ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3)]
     return [
-        *(ColdCase("paper", 7, 7, horizon) for horizon in (1, 2, 3, 4, 5)),
+        *(ColdCase("paper", 7, 7, horizon) for horizon in ((1, 5) if scope == "goals" else (1, 2, 3, 4, 5))),
         ColdCase("paper", 3, 7, 5),
         ColdCase("map", 50, 3, 4, 9.0),
     ]
 
 
-def warm_cases(quick: bool) -> list[tuple[Problem, list[int]]]:
+def warm_cases(scope: str) -> list[tuple[Problem, list[int]]]:
+    """The decisions timed warm: in full every problem at N = 1 … 6 (and 7 on paper-7);
+    with ``goals`` only those the goals read."""
+    if scope == "goals":
+        return [
+            (paper_problem(7, 7), [1, 3, 5, 7]),
+            (paper_problem(3, 7), [3, 5]),  # N = 3 for the estimate that sets N = 5's repetitions
+            (paper_problem(7, 3), [4]),
+            (map_problem(50, 3, 9.0), [4]),
+            (map_problem(50, 3, None), [4]),
+        ]
+    quick = scope == "quick"
     horizons = [1, 2, 3] if quick else [1, 2, 3, 4, 5, 6]
     cases: list[tuple[Problem, list[int]]] = []
     for controls in (3, 7):
@@ -465,13 +575,46 @@ def warm_cases(quick: bool) -> list[tuple[Problem, list[int]]]:
     return cases
 
 
+def measure_all(args: argparse.Namespace, scope: str, result: dict) -> None:
+    """The warm table (unless ``--cold-only``), the small search against the large, the cold
+    table and the goals, into ``result``."""
+    if not args.cold_only:
+        print(
+            f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
+            f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
+        )
+        result["rows"] = sweep(warm_cases(scope), args.repeats)
+        result["small_against_large"] = small_against_large()
+        print(
+            "\ncost per node, small search against large, interleaved: "
+            + format_small_against_large(result["small_against_large"])
+        )
+    print(f"\nfirst decision of a fresh process (medians of {args.cold_runs} processes per side)")
+    print(
+        f"{'problem':<20} {'U':>2} {'N':>2} {'naive s':>10} {'engine s':>10} {'cold':>10} {'warm':>9} "
+        f"{'numba JIT':>10} {'numpy':>10} {'same':>5}"
+    )
+    result["cold"] = cold_sweep(cold_cases(scope), args.cold_runs, result["rows"])
+    if not args.quick:
+        result["goals"] = ratio_goals(result["cold"], "engine_cold_ratio", cold=True)
+        if result["rows"]:
+            result["goals"] = goals(result["rows"], result["small_against_large"]) + result["goals"]
+        print()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", metavar="FILE", help="write the rows and goals as JSON")
     parser.add_argument("--quick", action="store_true", help="fewer cases (a smoke run)")
+    parser.add_argument("--goals", action="store_true", help="only the cases the goals read")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of fast cases (default 5)")
     parser.add_argument("--cold-runs", type=int, default=5, help="fresh processes per cold side (default 5)")
     parser.add_argument("--cold-only", action="store_true", help="only the cold table (no warm ratios)")
+    parser.add_argument(
+        "--per-node-only",
+        action="store_true",
+        help="only the small search's cost per node against the large's",
+    )
     parser.add_argument("--closed-loop", action="store_true", help="also time activeslam table1 --seeds 20")
     parser.add_argument("--markdown", metavar="FILE", help="print a JSON result as Markdown tables, and stop")
     parser.add_argument("--cold-child", nargs=2, metavar=("SIDE", "CASE"), help=argparse.SUPPRESS)
@@ -483,6 +626,7 @@ def main() -> None:
     if args.markdown:
         print(markdown(args.markdown))
         return
+    scope = "quick" if args.quick else "goals" if args.goals else "full"
     result: dict = {
         "backend": "numba",
         "kernels": compiled_kernels().__name__,
@@ -491,25 +635,17 @@ def main() -> None:
         "rows": [],
     }
     print(f"engine backend: numba, kernels {result['kernels']}; medians of interleaved repetitions")
-    if not args.cold_only:
+    if args.per_node_only:
+        result["small_against_large"] = small_against_large()
+        result["goals"] = [small_against_large_goal(result["small_against_large"])]
         print(
-            f"{'problem':<20} {'n':>4} {'U':>2} {'N':>2} {'nodes':>8} {'naive s':>10} {'engine s':>10} "
-            f"{'ratio':>10} {'peak MB':>8} {'same':>5}"
+            "cost per node, small search against large: "
+            + format_small_against_large(result["small_against_large"])
         )
-        result["rows"] = sweep(warm_cases(args.quick), args.repeats)
-    print(f"\nfirst decision of a fresh process (medians of {args.cold_runs} processes per side)")
-    print(
-        f"{'problem':<20} {'U':>2} {'N':>2} {'naive s':>10} {'engine s':>10} {'cold':>10} {'warm':>9} "
-        f"{'numba JIT':>10} {'numpy':>10} {'same':>5}"
-    )
-    result["cold"] = cold_sweep(cold_cases(args.quick), args.cold_runs, result["rows"])
-    if not args.quick:
-        result["goals"] = ratio_goals(result["cold"], "engine_cold_ratio", cold=True)
-        if result["rows"]:
-            result["goals"] = goals(result["rows"]) + result["goals"]
-        print()
-        for goal in result["goals"]:
-            print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")
+    else:
+        measure_all(args, scope, result)
+    for goal in result.get("goals", []):
+        print(f"{'met ' if goal['met'] else 'MISS'}  {goal['goal']}: measured {goal['measured']:.3g}")
     if args.closed_loop:
         result["closed_loop"] = closed_loop()
         print(f"\n{result['closed_loop']['command']}: {result['closed_loop']['seconds']:.1f} s")

@@ -14,6 +14,7 @@ from activeslam.cli import main
 from activeslam.errors import ConfigurationError
 from activeslam.observers import OnStep
 from activeslam.plot import animate, animation_title, metric_label, run_figure, run_until
+from tolerances import GIF_PALETTE_SHARE
 
 STEPS = 4
 DPI = 80
@@ -67,7 +68,7 @@ def test_an_animation_has_one_frame_per_step_and_ends_on_the_run_figure(recorded
     assert frames[0].shape == (round(FIGURE_INCHES[1] * DPI), round(FIGURE_INCHES[0] * DPI), 3)
     title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
     simulate_plot = picture(run_figure(run, sensor=scenario.sensor, title=title))
-    assert changed_pixels(frames[-1], simulate_plot) == 0
+    assert changed_pixels(frames[-1], simulate_plot) <= GIF_PALETTE_SHARE
     assert changed_pixels(frames[0], simulate_plot) > 0.001
 
 
@@ -89,7 +90,8 @@ def test_every_nth_step_keeps_the_first_and_the_last(recorded, tmp_path):
     frames = frames_of(path)
     assert len(frames) == 3
     title = animation_title(run, STEPS, metric_label("trace"), run.final_trace)
-    assert changed_pixels(frames[-1], picture(run_figure(run, sensor=scenario.sensor, title=title))) == 0
+    last = picture(run_figure(run, sensor=scenario.sensor, title=title))
+    assert changed_pixels(frames[-1], last) <= GIF_PALETTE_SHARE
 
 
 @pytest.mark.parametrize(
@@ -97,7 +99,7 @@ def test_every_nth_step_keeps_the_first_and_the_last(recorded, tmp_path):
     [
         ({"fps": 0}, "fps must be at least 1, got 0"),
         ({"every": 0}, "every must be at least 1, got 0"),
-        ({"dpi": -5.0}, "dpi must be a positive number, got -5.0"),
+        ({"dpi": -5.0}, "dpi must be at least 10.0, got -5.0"),
     ],
 )
 def test_animate_refuses_options_out_of_range(recorded, tmp_path, option, says):
@@ -127,7 +129,7 @@ def test_the_animate_command_writes_a_gif_and_names_a_missing_ffmpeg(tmp_path, c
     assert main([*argv, "--out", str(tmp_path / "run.mp4")]) == 2
     error = capsys.readouterr().err
     needs = "writing .mp4 needs ffmpeg on the PATH; write a .gif"
-    assert error.strip().splitlines() == [f"activeslam animate: error: {tmp_path / 'run.mp4'}: {needs}"]
+    assert error.strip().splitlines() == [f"activeslam animate: error: --out {tmp_path / 'run.mp4'}: {needs}"]
 
 
 def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_running(
@@ -148,5 +150,64 @@ def test_the_animate_command_refuses_a_seed_a_store_could_not_keep_before_runnin
     assert main(argv) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1
-    assert error[0].startswith("activeslam animate: error: --seed must be at most ")
+    assert error[0].startswith("activeslam animate: error: argument --seed: must be at most ")
     assert not list(tmp_path.iterdir())
+
+
+def test_every_frame_has_the_last_frames_view_and_the_worlds_bounds():
+    """The view does not jump while the paths grow (paper-7's did, from -13…19 m to -10…12 m)."""
+    from matplotlib.patches import Rectangle
+
+    from activeslam.plot import animation_frames
+
+    scenario = load_scenario("paper-7")
+    beliefs = []
+    run = simulate(
+        scenario,
+        get_planner("circular", index=4),
+        steps=30,
+        seed=0,
+        observers=[OnStep(lambda k, b: beliefs.append(b))],
+    )
+    bounds = np.array([[-30.0, -25.0], [30.0, 25.0]])
+    figure, draw = animation_frames(run, beliefs, sensor=scenario.sensor, bounds=bounds)
+    views = []
+    for k in (0, 1, 10, 30):
+        draw(k)
+        figure.draw_without_rendering()
+        (ax,) = figure.axes
+        views.append((ax.get_xlim(), ax.get_ylim()))
+        (wall,) = [p for p in ax.patches if isinstance(p, Rectangle)]
+        assert (wall.get_x(), wall.get_y()) == (-30.0, -25.0)
+    assert all(view == views[-1] for view in views)
+    (x_low, x_high), (y_low, y_high) = views[-1]
+    assert x_low <= -30
+    assert y_low <= -25
+    assert x_high >= 30
+    assert y_high >= 25
+
+
+def test_the_ellipses_are_drawn_above_the_markers(recorded):
+    from matplotlib.patches import Ellipse
+
+    _, run, _ = recorded
+    (ax,) = run_figure(run).axes
+    ellipses = [p for p in ax.patches if isinstance(p, Ellipse)]
+    assert ellipses
+    assert min(e.get_zorder() for e in ellipses) > max(line.get_zorder() for line in ax.lines)
+
+
+def test_drawing_the_frames_logs_no_warning(recorded, caplog):
+    """matplotlib logs a warning (on stderr, beside the command's one line) where an axes with
+    an equal aspect is given both limits; the frames avoid that."""
+    import logging
+
+    from activeslam.plot import animation_frames
+
+    scenario, run, beliefs = recorded
+    figure, draw = animation_frames(run, beliefs, sensor=scenario.sensor)
+    with caplog.at_level(logging.WARNING):
+        for k in range(STEPS + 1):
+            draw(k)
+            figure.draw_without_rendering()
+    assert not caplog.records

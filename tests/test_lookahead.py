@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import importlib
 import itertools
+import shutil
 import subprocess
 import sys
+import tracemalloc
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import activeslam
 from activeslam import (
     Belief,
     ConfigurationError,
@@ -25,6 +26,7 @@ from activeslam import (
 from activeslam.ekf import UPDATES, FilterSettings
 from activeslam.lookahead import (
     TIE_TOLERANCE,
+    Children,
     LookaheadEngine,
     NumbaAlgebra,
     NumpyAlgebra,
@@ -145,6 +147,25 @@ def test_chunked_search_equals_one_batch():
     assert tiny.nodes == whole.nodes
 
 
+@pytest.mark.parametrize("max_memory_mb", [2.0, 8.0])
+def test_a_search_stays_within_its_memory_bound(max_memory_mb):
+    """paper-7, |U| = 7, N = 5 needs about 23 MB in one batch: under a smaller bound its
+    subtrees come in chunks, one chunk's arrays alive at a time, and the optimum is the same."""
+    scenario = load_scenario("paper-7")
+    belief = initial_belief(scenario)
+    whole = LookaheadEngine(scenario.problem, TRACE).search(belief, 5)
+    bounded = LookaheadEngine(scenario.problem, TRACE, max_memory_mb=max_memory_mb)
+    tracemalloc.start()
+    try:
+        found = bounded.search(belief, 5)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= max_memory_mb * 2**20
+    assert (found.indices, found.nodes) == (whole.indices, whole.nodes)
+    assert found.objective == pytest.approx(whole.objective, rel=EXACT_TOLERANCE)
+
+
 def test_zero_landmarks_and_bad_sequences():
     scenario = load_scenario("paper-3")
     engine = LookaheadEngine(scenario.problem, TRACE)
@@ -221,8 +242,9 @@ KERNEL_BUILDS = {
 @settings(max_examples=20)
 @given(belief=beliefs(max_landmarks=4), controls=control_sets(max_size=3), data=st.data())
 def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, data):
-    """Children's covariances, leaf and grandchild leaf objectives; the models' arrays are
-    handed over in Fortran order, which the kernels' callers must make C-contiguous."""
+    """Children's covariances, leaf objectives and the leaf objectives of whole subtrees one
+    to three levels deep; the models' arrays are handed over in Fortran order, which the
+    kernels' callers must make C-contiguous."""
     sensor_range = data.draw(st.sampled_from([None, 6.0]))
     sensor = get_sensor_model("range_bearing", noise_std=[0.5, 0.03], max_range=sensor_range)
     problem = PlanningProblem(load_scenario("paper-3").motion, sensor, controls)
@@ -233,29 +255,29 @@ def test_each_kernel_build_equals_the_numpy_reference(build, belief, controls, d
     poses = np.stack([belief.robot_mean, belief.robot_mean + np.array([0.3, -0.2, 0.1])])
     covs = np.asfortranarray(np.stack([belief.cov, 1.5 * belief.cov]))
     engine = LookaheadEngine(problem, get_objective("trace"))
-    mid = engine.children(poses, landmarks, parents, np.tile(controls, (2, 1)))
-    mid = type(mid)(*(np.asfortranarray(value) for value in vars(mid).values()))
-    leaf = engine.children(
-        mid.poses,
-        landmarks,
-        np.repeat(np.arange(2 * count), count),
-        np.tile(controls, (2 * count, 1)),
-    )
+    kids = fortran_order(engine.children(poses, landmarks, parents, np.tile(controls, (2, 1))))
     weights = np.linspace(1.0, 2.0, belief.num_states)
     assert (
-        relative_error(compiled.child_covariances(covs, mid), reference.child_covariances(covs, mid))
+        relative_error(compiled.child_covariances(covs, kids), reference.child_covariances(covs, kids))
         <= EXACT_TOLERANCE
     )
     np.testing.assert_allclose(
-        compiled.leaf_values(covs, mid, weights),
-        reference.leaf_values(covs, mid, weights),
+        compiled.leaf_values(covs, kids, weights),
+        reference.leaf_values(covs, kids, weights),
         rtol=EXACT_TOLERANCE,
     )
-    np.testing.assert_allclose(
-        compiled.grandchild_leaf_values(covs, mid, leaf, weights),
-        reference.grandchild_leaf_values(covs, mid, leaf, weights),
-        rtol=EXACT_TOLERANCE,
-    )
+    for depth in (1, 2, 3):
+        tree = fortran_order(engine.subtree(poses, landmarks, depth))
+        np.testing.assert_allclose(
+            compiled.subtree_leaf_values(covs, tree, weights, count, depth),
+            reference.subtree_leaf_values(covs, tree, weights, count, depth),
+            rtol=EXACT_TOLERANCE,
+        )
+
+
+def fortran_order(kids: Children) -> Children:
+    """``kids`` with every array in Fortran order."""
+    return Children(*(np.asfortranarray(value) for value in vars(kids).values()))
 
 
 @pytest.mark.parametrize("build", KERNEL_BUILDS)
@@ -288,21 +310,27 @@ def test_a_nan_objective_of_a_kernel_build_is_passed_over_by_the_running_optimum
 
 
 def test_a_build_of_other_kernel_source_is_never_loaded(tmp_path, monkeypatch):
-    """The build is found inside the package, by the digest of the source it was made from."""
-    source = tmp_path / "_kernels.py"
-    source.write_text("# kernels, version 1\n", encoding="utf-8")
-    name = _compiled.compiled_module_name(source.read_bytes())
+    """The build is found in the package's folder (here a copy of it), by the digest of the
+    source it was made from: an extension module of that name, not one on ``sys.path``."""
+    name = _compiled.compiled_module_name(_compiled.KERNEL_SOURCE.read_bytes())
+    installed = [p for p in _compiled.PACKAGE_FOLDER.glob(f"{name}.*") if p.suffix in (".so", ".pyd")]
+    if not installed:
+        pytest.skip("no ahead-of-time build installed")
+    folder = tmp_path / "package"
+    folder.mkdir()
+    shutil.copyfile(installed[0], folder / installed[0].name)
     (tmp_path / f"{name}.py").write_text("BUILT_FROM = 1\n", encoding="utf-8")
-    monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
     monkeypatch.syspath_prepend(str(tmp_path))
-    assert _compiled.ahead_of_time_kernels() is None  # not at the top level: only in the package
-    monkeypatch.setattr(activeslam, "__path__", [*activeslam.__path__, str(tmp_path)])
-    found = _compiled.ahead_of_time_kernels()
+    assert _compiled.ahead_of_time_kernels(tmp_path) is None  # a .py of that name is no build
+    found = _compiled.ahead_of_time_kernels(folder)
     assert found is not None
     del sys.modules[found.__name__]  # a module of this test only
-    assert (found.__name__, found.BUILT_FROM) == (f"activeslam.{name}", 1)
+    assert callable(found.leaf_values)
+    source = tmp_path / "_kernels.py"
     source.write_text("# kernels, version 2\n", encoding="utf-8")
-    assert _compiled.ahead_of_time_kernels() is None
+    monkeypatch.setattr(_compiled, "KERNEL_SOURCE", source)
+    assert _compiled.ahead_of_time_kernels(folder) is None
+    assert "is of another version of _kernels.py" in _compiled.why_just_in_time(folder)
 
 
 @pytest.mark.process

@@ -3,7 +3,7 @@
 Those the conformance kit uses are its own (:mod:`activeslam.testing.numerics`).
 """
 
-__all__ = ["EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE"]
+__all__ = ["EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE", "GIF_PALETTE_SHARE"]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""
@@ -12,3 +12,8 @@ FINGERPRINT_TOLERANCE = 1e-12
 """Agreement of a fixed run's final mean and covariance with its committed fingerprint,
 relative to the largest magnitude of the committed value: what a refactor that reorders
 the same arithmetic may change."""
+
+GIF_PALETTE_SHARE = 1e-4
+"""The share of a GIF frame's pixels (about 40 of an 80-dpi frame) that may differ from the
+same picture drawn directly: the GIF's palette of 256 colours, which depends on the other
+frames, may shade a few anti-aliased edge pixels another way."""

@@ -18,7 +18,9 @@ planner               horizon searched with ``s`` steps left            paper
 from __future__ import annotations
 
 import time
+import warnings
 from abc import abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -26,7 +28,7 @@ import numpy as np
 
 from activeslam import hookimpl
 from activeslam.belief import Belief
-from activeslam.errors import ConfigurationError
+from activeslam.errors import ActiveSlamWarning, ConfigurationError
 from activeslam.geometry import (
     NOMINAL_RANGE,
     bounds_of,
@@ -178,6 +180,11 @@ class LookaheadPlanner(EnginePlanner):
     @abstractmethod
     def horizon_for(self, steps_left: int) -> int:
         """Steps to look ahead when ``steps_left`` steps of the horizon remain."""
+
+    def check_run(self, problem: PlanningProblem, steps: int) -> None:
+        """:class:`~activeslam.errors.SearchTooLargeError` if the search of a run's first
+        decision, the deepest it makes (``steps`` left), is over the engine's ``max_nodes``."""
+        self.engine_for(problem).checked_node_count(self.horizon_for(integer("steps", steps, minimum=1)))
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """The first control of the best sequence over the chosen horizon."""
@@ -338,6 +345,9 @@ class Continuous(Hybrid):
         )
 
 
+MANY_GRID_POINTS = 100_000
+"""A virtual grid of more points than this costs seconds a decision: laying one warns."""
+
 SAME_POINT = 1e-9
 """Distance [m] within which a grid point counts as where the robot is, so as seen (a
 sensor sees nothing at distance 0)."""
@@ -384,8 +394,30 @@ class VirtualGrid:
         """The grid (:func:`~activeslam.geometry.grid_points`) over
         :func:`~activeslam.geometry.bounds_of` the problem, at most ``spacing`` apart
         (default half :func:`~activeslam.geometry.range_or_nominal`)."""
-        spacing = spacing or 0.5 * range_or_nominal(problem.sensor)
-        return cls(grid_points(bounds_of(problem, belief), spacing))
+        return cls(cls.lay(problem, bounds_of(problem, belief), spacing))
+
+    @staticmethod
+    def lay(problem: PlanningProblem, bounds: Array, spacing: float | None) -> Array:
+        """The grid's nodes over ``bounds``, at most ``spacing`` apart (unset: half the
+        sensor's range); a warning where they are more than :data:`MANY_GRID_POINTS`."""
+        given, spacing = spacing, spacing or 0.5 * range_or_nominal(problem.sensor)
+        try:
+            points = grid_points(bounds, spacing)
+        except ConfigurationError as exc:
+            if given is not None:
+                raise
+            raise ConfigurationError(
+                f"{exc} (the option spacing is unset: half the sensor's max_range, {spacing:g} m)"
+            ) from None
+        if len(points) > MANY_GRID_POINTS:
+            warnings.warn(
+                f"spacing {spacing:g} m lays {len(points):,} grid points over the bounds "
+                f"{np.asarray(bounds).tolist()}; each decision checks which of them the "
+                "search sees: expect seconds a step and a large memory (a larger spacing is faster)",
+                ActiveSlamWarning,
+                stacklevel=2,
+            )
+        return points
 
     def mark_seen(self, pose: Array, sensor: SensorModel) -> Array:
         """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
@@ -467,6 +499,21 @@ class Explore(Hybrid):
         minimum=1,
     )
 
+    details_doc: ClassVar[Mapping[str, str]] = {
+        "virtual_landmarks": "unseen grid points the search could see, planned with",
+        "frontier": "whether it headed for the nearest unseen point, the search seeing none",
+        "target": "that point [m]",
+        "objective_with_virtual": "the objective searched, the virtual landmarks included",
+    }
+    """What each entry of a decision's ``details`` says (``activeslam plan`` prints it)."""
+
+    def check_run(self, problem: PlanningProblem, steps: int) -> None:
+        """The first search's size (:meth:`LookaheadPlanner.check_run`), and the grid's
+        over the problem's bounds (where it has them)."""
+        super().check_run(problem, steps)
+        if self.virtual == "grid" and problem.bounds is not None:
+            VirtualGrid.lay(problem, problem.bounds, self.spacing)
+
     def new_run(self, problem: PlanningProblem) -> ExploreRun:
         """No grid yet: it is laid at the first decision, from the belief."""
         return ExploreRun(problem, self.engine_for(problem))
@@ -490,17 +537,19 @@ class Explore(Hybrid):
         return virtual_prior_std(problem, self.prior_std)
 
     @staticmethod
-    def frontier_target(pose: Array, run: ExploreRun) -> Array:
+    def frontier_target(pose: Array, run: ExploreRun) -> Array | None:
         """The unseen grid point the robot heads for when its search sees none: the last
         one while it is unseen and the robot keeps coming nearer to it (so that the robot
         does not dither between points at equal distance, nor circle one for ever), else
-        the nearest to ``pose``."""
+        the nearest to ``pose``; ``None`` once the last unseen point has been given up."""
         assert run.grid is not None  # laid by virtual_landmarks, before any target
         points, unseen = run.grid.points, run.grid.unseen
         if run.target is not None and run.approach.stalls(float(np.hypot(*(points[run.target] - pose[:2])))):
             unseen[run.target] = False  # given up: out of the steering's reach
         if run.target is None or not unseen[run.target]:
             left = np.flatnonzero(unseen)
+            if not left.size:
+                return None
             run.target = int(left[np.argmin(np.hypot(*(points[left] - pose[:2]).T))])
             run.approach = Approach()
         return points[run.target]
@@ -524,8 +573,10 @@ class Explore(Hybrid):
                 np.argsort(np.hypot(*(in_view - pose[:2]).T), kind="stable")[: self.max_virtual]
             ]
         details: dict[str, Any] = {"virtual_landmarks": len(in_view), "frontier": False}
-        if self.frontier and len(unseen) and not len(in_view):
-            target = self.frontier_target(pose, run)
+        target = (
+            self.frontier_target(pose, run) if self.frontier and len(unseen) and not len(in_view) else None
+        )
+        if target is not None:
             index = steer(problem, pose, target)
             return PlanResult.from_indices(
                 problem,

@@ -5,7 +5,7 @@ the spread of a final metric per planner."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -23,9 +23,10 @@ from numpy.typing import NDArray
 from .belief import Belief, Ellipse
 from .errors import ConfigurationError
 from .models import Array, SensorModel, field_of_view_of, max_range_of
-from .options import integer
+from .options import ANIMATION_DPI, ANIMATION_FPS
 from .registry import Registry, default_registry
 from .runs import OWN_METRIC
+from .scenario import RUN_STEPS
 from .simulate import Run
 
 TRUTH_COLOR = "black"
@@ -60,6 +61,8 @@ def metric_label(name: str, registry: Registry | None = None) -> str:
 
 
 def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:
+    """``ellipse``'s outline, above the markers (a final ellipse of a short run is a few
+    decimetres across: the size of a marker, which would hide it)."""
     ax.add_patch(
         EllipsePatch(
             tuple(ellipse.center),
@@ -67,9 +70,15 @@ def _draw_ellipse(ax: Axes, ellipse: Ellipse, color: str) -> None:
             ellipse.height,
             angle=ellipse.angle_deg,
             fill=False,
-            color=color,
+            edgecolor=color,
+            lw=1.3,
+            zorder=ELLIPSE_ZORDER,
         )
     )
+
+
+ELLIPSE_ZORDER = 3
+"""Ellipses are drawn above the lines and markers of a run (matplotlib's default 2)."""
 
 
 def _legend_marker(ax: Axes, label: str, **style: Any) -> None:
@@ -161,7 +170,7 @@ def draw_run(
         mfc="none",
         mec=TRUTH_COLOR,
         mew=0.9,
-        ms=12,
+        ms=9,
         label="true landmarks",
     )
     if belief.num_landmarks:
@@ -171,7 +180,12 @@ def draw_run(
         for ellipse in belief.landmark_ellipses(confidence):
             _draw_ellipse(ax, ellipse, LANDMARK_COLOR)
         _legend_marker(
-            ax, f"{percent} ellipses of the landmarks", marker="o", mfc="none", mec=LANDMARK_COLOR, ms=11
+            ax,
+            f"{percent} ellipses of the landmarks",
+            marker="o",
+            mfc="none",
+            mec=LANDMARK_COLOR,
+            ms=11,
         )
     if sensor is not None:
         final = run.true_poses[-1]
@@ -308,10 +322,9 @@ def check_animation_settings(path: str | Path, *, fps: int = 8, dpi: float = 80.
         raise ConfigurationError(
             f"{target}: writing {target.suffix} needs {writer} on the PATH; write a .gif"
         )
-    integer("fps", fps, minimum=1)
-    integer("every", every, minimum=1)
-    if not (isinstance(dpi, int | float) and not isinstance(dpi, bool) and math.isfinite(dpi) and dpi > 0):
-        raise ConfigurationError(f"dpi must be a positive number, got {dpi!r}")
+    ANIMATION_FPS.check(fps)
+    RUN_STEPS.check(every, "every")
+    ANIMATION_DPI.check(dpi)
     return writer
 
 
@@ -322,6 +335,64 @@ def animation_title(run: Run, k: int, label: str, value: float, steps: int | Non
         f"{run.planner} on {run.scenario}, seed {run.seed}, "
         f"step {k} of {len(run.controls) if steps is None else steps}\n{label} = {value:.4g}"
     )
+
+
+def animation_frames(
+    run: Run,
+    beliefs: Sequence[Belief],
+    *,
+    sensor: SensorModel | None = None,
+    objective: str | None = None,
+    registry: Registry | None = None,
+    confidence: float = 0.95,
+    bounds: Array | None = None,
+    dpi: float = 80.0,
+) -> tuple[Figure, Callable[[int], None]]:
+    """The figure of :func:`animate` and what draws its frame of step ``k`` on it.
+
+    The view is fixed: the limits of the last frame (:func:`run_figure` of the whole run,
+    the world's ``bounds`` included), so the map does not move while the paths grow.
+
+    Parameters
+    ----------
+    run, beliefs, sensor, objective, registry, confidence, bounds, dpi
+        As :func:`animate` takes them (the view is settled at the frames' ``dpi``, which
+        the layout depends on).
+
+    Returns
+    -------
+    tuple
+        The figure, drawn as its last frame, and ``draw(k)``, which draws the frame of
+        step ``k`` (``0 … N``) in its place.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    steps = len(run.controls)
+    if len(beliefs) != steps + 1:
+        raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
+    cost = (registry or default_registry()).objective(objective)
+    label = metric_label(cost.name, registry)
+
+    def frame(k: int) -> tuple[Run, str]:
+        return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))
+
+    last, last_title = frame(steps)
+    figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title, bounds=bounds)
+    FigureCanvasAgg(figure)
+    figure.set_dpi(dpi)
+    figure.draw_without_rendering()  # the layout and the equal aspect settle the view
+    (ax,) = figure.axes
+    view = ax.get_xlim(), ax.get_ylim()
+
+    def draw(k: int) -> None:
+        ax.clear()
+        shown, title = frame(k)
+        draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title, bounds=bounds)
+        ax.set_aspect("auto")  # the view is the last frame's, equal already for this box
+        ax.set_xlim(view[0])
+        ax.set_ylim(view[1])
+
+    return figure, draw
 
 
 def animate(
@@ -337,6 +408,7 @@ def animate(
     dpi: float = 80.0,
     every: int = 1,
     progress: bool = False,
+    bounds: Array | None = None,
 ) -> int:
     """Write an animation of ``run`` to ``path``, one frame per step ``k = 0 … N`` (or per
     ``every`` steps).
@@ -344,9 +416,10 @@ def animate(
     Each frame is :func:`draw_run` of the run as it stood at step ``k``
     (:func:`run_until`): the true and estimated paths so far, the robot's and the landmarks'
     ellipses, the landmarks estimated so far (each appears when first seen) and the
-    sensor's footprint, titled with the value of ``objective`` on the belief at ``k``. The
-    axes keep the limits of the last frame, so the last frame is :func:`run_figure` of the
-    run (``activeslam simulate --plot``) with that title.
+    sensor's footprint and the world's bounds, titled with the value of ``objective`` on the
+    belief at ``k``. Every frame has the view of the last (:func:`animation_frames`), so the
+    last frame is :func:`run_figure` of the run (``activeslam simulate --plot``) with that
+    title.
 
     Parameters
     ----------
@@ -368,14 +441,17 @@ def animate(
     confidence
         The probability mass inside each ellipse.
     fps
-        Frames per second, at least 1.
+        Frames per second, 1 to 100 (:data:`~activeslam.options.ANIMATION_FPS`).
     dpi
-        Dots per inch of the frames (the figure is 8.6 × 5.6 inches), positive.
+        Dots per inch of the frames (the figure is 8.6 × 5.6 inches), 10 to 300
+        (:data:`~activeslam.options.ANIMATION_DPI`).
     every
         Draw every ``every``-th step, and always the last: fewer frames for a long run (the
         frames are held in memory until the file is written).
     progress
         Show a progress bar (tqdm) while the frames render.
+    bounds
+        The world's bounds, drawn as a dotted rectangle in every frame (see :func:`draw_run`).
 
     Returns
     -------
@@ -390,35 +466,28 @@ def animate(
         registered, or ``fps``, ``dpi`` or ``every`` is out of range.
     """
     from matplotlib.animation import FuncAnimation
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from tqdm.auto import tqdm
 
     target = Path(path)
     writer = check_animation_settings(target, fps=fps, dpi=dpi, every=every)
     steps = len(run.controls)
-    if len(beliefs) != steps + 1:
-        raise ConfigurationError(f"a run of {steps} steps has {steps + 1} beliefs, got {len(beliefs)}")
     shown_steps = sorted({*range(0, steps, every), steps})
-    cost = (registry or default_registry()).objective(objective)
-    label = metric_label(cost.name, registry)
+    figure, draw = animation_frames(
+        run,
+        beliefs,
+        sensor=sensor,
+        objective=objective,
+        registry=registry,
+        confidence=confidence,
+        bounds=bounds,
+        dpi=dpi,
+    )
 
-    def frame(k: int) -> tuple[Run, str]:
-        return run_until(run, k, beliefs[k]), animation_title(run, k, label, float(cost(beliefs[k].cov)))
-
-    last, last_title = frame(steps)
-    figure = run_figure(last, sensor=sensor, confidence=confidence, title=last_title)
-    FigureCanvasAgg(figure)
-    (ax,) = figure.axes
-    extent = ax.dataLim.frozen()
-
-    def draw(k: int) -> list[Artist]:
-        ax.clear()
-        shown, title = frame(k)
-        draw_run(ax, shown, sensor=sensor, confidence=confidence, title=title)
-        ax.dataLim.set(extent)  # every frame autoscales to the last frame's data: one view
+    def drawn(k: int) -> list[Artist]:
+        draw(k)
         return []
 
-    movie = FuncAnimation(figure, draw, frames=shown_steps, blit=False, repeat=False, cache_frame_data=False)
+    movie = FuncAnimation(figure, drawn, frames=shown_steps, blit=False, repeat=False, cache_frame_data=False)
     target.parent.mkdir(parents=True, exist_ok=True)
     with tqdm(
         total=len(shown_steps), desc=target.name, unit="frame", disable=not progress, leave=False
@@ -487,23 +556,43 @@ def _panels(data: PanelData, width: float, height: float) -> tuple[Figure, list[
     return figure, axes[: len(data)], {label: f"C{index % 10}" for index, label in enumerate(labels)}
 
 
-def _draw_band(ax: Axes, x: Array, values: Array, color: str, label: str) -> None:
+def _draw_band(
+    ax: Axes, x: Array, values: Array, color: str, label: str, limits: tuple[float, float] | None = None
+) -> None:
     """The mean over the rows of ``values`` (``(runs, len(x))``) against ``x``, and its 95 %
-    t-interval (none for one row)."""
+    t-interval (none for one row), cut to ``limits`` (a share: ``(0, 1)``); where the
+    runs agree (the interval has no width) no band is drawn."""
     from scipy import stats
 
     mean = values.mean(axis=0)
     ax.plot(x, mean, color=color, lw=1.3, label=label)
     if values.shape[0] > 1:
         half = stats.t.ppf(0.975, values.shape[0] - 1) * values.std(axis=0, ddof=1) / np.sqrt(values.shape[0])
-        ax.fill_between(x, mean - half, mean + half, color=color, alpha=0.3, lw=0)
+        low, high = mean - half, mean + half
+        if limits is not None:
+            low, high = np.clip(low, *limits), np.clip(high, *limits)
+        wide = high > low
+        if np.any(wide):
+            ax.fill_between(x, low, high, where=wide, color=color, alpha=0.3, lw=0, interpolate=True)
 
 
-def _draw_bands(ax: Axes, curves: Mapping[str, Array], colors: Mapping[str, str], first: int) -> None:
-    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``."""
+def _draw_bands(
+    ax: Axes,
+    curves: Mapping[str, Array],
+    colors: Mapping[str, str],
+    first: int,
+    limits: tuple[float, float] | None = None,
+) -> None:
+    """Mean and 95 % t-interval of the mean over the rows of each curve, from step ``first``
+    (cut to ``limits``, see :func:`_draw_band`)."""
     for label, values in curves.items():
         _draw_band(
-            ax, np.arange(first, values.shape[1], dtype=float), values[:, first:], colors[label], label
+            ax,
+            np.arange(first, values.shape[1], dtype=float),
+            values[:, first:],
+            colors[label],
+            label,
+            limits,
         )
     ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
     ax.grid(True, which="both", lw=0.3)
@@ -522,14 +611,16 @@ def _legend_below(figure: Figure, axes: Iterable[Axes]) -> None:
     figure.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize="small")
 
 
-def _band_figure(histories: Mapping[str, Mapping[str, Array]], ylabel: str) -> tuple[Figure, dict[str, str]]:
+def _band_figure(
+    histories: Mapping[str, Mapping[str, Array]], ylabel: str, limits: tuple[float, float] | None = None
+) -> tuple[Figure, dict[str, str]]:
     """One panel per key of ``histories`` with a band (:func:`_draw_bands`) per curve over
     all the steps, its title saying over how many seeds, and one legend below the panels
     (what :func:`trace_band_figure` and :func:`coverage_band_figure` share); and the colour
     of each label."""
     figure, axes, colors = _panels(histories, 6.0, 4.4)
     for ax, (panel, curves) in zip(axes, histories.items(), strict=True):
-        _draw_bands(ax, curves, colors, 0)
+        _draw_bands(ax, curves, colors, 0, limits)
         ax.set_xlabel("step k")
         ax.set_ylabel(ylabel)
         _band_title(ax, panel, (v.shape[0] for v in curves.values()))
@@ -569,8 +660,9 @@ def trace_band_figure(histories: Mapping[str, Mapping[str, Array]]) -> Figure:
 
 def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
     """The mapped fraction (landmarks mapped / landmarks in the world) against time: the
-    mean and its 95 % t-interval over seeds, one panel per key of ``coverage``, one curve
-    per inner key, on a linear scale from 0 to 100 %; one legend below the panels. It
+    mean and its 95 % t-interval over seeds (cut to 0 … 100 %, and not drawn where the runs
+    agree), one panel per key of ``coverage``, one curve per inner key, on a linear scale
+    from 0 to 100 %; one legend below the panels. It
     shows what trace(P)/M hides: how much of the world each planner discovered, and when.
 
     Parameters
@@ -585,12 +677,15 @@ def coverage_band_figure(coverage: Mapping[str, Mapping[str, Array]]) -> Figure:
     Figure
         One axes per panel.
     """
-    figure, _ = _band_figure(coverage, "mapped fraction")
+    figure, _ = _band_figure(coverage, "mapped fraction", SHARE)
     for ax in figure.axes:
         ax.set_ylim(-0.02, 1.02)
         ax.yaxis.set_major_formatter(PercentFormatter(1.0))
     return figure
 
+
+SHARE = (0.0, 1.0)
+"""Where a share lies: a band of the mapped fraction is cut to it."""
 
 MAPPED_FRACTION = "mapped fraction"
 """The name of the quantity :func:`distance_band_figure` draws as a share, 0 to 100 %."""
@@ -631,8 +726,9 @@ def distance_band_figure(panels: Mapping[str, DistanceBands]) -> Figure:
         logged: list[Axes] = []
         for quantity, curves in quantities.items():
             ax = next(places)
+            share = SHARE if quantity == MAPPED_FRACTION else None
             for label, (distances, values) in curves.items():
-                _draw_band(ax, distances, values, colors[label], label)
+                _draw_band(ax, distances, values, colors[label], label, share)
             ax.grid(True, which="both", lw=0.3)
             ax.set_xlabel("distance travelled [m]")
             ax.set_ylabel(quantity)
@@ -682,6 +778,27 @@ def distribution_figure(values: Mapping[str, Mapping[str, Sequence[float]]], yla
         ax.set_title(panel, fontsize="medium")
         ax.grid(True, axis="y", lw=0.3)
     return figure
+
+
+def check_figure_path(path: str | Path) -> str:
+    """The file type of a figure to ``path``, by its suffix, if matplotlib writes it (what
+    ``simulate --plot`` checks before its run).
+
+    Raises
+    ------
+    ConfigurationError
+        If the suffix is missing or no type matplotlib writes.
+    """
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    types = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = Path(path).suffix.lower().removeprefix(".")
+    if suffix not in types:
+        given = f"not {Path(path).suffix!r}" if suffix else "and it has none"
+        raise ConfigurationError(
+            f"{path}: a figure's type is its suffix, one of {', '.join('.' + t for t in types)}; {given}"
+        )
+    return suffix
 
 
 def figure_pixels(figure: Figure, dpi: float = 80.0) -> NDArray[np.uint8]:

@@ -7,7 +7,7 @@ Every error names the file and the field. Running a sweep is :mod:`activeslam.ex
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -15,11 +15,11 @@ from typing import Any
 
 from .errors import ConfigurationError, ScenarioError, SweepError
 from .files import builtin_names, read_builtin, read_toml
-from .options import integer, real_number
-from .planning import Planner, ProblemCheckingPlanner
+from .options import Option
+from .planning import Planner, ProblemCheckingPlanner, RunCheckingPlanner
 from .registry import DEFAULT_OBJECTIVE, Registry, default_registry
 from .runs import OWN_METRIC, WORLD_METRICS, RunSpec, canonical_json, planner_label
-from .scenario import MAX_STEPS, Scenario, load_scenario, with_filter_update
+from .scenario import RUN_STEPS, Scenario, load_scenario, with_filter_update
 
 GRID_KEYS = {"scenarios", "planners", "objectives", "steps", "seeds", "regret_horizon", "filter_update"}
 TOP_KEYS = GRID_KEYS | {"name", "grid", "report", "keep_paths", "timeout"}
@@ -29,6 +29,24 @@ MAX_SEEDS = 1_000_000
 """Most seeds of one grid."""
 MAX_SEED = 2**63 - 1
 """The largest seed: a results store keeps seeds as SQLite integers (64-bit, signed)."""
+SEED = Option("integer", 0, "A run's seed.", minimum=0, maximum=MAX_SEED, name="seed")
+"""A seed, declared once: each of a sweep file's ``seeds`` and the command line's ``--seed``."""
+SEED_COUNT = Option("integer", 1, "How many seeds.", minimum=1, maximum=MAX_SEEDS, name="count")
+"""How many seeds one grid (a sweep file's ``seeds``) or one study (``nees --runs``,
+``table1 --seeds``) runs."""
+MAX_RUN_TIMEOUT = 1e6
+"""The longest time limit of one run [s], about 11.6 days: the pool waits on its workers
+with a timeout in milliseconds that the operating system holds in 32 bits (2³¹ ms is
+about 24.9 days)."""
+RUN_TIMEOUT = Option(
+    "number",
+    None,
+    "Seconds one run may take.",
+    positive=True,
+    maximum=MAX_RUN_TIMEOUT,
+    name="timeout",
+)
+"""A sweep file's ``timeout`` and ``--run-timeout``, declared once."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +74,34 @@ class Sweep:
     timeout: float | None = None
     """``timeout``: seconds one run may take (``None``: no limit); a run over it is
     stored as failed (``RunTimeout``)."""
+
+
+def recorded_labels(documents: Iterable[Any]) -> dict[str, str]:
+    """The ``label`` each of the sweep ``documents`` (as a store records them) gives a
+    planner, by its :func:`~activeslam.runs.planner_label` (a later sweep's first). Entries
+    not of a sweep file's form are passed over: a document was checked when its sweep ran."""
+    labels: dict[str, str] = {}
+    for document in documents:
+        if not isinstance(document, Mapping):
+            continue
+        grids = document.get("grid")
+        tables = (
+            [document, *(g for g in grids if isinstance(g, Mapping))]
+            if isinstance(grids, list)
+            else [document]
+        )
+        for table in tables:
+            planners = table.get("planners")
+            for planner in planners if isinstance(planners, list) else []:
+                if not isinstance(planner, Mapping):
+                    continue
+                name, options, label = planner.get("name"), planner.get("options", {}), planner.get("label")
+                if isinstance(name, str) and isinstance(options, Mapping) and isinstance(label, str):
+                    spec = RunSpec(
+                        "", name, tuple((str(k), v) for k, v in options.items() if k != "objective")
+                    )
+                    labels[planner_label(name, spec.options)] = label
+    return labels
 
 
 def builtin_sweeps() -> list[str]:
@@ -123,7 +169,7 @@ class _Reader:
         timeout = document.get("timeout")
         if timeout is not None:
             try:
-                timeout = real_number("timeout", timeout, strictly_positive=True)
+                timeout = RUN_TIMEOUT.check(timeout)
             except ConfigurationError as exc:
                 raise self.fail("", f"{exc} (seconds one run may take)") from None
         runs: dict[str, RunSpec] = {}
@@ -138,7 +184,7 @@ class _Reader:
                 planners.update({spec.planner, planner_label(spec.planner, spec.options)})
                 runs.setdefault(spec.key, spec)
             grid_planners.append(tuple(self.grid_labels))
-        baseline, metric = self.report(planners)
+        baseline, metric = self.report(planners | set(self.labels.values()))
         return Sweep(
             name=name,
             source=self.source,
@@ -211,6 +257,7 @@ class _Reader:
             lengths = [scenario.steps] if where_steps == "" else self.steps(where_steps, steps_value)
             tables = canonical_json(dict(scenario.document))
             for length in lengths:
+                self.check_runs(where, built, scenario, length)
                 for objective in objectives:
                     for planner, options in planners:
                         for seed in seeds:
@@ -238,6 +285,23 @@ class _Reader:
                 planner.check_problem(scenario.problem)
             except ConfigurationError as exc:
                 raise self.fail(f"{where}[{i}]", f"with scenario {scenario.name!r}: {exc}") from None
+
+    def check_runs(
+        self, where: str, planners: Sequence[tuple[str, Any, Planner]], scenario: Scenario, steps: int
+    ) -> None:
+        """Planners that can tell that a run of ``steps`` steps on a scenario cannot but
+        fail (:class:`~activeslam.planning.RunCheckingPlanner`: a first search over
+        ``max_nodes``, a grid too fine) are refused for that scenario and length."""
+        for i, (_, _, planner) in enumerate(planners):
+            if not isinstance(planner, RunCheckingPlanner):
+                continue
+            try:
+                planner.check_run(scenario.problem, steps)
+            except ConfigurationError as exc:
+                raise self.fail(
+                    f"{where}[{i}]",
+                    f"with scenario {scenario.name!r} and {steps} steps, every run fails: {exc}",
+                ) from None
 
     def strings(self, where: str, value: Any) -> list[str]:
         values = [value] if isinstance(value, str) else value
@@ -302,9 +366,7 @@ class _Reader:
             if not values:
                 raise ConfigurationError(f"{where} must not be empty")
             return [
-                integer(
-                    f"{where}[{i}]" if isinstance(value, list) else where, v, minimum=1, maximum=MAX_STEPS
-                )
+                RUN_STEPS.check(v, f"{where}[{i}]" if isinstance(value, list) else where)
                 for i, v in enumerate(values)
             ]
         except ConfigurationError as exc:
@@ -315,7 +377,7 @@ class _Reader:
         if where == "":
             return 0
         try:
-            return integer(where, value, minimum=1, maximum=MAX_STEPS)
+            return int(RUN_STEPS.check(value, where))
         except ConfigurationError as exc:
             raise SweepError(f"{self.source}: {exc}") from None
 
@@ -323,8 +385,8 @@ class _Reader:
         try:
             if isinstance(value, Mapping):
                 self.check_keys(value, {"start", "count"}, where)
-                start = integer(f"{where}.start", value.get("start", 0), minimum=0, maximum=MAX_SEED)
-                count = integer(f"{where}.count", value.get("count"), minimum=1, maximum=MAX_SEEDS)
+                start = SEED.check(value.get("start", 0), f"{where}.start")
+                count = SEED_COUNT.check(value.get("count"), f"{where}.count")
                 if start + count - 1 > MAX_SEED:
                     raise ConfigurationError(
                         f"{where}: the last seed, start + count - 1 = {start + count - 1}, "
@@ -332,13 +394,11 @@ class _Reader:
                     )
                 return list(range(start, start + count))
             if isinstance(value, list):
-                seeds = [
-                    integer(f"{where}[{i}]", v, minimum=0, maximum=MAX_SEED) for i, v in enumerate(value)
-                ]
+                seeds = [SEED.check(v, f"{where}[{i}]") for i, v in enumerate(value)]
                 if not seeds or len(set(seeds)) != len(seeds):
                     raise ConfigurationError(f"{where} must be a non-empty list of distinct seeds")
                 return seeds
-            return list(range(integer(where, value, minimum=1, maximum=MAX_SEEDS)))
+            return list(range(SEED_COUNT.check(value, where)))
         except SweepError:
             raise
         except ConfigurationError as exc:
