@@ -836,9 +836,9 @@ JSON_HELP = (
 """What every command's ``--json`` promises, in ``activeslam --help``."""
 
 
-def build_parser() -> _Parser:
+def build_parser() -> Parser:
     """The argument parser of the ``activeslam`` command."""
-    parser = _Parser(
+    parser = Parser(
         prog="activeslam",
         description="Active EKF-SLAM: simulate and plan robot trajectories.",
         epilog=JSON_HELP,
@@ -971,7 +971,7 @@ class UsageError(ConfigurationError):
     message, shown as every other error is."""
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """argparse's parser, its errors raised (:class:`UsageError`) rather than printed with
     the usage, so that :func:`main` says them in its one line (one JSON object under
     ``--json``)."""
@@ -980,6 +980,7 @@ class _Parser(argparse.ArgumentParser):
     """The commands (``build_parser`` sets them on the top parser)."""
 
     def error(self, message: str) -> NoReturn:
+        """Raise ``message`` as a :class:`UsageError` (argparse would print it and exit)."""
         raise UsageError(message)
 
 
@@ -994,7 +995,7 @@ class _VersionAction(argparse.Action):
         parser.exit()
 
 
-def _context(parser: _Parser, argv: Sequence[str]) -> argparse.Namespace:
+def _context(parser: Parser, argv: Sequence[str]) -> argparse.Namespace:
     """What an error before the arguments are parsed is said with: the command named in
     ``argv`` (``None`` if none is) and whether ``--json`` (or an abbreviation) was given."""
     command = next((a for a in argv if a in parser.commands), None)
