@@ -30,7 +30,7 @@ from activeslam_plugins.active import (
     expected_landmarks,
     revisit_goals,
     single_view_error,
-    steered_path,
+    steered_walk,
     steps_to_view,
 )
 from activeslam_plugins.planners import VirtualGrid
@@ -105,22 +105,32 @@ def test_the_landmarks_expected_in_the_unseen_ground():
 def test_a_steered_path_is_steer_from_each_predicted_pose():
     the_problem = problem()
     pose, goal = np.array([0.0, 0.0, 0.0]), np.array([0.0, 5.0])
-    path = steered_path(the_problem, pose, goal, 4)
+    path, poses = steered_walk(the_problem, pose, goal, 4)
     assert len(path) == 4
-    for index in path:
+    for index, reached in zip(path, poses, strict=True):
         assert index == steer(the_problem, pose, goal)
         pose = the_problem.motion.step(pose, TURNS[index])
+        np.testing.assert_allclose(reached, pose, rtol=EXACT_TOLERANCE, atol=EXACT_TOLERANCE)
 
 
 def test_a_goal_comes_into_view_when_the_steered_path_reaches_the_sensors_range():
     the_problem = problem()  # max_range 4 m; straight on at 1 m/s from the origin
     pose, goal = np.array([0.0, 0.0, 0.0]), np.array([10.0, 0.0])
-    assert steps_to_view(the_problem, pose, goal, 20) == 6  # at x = 6 the goal is 4 m away
-    assert steps_to_view(the_problem, pose, goal, 3) == 3  # not within the cap
+    assert (
+        steps_to_view(the_problem, steered_walk(the_problem, pose, goal, 20)[1], goal) == 6
+    )  # x = 6: 4 m away
+    assert steps_to_view(the_problem, steered_walk(the_problem, pose, goal, 3)[1], goal) == 3  # not within 3
     planner = get_planner("active", path_length=4, max_path_length=20, replan_every=2)
-    assert planner.horizon_to(the_problem, Belief.for_robot(pose, np.eye(3)), goal[None, :]) == 6
+    assert planner.revisit_paths(the_problem, Belief.for_robot(pose, np.eye(3)), goal[None, :], 50).shape == (
+        1,
+        6,
+    )
+    assert planner.revisit_paths(the_problem, Belief.for_robot(pose, np.eye(3)), goal[None, :], 5).shape == (
+        1,
+        5,
+    )
     near = np.array([[3.0, 0.0]])  # in view at once: the least length
-    assert planner.horizon_to(the_problem, Belief.for_robot(pose, np.eye(3)), near) == 4
+    assert planner.revisit_paths(the_problem, Belief.for_robot(pose, np.eye(3)), near, 50).shape == (1, 4)
 
 
 def relocalising(planner, the_problem: PlanningProblem, sigma: float = 1.0) -> Belief:
@@ -172,12 +182,12 @@ def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
     assert result.details["relocalising"]
     run, _ = planner.begun_run(belief, 49, the_problem)
     goals, _ = planner.goals(belief, run)
-    length = planner.horizon_to(the_problem, belief, goals)
+    length = planner.revisit_paths(the_problem, belief, goals, 49).shape[1]
     engine = LookaheadEngine(the_problem, planner.objective)
     unseen = run.grid.points[run.grid.unseen]
     values = []
     for goal in goals:
-        path = steered_path(the_problem, belief.robot_mean, goal, length)
+        path = steered_walk(the_problem, belief.robot_mean, goal, length)[0]
         seen = np.zeros(len(unseen), dtype=bool)
         pose = belief.robot_mean
         for index in path:

@@ -165,17 +165,12 @@ def revisit_goals(belief: Belief, count: int) -> Array:
     return np.asarray(means[best + nearest])
 
 
-def steered_path(problem: PlanningProblem, pose: Array, goal: Array, length: int) -> tuple[int, ...]:
-    """``length`` rows of ``U``, each :func:`steer`'s choice towards ``goal`` from the
-    noise-free prediction (:func:`~activeslam.lookahead.next_poses`) of the pose the
-    previous ones reach from ``pose``."""
-    return steered_walk(problem, pose, goal, length)[0]
-
-
 def steered_walk(
     problem: PlanningProblem, pose: Array, goal: Array, length: int
 ) -> tuple[tuple[int, ...], Array]:
-    """:func:`steered_path` and the ``(length, 3)`` poses it reaches."""
+    """``length`` rows of ``U``, each :func:`steer`'s choice towards ``goal`` from the
+    noise-free prediction (:func:`~activeslam.lookahead.next_poses`) of the pose the
+    previous ones reach from ``pose``, and the ``(length, 3)`` poses they reach."""
     indices, reached = [], []
     poses, own = np.asarray(pose, dtype=float)[None, :], np.zeros(1, dtype=np.intp)
     for _ in range(length):
@@ -186,12 +181,11 @@ def steered_walk(
     return tuple(indices), np.reshape(np.asarray(reached, dtype=float), (length, -1))
 
 
-def steps_to_view(problem: PlanningProblem, pose: Array, goal: Array, cap: int) -> int:
-    """Steps of :func:`steered_path` from ``pose`` until the sensor sees ``goal`` (``cap``
-    if it does not within ``cap`` steps)."""
-    _, poses = steered_walk(problem, pose, goal, cap)
+def steps_to_view(problem: PlanningProblem, poses: Array, goal: Array) -> int:
+    """Steps along ``poses`` (``(L, 3)``, a :func:`steered_walk`'s) until the sensor sees
+    ``goal`` (``L`` if it does not)."""
     seen = np.flatnonzero(np.asarray(problem.sensor.visible(poses, goal[None, :]), dtype=bool)[:, 0])
-    return int(seen[0]) + 1 if seen.size else cap
+    return int(seen[0]) + 1 if seen.size else len(poses)
 
 
 class Active(Explore):
@@ -401,12 +395,20 @@ class Active(Explore):
         revisit = revisit_goals(belief, self.revisit_goals)
         return np.vstack([revisit, run.start[None]]), ["landmark"] * len(revisit) + ["start"]
 
-    def horizon_to(self, problem: PlanningProblem, belief: Belief, goals: Array) -> int:
-        """Steps of every revisit path: ``path_length``, or more (up to
-        ``max_path_length``) where a goal takes longer to bring into view
-        (:func:`steps_to_view`), so that the rollout sees each loop closure it scores."""
-        reach = max(steps_to_view(problem, belief.robot_mean, goal, self.max_path_length) for goal in goals)
-        return max(self.path_length, reach)
+    def revisit_paths(
+        self, problem: PlanningProblem, belief: Belief, goals: Array, steps_left: int
+    ) -> NDArray[np.int64]:
+        """``(g, L)`` a path steered at each goal (:func:`steered_walk`), all of one length
+        ``L``: ``path_length``, or more (up to ``max_path_length``) where a goal takes longer
+        to bring into view (:func:`steps_to_view`), so that the rollout sees each loop
+        closure it scores; at most ``steps_left``. Each walk is made once, at the longest
+        length, and cut."""
+        walks = [steered_walk(problem, belief.robot_mean, goal, self.max_path_length) for goal in goals]
+        reach = max(
+            steps_to_view(problem, poses, goal) for (_, poses), goal in zip(walks, goals, strict=True)
+        )
+        length = min(max(self.path_length, reach), steps_left)
+        return np.array([indices[:length] for indices, _ in walks], dtype=np.int64)
 
     def score(
         self, belief: Belief, run: ActiveRun, grid: VirtualGrid, paths: NDArray[np.int64]
@@ -466,10 +468,7 @@ class Active(Explore):
                 },
             )
         goals, kinds = self.goals(belief, run)
-        length = min(self.horizon_to(problem, belief, goals), steps_left)
-        paths = np.array(
-            [steered_path(problem, belief.robot_mean, goal, length) for goal in goals], dtype=np.int64
-        )
+        paths = self.revisit_paths(problem, belief, goals, steps_left)
         values, virtual = self.score(belief, run, grid, paths)
         best = LookaheadEngine.least(values)
         run.plan, run.applied = tuple(int(i) for i in paths[best]), 1
