@@ -21,6 +21,8 @@ the compiled EKF update divide by zero."""
 MAX_SENSOR_NOISE_STD = 1e6
 """Largest sensor standard deviation (range [m], bearing [rad]); 1e8 made the compiled
 look-ahead divide by zero."""
+MAX_CLUTTER_RATE = 1e3
+"""Largest mean number of false alarms per step."""
 MAX_MOTION_NOISE_STD = 1e3
 """Largest motion standard deviation (speed [m/s], turn rate [rad/s]); 1e6 made the filter's
 solve ill-conditioned and 1e9 the compiled look-ahead divide by zero."""
@@ -194,10 +196,30 @@ class RangeBearing(Configurable):
         positive=True,
     )
 
+    clutter_rate = Option(
+        "number",
+        0.0,
+        "Mean number of false alarms per step (Poisson), uniform in range and bearing within the "
+        "view; needs max_range.",
+        minimum=0.0,
+        maximum=MAX_CLUTTER_RATE,
+    )
+    detection_probability = Option(
+        "number",
+        1.0,
+        "Probability that a landmark in view is reported at all (1: always).",
+        minimum=0.0,
+        maximum=1.0,
+    )
+
     def __post_init__(self) -> None:
         if self.min_range is not None and self.max_range is not None and self.min_range >= self.max_range:
             raise ConfigurationError(
                 f"min_range must be below max_range ({self.max_range:g} m), got {self.min_range!r}"
+            )
+        if self.clutter_rate > 0.0 and self.max_range is None:
+            raise ConfigurationError(
+                f"clutter_rate {self.clutter_rate:g} needs max_range: false alarms are uniform within it"
             )
         self._noise_cov = diagonal_covariance(self.noise_std)
 
@@ -248,6 +270,17 @@ class RangeBearing(Configurable):
         if self.field_of_view is not None:
             seen &= np.abs(wrap_angle(np.arctan2(dy, dx) - heading)) <= 0.5 * self.field_of_view
         return np.asarray(seen)
+
+    def false_alarms(self, rng: np.random.Generator, count: int) -> Array:
+        """``(count, 2)`` false alarms: range uniform from ``min_range`` (or 0) to
+        ``max_range``, bearing uniform over the field of view (all around when unset)."""
+        assert self.max_range is not None  # clutter_rate > 0 needs it (checked when built)
+        half = math.pi if self.field_of_view is None else 0.5 * self.field_of_view
+        draws = rng.random((count, 2))
+        nearest = 0.0 if self.min_range is None else self.min_range
+        return np.stack(
+            [nearest + (self.max_range - nearest) * draws[:, 0], half * (2.0 * draws[:, 1] - 1.0)], axis=-1
+        )
 
     def residual(self, z: Array, z_predicted: Array) -> Array:
         """Difference with the bearing wrapped."""
@@ -302,6 +335,7 @@ def activeslam_register_sensor_models() -> list[SensorModelSpec]:
         SensorModelSpec(
             "range_bearing",
             RangeBearing,
-            "range and bearing per landmark, eq. (20); optional max_range, min_range and field_of_view",
+            "range and bearing per landmark, eq. (20); optional max_range, min_range, field_of_view, "
+            "false alarms and missed detections",
         )
     ]

@@ -210,6 +210,8 @@ def _simulated(args: argparse.Namespace, registry: Registry, **settings: Any) ->
 def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     """Run one closed-loop simulation."""
     _check_seeds(args)
+    if args.record_measurements and not args.json:
+        raise ConfigurationError("--record-measurements adds the measurements to --json; give --json too")
     if args.plot:
         from .plot import check_figure_path
 
@@ -234,7 +236,7 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
         with _writing("--trajectory", Path(args.trajectory)):
             run.write_tum(args.trajectory)
     if args.json:
-        print(_json(run.to_dict()))
+        print(_json(run.to_dict(measurements=args.record_measurements)))
         return 0
     print(
         f"scenario {scenario.name} ({scenario.source}), planner {run.planner}, "
@@ -245,6 +247,12 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     print(f"final pose error    {_pose_error(run)}")
     for line in _world_lines(run):
         print(line)
+    if run.association != "known":
+        counts = run.association_counts
+        print(
+            f"association         {run.association}: {counts['correct']} correct, {counts['wrong']} wrong, "
+            f"{counts['new']} new, {counts['spurious']} spurious landmarks, {counts['dropped']} dropped"
+        )
     if run.regret is not None:
         regret = [r.regret for r in run.regret]
         differ = sum(r.differs for r in run.regret)
@@ -855,6 +863,12 @@ def build_parser() -> Parser:
     _add_bounded(sim, "--steps", RUN_STEPS, None, "steps (default: the scenario's)")
     _add_bounded(sim, "--seed", SEED, 0, "random seed (default 0)")
     sim.add_argument("--json", action="store_true", help="print the run as JSON")
+    sim.add_argument(
+        "--record-measurements",
+        action="store_true",
+        help="with --json: every step's measurements as the filter received them (range, bearing), "
+        "their sources and the filter's decision for each (landmark id, new or dropped)",
+    )
     sim.add_argument("--plot", metavar="FILE.png", help="draw paths and 95%% ellipses to FILE")
     sim.add_argument(
         "--trajectory",

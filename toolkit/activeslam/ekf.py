@@ -22,9 +22,10 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
+from .association import NEW, AssociationSettings, associate
 from .belief import Belief
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
-from .models import LANDMARK_DIM, ROBOT_DIM, Array, MotionModel, SensorModel, wrap_angle
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, IntArray, MotionModel, SensorModel, wrap_angle
 from .numerics import PSD_TOLERANCE, is_psd, smallest_eigenvalue
 from .options import integer, real_array
 
@@ -403,21 +404,59 @@ class SlamEKF:
         has them from the sensor every step."""
         known = sorted((slot, row) for row, slot in enumerate(map(self._slots.get, ids)) if slot is not None)
         new = [row for row, landmark_id in enumerate(ids) if landmark_id not in self._slots]
+        self._apply(
+            [slot for slot, _ in known],
+            z[[row for _, row in known]],
+            [ids[row] for row in new],
+            z[new],
+            lambda: f"landmarks {list(ids)}",
+        )
+
+    def associate(self, z: Array, settings: AssociationSettings) -> IntArray:
+        """The decision for each of the unlabelled measurements ``z`` (``(n, obs_dim)``, in
+        the order received) at the current estimate (:func:`~activeslam.association.associate`):
+        the slot of the landmark it matches, :data:`~activeslam.association.NEW` or
+        :data:`~activeslam.association.DROPPED`. Changes nothing."""
+        return associate(self._mean, self._cov, self.sensor, z, settings)
+
+    def update_associated(self, z: Array, decisions: IntArray, new_ids: Sequence[int]) -> None:
+        """The update with unlabelled measurements ``z`` as :meth:`associate` decided: the
+        matched ones correct the estimate in one stacked update (a landmark may be matched
+        twice), in the order received; the new ones then join the state in that order, as
+        the landmarks ``new_ids`` (fresh ids, one per ``NEW``); the dropped ones are unused.
+
+        Raises
+        ------
+        FilterError
+            If the new estimate would be invalid; the filter is unchanged.
+        """
+        matched = np.flatnonzero(decisions >= 0)
+        self._apply(
+            decisions[matched].tolist(),
+            z[matched],
+            list(new_ids),
+            z[decisions == NEW],
+            lambda: f"{matched.shape[0]} matched and {len(new_ids)} new measurements",
+        )
+
+    def _apply(
+        self, slots: list[int], z_known: Array, new_ids: list[int], z_new: Array, what: Callable[[], str]
+    ) -> None:
+        """Correct the estimate with ``z_known`` of the landmarks in ``slots``, then add the
+        landmarks ``new_ids`` from ``z_new``; commit only a valid result (``what`` names
+        the update in the error)."""
         mean, cov = self._mean, self._cov
         with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
-            if known:
-                slots = [slot for slot, _ in known]
-                mean, cov = self._corrected(slots, z[[row for _, row in known]])
-            for row in new:
-                mean, cov = augmented(mean, cov, self.sensor, z[row])
+            if slots:
+                mean, cov = self._corrected(slots, z_known)
+            for row in range(len(new_ids)):
+                mean, cov = augmented(mean, cov, self.sensor, z_new[row])
         if mean is self._mean:  # nothing seen: the estimate stands
             return
         failure = invalidity(mean, cov)
         if failure is not None:
-            raise FilterError(
-                f"update with landmarks {list(ids)} would make {failure}; the filter is unchanged"
-            )
-        self._commit(mean, cov, self._landmark_ids + tuple(ids[row] for row in new))
+            raise FilterError(f"update with {what()} would make {failure}; the filter is unchanged")
+        self._commit(mean, cov, self._landmark_ids + tuple(new_ids))
 
     def _checked(self, observations: Mapping[Any, ArrayLike]) -> dict[int, Array]:
         """Validated copies of the observations, or :class:`ObservationError`."""

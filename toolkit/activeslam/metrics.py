@@ -45,9 +45,48 @@ METRICS = COUNTS + MEASURES
 :class:`~activeslam.runs.RunSummary` give it."""
 
 
+def true_slots(belief: Belief, landmarks: int) -> list[int] | None:
+    """The slots of ``belief``'s landmarks that are landmarks of the world (ids below
+    ``landmarks``), or ``None`` when all are: a map made with an association other than
+    ``known`` may hold spurious landmarks (a false alarm's, or a second copy of one), whose
+    ids are ``landmarks`` and up. The metrics score the true ones and leave the spurious
+    ones out (a run counts them apart, :attr:`Run.spurious <activeslam.simulate.Run.spurious>`)."""
+    ids = belief.landmark_ids
+    if not ids or max(ids) < landmarks:
+        return None
+    return [slot for slot, i in enumerate(ids) if i < landmarks]
+
+
+def mapped_count(belief: Belief, landmarks: int) -> int:
+    """How many of the world's ``landmarks`` ``belief`` holds (spurious ones not counted)."""
+    slots = true_slots(belief, landmarks)
+    return len(belief.landmark_ids) if slots is None else len(slots)
+
+
+def true_belief(belief: Belief, landmarks: int) -> Belief:
+    """``belief`` without its spurious landmarks (:func:`true_slots`): their rows and
+    columns taken out, the marginal of the robot and the true landmarks; ``belief`` itself
+    when it has none."""
+    slots = true_slots(belief, landmarks)
+    if slots is None:
+        return belief
+    states = np.r_[
+        np.arange(ROBOT_DIM),
+        (
+            ROBOT_DIM
+            + LANDMARK_DIM * np.repeat(slots, LANDMARK_DIM)
+            + np.tile(np.arange(LANDMARK_DIM), len(slots))
+        ),
+    ].astype(np.intp)
+    ids = tuple(belief.landmark_ids[slot] for slot in slots)
+    return Belief(belief.mean[states], belief.cov[np.ix_(states, states)], ids)
+
+
 def world_uncertainty(belief: Belief, landmarks: int, prior_std: float) -> float:
     """``trace(P)`` plus ``2 · prior_std²`` for each of the world's ``landmarks`` that
-    ``belief`` has not mapped: the trace over the robot and every landmark of the world."""
+    ``belief`` has not mapped: the trace over the robot and every landmark of the world
+    (a spurious landmark's variance is no part of it, :func:`true_belief`)."""
+    belief = true_belief(belief, landmarks)
     unmapped = landmarks - len(belief.landmark_ids)
     return belief.trace + LANDMARK_DIM * prior_std**2 * unmapped
 
@@ -57,7 +96,7 @@ def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
     prior_std²`` for each landmark of ``truth`` (``(m, 2)``, indexed by id) that ``belief``
     has not mapped [m²]: the truth's counterpart of :func:`world_uncertainty` over the
     landmarks, equal in expectation to its landmark part for a consistent filter."""
-    errors = landmark_errors(belief, truth)
+    errors = landmark_errors(true_belief(belief, truth.shape[0]), truth)
     unmapped = truth.shape[0] - errors.shape[0]
     return float(np.sum(errors**2)) + LANDMARK_DIM * prior_std**2 * unmapped
 
@@ -96,8 +135,9 @@ def landmark_errors(belief: Belief, truth: Array) -> Array:
 
 
 def map_rmse(belief: Belief, truth: Array) -> float:
-    """``sqrt(mean ‖m̂ᵢ − mᵢ‖²)`` over the mapped landmarks [m]; NaN when none is mapped."""
-    errors = landmark_errors(belief, truth)
+    """``sqrt(mean ‖m̂ᵢ − mᵢ‖²)`` over the mapped landmarks of the world [m] (spurious ones
+    left out, :func:`true_belief`); NaN when none is mapped."""
+    errors = landmark_errors(true_belief(belief, truth.shape[0]), truth)
     if errors.shape[0] == 0:
         return math.nan
     return float(np.sqrt(np.mean(np.sum(errors**2, axis=1))))
@@ -106,7 +146,9 @@ def map_rmse(belief: Belief, truth: Array) -> float:
 def landmark_nees(belief: Belief, truth: Array) -> float:
     """``eᵀ P_LL⁻¹ e`` of the stacked errors ``e`` of the mapped landmarks with their joint
     covariance ``P_LL``: χ² with ``2·n`` degrees of freedom for a consistent filter. NaN
-    when none is mapped or ``P_LL`` is singular."""
+    when none is mapped or ``P_LL`` is singular. Spurious landmarks are left out: the
+    NEES is that of the marginal of the true ones (:func:`true_belief`)."""
+    belief = true_belief(belief, truth.shape[0])
     errors = landmark_errors(belief, truth).ravel()
     if errors.size == 0:
         return math.nan

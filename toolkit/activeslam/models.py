@@ -162,6 +162,29 @@ class FieldOfViewSensor(Protocol):
     field_of_view: float | None
 
 
+@runtime_checkable
+class ClutteredSensor(Protocol):
+    """Optional capability of a :class:`SensorModel`: it misses a landmark it could see
+    with probability ``1 − detection_probability`` and reports false alarms, a Poisson
+    number of mean ``clutter_rate`` per step, drawn by :meth:`false_alarms`. The closed
+    loop reads it through :func:`clutter_of`; the defaults (0 and 1) draw nothing."""
+
+    clutter_rate: float
+    detection_probability: float
+
+    def false_alarms(self, rng: np.random.Generator, count: int) -> Array:
+        """``(count, obs_dim)`` measurements of nothing, uniform over what the sensor can report."""
+        ...
+
+
+def clutter_of(sensor: SensorModel) -> tuple[float, float]:
+    """``(clutter_rate, detection_probability)`` of the sensor (:class:`ClutteredSensor`),
+    ``(0, 1)`` for one that has neither: no false alarm, every visible landmark seen."""
+    if isinstance(sensor, ClutteredSensor):
+        return float(sensor.clutter_rate), float(sensor.detection_probability)
+    return 0.0, 1.0
+
+
 def max_range_of(sensor: SensorModel) -> float | None:
     """The sensor's ``max_range`` [m] (:class:`RangeLimitedSensor`), or ``None`` for a
     sensor that has none (unlimited)."""

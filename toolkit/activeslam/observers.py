@@ -162,14 +162,15 @@ class StateCounts(PerStep):
 
 
 class MappedPerStep(PerStep):
-    """``(N+1,)`` the landmarks in the belief: how the map grew, for coverage over time."""
+    """``(N+1,)`` the world's landmarks in the belief (spurious ones not counted): how the
+    map grew, for coverage over time."""
 
     name = "mapped_per_step"
     dtype = int
     kept = True
 
     def value(self, step: Step) -> int:
-        return len(step.belief.landmark_ids)
+        return metrics.mapped_count(step.belief, self.run.scenario.num_landmarks)
 
 
 class Travelled(PerStep):

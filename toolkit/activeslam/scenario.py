@@ -15,13 +15,14 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from .association import AssociationSettings
 from .belief import Belief
 from .ekf import DEFAULT_ITERATIONS, DEFAULT_UPDATE, MAX_ITERATIONS, FilterSettings, checked_update
 from .errors import ConfigurationError, ScenarioError, UnknownComponentError
 from .files import builtin_names, parse_toml, read_toml
 from .geometry import default_bounds
 from .metrics import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
-from .models import ROBOT_DIM, Array, MotionModel, SensorModel
+from .models import ROBOT_DIM, Array, MotionModel, SensorModel, clutter_of
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import Option, integer, real_array, real_number
 from .planning import PlanningProblem, check_box, checked_bounds
@@ -38,9 +39,10 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
     "world": (set(), {"prior_std", "bounds"}),
     "filter": (set(), {"update", "iterations"}),
+    "association": (set(), {"method", "gate_reject", "gate_augment", "gate_probability"}),
 }
 MODEL_TABLES = {"motion", "sensor"}
-OPTIONAL_TABLES = {"run", "belief", "world", "filter"}
+OPTIONAL_TABLES = {"run", "belief", "world", "filter", "association"}
 
 T = TypeVar("T")
 
@@ -52,6 +54,8 @@ MAX_COVARIANCE = 1e12
 """Largest magnitude of a ``belief.cov`` entry (a standard deviation of 1e6)."""
 DEFAULT_FILTER = FilterSettings()
 """The filter of a scenario without a ``[filter]`` table: the standard EKF."""
+DEFAULT_ASSOCIATION = AssociationSettings()
+"""The association of a scenario without an ``[association]`` table: the sensor's labels."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
 DEFAULT_STEPS = 50
@@ -97,6 +101,9 @@ class Scenario:
     filter: FilterSettings = DEFAULT_FILTER
     """``[filter] update`` and ``iterations``: the filter's measurement update
     (:data:`~activeslam.ekf.UPDATES`; the standard EKF's by default)."""
+    association: AssociationSettings = DEFAULT_ASSOCIATION
+    """``[association]``: how the filter tells which landmark a measurement came from
+    (:data:`~activeslam.association.METHODS`; by default the sensor's labels)."""
 
     @cached_property
     def problem(self) -> PlanningProblem:
@@ -107,6 +114,12 @@ class Scenario:
         return PlanningProblem(
             self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std
         )
+
+    @cached_property
+    def clutter(self) -> tuple[float, float]:
+        """``(clutter_rate, detection_probability)`` of the sensor
+        (:func:`~activeslam.models.clutter_of`): read once, not at every step."""
+        return clutter_of(self.sensor)
 
     @property
     def num_landmarks(self) -> int:
@@ -212,6 +225,7 @@ def scenario_from_tables(
         if "iterations" in filter_table
         else DEFAULT_ITERATIONS
     )
+    association = _read_association(document.get("association", {}), source)
     for array in (pose, pose_std, landmarks, controls, bounds):
         array.flags.writeable = False
     return Scenario(
@@ -232,6 +246,7 @@ def scenario_from_tables(
         prior_std=prior_std,
         max_distance=max_distance,
         filter=FilterSettings(update, iterations),
+        association=association,
     )
 
 
@@ -378,6 +393,15 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
                 f"{smallest_eigenvalue(cov):.3g}"
             )
         return Belief(mean, cov, tuple(ids))
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+
+
+def _read_association(table: Mapping[str, Any], source: str) -> AssociationSettings:
+    """``[association]``'s settings (each field checked by :class:`AssociationSettings`,
+    the error naming it); the defaults for a field not given."""
+    try:
+        return AssociationSettings(**table)
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 

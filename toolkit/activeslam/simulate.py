@@ -25,10 +25,11 @@ from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
 
 from . import metrics
+from .association import CLUTTER, DROPPED, NEW, AssociationSettings, StepAssociation, counted
 from .belief import Belief
 from .ekf import SlamEKF
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
-from .models import DEFAULT_SAMPLE_TIME, Array, IntArray, sample_time_of
+from .models import DEFAULT_SAMPLE_TIME, Array, ClutteredSensor, IntArray, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
 from .planning import Planner, PlanningProblem, PlanResult, start_run
 from .scenario import Scenario
@@ -43,6 +44,11 @@ SENSOR_STREAM = 1
 """The random stream of a run's measurement noise (derived from the seed alone)."""
 PLANNER_STREAM = 2
 """The random stream a stochastic planner draws from (derived from the seed alone)."""
+CLUTTER_STREAM = 3
+"""The random stream of a run's missed detections, false alarms and the order in which the
+filter receives a step's measurements under an association other than ``known`` (derived
+from the seed alone; nothing is drawn from it by a run with the defaults, so their noise
+is the same with or without it)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +79,11 @@ class Run:
     sample_time: float = DEFAULT_SAMPLE_TIME
     """The time of one step [s] (:func:`~activeslam.models.sample_time_of` the scenario's
     motion model), for the timestamps of :meth:`write_tum`."""
+    association: str = "known"
+    """The scenario's ``[association] method``."""
+    measurements: tuple[StepAssociation, ...] = ()
+    """Every step's measurements as the filter received them, their sources and the
+    filter's decisions (:class:`~activeslam.association.StepAssociation`), ``k = 0 … N``."""
 
     @property
     def true_poses(self) -> Array:
@@ -144,8 +155,21 @@ class Run:
 
     @property
     def mapped(self) -> int:
-        """Landmarks in the final belief."""
-        return len(self.final_belief.landmark_ids)
+        """True landmarks in the final belief (a spurious one, :attr:`spurious`, is not one)."""
+        return metrics.mapped_count(self.final_belief, self.num_landmarks)
+
+    @property
+    def spurious(self) -> int:
+        """Landmarks in the final belief that are no landmark of the world (made of a false
+        alarm, or a second copy of a mapped one): their ids are at or above
+        :attr:`num_landmarks`. None under ``known`` association."""
+        return len(self.final_belief.landmark_ids) - self.mapped
+
+    @property
+    def association_counts(self) -> dict[str, int]:
+        """The run's association counts (:func:`~activeslam.association.counted`):
+        ``correct``, ``wrong``, ``new``, ``spurious``, ``dropped``."""
+        return counted(self.measurements, self.num_landmarks)
 
     @property
     def num_landmarks(self) -> int:
@@ -225,8 +249,15 @@ class Run:
         """
         return write_trajectories(self, folder, self.sample_time)
 
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready record of the run."""
+    def to_dict(self, *, measurements: bool = False) -> dict[str, Any]:
+        """A JSON-ready record of the run; under an association other than ``known`` with
+        its ``association`` counts, and with ``measurements`` every step's
+        (:meth:`StepAssociation.to_dict <activeslam.association.StepAssociation.to_dict>`)."""
+        extra: dict[str, Any] = {}
+        if self.association != "known":
+            extra["association"] = {"method": self.association, **self.association_counts}
+        if measurements:
+            extra["measurements"] = [step.to_dict() for step in self.measurements]
         return {
             "scenario": self.scenario,
             "planner": self.planner,
@@ -246,7 +277,7 @@ class Run:
             **self.world_metrics(),
             **self.kept_series(),
             "regret": None if self.regret is None else [r.to_dict() for r in self.regret],
-        }
+        } | extra
 
 
 def noise_factor(cov: Array) -> Array:
@@ -291,25 +322,96 @@ def sensed(scenario: Scenario, pose: Array, noise: Array | None) -> tuple[list[i
     return seen.tolist(), z
 
 
+def received(
+    scenario: Scenario, pose: Array, noise: Array | None, rng: np.random.Generator
+) -> tuple[IntArray, Array]:
+    """What the filter receives from the true ``pose``: :func:`sensed`'s measurements less
+    the missed detections, with the false alarms (:attr:`Scenario.clutter
+    <activeslam.scenario.Scenario.clutter>`), as ``(sources, z)``: the landmark that made
+    each (:data:`CLUTTER` for a false alarm) and ``(n, obs_dim)``. Under ``known``
+    association in ascending source order, false alarms last; else in an order drawn from
+    ``rng`` (the filter knows no label). ``rng`` is drawn from only for what the scenario has."""
+    seen, z = sensed(scenario, pose, noise)
+    sources = np.array(seen, dtype=np.int64)
+    rate, detection = scenario.clutter
+    if detection < 1.0:
+        detected = rng.random(sources.shape[0]) < detection
+        sources, z = sources[detected], z[detected]
+    sensor = scenario.sensor
+    if rate > 0.0 and isinstance(sensor, ClutteredSensor):
+        alarms = np.asarray(sensor.false_alarms(rng, int(rng.poisson(rate))), dtype=np.float64)
+        if alarms.ndim != 2 or alarms.shape[1] != scenario.sensor.obs_dim or not np.isfinite(alarms).all():
+            raise ObservationError(
+                f"sensor {scenario.sensor.name!r} made false alarms that are no finite "
+                f"(count, {scenario.sensor.obs_dim}) array"
+            )
+        sources = np.concatenate([sources, np.full(alarms.shape[0], CLUTTER, dtype=np.int64)])
+        z = np.concatenate([z, alarms])
+    if not scenario.association.known:
+        order = rng.permutation(sources.shape[0])
+        sources, z = sources[order], z[order]
+    return sources, z
+
+
+def filtered(
+    ekf: SlamEKF, k: int, sources: IntArray, z: Array, settings: AssociationSettings, landmarks: int
+) -> StepAssociation:
+    """Update ``ekf`` with step ``k``'s measurements (:func:`received`) as ``settings``
+    say, and what became of each.
+
+    ``known``: the landmarks' own measurements by their ids, false alarms dropped. Else the
+    filter associates (:meth:`SlamEKF.associate`) without the sources; they only name the
+    landmarks it creates: the true landmark's id when it is not yet mapped, else the next
+    spurious id (``landmarks`` and up), so that the metrics score each landmark of the
+    map against the one it is of.
+    """
+    mapped = ekf.belief.landmark_ids
+    if settings.known:
+        real = sources >= 0
+        ids = sources[real].tolist()
+        ekf.update_checked(ids, z if real.all() else z[real])
+        known = set(mapped)
+        created = np.array([i for i in ids if i not in known], dtype=np.int64)
+        return StepAssociation(k, z, sources, np.where(real, sources, DROPPED), created)
+    decisions = ekf.associate(z, settings)
+    spurious = max((i + 1 for i in mapped if i >= landmarks), default=landmarks)
+    taken, new_ids = set(mapped), []
+    for source in sources[decisions == NEW].tolist():
+        if source == CLUTTER or source in taken:
+            source, spurious = spurious, spurious + 1
+        taken.add(source)
+        new_ids.append(source)
+    ekf.update_associated(z, decisions, new_ids)
+    named, matched = decisions.copy(), decisions >= 0
+    named[matched] = np.array(mapped, dtype=np.int64)[decisions[matched]]
+    return StepAssociation(k, z, sources, named, np.array(new_ids, dtype=np.int64))
+
+
 def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
     """The belief at ``k = 0`` of a run with ``seed``: what a planner sees first."""
     first = RunNoise(scenario, 0, seed).sensor() if scenario.truth_noise else None
-    return initial_filter(scenario, *sensed(scenario, scenario.pose, first)).belief
+    ekf, _ = initial_filter(
+        scenario, *received(scenario, scenario.pose, first, run_stream(seed, CLUTTER_STREAM))
+    )
+    return ekf.belief
 
 
-def initial_filter(scenario: Scenario, seen: list[int], z: Array) -> SlamEKF:
-    """The filter at ``k = 0``: the scenario's ``[belief]`` exactly, or else the true pose
-    with ``pose_std`` and the landmarks ``seen`` added from their first observations ``z``."""
+def initial_filter(scenario: Scenario, sources: IntArray, z: Array) -> tuple[SlamEKF, StepAssociation]:
+    """The filter at ``k = 0`` and what became of its measurements: the scenario's
+    ``[belief]`` exactly (every measurement unused), or else the true pose with
+    ``pose_std`` and the landmarks of the measurements (``sources``, ``z``: :func:`received`)
+    added, as :func:`filtered` adds them."""
     if scenario.belief is not None:
-        return SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
+        ekf = SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
+        unused = np.full(sources.shape[0], DROPPED, dtype=np.int64)
+        return ekf, StepAssociation(0, z, sources, unused, np.zeros(0, dtype=np.int64))
     ekf = SlamEKF(
         Belief.for_robot(scenario.pose, np.diag(scenario.pose_std**2)),
         scenario.motion,
         scenario.sensor,
         scenario.filter,
     )
-    ekf.update_checked(seen, z)
-    return ekf
+    return ekf, filtered(ekf, 0, sources, z, scenario.association, scenario.num_landmarks)
 
 
 class RunNoise:
@@ -467,8 +569,10 @@ class ClosedLoop:
         self._noise = RunNoise(scenario, horizon, seed)
         self._no_noise = np.zeros(scenario.motion.noise_dim)
         self._truth = scenario.pose.copy()
+        self._clutter = run_stream(seed, CLUTTER_STREAM)
         with AtStep(0):
-            self._ekf = initial_filter(scenario, *sensed(scenario, self._truth, self._sensor_noise()))
+            self._ekf, first = initial_filter(scenario, *self._received())
+        self._measurements = [first]
         self._controls: list[Array] = []
         self._indices: list[int] = []
         self._seconds: list[float] = []
@@ -543,10 +647,13 @@ class ClosedLoop:
             previous, (self._truth, estimated) = self._truth, scenario.motion.step(poses, u, noise)
             with AtStep(k + 1):
                 self._ekf.predict_checked(u, estimated)
-                self._ekf.update_checked(*sensed(scenario, self._truth, self._sensor_noise()))
+                measured = filtered(
+                    self._ekf, k + 1, *self._received(), scenario.association, scenario.num_landmarks
+                )
         except BaseException as exc:
             self._ended = f"step {k + 1} failed: {exc}"
             raise
+        self._measurements.append(measured)
         self._controls.append(u)
         self._indices.append(index)
         self._seconds.append(float(seconds))
@@ -577,6 +684,8 @@ class ClosedLoop:
             series=MappingProxyType(collected(self._watching)),
             prior_std=self.scenario.prior_std,
             sample_time=sample_time_of(self.scenario.motion),
+            association=self.scenario.association.method,
+            measurements=tuple(self._measurements),
         )
 
     def _chosen(self, control: int | ArrayLike) -> tuple[int, Array]:
@@ -595,9 +704,11 @@ class ClosedLoop:
             raise ControlError(f"control {u.tolist()} is not in the control set {self.rows.where}")
         return row, u if row < 0 else controls[row]
 
-    def _sensor_noise(self) -> Array | None:
-        """The sensor noise of the next step, ``None`` when the truth is exact (then none is drawn)."""
-        return self._noise.sensor() if self.scenario.truth_noise else None
+    def _received(self) -> tuple[IntArray, Array]:
+        """What the filter receives at the true pose (:func:`received`), with the sensor
+        noise of the next step, none when the truth is exact (then none is drawn)."""
+        noise = self._noise.sensor() if self.scenario.truth_noise else None
+        return received(self.scenario, self._truth, noise, self._clutter)
 
     def _record(self) -> Step:
         """Show every observer the run at :attr:`k`."""
