@@ -46,8 +46,14 @@ def bailey_sensor() -> Any:
 def test_every_stream_was_run_through_bailey() -> None:
     assert sorted(BAILEY) == sorted(stream["name"] for stream in STREAMS["streams"])
     decisions = [d for scans in BAILEY.values() for scan in scans for d in scan["decisions"]]
-    # every branch of data_associate.m is reached: matches, new landmarks, drops
-    assert {"new", "dropped"} <= set(decisions) and any(isinstance(d, int) for d in decisions)
+    # every branch of data_associate.m is reached: matches, new landmarks, drops, and two
+    # measurements of one scan matched to one landmark (a batch update that stacks it twice)
+    assert {"new", "dropped"} <= set(decisions)
+    assert any(isinstance(d, int) for d in decisions)
+    matched = [
+        [d for d in scan["decisions"] if isinstance(d, int)] for scans in BAILEY.values() for scan in scans
+    ]
+    assert any(len(set(scan)) < len(scan) for scan in matched)
 
 
 @pytest.mark.parametrize("stream", STREAMS["streams"], ids=lambda s: s["name"])
