@@ -205,15 +205,15 @@ def test_a_recorded_run_replays_through_the_filter() -> None:
 
 
 def test_simulate_records_measurements_on_request(capsys) -> None:
-    path_free = ["simulate", WORLD, "--planner", "circular", "--steps", "3", "--json"]
-    assert main([*path_free, "--record-measurements"]) == 0
+    argv = ["simulate", WORLD, "--planner", "circular", "--steps", "3", "--json"]
+    assert main([*argv, "--record-measurements"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert [step["k"] for step in record["measurements"]] == [0, 1, 2, 3]
     for step in record["measurements"]:
         assert len(step["decisions"]) == len(step["z"]) == len(step["sources"])
-    assert main(path_free) == 0
+    assert main(argv) == 0
     assert "measurements" not in json.loads(capsys.readouterr().out)
-    assert main(path_free[:-1] + ["--record-measurements"]) == 2
+    assert main([*argv[:-1], "--record-measurements"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1
     assert "--record-measurements" in error[0]
