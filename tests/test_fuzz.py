@@ -34,6 +34,12 @@ import tomli_w
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from activeslam.association import (
+    DEFAULT_GATE_AUGMENT,
+    DEFAULT_GATE_PROBABILITY,
+    DEFAULT_GATE_REJECT,
+    METHODS,
+)
 from activeslam.cli import main
 from activeslam.ekf import UPDATES
 from activeslam.scenario import builtin_scenarios, load_scenario
@@ -242,6 +248,12 @@ def changes(before: dict[str, bytes], after: dict[str, bytes]) -> list[str]:
 
 SCENARIOS = {name: dict(load_scenario(name).document) for name in builtin_scenarios()}
 SCENARIO_COMMANDS = [("simulate", "--steps", "3"), ("plan", "--steps-left", "2")]
+ASSOCIATION_GATES = {
+    "gate_reject": DEFAULT_GATE_REJECT,
+    "gate_augment": DEFAULT_GATE_AUGMENT,
+    "gate_probability": DEFAULT_GATE_PROBABILITY,
+}
+"""Every field of ``[association]`` but its method, written out for the mutations to reach."""
 PLANNERS = [
     ("greedy",),
     ("circular",),
@@ -263,6 +275,12 @@ def scenario_case(draw: st.DrawFn) -> tuple[bytes, tuple[str, ...], bool]:
     if draw(st.booleans()):  # the filter's settings too, for the mutations to reach them
         settings = {"update": draw(st.sampled_from(UPDATES)), "iterations": draw(st.integers(1, 5))}
         document = {**document, "filter": settings}
+    if draw(st.booleans()):  # the association's settings and the sensor's clutter, likewise
+        association = {"method": draw(st.sampled_from(METHODS)), **ASSOCIATION_GATES}
+        sensor = dict(document["sensor"])
+        if "max_range" in sensor:  # false alarms need a range to be uniform in
+            sensor |= {"clutter_rate": draw(st.sampled_from([0.0, 0.5, 2.0])), "detection_probability": 0.9}
+        document = {**document, "association": association, "sensor": sensor}
     command, *steps = draw(st.sampled_from(SCENARIO_COMMANDS))
     planner, *options = draw(st.sampled_from(PLANNERS))
     return draw(file_bytes(document)), (command, "--planner", planner, *options, *steps), draw(st.booleans())
