@@ -222,3 +222,58 @@ def test_simulate_records_measurements_on_request(capsys) -> None:
 def test_every_method_is_a_setting() -> None:
     for method in METHODS:
         assert variant(association={"method": method}).association.method == method
+
+
+def brute_force_best(found: Any, cov: np.ndarray, noise: np.ndarray, probability: float) -> tuple[int, float]:
+    """The most pairings and their least joint NIS over every assignment of measurements to
+    distinct individually compatible landmarks (or none), the joint NIS from the full ``H``."""
+    from itertools import product
+
+    from scipy.stats import chi2
+
+    n, m = found.nis.shape
+    single = chi2.ppf(probability, 2)
+    best = (0, 0.0)
+    for choice in product(range(-1, m), repeat=n):
+        pairs = [(i, j) for i, j in enumerate(choice) if j >= 0]
+        if len({j for _, j in pairs}) < len(pairs) or any(found.nis[i, j] >= single for i, j in pairs):
+            continue
+        if not pairs:
+            continue
+        h = np.zeros((2 * len(pairs), cov.shape[0]))
+        for row, (_, j) in enumerate(pairs):
+            h[2 * row : 2 * row + 2, :3] = found.h_robot[j]
+            h[2 * row : 2 * row + 2, 3 + 2 * j : 5 + 2 * j] = found.h_landmark[j]
+        s = h @ cov @ h.T + np.kron(np.eye(len(pairs)), noise)
+        v = np.concatenate([found.v[i, j] for i, j in pairs])
+        nis = float(v @ np.linalg.solve(s, v))
+        if nis < chi2.ppf(probability, 2 * len(pairs)) and (
+            len(pairs) > best[0] or (len(pairs) == best[0] and nis < best[1])
+        ):
+            best = (len(pairs), nis)
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_jcbb_finds_the_best_hypothesis_that_brute_force_finds(seed: int) -> None:
+    """On small crowded scans (four measurements, four landmarks 0.5 m apart, one a false
+    alarm), the search's best hypothesis has the most jointly compatible pairings and their
+    least joint NIS, as enumerating every assignment with the full ``H P Hᵀ + R`` finds."""
+    from activeslam.association import JointCompatibility, innovations
+
+    rng = np.random.default_rng(seed)
+    sensor = get_sensor_model("range_bearing", noise_std=[0.1, 0.02])
+    landmarks = np.array([[8.0, 0.0], [8.0, 0.5], [8.5, 0.0], [8.5, 0.5]]) + rng.uniform(-0.1, 0.1, (4, 2))
+    mean = np.r_[0.0, 0.0, 0.0, landmarks.ravel()]
+    factor = rng.standard_normal((11, 11)) * 0.05
+    cov = factor @ factor.T + np.diag([1e-3, 1e-3, 1e-4, *[0.01] * 8])
+    truth = landmarks + rng.standard_normal((4, 2)) * 0.05
+    z = sensor.observe(np.zeros(3), truth[:3]) + rng.standard_normal((3, 2)) * [0.1, 0.02]
+    z = np.concatenate([z, [[8.2, 0.03]]])[rng.permutation(4)]
+    found = innovations(mean, cov, sensor, z)
+    search = JointCompatibility(found, cov, sensor.noise_cov, 0.99)
+    hypothesis = search.best()
+    pairings, nis = brute_force_best(found, cov, sensor.noise_cov, 0.99)
+    assert int(np.sum(hypothesis >= 0)) == pairings
+    assert pairings > 0
+    assert search.best_nis == pytest.approx(nis, rel=EXACT_TOLERANCE)

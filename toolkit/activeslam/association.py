@@ -163,63 +163,98 @@ class JointCompatibility:
     most pairings whose joint NIS passes the χ² gate, the least joint NIS among equals.
 
     The candidates of a measurement are the landmarks individually compatible with it (NIS
-    below the 2-dof quantile). The joint NIS of a hypothesis stacks its innovations and
-    ``H`` over the robot and its landmarks, with their covariance block of ``P``.
+    below the ``k``-dof quantile). The joint innovation covariance of a hypothesis has the
+    blocks ``H_a P_ab H_bᵀ`` (``+ R`` on the diagonal) of its landmarks ``a, b``, computed
+    once per pair of candidate landmarks; a pairing joins a hypothesis by the block inverse
+    (Schur complement) of that matrix, so a node of the search costs ``O(pairings²)``. The
+    bound: a measurement is left unpaired only if the measurements after it that have
+    candidates could still make more pairings than the best so far.
     """
 
     def __init__(self, found: Innovations, cov: Array, noise: Array, probability: float) -> None:
-        self.found, self.cov, self.noise = found, cov, noise
         n, k = found.v.shape[0], found.v.shape[2]
-        self.k = k
+        self.found, self.k = found, k
         self.limits = chi2.ppf(probability, df=k * np.arange(1, n + 1))
         self.candidates = [[int(j) for j in np.argsort(row) if row[j] < self.limits[0]] for row in found.nis]
+        used = sorted({j for row in self.candidates for j in row})
+        self.index = {j: a for a, j in enumerate(used)}
+        self.blocks = self._cross_blocks(used, cov, noise)
+        # pairable[i]: how many of the measurements i, i+1, … have a candidate
+        self.pairable = np.r_[np.cumsum([bool(c) for c in self.candidates][::-1])[::-1], 0].astype(int)
         self.best_pairs: tuple[tuple[int, int], ...] = ()
         self.best_nis = math.inf
 
-    def joint_nis(self, pairs: tuple[tuple[int, int], ...]) -> float:
-        """The joint NIS of the pairings ``pairs`` (measurement, slot)."""
-        found, k, count = self.found, self.k, len(pairs)
-        slots = [j for _, j in pairs]
-        states = np.r_[
-            np.arange(ROBOT_DIM),
-            (ROBOT_DIM + LANDMARK_DIM * np.repeat(slots, LANDMARK_DIM))
-            + np.tile(np.arange(LANDMARK_DIM), count),
-        ]
-        h = np.zeros((k * count, states.shape[0]))
-        for row, (_, j) in enumerate(pairs):
-            h[k * row : k * row + k, :ROBOT_DIM] = found.h_robot[j]
-            column = ROBOT_DIM + LANDMARK_DIM * row
-            h[k * row : k * row + k, column : column + LANDMARK_DIM] = found.h_landmark[j]
-        s = h @ self.cov[np.ix_(states, states)] @ h.T + np.kron(np.eye(count), self.noise)
-        v = np.concatenate([found.v[i, j] for i, j in pairs])
-        return float(v @ np.linalg.solve(s, v))
+    def _cross_blocks(self, used: list[int], cov: Array, noise: Array) -> Array:
+        """``(c, c, k, k)``: ``H_a P_ab H_bᵀ`` for the candidate landmarks ``a, b``, ``R`` added
+        on the diagonal (``S_a``)."""
+        found, c = self.found, len(used)
+        if c == 0:
+            return np.zeros((0, 0, self.k, self.k))
+        slots = np.asarray(used)
+        states = np.concatenate(
+            [
+                np.broadcast_to(np.arange(ROBOT_DIM), (c, ROBOT_DIM)),
+                ROBOT_DIM + LANDMARK_DIM * slots[:, None] + [0, 1],
+            ],
+            axis=1,
+        )  # (c, 5)
+        h = np.concatenate([found.h_robot[slots], found.h_landmark[slots]], axis=-1)  # (c, k, 5)
+        p = cov[states[:, None, :, None], states[None, :, None, :]]  # (c, c, 5, 5)
+        blocks = np.einsum("aki,abij,blj->abkl", h, p, h)
+        blocks[np.arange(c), np.arange(c)] += noise
+        return np.asarray(blocks)
 
     def best(self) -> IntArray:
         """The best hypothesis: per measurement its slot, or ``-1`` if unpaired."""
-        self._search(0, ())
+        self._search(0, (), np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0)
         hypothesis = np.full(self.found.v.shape[0], -1, dtype=np.int64)
         for i, j in self.best_pairs:
             hypothesis[i] = j
         return hypothesis
 
-    def _search(self, i: int, pairs: tuple[tuple[int, int], ...]) -> None:
-        n = len(self.candidates)
-        if i == n:
-            nis = self.joint_nis(pairs) if pairs else 0.0
+    def _search(
+        self,
+        i: int,
+        pairs: tuple[tuple[int, int], ...],
+        s_inverse: Array,
+        v: Array,
+        s_inverse_v: Array,
+        nis: float,
+    ) -> None:
+        """Extend the hypothesis ``pairs`` (joint ``S⁻¹``, innovation ``v``, ``S⁻¹ v`` and NIS)
+        over the measurements from ``i`` on."""
+        if i == len(self.candidates):
             if len(pairs) > len(self.best_pairs) or (
                 len(pairs) == len(self.best_pairs) and nis < self.best_nis
             ):
                 self.best_pairs, self.best_nis = pairs, nis
             return
         used = {j for _, j in pairs}
+        mine = [self.index[j] for _, j in pairs]
         for j in self.candidates[i]:
             if j in used:
                 continue
-            extended = (*pairs, (i, j))
-            if self.joint_nis(extended) < self.limits[len(extended) - 1]:
-                self._search(i + 1, extended)
-        if len(pairs) + n - i - 1 >= len(self.best_pairs):  # the bound: can skipping i still win?
-            self._search(i + 1, pairs)
+            a = self.index[j]
+            cross = self.blocks[mine, a].reshape(-1, self.k)  # (2·pairings, k): S's new columns
+            w = self.found.v[i, j]
+            projected = s_inverse @ cross
+            schur = self.blocks[a, a] - cross.T @ projected
+            innovation = w - cross.T @ s_inverse_v
+            try:
+                gain = np.linalg.solve(schur, innovation)
+            except np.linalg.LinAlgError:
+                continue
+            joint = nis + float(innovation @ gain)
+            if not joint < self.limits[len(pairs)]:
+                continue
+            schur_inverse = np.linalg.inv(schur)
+            top = s_inverse + projected @ schur_inverse @ projected.T
+            side = -projected @ schur_inverse
+            extended = np.block([[top, side], [side.T, schur_inverse]])
+            joined_v = np.concatenate([v, w])
+            self._search(i + 1, (*pairs, (i, j)), extended, joined_v, extended @ joined_v, joint)
+        if len(pairs) + self.pairable[i + 1] > len(self.best_pairs):  # the bound
+            self._search(i + 1, pairs, s_inverse, v, s_inverse_v, nis)
 
 
 def associate(
