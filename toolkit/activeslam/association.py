@@ -13,8 +13,9 @@ landmark it matches (a slot of the state), ``NEW`` (a landmark joins the state) 
   alone, against the prediction, so two may match one landmark;
 - ``jcbb``: joint compatibility branch and bound (Neira and Tardós, 2001): the largest set
   of pairings, each landmark at most once, whose joint NIS is below the χ² quantile at
-  ``gate_probability`` (ties: the least joint NIS); a measurement left unpaired is new or
-  dropped by ``gate_augment`` as for ``nearest``.
+  ``gate_probability`` (between sets of that size that the search compares, the least
+  joint NIS); a measurement left unpaired is new or dropped by ``gate_augment`` as for
+  ``nearest``.
 
 Both read the prediction and its Jacobians from the sensor model itself
 (:meth:`~activeslam.models.SensorModel.observe`, ``jacobians``, ``residual``): one
@@ -160,7 +161,9 @@ def unpaired(found: Innovations, gate_augment: float, rows: IntArray) -> IntArra
 class JointCompatibility:
     """Joint compatibility branch and bound (Neira and Tardós, 2001) over one step's
     measurements: :meth:`best` is the hypothesis (a slot or ``-1`` per measurement) of the
-    most pairings whose joint NIS passes the χ² gate, the least joint NIS among equals.
+    most pairings whose joint NIS passes the χ² gate and, of those of that size the search
+    reaches, the least joint NIS (the bound is Neira and Tardós's strict one: a branch that
+    can only equal the best so far is not searched).
 
     The candidates of a measurement are the landmarks individually compatible with it (NIS
     below the ``k``-dof quantile). The joint innovation covariance of a hypothesis has the
