@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 import textwrap
 
 import pluggy
@@ -15,6 +16,7 @@ from activeslam import (
     get_plugin_manager,
     hookimpl,
 )
+from activeslam.errors import SearchTooLargeError
 from activeslam.registry import BUILT_IN, DEFAULT_PLUGINS
 
 FAKE_PLUGIN = textwrap.dedent(
@@ -133,3 +135,18 @@ def test_specs_validate_themselves(name, description, message):
 
     with pytest.raises(ValueError, match=message):
         PlannerSpec(name, Circular, description)
+
+
+@pytest.mark.parametrize(
+    "error",
+    [
+        UnknownComponentError("planner", "nope", ["greedy", "nstep"]),
+        SearchTooLargeError(10**9, 10**6, 7, 11),
+    ],
+)
+def test_errors_with_fields_cross_a_process_pool(error):
+    """A worker's error is pickled back to the parent: it must come back whole."""
+    again = pickle.loads(pickle.dumps(error))
+    assert type(again) is type(error)
+    assert str(again) == str(error)
+    assert vars(again) == vars(error)

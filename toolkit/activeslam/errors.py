@@ -38,6 +38,10 @@ class UnknownComponentError(ConfigurationError, LookupError):
         self.name = name
         self.known = sorted(known)
 
+    def __reduce__(self) -> tuple[type, tuple[str, str, list[str]]]:
+        """Rebuilt from its fields, so that it crosses a process pool."""
+        return type(self), (self.kind, self.name, self.known)
+
 
 class SearchTooLargeError(ConfigurationError):
     """An exhaustive search would evaluate more tree nodes than its ``max_nodes`` allows.
@@ -53,6 +57,12 @@ class SearchTooLargeError(ConfigurationError):
         )
         self.nodes = nodes
         self.max_nodes = max_nodes
+        self.controls = controls
+        self.horizon = horizon
+
+    def __reduce__(self) -> tuple[type, tuple[int, int, int, int]]:
+        """Rebuilt from its fields, so that it crosses a process pool."""
+        return type(self), (self.nodes, self.max_nodes, self.controls, self.horizon)
 
 
 class SweepError(ConfigurationError):
