@@ -73,15 +73,19 @@ def test_known_association_and_no_clutter_written_out_change_nothing() -> None:
         k: v for k, v in same.to_dict().items() if k not in timing
     }
     assert "association" not in plain.to_dict()
+    assert plain.measurements == ()  # kept under known association only on request
 
 
 def test_clutter_and_misses_draw_from_their_own_stream() -> None:
     """Under ``known`` association with clutter and misses, every landmark measurement
     that is received is the one the run without them received (the sensor noise is
     untouched), and the false alarms lie within the sensor's range and view."""
-    plain = simulate(load_scenario(WORLD), get_planner("circular"), steps=25, seed=5)
+    plain = simulate(
+        load_scenario(WORLD), get_planner("circular"), steps=25, seed=5, record_measurements=True
+    )
     cluttered = variant(sensor={"clutter_rate": 2.0, "detection_probability": 0.7})
-    run = simulate(cluttered, get_planner("circular"), steps=25, seed=5)
+    run = simulate(cluttered, get_planner("circular"), steps=25, seed=5, record_measurements=True)
+    assert len(run.measurements) == len(plain.measurements) == 26
     sensor, alarms, missed = cluttered.sensor, 0, 0
     for mine, theirs in zip(run.measurements, plain.measurements, strict=True):
         real = mine.sources >= 0
@@ -277,3 +281,29 @@ def test_jcbb_finds_the_best_hypothesis_that_brute_force_finds(seed: int) -> Non
     assert int(np.sum(hypothesis >= 0)) == pairings
     assert pairings > 0
     assert search.best_nis == pytest.approx(nis, rel=EXACT_TOLERANCE)
+
+
+@pytest.mark.parametrize(
+    ("z", "decisions", "new_ids", "named"),
+    [
+        ([[10.0, 0.0]], [5], [], "decisions"),
+        ([[10.0, 0.0]], [-3], [], "decisions"),
+        ([[10.0, 0.0]], [0.5], [], "decisions"),
+        ([[10.0, 0.0]], [0, 1], [], "decisions"),
+        ([[10.0, 0.0]], [NEW], [], "new_ids"),
+        ([[10.0, 0.0]], [NEW], [1], "new_ids"),
+        ([[10.0, 0.0]], [NEW], [-2], "new_ids"),
+        ([[10.0, 0.0], [9.0, 0.1]], [NEW, NEW], [7, 7], "new_ids"),
+        ([[10.0, float("nan")]], [DROPPED], [], "z"),
+        ([10.0, 0.0], [DROPPED], [], "z"),
+    ],
+)
+def test_a_bad_association_handed_to_the_filter_is_refused_and_changes_nothing(z, decisions, new_ids, named):
+    from activeslam.errors import ObservationError
+
+    belief, sensor, _ = two_close_landmarks()
+    ekf = SlamEKF(belief, load_scenario(WORLD).motion, sensor)
+    before = ekf.belief
+    with pytest.raises(ObservationError, match=named):
+        ekf.update_associated(z, decisions, new_ids)
+    assert ekf.belief is before

@@ -225,7 +225,9 @@ def command_simulate(args: argparse.Namespace, registry: Registry) -> int:
     observers: list[Observer] = []
     if args.regret_horizon is not None:
         observers.append(RegretRecorder(args.regret_horizon))
-    scenario, run = _simulated(args, registry, observers=observers)
+    scenario, run = _simulated(
+        args, registry, observers=observers, record_measurements=args.record_measurements or None
+    )
     if args.plot:
         from .plot import run_figure, save_figure
 

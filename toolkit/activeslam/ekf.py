@@ -22,7 +22,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
-from .association import NEW, AssociationSettings, associate
+from .association import DROPPED, NEW, AssociationSettings, associate
 from .belief import Belief
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import LANDMARK_DIM, ROBOT_DIM, Array, IntArray, MotionModel, SensorModel, wrap_angle
@@ -412,14 +412,25 @@ class SlamEKF:
             lambda: f"landmarks {list(ids)}",
         )
 
-    def associate(self, z: Array, settings: AssociationSettings) -> IntArray:
+    def associate(self, z: ArrayLike, settings: AssociationSettings) -> IntArray:
         """The decision for each of the unlabelled measurements ``z`` (``(n, obs_dim)``, in
         the order received) at the current estimate (:func:`~activeslam.association.associate`):
         the slot of the landmark it matches, :data:`~activeslam.association.NEW` or
-        :data:`~activeslam.association.DROPPED`. Changes nothing."""
-        return associate(self._mean, self._cov, self.sensor, z, settings)
+        :data:`~activeslam.association.DROPPED`. Changes nothing.
 
-    def update_associated(self, z: Array, decisions: IntArray, new_ids: Sequence[int]) -> None:
+        Raises
+        ------
+        ObservationError
+            If ``z`` is not a finite ``(n, obs_dim)`` array.
+        ConfigurationError
+            If ``settings`` is no :class:`~activeslam.association.AssociationSettings` of
+            ``nearest`` or ``jcbb``.
+        """
+        if not isinstance(settings, AssociationSettings):
+            raise ConfigurationError(f"settings must be AssociationSettings, got {settings!r}")
+        return associate(self._mean, self._cov, self.sensor, self._measurements(z), settings)
+
+    def update_associated(self, z: ArrayLike, decisions: ArrayLike, new_ids: Sequence[int]) -> None:
         """The update with unlabelled measurements ``z`` as :meth:`associate` decided: the
         matched ones correct the estimate in one stacked update (a landmark may be matched
         twice), in the order received; the new ones then join the state in that order, as
@@ -427,17 +438,61 @@ class SlamEKF:
 
         Raises
         ------
+        ObservationError
+            If ``z`` is not a finite ``(n, obs_dim)`` array, ``decisions`` not one slot of
+            the state, ``NEW`` or ``DROPPED`` per measurement, or ``new_ids`` not one
+            distinct non-negative id per ``NEW`` that the state does not hold; the filter
+            is unchanged.
         FilterError
             If the new estimate would be invalid; the filter is unchanged.
         """
+        z = self._measurements(z)
+        decisions = self._decisions(decisions, z.shape[0])
+        fresh = [i for i in new_ids if isinstance(i, int | np.integer) and not isinstance(i, bool) and i >= 0]
+        count = int(np.count_nonzero(decisions == NEW))
+        if (
+            len(fresh) != len(new_ids)
+            or len(fresh) != count
+            or len(set(fresh)) != count
+            or any(int(i) in self._slots for i in fresh)
+        ):
+            raise ObservationError(
+                f"new_ids must be {count} distinct non-negative ids that the state does not hold, got "
+                f"{list(new_ids)!r}"
+            )
         matched = np.flatnonzero(decisions >= 0)
         self._apply(
             decisions[matched].tolist(),
             z[matched],
-            list(new_ids),
+            [int(i) for i in fresh],
             z[decisions == NEW],
             lambda: f"{matched.shape[0]} matched and {len(new_ids)} new measurements",
         )
+
+    def _measurements(self, z: ArrayLike) -> Array:
+        """``z`` as a finite ``(n, obs_dim)`` float array, or :class:`ObservationError`."""
+        k = self.sensor.obs_dim
+        try:
+            array = real_array("z", z, (None, k))
+        except ConfigurationError as exc:
+            raise ObservationError(f"measurements: {exc}") from None
+        return array
+
+    def _decisions(self, decisions: ArrayLike, count: int) -> IntArray:
+        """``decisions`` as ``count`` integers, each a slot of the state, ``NEW`` or
+        ``DROPPED``, or :class:`ObservationError`."""
+        array = np.asarray(decisions)
+        slots = len(self._landmark_ids)
+        if (
+            array.shape != (count,)
+            or array.dtype.kind not in "iu"
+            or np.any((array < DROPPED) | (array >= slots))
+        ):
+            raise ObservationError(
+                f"decisions must be {count} integers, each a slot 0 to {slots - 1}, NEW ({NEW}) or "
+                f"DROPPED ({DROPPED}), got {decisions!r}"
+            )
+        return array.astype(np.int64)
 
     def _apply(
         self, slots: list[int], z_known: Array, new_ids: list[int], z_new: Array, what: Callable[[], str]

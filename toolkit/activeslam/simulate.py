@@ -83,7 +83,9 @@ class Run:
     """The scenario's ``[association] method``."""
     measurements: tuple[StepAssociation, ...] = ()
     """Every step's measurements as the filter received them, their sources and the
-    filter's decisions (:class:`~activeslam.association.StepAssociation`), ``k = 0 … N``."""
+    filter's decisions (:class:`~activeslam.association.StepAssociation`), ``k = 0 … N``:
+    recorded under an association other than ``known``, and on request
+    (``record_measurements``) under ``known``; else empty."""
 
     @property
     def true_poses(self) -> Array:
@@ -354,10 +356,16 @@ def received(
 
 
 def filtered(
-    ekf: SlamEKF, k: int, sources: IntArray, z: Array, settings: AssociationSettings, landmarks: int
-) -> StepAssociation:
+    ekf: SlamEKF,
+    k: int,
+    sources: IntArray,
+    z: Array,
+    settings: AssociationSettings,
+    landmarks: int,
+    record: bool = True,
+) -> StepAssociation | None:
     """Update ``ekf`` with step ``k``'s measurements (:func:`received`) as ``settings``
-    say, and what became of each.
+    say, and what became of each (under ``known`` only with ``record``, else ``None``).
 
     ``known``: the landmarks' own measurements by their ids, false alarms dropped. Else the
     filter associates (:meth:`SlamEKF.associate`) without the sources; they only name the
@@ -370,6 +378,8 @@ def filtered(
         real = sources >= 0
         ids = sources[real].tolist()
         ekf.update_checked(ids, z if real.all() else z[real])
+        if not record:
+            return None
         known = set(mapped)
         created = np.array([i for i in ids if i not in known], dtype=np.int64)
         return StepAssociation(k, z, sources, np.where(real, sources, DROPPED), created)
@@ -396,11 +406,13 @@ def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
     return ekf.belief
 
 
-def initial_filter(scenario: Scenario, sources: IntArray, z: Array) -> tuple[SlamEKF, StepAssociation]:
-    """The filter at ``k = 0`` and what became of its measurements: the scenario's
-    ``[belief]`` exactly (every measurement unused), or else the true pose with
-    ``pose_std`` and the landmarks of the measurements (``sources``, ``z``: :func:`received`)
-    added, as :func:`filtered` adds them."""
+def initial_filter(
+    scenario: Scenario, sources: IntArray, z: Array, record: bool = True
+) -> tuple[SlamEKF, StepAssociation | None]:
+    """The filter at ``k = 0`` and what became of its measurements (as :func:`filtered`
+    records it): the scenario's ``[belief]`` exactly (every measurement unused), or else
+    the true pose with ``pose_std`` and the landmarks of the measurements (``sources``,
+    ``z``: :func:`received`) added, as :func:`filtered` adds them."""
     if scenario.belief is not None:
         ekf = SlamEKF(scenario.belief, scenario.motion, scenario.sensor, scenario.filter)
         unused = np.full(sources.shape[0], DROPPED, dtype=np.int64)
@@ -411,7 +423,7 @@ def initial_filter(scenario: Scenario, sources: IntArray, z: Array) -> tuple[Sla
         scenario.sensor,
         scenario.filter,
     )
-    return ekf, filtered(ekf, 0, sources, z, scenario.association, scenario.num_landmarks)
+    return ekf, filtered(ekf, 0, sources, z, scenario.association, scenario.num_landmarks, record)
 
 
 class RunNoise:
@@ -529,6 +541,10 @@ class ClosedLoop:
         The planner that chooses the controls: the loop keeps a private copy, started for
         the run as :func:`simulate` starts it, at :attr:`planner` (``None``: the controls
         come from outside, and the run's ``planner`` is ``"none"``).
+    record_measurements
+        Keep every step's measurements and decisions (:attr:`Run.measurements`); by
+        default (``None``) under an association other than ``known`` only, which the
+        association counts are made from.
 
     Raises
     ------
@@ -548,6 +564,7 @@ class ClosedLoop:
         seed: int = 0,
         observers: Sequence[Observer] = (),
         planner: Planner | None = None,
+        record_measurements: bool | None = None,
     ) -> None:
         if planner is not None:
             checked_planner(planner)
@@ -557,6 +574,10 @@ class ClosedLoop:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
         self.scenario, self.problem, self.steps, self.seed = scenario, scenario.problem, horizon, seed
+        self.records_measurements = (
+            not scenario.association.known if record_measurements is None else bool(record_measurements)
+        )
+        """Whether the run keeps every step's measurements (:attr:`Run.measurements`)."""
         self._watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
         self.planner = None if planner is None else copy.deepcopy(planner)
         """The run's private copy of the planner, started for the run (``None``: none)."""
@@ -571,8 +592,8 @@ class ClosedLoop:
         self._truth = scenario.pose.copy()
         self._clutter = run_stream(seed, CLUTTER_STREAM)
         with AtStep(0):
-            self._ekf, first = initial_filter(scenario, *self._received())
-        self._measurements = [first]
+            self._ekf, first = initial_filter(scenario, *self._received(), record=self.records_measurements)
+        self._measurements = [] if first is None else [first]
         self._controls: list[Array] = []
         self._indices: list[int] = []
         self._seconds: list[float] = []
@@ -648,12 +669,18 @@ class ClosedLoop:
             with AtStep(k + 1):
                 self._ekf.predict_checked(u, estimated)
                 measured = filtered(
-                    self._ekf, k + 1, *self._received(), scenario.association, scenario.num_landmarks
+                    self._ekf,
+                    k + 1,
+                    *self._received(),
+                    scenario.association,
+                    scenario.num_landmarks,
+                    self.records_measurements,
                 )
         except BaseException as exc:
             self._ended = f"step {k + 1} failed: {exc}"
             raise
-        self._measurements.append(measured)
+        if measured is not None:
+            self._measurements.append(measured)
         self._controls.append(u)
         self._indices.append(index)
         self._seconds.append(float(seconds))
@@ -726,6 +753,7 @@ def simulate(
     seed: int = 0,
     progress: bool = False,
     observers: Sequence[Observer] = (),
+    record_measurements: bool | None = None,
 ) -> Run:
     """Run ``planner`` in closed loop on ``scenario`` for ``steps`` (default: the scenario's).
 
@@ -754,6 +782,9 @@ def simulate(
         ``OnStep(callback)``, called with the belief at every ``k = 0 … N``, or
         :class:`~activeslam.lookahead_value.RegretRecorder`, greedy's regret at every
         decision. What they record is in :attr:`Run.series` by name.
+    record_measurements
+        Keep every step's measurements and the filter's decisions in
+        :attr:`Run.measurements` (by default only under an association other than ``known``).
 
     Returns
     -------
@@ -771,7 +802,14 @@ def simulate(
         If a filter step would leave an invalid estimate; the message names the step ``k``
         it would have produced.
     """
-    loop = ClosedLoop(scenario, steps=steps, seed=seed, observers=observers, planner=checked_planner(planner))
+    loop = ClosedLoop(
+        scenario,
+        steps=steps,
+        seed=seed,
+        observers=observers,
+        planner=checked_planner(planner),
+        record_measurements=record_measurements,
+    )
     chooser, problem, name = loop.planner, loop.problem, loop.planner_name
     assert chooser is not None
     for _ in tqdm(
