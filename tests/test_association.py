@@ -307,3 +307,10 @@ def test_a_bad_association_handed_to_the_filter_is_refused_and_changes_nothing(z
     with pytest.raises(ObservationError, match=named):
         ekf.update_associated(z, decisions, new_ids)
     assert ekf.belief is before
+
+
+def test_the_gymnasium_environment_refuses_an_unknown_association() -> None:
+    from activeslam.env import ActiveSlamEnv
+
+    with pytest.raises(ConfigurationError, match=r"\[association\] method = 'known', got 'nearest'"):
+        ActiveSlamEnv(variant(association={"method": "nearest"}))

@@ -175,6 +175,13 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
     registry
         Where scenario models and objectives are looked up (default: the default registry).
 
+    Raises
+    ------
+    ConfigurationError
+        If the scenario associates measurements itself (``[association] method`` other
+        than ``known``): the observation holds each landmark at its id, and a map with
+        spurious landmarks has more than the world's.
+
     Notes
     -----
     **Action**: :func:`action_space`. **Observation**: :func:`observation_space`.
@@ -212,6 +219,11 @@ class ActiveSlamEnv(gymnasium.Env[dict[str, Any], Any]):
         self.scenario = (
             scenario if isinstance(scenario, Scenario) else load_scenario(scenario, registry=self.registry)
         )
+        if not self.scenario.association.known:
+            raise ConfigurationError(
+                "scenario: the observation holds each landmark at its own id, which needs [association] "
+                f"method = 'known', got {self.scenario.association.method!r}"
+            )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigurationError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
         self.steps = self.scenario.steps if steps is None else integer("steps", steps, minimum=1)
