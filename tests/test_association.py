@@ -314,3 +314,9 @@ def test_the_gymnasium_environment_refuses_an_unknown_association() -> None:
 
     with pytest.raises(ConfigurationError, match=r"\[association\] method = 'known', got 'nearest'"):
         ActiveSlamEnv(variant(association={"method": "nearest"}))
+
+
+def test_false_alarms_need_a_range_even_when_asked_for_directly() -> None:
+    sensor = get_sensor_model("range_bearing")
+    with pytest.raises(ConfigurationError, match="need max_range"):
+        sensor.false_alarms(np.random.default_rng(0), 2)

@@ -274,7 +274,8 @@ class RangeBearing(Configurable):
     def false_alarms(self, rng: np.random.Generator, count: int) -> Array:
         """``(count, 2)`` false alarms: range uniform from ``min_range`` (or 0) to
         ``max_range``, bearing uniform over the field of view (all around when unset)."""
-        assert self.max_range is not None  # clutter_rate > 0 needs it (checked when built)
+        if self.max_range is None:
+            raise ConfigurationError("false alarms need max_range: they are uniform within it")
         half = math.pi if self.field_of_view is None else 0.5 * self.field_of_view
         draws = rng.random((count, 2))
         nearest = 0.0 if self.min_range is None else self.min_range
