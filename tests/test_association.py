@@ -320,3 +320,34 @@ def test_false_alarms_need_a_range_even_when_asked_for_directly() -> None:
     sensor = get_sensor_model("range_bearing")
     with pytest.raises(ConfigurationError, match="need max_range"):
         sensor.false_alarms(np.random.default_rng(0), 2)
+
+
+def test_jcbbs_joint_nis_stays_exact_over_many_pairings() -> None:
+    """A scan of about 30 landmarks of a correlated map: the joint NIS the search carries
+    for its best hypothesis (its Cholesky factor bordered once per pairing) is the one of
+    the full ``H P Hᵀ + R`` of those pairings."""
+    from activeslam.association import JointCompatibility, innovations
+
+    rng = np.random.default_rng(7)
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10)), axis=-1).reshape(-1, 2) * 4.0
+    truth = grid + rng.uniform(-1.0, 1.0, grid.shape)
+    pose = np.array([18.5, 18.5, 0.4])
+    n = 3 + 2 * truth.shape[0]
+    factor = rng.standard_normal((n, n)) * 0.02 / np.sqrt(n)
+    cov = factor @ factor.T + np.diag(np.r_[0.05, 0.05, 0.002, np.full(n - 3, 0.04)])
+    mean = np.r_[pose, truth.ravel()] + rng.multivariate_normal(np.zeros(n), cov)
+    sensor = get_sensor_model("range_bearing", noise_std=[0.1, 0.0175], max_range=20.0, field_of_view=np.pi)
+    seen = np.flatnonzero(sensor.visible(pose, truth))
+    z = sensor.observe(pose, truth[seen]) + rng.standard_normal((seen.shape[0], 2)) * [0.1, 0.0175]
+    found = innovations(mean, cov, sensor, z)
+    search = JointCompatibility(found, cov, sensor.noise_cov, 0.99)
+    search.best()
+    pairs = search.best_pairs
+    assert len(pairs) >= 25
+    h = np.zeros((2 * len(pairs), n))
+    for row, (_, j) in enumerate(pairs):
+        h[2 * row : 2 * row + 2, :3] = found.h_robot[j]
+        h[2 * row : 2 * row + 2, 3 + 2 * j : 5 + 2 * j] = found.h_landmark[j]
+    s = h @ cov @ h.T + np.kron(np.eye(len(pairs)), sensor.noise_cov)
+    v = np.concatenate([found.v[i, j] for i, j in pairs])
+    assert search.best_nis == pytest.approx(float(v @ np.linalg.solve(s, v)), rel=EXACT_TOLERANCE)

@@ -13,9 +13,8 @@ landmark it matches (a slot of the state), ``NEW`` (a landmark joins the state) 
   alone, against the prediction, so two may match one landmark;
 - ``jcbb``: joint compatibility branch and bound (Neira and Tardós, 2001): the largest set
   of pairings, each landmark at most once, whose joint NIS is below the χ² quantile at
-  ``gate_probability`` (between sets of that size that the search compares, the least
-  joint NIS); a measurement left unpaired is new or dropped by ``gate_augment`` as for
-  ``nearest``.
+  ``gate_probability`` (of those its search compares, the least joint NIS); a measurement
+  left unpaired is new or dropped by ``gate_augment`` as for ``nearest``.
 
 Both read the prediction and its Jacobians from the sensor model itself
 (:meth:`~activeslam.models.SensorModel.observe`, ``jacobians``, ``residual``): one
@@ -28,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.stats import chi2
 
 from .errors import ConfigurationError
@@ -161,17 +161,20 @@ def unpaired(found: Innovations, gate_augment: float, rows: IntArray) -> IntArra
 class JointCompatibility:
     """Joint compatibility branch and bound (Neira and Tardós, 2001) over one step's
     measurements: :meth:`best` is the hypothesis (a slot or ``-1`` per measurement) of the
-    most pairings whose joint NIS passes the χ² gate and, of those of that size the search
-    reaches, the least joint NIS (the bound is Neira and Tardós's strict one: a branch that
-    can only equal the best so far is not searched).
+    most pairings whose joint NIS passes the χ² gate and, of those the search compares, the
+    least joint NIS.
 
     The candidates of a measurement are the landmarks individually compatible with it (NIS
     below the ``k``-dof quantile). The joint innovation covariance of a hypothesis has the
     blocks ``H_a P_ab H_bᵀ`` (``+ R`` on the diagonal) of its landmarks ``a, b``, computed
-    once per pair of candidate landmarks; a pairing joins a hypothesis by the block inverse
-    (Schur complement) of that matrix, so a node of the search costs ``O(pairings²)``. The
-    bound: a measurement is left unpaired only if the measurements after it that have
-    candidates could still make more pairings than the best so far.
+    once per pair of candidate landmarks; a pairing joins a hypothesis by bordering the
+    Cholesky factor of that matrix (its Schur complement), so a node of the search costs
+    ``O(pairings²)``. The
+    bounds: a measurement is left unpaired only if the measurements after it that have
+    candidates could still make more pairings than the best so far (Neira and Tardós's
+    bound, strict: a branch that could only equal the best is not searched, so that among
+    hypotheses of the most pairings the least joint NIS is of those the search reaches); a
+    pairing is searched only if its branch could beat the best (:meth:`_better`).
     """
 
     def __init__(self, found: Innovations, cov: Array, noise: Array, probability: float) -> None:
@@ -209,55 +212,57 @@ class JointCompatibility:
 
     def best(self) -> IntArray:
         """The best hypothesis: per measurement its slot, or ``-1`` if unpaired."""
-        self._search(0, (), np.zeros((0, 0)), np.zeros(0), np.zeros(0), 0.0)
+        self._search(0, (), np.zeros((0, 0)), np.zeros(0), 0.0)
         hypothesis = np.full(self.found.v.shape[0], -1, dtype=np.int64)
         for i, j in self.best_pairs:
             hypothesis[i] = j
         return hypothesis
 
     def _search(
-        self,
-        i: int,
-        pairs: tuple[tuple[int, int], ...],
-        s_inverse: Array,
-        v: Array,
-        s_inverse_v: Array,
-        nis: float,
+        self, i: int, pairs: tuple[tuple[int, int], ...], factor: Array, white: Array, nis: float
     ) -> None:
-        """Extend the hypothesis ``pairs`` (joint ``S⁻¹``, innovation ``v``, ``S⁻¹ v`` and NIS)
-        over the measurements from ``i`` on."""
+        """Extend the hypothesis ``pairs`` over the measurements from ``i`` on: ``factor`` is
+        the lower Cholesky factor ``L`` of its joint ``S``, ``white`` its innovation whitened
+        (``L⁻¹ v``), ``nis`` = ``|L⁻¹ v|²``. A pairing joins by bordering ``L`` (``B = L⁻¹ C``
+        and the factor of the Schur complement ``D − BᵀB``): stable however many join."""
         if i == len(self.candidates):
-            if len(pairs) > len(self.best_pairs) or (
-                len(pairs) == len(self.best_pairs) and nis < self.best_nis
-            ):
+            if self._better(len(pairs), nis):
                 self.best_pairs, self.best_nis = pairs, nis
             return
         used = {j for _, j in pairs}
         mine = [self.index[j] for _, j in pairs]
+        reachable = len(pairs) + 1 + self.pairable[i + 1]  # pairings a branch pairing i can reach
+        k = self.k
         for j in self.candidates[i]:
-            if j in used:
+            if j in used or not self._better(reachable, nis):
                 continue
             a = self.index[j]
-            cross = self.blocks[mine, a].reshape(-1, self.k)  # (2·pairings, k): S's new columns
-            w = self.found.v[i, j]
-            projected = s_inverse @ cross
-            schur = self.blocks[a, a] - cross.T @ projected
-            innovation = w - cross.T @ s_inverse_v
+            cross = self.blocks[mine, a].reshape(-1, k)  # (k·pairings, k): S's new columns
+            border = solve_triangular(factor, cross, lower=True) if mine else np.zeros((0, k))
             try:
-                gain = np.linalg.solve(schur, innovation)
-            except np.linalg.LinAlgError:
+                corner = np.linalg.cholesky(self.blocks[a, a] - border.T @ border)
+            except np.linalg.LinAlgError:  # not positive definite: no joint covariance
                 continue
-            joint = nis + float(innovation @ gain)
-            if not joint < self.limits[len(pairs)]:
+            whitened = solve_triangular(corner, self.found.v[i, j] - border.T @ white, lower=True)
+            joint = nis + float(whitened @ whitened)
+            if not joint < self.limits[len(pairs)] or not self._better(reachable, joint):
                 continue
-            schur_inverse = np.linalg.inv(schur)
-            top = s_inverse + projected @ schur_inverse @ projected.T
-            side = -projected @ schur_inverse
-            extended = np.block([[top, side], [side.T, schur_inverse]])
-            joined_v = np.concatenate([v, w])
-            self._search(i + 1, (*pairs, (i, j)), extended, joined_v, extended @ joined_v, joint)
-        if len(pairs) + self.pairable[i + 1] > len(self.best_pairs):  # the bound
-            self._search(i + 1, pairs, s_inverse, v, s_inverse_v, nis)
+            n = factor.shape[0]
+            extended = np.zeros((n + k, n + k))
+            extended[:n, :n] = factor
+            extended[n:, :n] = border.T
+            extended[n:, n:] = corner
+            self._search(i + 1, (*pairs, (i, j)), extended, np.concatenate([white, whitened]), joint)
+        if len(pairs) + self.pairable[i + 1] > len(self.best_pairs):  # Neira and Tardós's bound
+            self._search(i + 1, pairs, factor, white, nis)
+
+    def _better(self, pairings: int, nis: float) -> bool:
+        """Whether a hypothesis of ``pairings`` pairings and joint NIS ``nis`` beats the best
+        so far: more pairings, or as many and a smaller NIS. A pairing whose branch cannot
+        (its most pairings and least NIS: a joint NIS only grows as pairings join) is not
+        searched."""
+        best = len(self.best_pairs)
+        return pairings > best or (pairings == best and nis < self.best_nis)
 
 
 def associate(
