@@ -1,4 +1,5 @@
-"""Built-in models: the unicycle of eq. (18), odometry increments and the range-bearing sensor (20)."""
+"""Built-in models: the unicycle of eq. (18), odometry increments, Bailey and Nieto's steered
+bicycle and the range-bearing sensor (20)."""
 
 from __future__ import annotations
 
@@ -160,6 +161,143 @@ class Odometry(Configurable):
         return f1, f2
 
 
+MAX_SUBSTEPS = 1000
+"""Most control intervals in one step of the bicycle (its noise has two entries per interval)."""
+
+
+class Bicycle(Configurable):
+    """The steered vehicle of Bailey and Nieto's EKF-SLAM simulator: ``u = [V, G]``, speed and
+    steering angle, held for one step of ``substeps`` control intervals of ``control_dt``.
+
+    Each interval of length ``h`` moves ``x += (V+δV) h cos(G+δG+φ)``, ``y += (V+δV) h
+    sin(G+δG+φ)``, ``φ += (V+δV) h sin(G+δG)/wheelbase`` (his ``vehicle_model.m``), with
+    its own noise ``[δV, δG]`` (his ``predict.m`` adds ``Q`` at every interval): the noise
+    is ``[δV₀, δG₀, δV₁, δG₁, …]``, ``2·substeps`` entries. One step is what passes
+    between two of his observations. ``speed``, ``max_steer`` and ``steer_rate`` are his
+    steering controller's (:meth:`steer_towards`); ``step`` does not read them.
+    """
+
+    name = "bicycle"
+    control_dim = 2
+    wheelbase = Option("number", 4.0, "Wheelbase [m].", positive=True, maximum=MAX_DT)
+    control_dt = Option(
+        "number",
+        0.025,
+        "Time [s] of one control interval; a step lasts substeps of them.",
+        positive=True,
+        maximum=MAX_DT,
+    )
+    substeps = Option(
+        "integer",
+        9,
+        "Control intervals in one step (one observation interval).",
+        minimum=1,
+        maximum=MAX_SUBSTEPS,
+    )
+    noise_std = independent_noise(
+        (0.3, math.radians(3.0)),
+        "Standard deviations [σ_V, σ_G] of the speed [m/s] and steering [rad] noise per control interval.",
+    )
+    speed = Option(
+        "number", 3.0, "Speed V [m/s] its steering controller drives at.", positive=True, maximum=MAX_DT
+    )
+    max_steer = Option(
+        "number",
+        math.radians(30.0),
+        "Largest steering angle [rad] its steering controller applies.",
+        positive=True,
+        maximum=0.5 * math.pi,
+    )
+    steer_rate = Option(
+        "number",
+        math.radians(20.0),
+        "Fastest change of the steering angle [rad/s] its controller makes.",
+        positive=True,
+        maximum=MAX_DT,
+    )
+
+    def __post_init__(self) -> None:
+        self.noise_dim = 2 * self.substeps
+        self._noise_cov = diagonal_covariance(np.tile(self.noise_std, self.substeps))
+
+    @property
+    def dt(self) -> float:
+        """Time of one step [s]: ``substeps · control_dt``."""
+        return float(self.substeps * self.control_dt)
+
+    @property
+    def noise_cov(self) -> Array:
+        """``Σ = diag(σ_V², σ_G², σ_V², σ_G², …)``, one pair per control interval."""
+        return self._noise_cov
+
+    def _intervals(self, pose: Array, control: Array, noise: Array | None) -> tuple[Array, Array, Array]:
+        """``(poses, speeds, steers)``: the ``substeps + 1`` poses ``[..., i, 3]`` from ``pose``
+        (headings unwrapped), and the speed and steering angle ``[..., i]`` of each interval."""
+        pose = np.asarray(pose, dtype=float)
+        u = np.asarray(control, dtype=float)
+        shape = np.broadcast_shapes(pose.shape[:-1], u.shape[:-1])
+        per_interval = np.broadcast_to(u[..., None, :], (*shape, self.substeps, 2))
+        if noise is not None:
+            d = np.asarray(noise, dtype=float)
+            per_interval = per_interval + d.reshape(*d.shape[:-1], self.substeps, 2)
+        speeds, steers = per_interval[..., 0], per_interval[..., 1]
+        poses = np.empty((*np.broadcast_shapes(shape, speeds.shape[:-1]), self.substeps + 1, 3))
+        poses[..., 0, :] = pose
+        h = self.control_dt
+        for i in range(self.substeps):
+            course = poses[..., i, 2] + steers[..., i]
+            distance = speeds[..., i] * h
+            poses[..., i + 1, 0] = poses[..., i, 0] + distance * np.cos(course)
+            poses[..., i + 1, 1] = poses[..., i, 1] + distance * np.sin(course)
+            poses[..., i + 1, 2] = poses[..., i, 2] + distance * np.sin(steers[..., i]) / self.wheelbase
+        return poses, speeds, steers
+
+    def step(self, pose: Array, control: Array, noise: Array | None = None) -> Array:
+        """Next pose after the ``substeps`` intervals, heading wrapped."""
+        poses, _, _ = self._intervals(pose, control, noise)
+        end = poses[..., -1, :].copy()
+        end[..., 2] = wrap_angle(end[..., 2])
+        return end
+
+    def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
+        """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δV₀, δG₀, …]`` at zero noise: the intervals'
+        Jacobians of his ``predict.m`` chained (each interval's ``∂/∂φ`` only adds to the
+        heading column, so the chain's is the whole step's displacement)."""
+        poses, speeds, steers = self._intervals(pose, control, None)
+        shape = poses.shape[:-2]
+        h, n = self.control_dt, self.substeps
+        displacement = poses[..., -1, :2] - poses[..., 0, :2]
+        f1 = np.zeros((*shape, 3, 3))
+        f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
+        f1[..., 0, 2] = -displacement[..., 1]
+        f1[..., 1, 2] = displacement[..., 0]
+        course = poses[..., :-1, 2] + steers
+        cos, sin = np.cos(course), np.sin(course)
+        # after interval i, a change of heading moves the end by the rest of the path, turned
+        rest = poses[..., -1:, :2] - poses[..., 1:, :2]
+        heading_row = np.stack(
+            [h * np.sin(steers) / self.wheelbase, speeds * h * np.cos(steers) / self.wheelbase], axis=-1
+        )
+        f2 = np.zeros((*shape, n, 3, 2))
+        f2[..., 0, 0] = h * cos - rest[..., 1] * heading_row[..., 0]
+        f2[..., 1, 0] = h * sin + rest[..., 0] * heading_row[..., 0]
+        f2[..., 0, 1] = -speeds * h * sin - rest[..., 1] * heading_row[..., 1]
+        f2[..., 1, 1] = speeds * h * cos + rest[..., 0] * heading_row[..., 1]
+        f2[..., 2, :] = heading_row
+        return f1, np.moveaxis(f2, -3, -2).reshape(*shape, 3, 2 * n)
+
+    def steer_towards(self, pose: Array, target: Array, control: Array | None) -> Array:
+        """His ``compute_steering.m`` for one step: the steering angle turned from
+        ``control``'s (0 at the start, ``None``) towards pointing the wheels at ``target``, by
+        at most ``steer_rate · dt``, then held within ±``max_steer``; at ``speed``."""
+        steer = 0.0 if control is None else float(control[1])
+        bearing = math.atan2(target[1] - pose[1], target[0] - pose[0])
+        change = float(wrap_angle(bearing - pose[2] - steer))
+        largest = self.steer_rate * self.dt
+        steer += math.copysign(min(abs(change), largest), change)
+        return np.array([self.speed, math.copysign(min(abs(steer), self.max_steer), steer)])
+
+
 class RangeBearing(Configurable):
     """Range and bearing to each landmark, eq. (20), with optional range and field of view.
 
@@ -286,11 +424,16 @@ class RangeBearing(Configurable):
 
 @hookimpl
 def activeslam_register_motion_models() -> list[MotionModelSpec]:
-    """The unicycle of eq. (18), and odometry increments in the robot frame."""
+    """The unicycle of eq. (18), odometry increments in the robot frame and Bailey's bicycle."""
     return [
         MotionModelSpec("unicycle", Unicycle, "unicycle of eq. (18): u = [v, γ], noise on v, γ"),
         MotionModelSpec(
             "odometry", Odometry, "pose increments in the robot frame: u = [Δx, Δy, Δθ], additive noise"
+        ),
+        MotionModelSpec(
+            "bicycle",
+            Bicycle,
+            "Bailey and Nieto's steered vehicle: u = [V, G], speed and steering angle, held over substeps",
         ),
     ]
 

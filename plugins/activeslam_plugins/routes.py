@@ -16,6 +16,7 @@ import math
 import time
 from abc import abstractmethod
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -30,9 +31,9 @@ from activeslam.geometry import (
     range_or_nominal,
 )
 from activeslam.lookahead import TIE_TOLERANCE, LookaheadEngine, next_poses, one_level
-from activeslam.models import Array, wrap_angle
+from activeslam.models import Array, SteeredMotion, wrap_angle
 from activeslam.options import Configurable, Option, integer
-from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult
+from activeslam.planning import PerRunState, PlannerRun, PlanningProblem, PlanResult, Route
 from activeslam.scenario import MAX_COORDINATE
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
@@ -92,10 +93,37 @@ class RouteRun(PlannerRun):
 
     route: Array | None = None
     """The ``(k, 2)`` waypoints followed."""
+    passes: int | None = None
+    """Passes over the route before the last waypoint is kept; ``None``: for ever."""
+    reach: float = math.inf
+    """Distance [m] within which the current waypoint counts as reached."""
     current: int = 0
     """Index of the current waypoint."""
+    lap: int = 0
+    """Passes over the route completed."""
+    control: Array | None = None
+    """The control last chosen, where the vehicle's own controller steers (it turns from it)."""
     approach: Approach = field(default_factory=Approach)
     """How the approach to the current waypoint goes (a new one with each waypoint)."""
+
+    def following(self) -> int:
+        """The waypoint after the current one: the first again after the last while passes
+        remain (counting this one), else the last kept."""
+        assert self.route is not None
+        if self.current + 1 < len(self.route):
+            return self.current + 1
+        if self.passes is None or self.lap + 1 < self.passes:
+            return 0
+        return self.current
+
+    def take_next(self) -> bool:
+        """Move on to :meth:`following`; whether the current waypoint changed."""
+        after = self.following()
+        if after == self.current:
+            return False
+        self.lap += after < self.current
+        self.current, self.approach = after, Approach()
+        return True
 
 
 class RouteFollower(Configurable, PerRunState):
@@ -103,34 +131,39 @@ class RouteFollower(Configurable, PerRunState):
 
     The route is laid at the first decision of a run and, with the index of the current
     waypoint, kept between its decisions (:class:`RouteRun`); another run starts the route
-    again. A waypoint the robot comes no nearer to in :data:`PATIENCE` decisions is passed
-    over, as if reached.
+    again. Steering is the vehicle's own controller where the motion model has one
+    (:class:`~activeslam.models.SteeredMotion`), else :func:`steer`; with :func:`steer`, a
+    waypoint the robot comes no nearer to in :data:`PATIENCE` decisions is passed over, as
+    if reached.
     """
 
     name = "route"
     reach = Option(
         "number",
         None,
-        "Take the next waypoint within this distance [m] of the current one; unset: half the "
-        f"sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
+        "Take the next waypoint within this distance [m] of the current one; unset: the scenario "
+        f"route's reach, else half the sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
         positive=True,
     )
     loop = Option(
-        "boolean", True, "After the last waypoint, start again from the first (else keep to the last)."
+        "boolean",
+        True,
+        "After the last waypoint, start again from the first (else keep to the last); "
+        "a scenario route's loops, where given, count the passes instead.",
     )
 
     @abstractmethod
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The ``(k ≥ 1, 2)`` waypoints followed, in order."""
 
+    def passes_for(self, problem: PlanningProblem) -> int | None:
+        """Passes over the route before the last waypoint is kept (``None``: for ever), as
+        ``loop`` says."""
+        return None if self.loop else 1
+
     def reach_for(self, problem: PlanningProblem) -> float:
         """``reach``, or its default for the problem's sensor."""
         return arrival_distance(problem.sensor) if self.reach is None else self.reach
-
-    def following(self, index: int, count: int) -> int:
-        """The waypoint after ``index`` of ``count``: the first again after the last with
-        ``loop``, else the last kept."""
-        return (index + 1) % count if self.loop else min(index + 1, count - 1)
 
     def new_run(self, problem: PlanningProblem) -> RouteRun:
         """No route yet: it is laid at the first decision, from the belief."""
@@ -141,60 +174,94 @@ class RouteFollower(Configurable, PerRunState):
         run: RouteRun = self._state(problem)
         return run
 
-    def advance(self, position: Array, points: Array, reach: float, current: int) -> int:
-        """The current waypoint after skipping, from ``current``, each within ``reach`` of
-        ``position``: at most one pass over the route, and never past the last without ``loop``."""
-        count = len(points)
-        for _ in range(count):
-            after = self.following(current, count)
-            if np.linalg.norm(points[current] - position) > reach or after == current:
+    @staticmethod
+    def advance(run: RouteRun, position: Array) -> None:
+        """Skip, from the current waypoint, each within ``run.reach`` of ``position``: at
+        most one pass over the route, and never past the last of the last pass."""
+        assert run.route is not None
+        for _ in range(len(run.route)):
+            if np.linalg.norm(run.route[run.current] - position) > run.reach or not run.take_next():
                 break
-            current = after
-        return current
 
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
-        """:func:`steer` from the estimated pose towards the current waypoint;
+        """Steer from the estimated pose towards the current waypoint (:class:`RouteFollower`);
         ``details["waypoint"]`` is the waypoint's index."""
         started = time.perf_counter()
         integer("steps_left", steps_left, minimum=1)
         pose, run = belief.robot_mean, self.run_for(problem)
         if run.route is None:
             run.route = self.route(belief, problem)
-        points, current = run.route, run.current
-        run.current = self.advance(pose[:2], points, self.reach_for(problem), current)
-        if run.current != current:
-            run.approach = Approach()
-        if run.approach.stalls(float(np.linalg.norm(points[run.current] - pose[:2]))):
-            run.current, run.approach = self.following(run.current, len(points)), Approach()
-        best = steer(problem, pose, points[run.current])
+            run.passes, run.reach = self.passes_for(problem), self.reach_for(problem)
+        self.advance(run, pose[:2])
+        target, details = run.route[run.current], {"waypoint": run.current}
+        if isinstance(problem.motion, SteeredMotion):
+            run.control = problem.motion.steer_towards(pose, target, run.control)
+            return PlanResult(
+                run.control.copy(),
+                run.control[None, :].copy(),
+                None,
+                None,
+                0,
+                time.perf_counter() - started,
+                MappingProxyType(details),
+            )
+        if run.approach.stalls(float(np.linalg.norm(target - pose[:2]))):
+            run.take_next()
+            details["waypoint"] = run.current
+        best = steer(problem, pose, run.route[run.current])
         return PlanResult.from_indices(
-            problem,
-            (best,),
-            objective=None,
-            nodes=0,
-            seconds=time.perf_counter() - started,
-            details={"waypoint": run.current},
+            problem, (best,), objective=None, nodes=0, seconds=time.perf_counter() - started, details=details
         )
 
 
 class Waypoints(RouteFollower):
-    """Follows a fixed list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does."""
+    """Follows a list of waypoints, as Bailey and Nieto's EKF-SLAM simulator does: its own,
+    or the scenario's ``[route]``."""
 
     name = "waypoints"
     waypoints = Option(
         "array",
-        doc="The [x, y] points [m] to visit, in order (at least one).",
+        None,
+        "The [x, y] points [m] to visit, in order (at least one); unset: the scenario's route.",
         shape=(None, 2),
         magnitude=MAX_COORDINATE,
     )
 
     def __post_init__(self) -> None:
-        if self.waypoints.shape[0] == 0:
+        if self.waypoints is not None and self.waypoints.shape[0] == 0:
             raise ConfigurationError("waypoints must hold at least one [x, y] point, got none")
 
+    def check_problem(self, problem: PlanningProblem) -> None:
+        """Without waypoints of its own, the problem must have a route."""
+        if self.waypoints is None and problem.route is None:
+            raise ConfigurationError(
+                "waypoints: give the planner waypoints (-o waypoints=[[x, y], ...]) "
+                "or a scenario with a [route]"
+            )
+
+    def scenario_route(self, problem: PlanningProblem) -> Route | None:
+        """The problem's route, where the planner has no waypoints of its own."""
+        return problem.route if self.waypoints is None else None
+
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
-        """The given waypoints."""
-        return self.waypoints
+        """The given waypoints, else the scenario's."""
+        self.check_problem(problem)
+        given = self.scenario_route(problem)
+        return self.waypoints if given is None else given.waypoints
+
+    def passes_for(self, problem: PlanningProblem) -> int | None:
+        """The scenario route's ``loops`` where it is followed and gives them, else as ``loop`` says."""
+        given = self.scenario_route(problem)
+        if given is not None and given.loops is not None:
+            return given.loops
+        return super().passes_for(problem)
+
+    def reach_for(self, problem: PlanningProblem) -> float:
+        """``reach``, else the scenario route's where it is followed, else its default."""
+        given = self.scenario_route(problem)
+        if self.reach is None and given is not None and given.reach is not None:
+            return given.reach
+        return super().reach_for(problem)
 
 
 def boustrophedon(bounds: Array, spacing: float, start: Array) -> Array:

@@ -186,6 +186,20 @@ class SampledMotion(Protocol):
     dt: float
 
 
+@runtime_checkable
+class SteeredMotion(Protocol):
+    """Optional capability of a :class:`MotionModel`: the vehicle has its own steering
+    controller, which turns a point to head for into the next control (Bailey and Nieto's
+    ``compute_steering.m`` for their bicycle). Route followers steer with it where the
+    model has one."""
+
+    def steer_towards(self, pose: Array, target: Array, control: Array | None) -> Array:
+        """The ``(control_dim,)`` control to apply next from ``pose`` (``[x, y, φ]``) to head
+        for ``target`` (``[x, y]``), after ``control`` was applied last (``None`` at the
+        start of a run)."""
+        ...
+
+
 DEFAULT_SAMPLE_TIME = 1.0
 """The time of one step [s] of a motion model that states none (one that moves by
 increments, say): a trajectory then counts its time in steps."""

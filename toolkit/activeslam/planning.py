@@ -58,6 +58,19 @@ def checked_bounds(bounds: Any) -> Array:
 
 
 @dataclass(frozen=True, eq=False)
+class Route:
+    """A route given with the world (a scenario's ``[route]``): the waypoints a route
+    follower visits when given none of its own, how often, and when one counts as reached."""
+
+    waypoints: Array
+    """``(k ≥ 1, 2)`` the ``[x, y]`` points [m], in order."""
+    loops: int | None = None
+    """Passes over the waypoints, after which the last is kept; ``None``: for ever."""
+    reach: float | None = None
+    """Distance [m] within which a waypoint counts as reached; ``None``: the follower's own."""
+
+
+@dataclass(frozen=True, eq=False)
 class PlanningProblem:
     """The models, the finite control set ``U`` (``(c, control_dim)``) a planner uses and,
     optionally, a box ``[lower, upper]`` of feasible controls around ``U`` for planners that
@@ -78,6 +91,9 @@ class PlanningProblem:
     """How uncertain [m, per coordinate] a landmark not yet mapped is taken to be (a
     scenario's ``[world] prior_std``), for planners that expect landmarks where none has
     been seen yet."""
+    route: Route | None = None
+    """The world's route (a scenario's ``[route]``), for route followers given none of
+    their own; ``None``: none."""
 
     def __post_init__(self) -> None:
         controls = np.array(self.controls, dtype=float)

@@ -24,7 +24,7 @@ from .metrics import DEFAULT_PRIOR_STD, MAX_PRIOR_STD
 from .models import ROBOT_DIM, Array, MotionModel, SensorModel
 from .numerics import is_psd, is_symmetric, smallest_eigenvalue
 from .options import Option, integer, real_array, real_number
-from .planning import PlanningProblem, check_box, checked_bounds
+from .planning import PlanningProblem, Route, check_box, checked_bounds
 from .registry import Registry, default_registry
 
 TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
@@ -38,9 +38,10 @@ TABLE_KEYS: dict[str, tuple[set[str], set[str]]] = {
     "belief": ({"mean", "cov"}, {"landmark_ids"}),
     "world": (set(), {"prior_std", "bounds"}),
     "filter": (set(), {"update", "iterations"}),
+    "route": ({"waypoints"}, {"loops", "reach"}),
 }
 MODEL_TABLES = {"motion", "sensor"}
-OPTIONAL_TABLES = {"run", "belief", "world", "filter"}
+OPTIONAL_TABLES = {"run", "belief", "world", "filter", "route"}
 
 T = TypeVar("T")
 
@@ -54,6 +55,8 @@ DEFAULT_FILTER = FilterSettings()
 """The filter of a scenario without a ``[filter]`` table: the standard EKF."""
 MAX_STEPS = 1_000_000
 """Longest run; a run keeps its whole trajectory in memory."""
+MAX_LOOPS = 1_000_000
+"""Most passes of a ``[route]`` over its waypoints."""
 DEFAULT_STEPS = 50
 """``[run] steps`` of a scenario that does not give it."""
 RUN_STEPS = Option("integer", DEFAULT_STEPS, "Steps of a run.", minimum=1, maximum=MAX_STEPS, name="steps")
@@ -97,6 +100,8 @@ class Scenario:
     filter: FilterSettings = DEFAULT_FILTER
     """``[filter] update`` and ``iterations``: the filter's measurement update
     (:data:`~activeslam.ekf.UPDATES`; the standard EKF's by default)."""
+    route: Route | None = None
+    """``[route]``: the waypoints a route follower given none of its own visits; ``None``: none."""
 
     @cached_property
     def problem(self) -> PlanningProblem:
@@ -105,7 +110,7 @@ class Scenario:
         it on the problem object)."""
         lower, upper = self.control_box or (None, None)
         return PlanningProblem(
-            self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std
+            self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std, self.route
         )
 
     @property
@@ -212,6 +217,7 @@ def scenario_from_tables(
         if "iterations" in filter_table
         else DEFAULT_ITERATIONS
     )
+    route = _read_route(document["route"], source) if "route" in document else None
     for array in (pose, pose_std, landmarks, controls, bounds):
         array.flags.writeable = False
     return Scenario(
@@ -232,6 +238,7 @@ def scenario_from_tables(
         prior_std=prior_std,
         max_distance=max_distance,
         filter=FilterSettings(update, iterations),
+        route=route,
     )
 
 
@@ -401,3 +408,23 @@ def _read_bounds(
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     return bounds
+
+
+def _read_route(table: Mapping[str, Any], source: str) -> Route:
+    """``[route]``: at least one waypoint, ``loops`` a count from 1, ``reach`` positive."""
+    try:
+        waypoints = real_array("route.waypoints", table["waypoints"], (None, 2), magnitude=MAX_COORDINATE)
+        if waypoints.shape[0] == 0:
+            raise ConfigurationError("route.waypoints must hold at least one [x, y] point, got none")
+        loops = (
+            integer("route.loops", table["loops"], minimum=1, maximum=MAX_LOOPS) if "loops" in table else None
+        )
+        reach = (
+            real_number("route.reach", table["reach"], strictly_positive=True, maximum=MAX_COORDINATE)
+            if "reach" in table
+            else None
+        )
+    except ConfigurationError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    waypoints.flags.writeable = False
+    return Route(waypoints, loops, reach)
