@@ -62,8 +62,8 @@ def test_plugins_json_lists_options_with_defaults(capsys):
     adaptive = {o["name"]: o for o in entries[("planner", "adaptive")]["options"]}
     assert adaptive["predictor"]["choices"] == list(PREDICTORS)
     waypoints = {o["name"]: o for o in entries[("planner", "waypoints")]["options"]}
-    assert waypoints["waypoints"]["required"]
-    assert "default" not in waypoints["waypoints"]
+    assert not waypoints["waypoints"]["required"]  # unset: the scenario's [route]
+    assert waypoints["waypoints"]["default"] is None
     assert waypoints["reach"] == {
         "name": "reach",
         "required": False,

@@ -188,7 +188,6 @@ def test_simulate_keeps_the_route_state_within_one_run():
 @pytest.mark.parametrize(
     ("name", "options", "message"),
     [
-        ("waypoints", {}, "missing a required argument: 'waypoints'"),
         ("waypoints", {"waypoints": "north"}, "waypoints must be an array of numbers"),
         ("waypoints", {"waypoints": [[1.0, 2.0, 3.0]]}, r"waypoints must have shape \(any, 2\)"),
         ("waypoints", {"waypoints": [[1.0, math.nan]]}, "waypoints must be finite"),
@@ -232,5 +231,15 @@ def test_waypoints_from_the_command_line_and_in_the_listing(capsys):
     planners = {e["name"]: e for e in json.loads(capsys.readouterr().out) if e["kind"] == "planner"}
     assert {"waypoints", "lawnmower"} <= set(planners)
     options = {o["name"]: o for o in planners["waypoints"]["options"]}
-    assert options["waypoints"]["required"]
+    assert not options["waypoints"]["required"]  # unset: the scenario's [route]
     assert not options["reach"]["required"]
+
+
+def test_waypoints_without_a_route_is_a_one_line_error():
+    """Neither waypoints of its own nor a scenario's [route]: refused when the problem is
+    checked (a sweep file's reader) and when it plans, naming the planner's option."""
+    planner, bare = get_planner("waypoints"), problem()
+    for refuse in (lambda: planner.check_problem(bare), lambda: planner.plan(at(0.0, 0.0), 1, bare)):
+        with pytest.raises(ConfigurationError, match="waypoints: give the planner waypoints") as caught:
+            refuse()
+        assert "\n" not in str(caught.value)

@@ -5,8 +5,9 @@ defaults, and the configurations whose behaviour the defaults do not reach (a se
 with a limited range and field of view, so that visibility is exercised; the fixed-horizon
 planners with a horizon longer than the steps left; ``continuous`` with an objective
 that has no diagonal weights; ``adaptive`` where it always searches deeper). A component
-with a required option (``waypoints``) has no defaults to build it with: it is checked
-only as configured here, and a test holds that each such component is.
+with a required option has no defaults to build it with, and ``waypoints`` built with its
+defaults follows the problem's route, which the kit's problems do not have: each is
+checked only as configured here, and a test holds that each such component is.
 """
 
 from __future__ import annotations
@@ -30,13 +31,17 @@ CONFIGURED = [
 ]
 
 
+NEEDS_A_ROUTE = {"waypoints"}
+"""Components whose defaults plan only a problem with a route (a scenario's ``[route]``)."""
+
+
 def needs_options(spec: ComponentSpec) -> bool:
     """Whether the component cannot be built with its defaults alone (a planner's objective
-    the registry fills in)."""
-    return any(option.required for option in REGISTRY.options(spec))
+    the registry fills in), or built so cannot plan the kit's problems."""
+    return spec.name in NEEDS_A_ROUTE or any(option.required for option in REGISTRY.options(spec))
 
 
-def test_every_component_with_a_required_option_is_configured():
+def test_every_component_that_needs_options_is_configured():
     """Those left out of the built-with-defaults list below are checked as configured."""
     required = {entry.spec.name for entry in REGISTRY.listing() if needs_options(entry.spec)}
     assert required, "no component needs an option: the filter below is vacuous"
