@@ -188,5 +188,5 @@ def test_a_line_break_in_a_name_from_the_file_stays_on_the_error_line(capsys, tm
     assert (code, out) == (2, "")
     assert err.splitlines() == [
         f"activeslam simulate: error: {path}: unknown table [{repr(name)[1:-1]}]; "
-        "expected: motion, sensor, robot, landmarks, controls, run, belief, world, filter"
+        "expected: motion, sensor, robot, landmarks, controls, run, belief, world, filter, route"
     ]

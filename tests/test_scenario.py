@@ -133,8 +133,8 @@ BAD = [
     (edit("motion.noise_std", [0.1, -0.2]), r"\[motion\].*noise_std must be non-negative"),
     (edit("sensor.noise_std", [0.2]), r"\[sensor\].*noise_std must have shape"),
     (
-        edit("motion.model", "bicycle"),
-        r"motion.model: unknown motion model 'bicycle'; known: odometry, unicycle",
+        edit("motion.model", "tricycle"),
+        r"motion.model: unknown motion model 'tricycle'; known: bicycle, odometry, unicycle",
     ),
     (edit("sensor.model", "lidar"), r"sensor.model: unknown sensor model 'lidar'; known: range_bearing"),
     (edit("motion.wheelbase", 2.0), r"\[motion\].*wheelbase.*it takes: dt, noise_std"),

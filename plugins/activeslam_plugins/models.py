@@ -179,6 +179,8 @@ class Bicycle(Configurable):
 
     name = "bicycle"
     control_dim = 2
+    noise_dim: int
+    """``2 · substeps``: a speed and a steering noise per control interval."""
     wheelbase = Option("number", 4.0, "Wheelbase [m].", positive=True, maximum=MAX_DT)
     control_dt = Option(
         "number",
