@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from activeslam import (
     simulate,
 )
 from activeslam.models import SteeredMotion, wrap_angle
-from activeslam.scenario import parse_scenario, scenario_from_tables
+from activeslam.scenario import scenario_from_tables
 from tolerances import EXACT_TOLERANCE
 
 BAILEY = ("bailey-webmap", "bailey-densemap", "bailey-linemap")
@@ -108,23 +109,10 @@ def at_start() -> Belief:
     return Belief.for_robot(np.zeros(3), 1e-4 * np.eye(3))
 
 
-def route_scenario(route: str) -> str:
-    return f"""
-[motion]
-model = "bicycle"
-[sensor]
-model = "range_bearing"
-[robot]
-pose = [0.0, 0.0, 0.0]
-[landmarks]
-positions = [[5.0, 5.0]]
-[controls]
-set = [[3.0, -0.5], [3.0, 0.0], [3.0, 0.5]]
-lower = [3.0, -0.5]
-upper = [3.0, 0.5]
-[route]
-{route}
-"""
+def with_route(route: str):
+    """bailey-linemap with the ``[route]`` table ``route`` (TOML) in place of its own."""
+    tables = {**load_scenario("bailey-linemap").document, "route": tomllib.loads(route)}
+    return scenario_from_tables(tables, source="world.toml", name="routed")
 
 
 @pytest.mark.parametrize(
@@ -141,7 +129,7 @@ upper = [3.0, 0.5]
 )
 def test_bad_routes_are_one_line_errors(route, message):
     with pytest.raises(ScenarioError, match=message) as caught:
-        parse_scenario(route_scenario(route), source="world.toml")
+        with_route(route)
     assert str(caught.value).startswith("world.toml: ")
     assert "\n" not in str(caught.value)
 
@@ -154,9 +142,7 @@ def test_a_route_of_no_waypoints_from_python_is_refused():
 
 
 def test_the_route_is_what_waypoints_follows_unless_given_its_own():
-    scenario = parse_scenario(
-        route_scenario("waypoints = [[30.0, 0.0], [30.0, 30.0]]\nloops = 2\nreach = 1.5")
-    )
+    scenario = with_route("waypoints = [[30.0, 0.0], [30.0, 30.0]]\nloops = 2\nreach = 1.5")
     route = scenario.problem.route
     assert route is not None
     assert (route.waypoints.tolist(), route.loops, route.reach) == ([[30.0, 0.0], [30.0, 30.0]], 2, 1.5)
@@ -170,17 +156,16 @@ def test_the_route_is_what_waypoints_follows_unless_given_its_own():
     assert (own.current_run.passes, own.current_run.reach) == (None, 2.0)
 
 
-def test_loops_count_the_passes_then_keep_the_last():
-    """Two passes over two waypoints: 0, 1, 0, 1, then 1 kept."""
-    scenario = parse_scenario(
-        route_scenario("waypoints = [[10.0, 0.0], [20.0, 0.0]]\nloops = 2\nreach = 100.0")
-    )
+@pytest.mark.parametrize(("loops", "expected"), [("loops = 2", [0, 1, 1, 1]), ("", [0, 0, 0, 0])])
+def test_loops_count_the_passes_then_keep_the_last(loops, expected):
+    """Every waypoint within reach, and a decision goes at most once over the route: the
+    first passes both waypoints and starts the second pass; with two passes the second
+    decision ends on the last waypoint, kept from then on; with no count, each decision
+    goes round once more and ends on the first."""
+    scenario = with_route(f"waypoints = [[10.0, 0.0], [20.0, 0.0]]\nreach = 100.0\n{loops}")
     planner = get_planner("waypoints")
-    seen = [planner.plan(at_start(), 1, scenario.problem).details["waypoint"] for _ in range(6)]
-    # within reach of every waypoint: each decision takes one pass at most
-    assert seen[-1] == 1
-    assert planner.current_run.lap == 1
-    assert planner.current_run.passes == 2
+    seen = [planner.plan(at_start(), 1, scenario.problem).details["waypoint"] for _ in expected]
+    assert seen == expected
 
 
 def noise_free(name: str):
@@ -315,3 +300,22 @@ def test_the_page_lists_every_number_the_scenarios_hold():
         cells = [cell.strip() for cell in line.strip("|").split("|")]
         counts = (len(scenario.landmarks), len(route.waypoints), route.loops, scenario.steps)
         assert cells[2:] == [str(count) for count in counts]
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"substeps": 0}, "substeps must be at least 1"),
+        ({"substeps": 2.5}, "substeps must be an integer"),
+        ({"wheelbase": 0.0}, "wheelbase must be at least 0.01"),
+        ({"control_dt": -0.025}, "control_dt must be positive"),
+        ({"noise_std": [0.3, -0.05]}, "noise_std must be non-negative"),
+        ({"max_steer": 2.0}, "max_steer must be at most 1.5708"),
+        ({"steer_rate": 0.0}, "steer_rate must be positive"),
+        ({"speed": "fast"}, "speed must be a number"),
+    ],
+)
+def test_bad_bicycle_options_are_one_line_errors(options, message):
+    with pytest.raises(ConfigurationError, match=f"motion model 'bicycle': {message}") as caught:
+        get_motion_model("bicycle", **options)
+    assert "\n" not in str(caught.value)

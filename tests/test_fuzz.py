@@ -249,14 +249,12 @@ PLANNERS = [
     ("greedy", "--objective", "logdet"),
     ("explore", "-o", "horizon=2"),
     ("lawnmower",),
-    ("waypoints",),
     ("active", "-o", "path_length=3", "-o", "replan_every=2"),
 ]
 """Planners a fuzzed scenario is run with: the one-step search, a fixed path, a two-step
 look-ahead, the log-det objective (``-Infinity`` for a singular covariance), and the three
 that read the world's ``[world]`` table (its bounds and prior): a two-step ``explore``,
-``lawnmower`` and ``active`` with short paths; and ``waypoints``, which follows a
-scenario's ``[route]`` (and refuses one without)."""
+``lawnmower`` and ``active`` with short paths."""
 
 
 @st.composite

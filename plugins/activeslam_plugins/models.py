@@ -163,6 +163,8 @@ class Odometry(Configurable):
 
 MAX_SUBSTEPS = 1000
 """Most control intervals in one step of the bicycle (its noise has two entries per interval)."""
+MIN_WHEELBASE = 1e-2
+"""Shortest wheelbase [m] of the bicycle; one of 1e-324 m turned the heading infinite."""
 
 
 class Bicycle(Configurable):
@@ -181,7 +183,7 @@ class Bicycle(Configurable):
     control_dim = 2
     noise_dim: int
     """``2 · substeps``: a speed and a steering noise per control interval."""
-    wheelbase = Option("number", 4.0, "Wheelbase [m].", positive=True, maximum=MAX_DT)
+    wheelbase = Option("number", 4.0, "Wheelbase [m].", minimum=MIN_WHEELBASE, maximum=MAX_DT)
     control_dt = Option(
         "number",
         0.025,
