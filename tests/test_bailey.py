@@ -233,7 +233,8 @@ def test_waypoints_is_his_run(name):
 
 @pytest.mark.parametrize("name", BAILEY)
 @pytest.mark.parametrize(
-    ("planner", "options"), [("waypoints", {}), ("greedy", {}), ("explore", {"horizon": 2})]
+    ("planner", "options"),
+    [("waypoints", {}), ("greedy", {}), ("hybrid", {"horizon": 2}), ("explore", {"horizon": 2})],
 )
 def test_each_world_runs_a_short_simulation(name, planner, options):
     scenario = load_scenario(name)

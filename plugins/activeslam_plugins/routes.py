@@ -5,7 +5,9 @@ boustrophedon (back-and-forth lanes) that it turns into waypoints at its first d
 Both steer towards their waypoints one step at a time, in the spirit of Bailey and Nieto's
 EKF-SLAM simulator (which turns the heading towards the waypoint at a limited rate): at
 each decision, the row of ``U`` whose noise-free one-step prediction of the estimated pose
-ends closest to the current waypoint, the heading breaking ties (:func:`steer`). They
+ends closest to the current waypoint, the heading breaking ties (:func:`steer`); or, on a
+vehicle with a steering controller of its own (:class:`~activeslam.models.SteeredMotion`,
+the ``bicycle``'s, which is his), that controller's control. They
 look nothing ahead, so they map whatever the route passes, which
 is what a planner that expects landmarks (``explore``) is measured against.
 """
@@ -141,15 +143,12 @@ class RouteFollower(Configurable, PerRunState):
     reach = Option(
         "number",
         None,
-        "Take the next waypoint within this distance [m] of the current one; unset: the scenario "
-        f"route's reach, else half the sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
+        "Take the next waypoint within this distance [m] of the current one; unset: half the "
+        f"sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
         positive=True,
     )
     loop = Option(
-        "boolean",
-        True,
-        "After the last waypoint, start again from the first (else keep to the last); "
-        "a scenario route's loops, where given, count the passes instead.",
+        "boolean", True, "After the last waypoint, start again from the first (else keep to the last)."
     )
 
     @abstractmethod
@@ -222,7 +221,8 @@ class Waypoints(RouteFollower):
     waypoints = Option(
         "array",
         None,
-        "The [x, y] points [m] to visit, in order (at least one); unset: the scenario's route.",
+        "The [x, y] points [m] to visit, in order (at least one); unset: the scenario's route, "
+        "with its loops (else as loop says) and its reach (unless reach is given).",
         shape=(None, 2),
         magnitude=MAX_COORDINATE,
     )
