@@ -19,10 +19,13 @@ from activeslam import (
     ConfigurationError,
     ScenarioError,
     get_motion_model,
+    get_objective,
     get_planner,
     load_scenario,
     simulate,
 )
+from activeslam.ekf import SlamEKF
+from activeslam.lookahead import LookaheadEngine
 from activeslam.models import SteeredMotion, wrap_angle
 from activeslam.scenario import scenario_from_tables
 from tolerances import EXACT_TOLERANCE
@@ -320,3 +323,30 @@ def test_bad_bicycle_options_are_one_line_errors(options, message):
     with pytest.raises(ConfigurationError, match=f"motion model 'bicycle': {message}") as caught:
         get_motion_model("bicycle", **options)
     assert "\n" not in str(caught.value)
+
+
+def test_the_engine_predicts_what_the_filter_does_on_a_bailey_world():
+    """From a belief of bailey-densemap 30 steps in, three steps of the look-ahead engine
+    (either backend) give the covariances of the filter predicting with the bicycle and
+    updating with the visible mapped landmarks' noise-free observations (zero innovations,
+    Assumption III): the filter and the engine share the model's step and Jacobians."""
+    scenario = load_scenario("bailey-densemap")
+    belief = simulate(scenario, get_planner("greedy"), seed=0, steps=30).final_belief
+    sequence = [4, 0, 2]
+    ekf = SlamEKF(belief, scenario.motion, scenario.sensor)
+    expected = []
+    for index in sequence:
+        ekf.predict(scenario.controls[index])
+        pose = ekf.belief.robot_mean
+        mapped = ekf.belief.landmark_means
+        seen = scenario.sensor.visible(pose, mapped)
+        assert seen.sum() >= 2  # an update, not the prediction alone
+        z = scenario.sensor.observe(pose, mapped[seen])
+        ekf.update({i: zi for i, zi in zip(np.asarray(ekf.belief.landmark_ids)[seen], z, strict=True)})
+        expected.append(ekf.belief.cov)
+    for backend in ("numpy", "numba"):
+        rolled = LookaheadEngine(scenario.problem, get_objective("trace"), backend=backend).rollout(
+            belief, sequence
+        )
+        for (_, cov), filtered in zip(rolled, expected, strict=True):
+            assert np.abs(cov - filtered).max() <= EXACT_TOLERANCE * np.abs(filtered).max()
