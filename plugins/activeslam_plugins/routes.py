@@ -322,7 +322,8 @@ def activeslam_register_planners() -> list[PlannerSpec]:
         PlannerSpec(
             "waypoints",
             Waypoints,
-            "baseline: steers towards each of a list of waypoints in turn (options waypoints, reach, loop)",
+            "baseline: steers towards each of a list of waypoints in turn, its own or the scenario's route "
+            "(options waypoints, reach, loop)",
             ROUTE,
         ),
         PlannerSpec(
