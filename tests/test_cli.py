@@ -62,8 +62,8 @@ def test_plugins_json_lists_options_with_defaults(capsys):
     adaptive = {o["name"]: o for o in entries[("planner", "adaptive")]["options"]}
     assert adaptive["predictor"]["choices"] == list(PREDICTORS)
     waypoints = {o["name"]: o for o in entries[("planner", "waypoints")]["options"]}
-    assert waypoints["waypoints"]["required"]
-    assert "default" not in waypoints["waypoints"]
+    assert not waypoints["waypoints"]["required"]  # unset: the scenario's [route]
+    assert waypoints["waypoints"]["default"] is None
     assert waypoints["reach"] == {
         "name": "reach",
         "required": False,
@@ -188,5 +188,5 @@ def test_a_line_break_in_a_name_from_the_file_stays_on_the_error_line(capsys, tm
     assert (code, out) == (2, "")
     assert err.splitlines() == [
         f"activeslam simulate: error: {path}: unknown table [{repr(name)[1:-1]}]; "
-        "expected: motion, sensor, robot, landmarks, controls, run, belief, world, filter, association"
+        "expected: motion, sensor, robot, landmarks, controls, run, belief, world, filter, route, association"
     ]
