@@ -308,6 +308,12 @@ class SlamEKF:
             self._belief = Belief.trusted(self._mean, self._cov, self._landmark_ids)
         return self._belief
 
+    @property
+    def landmark_ids(self) -> tuple[int, ...]:
+        """The ids of the landmarks in the state, in slot order (:attr:`belief`'s, without
+        building it)."""
+        return self._landmark_ids
+
     def _commit(self, mean: Array, cov: Array, landmark_ids: tuple[int, ...]) -> None:
         """Make ``(mean, cov)`` (the filter's own, fresh arrays) the estimate, read-only."""
         mean.flags.writeable = False

@@ -373,13 +373,15 @@ def filtered(
     spurious id (``landmarks`` and up), so that the metrics score each landmark of the
     map against the one it is of.
     """
-    mapped = ekf.belief.landmark_ids
+    mapped = ekf.landmark_ids
     if settings.known:
-        real = sources >= 0
-        ids = sources[real].tolist()
-        ekf.update_checked(ids, z if real.all() else z[real])
+        # false alarms come last under known association: none when the last is a landmark's
+        real = sources >= 0 if sources.size and sources[-1] == CLUTTER else None
+        ids = sources.tolist() if real is None else sources[real].tolist()
+        ekf.update_checked(ids, z if real is None else z[real])
         if not record:
             return None
+        real = sources >= 0
         known = set(mapped)
         created = np.array([i for i in ids if i not in known], dtype=np.int64)
         return StepAssociation(k, z, sources, np.where(real, sources, DROPPED), created)
