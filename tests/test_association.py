@@ -351,3 +351,33 @@ def test_jcbbs_joint_nis_stays_exact_over_many_pairings() -> None:
     s = h @ cov @ h.T + np.kron(np.eye(len(pairs)), sensor.noise_cov)
     v = np.concatenate([found.v[i, j] for i, j in pairs])
     assert search.best_nis == pytest.approx(float(v @ np.linalg.solve(s, v)), rel=EXACT_TOLERANCE)
+
+
+@pytest.mark.parametrize("as_json", [False, True])
+@pytest.mark.parametrize(
+    ("table", "fields", "named"),
+    [
+        ("association", {"gate_reject": -1.0}, "association.gate_reject"),
+        ("association", {"gate_reject": 9.0, "gate_augment": 4.0}, "association.gate_augment"),
+        ("association", {"method": "oracle"}, "association.method"),
+        ("sensor", {"detection_probability": 2.0}, "detection_probability"),
+        ("sensor", {"clutter_rate": -0.5}, "clutter_rate"),
+    ],
+)
+def test_bad_association_files_are_one_line_on_the_command_line(
+    tmp_path, capsys, table, fields, named, as_json
+):
+    import tomli_w_free
+
+    tables = {name: dict(t) for name, t in load_scenario(WORLD).document.items()}
+    tables[table] = {**tables.get(table, {}), **fields}
+    path = tmp_path / "world.toml"
+    path.write_text(tomli_w_free.dumps(tables), encoding="utf-8")
+    argv = ["simulate", str(path), "--planner", "greedy", "--steps", "2", *(["--json"] if as_json else [])]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1
+    message = json.loads(lines[0])["error"] if as_json else lines[0]
+    assert named in message
