@@ -6,7 +6,9 @@
 Each (world, planner, seed) runs in closed loop for ``--steps`` steps (``em-40`` ends at its
 400 m travel budget first); the final belief is scored against the truth
 (:func:`activeslam.metrics.world_error`), with the mapped fraction, ``world_uncertainty``
-and the landmarks' NEES/dof. For every planner other than the first, the paired
+and the landmarks' NEES/dof; beside them, each world's ``anchor_floor``
+(:func:`activeslam.metrics.anchor_floor`), under which no consistent filter's mean
+``world_error`` can be, whatever it plans. For every planner other than the first, the paired
 difference ``first − other`` of ``world_error`` over the seeds is given with its 95 %
 interval (Student's t; common random numbers make the pairs). The cost of a decision is
 timed on the beliefs of one closed-loop run of the first planner (seed 0), CPU time per
@@ -157,6 +159,11 @@ def summarise(runs: list[dict[str, Any]], planners: list[str]) -> dict[str, Any]
                 "landmark_nees_per_dof": float(np.mean(nees)) if nees else None,
                 "distance": float(np.mean([r["distance"] for r in rows])),
             }
+        scenario = load_scenario(world_name)
+        problem = scenario.problem
+        table["anchor_floor"] = metrics.anchor_floor(
+            problem.motion, problem.sensor, problem.controls, scenario.pose, scenario.landmarks
+        )
         first = planners[0]
         for p in planners[1:]:
             table[f"{first} - {p}"] = paired(

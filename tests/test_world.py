@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 from activeslam import ScenarioError, get_planner, load_scenario, simulate
 from activeslam.belief import Belief
 from activeslam.geometry import NOMINAL_RANGE
 from activeslam.metrics import (
     DEFAULT_PRIOR_STD,
+    anchor_floor,
     distance_to_90,
     landmark_nees,
     map_rmse,
@@ -28,6 +30,7 @@ from activeslam.metrics import (
 )
 from activeslam.scenario import parse_scenario, scenario_from_tables
 from test_scenario import GOOD
+from tolerances import MONTE_CARLO_SHARE
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
@@ -75,6 +78,50 @@ def test_world_error_matches_world_uncertainty_in_expectation_for_a_consistent_m
     # the mean of 20 000 draws of a sum of squares with variance 2·Σλ² is within 5 standard errors
     spread = math.sqrt(2 * float(np.sum(np.linalg.eigvalsh(block) ** 2)) / draws)
     assert abs(total / draws - landmark_part) < 5 * spread
+
+
+def test_the_anchor_floor_is_the_error_of_an_oracle_told_the_relative_map():
+    """Monte Carlo of the oracle the floor bounds: the map and the first pose known relative
+    to each other, the first motion's noise estimated (least squares with its prior) from
+    the landmarks seen at the exact start. Its mean squared map error is the floor."""
+    scenario = load_scenario("world-35")
+    motion, sensor = scenario.problem.motion, scenario.problem.sensor
+    pose = np.array([0.0, 0.0, 0.3])
+    truth = np.array([[8.0, 3.0], [12.0, -4.0], [15.0, 9.0], [-30.0, 5.0], [60.0, 40.0]])  # 3 in view
+    control = np.array([3.0, 0.25])
+    assert np.asarray(sensor.visible(pose, truth)).sum() == 3
+    first = motion.step(pose, control)
+
+    def moved(noise):
+        """The map carried rigidly with the first pose that ``noise`` makes."""
+        reached = motion.step(pose, control, noise)
+        turn = reached[2] - first[2]
+        rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+        return reached[:2] + (truth - first[:2]) @ rotation.T
+
+    noise_root = np.linalg.cholesky(motion.noise_cov)
+    sensor_root = np.linalg.cholesky(sensor.noise_cov)
+
+    def residuals(d, z):
+        """Whitened prior and measurement residuals of the noise ``d`` given ``z``."""
+        innovation = sensor.residual(z, sensor.observe(pose, moved(d)[seen]))
+        whitened = np.linalg.solve(sensor_root, innovation.T).T
+        return np.concatenate([np.linalg.solve(noise_root, d), whitened.ravel()])
+
+    rng = np.random.default_rng(11)
+    seen = np.asarray(sensor.visible(pose, truth), dtype=bool)
+    draws, total = 1000, 0.0
+    for _ in range(draws):
+        noise = noise_root @ rng.standard_normal(2)
+        actual = moved(noise)
+        z = sensor.observe(pose, actual[seen]) + rng.standard_normal((3, 2)) @ sensor_root.T
+        estimate = least_squares(residuals, np.zeros(2), args=(z,)).x
+        total += float(np.sum((moved(estimate) - actual) ** 2))
+    floor = anchor_floor(motion, sensor, control[None, :], pose, truth)
+    assert abs(total / draws - floor) < MONTE_CARLO_SHARE * floor
+    # a second landmark row of U can only lower the least; no landmark in view: the prior alone
+    assert anchor_floor(motion, sensor, np.array([control, [3.0, -0.5]]), pose, truth) <= floor
+    assert anchor_floor(motion, sensor, control[None, :], pose, truth + 100.0) > floor
 
 
 def test_steps_and_distance_to_90_percent_mapped():

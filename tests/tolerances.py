@@ -3,7 +3,7 @@
 Those the conformance kit uses are its own (:mod:`activeslam.testing.numerics`).
 """
 
-__all__ = ["EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE", "GIF_PALETTE_SHARE"]
+__all__ = ["EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE", "GIF_PALETTE_SHARE", "MONTE_CARLO_SHARE"]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""
@@ -17,3 +17,8 @@ GIF_PALETTE_SHARE = 1e-4
 """The share of a GIF frame's pixels (about 40 of an 80-dpi frame) that may differ from the
 same picture drawn directly: the GIF's palette of 256 colours, which depends on the other
 frames, may shade a few anti-aliased edge pixels another way."""
+
+MONTE_CARLO_SHARE = 0.15
+"""Relative agreement of a mean over 1000 Monte Carlo draws of a sum of squares of a
+two-dimensional Gaussian with its expectation: at most √2/√1000 ≈ 4.5 % is one standard
+error, so 15 % is more than three, with room for the first-order linearisation."""

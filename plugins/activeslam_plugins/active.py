@@ -50,7 +50,7 @@ from activeslam.options import Option, integer
 from activeslam.planning import Objective, PlanningProblem, PlanResult
 from activeslam.specs import PlannerCapabilities, PlannerSpec
 
-from .planners import Explore, ExploreRun, VirtualGrid, virtual_prior_std
+from .planners import WHOLE_CELLS, Explore, ExploreRun, VirtualGrid, virtual_prior_std
 from .routes import steer
 
 MAX_PATH_LENGTH = 10_000
@@ -228,6 +228,7 @@ class Active(Explore):
 
     name = "active"
 
+    whole_cells = dataclasses.replace(WHOLE_CELLS, default=True)
     path_length = Option(
         "integer",
         20,
@@ -383,7 +384,7 @@ class Active(Explore):
         the start and the run's length taken."""
         run = self.run_for(problem)
         if run.grid is None:
-            run.grid = VirtualGrid.over(problem, belief, self.spacing)
+            run.grid = VirtualGrid.over(problem, belief, self.spacing, whole_cells=self.whole_cells)
             run.start = belief.robot_mean[:2].copy()
             run.first_steps_left = steps_left
         return run, run.grid

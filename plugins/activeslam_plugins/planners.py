@@ -17,6 +17,7 @@ planner               horizon searched with ``s`` steps left            paper
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from abc import abstractmethod
@@ -368,11 +369,24 @@ VIRTUAL_PRIOR_STD = Option(
     maximum=MAX_PRIOR_STD,
 )
 """``prior_std`` of the planners that expect virtual landmarks (:func:`virtual_prior_std`)."""
+WHOLE_CELLS = Option(
+    "boolean",
+    False,
+    "A grid node counts as seen only from within max_range less half its cell's diagonal, so that its "
+    "whole cell was in range (a landmark between nodes is not passed over).",
+)
+"""``whole_cells`` of the planners that lay a :class:`VirtualGrid` (``explore`` off,
+``active`` on)."""
 
 
 def virtual_prior_std(problem: PlanningProblem, prior_std: float | None) -> float:
     """The standard deviation [m] of a virtual landmark: ``prior_std``, else the problem's."""
     return problem.prior_std if prior_std is None else prior_std
+
+
+def grid_spacing(problem: PlanningProblem, spacing: float | None) -> float:
+    """``spacing`` [m], else half the sensor's range (:func:`~activeslam.geometry.range_or_nominal`)."""
+    return spacing or 0.5 * range_or_nominal(problem.sensor)
 
 
 class VirtualGrid:
@@ -383,24 +397,34 @@ class VirtualGrid:
     ----------
     points : array (k, 2)
         The grid's nodes [m], all unseen at first.
+    reach : float
+        The farthest [m] a node counts as seen from (besides being in the sensor's view).
     """
 
-    def __init__(self, points: Array) -> None:
+    def __init__(self, points: Array, reach: float = math.inf) -> None:
         self.points = points
         self.unseen = np.ones(points.shape[0], dtype=bool)
+        self.reach = reach
 
     @classmethod
-    def over(cls, problem: PlanningProblem, belief: Belief, spacing: float | None) -> VirtualGrid:
+    def over(
+        cls, problem: PlanningProblem, belief: Belief, spacing: float | None, *, whole_cells: bool = False
+    ) -> VirtualGrid:
         """The grid (:func:`~activeslam.geometry.grid_points`) over
         :func:`~activeslam.geometry.bounds_of` the problem, at most ``spacing`` apart
-        (default half :func:`~activeslam.geometry.range_or_nominal`)."""
-        return cls(cls.lay(problem, bounds_of(problem, belief), spacing))
+        (default half :func:`~activeslam.geometry.range_or_nominal`); with ``whole_cells``
+        its nodes count as seen only from within the sensor's range less ``spacing / √2``
+        (every point of the bounds is that near a node)."""
+        points = cls.lay(problem, bounds_of(problem, belief), spacing)
+        if not whole_cells:
+            return cls(points)
+        return cls(points, range_or_nominal(problem.sensor) - grid_spacing(problem, spacing) / math.sqrt(2))
 
     @staticmethod
     def lay(problem: PlanningProblem, bounds: Array, spacing: float | None) -> Array:
         """The grid's nodes over ``bounds``, at most ``spacing`` apart (unset: half the
         sensor's range); a warning where they are more than :data:`MANY_GRID_POINTS`."""
-        given, spacing = spacing, spacing or 0.5 * range_or_nominal(problem.sensor)
+        given, spacing = spacing, grid_spacing(problem, spacing)
         try:
             points = grid_points(bounds, spacing)
         except ConfigurationError as exc:
@@ -420,10 +444,11 @@ class VirtualGrid:
         return points
 
     def mark_seen(self, pose: Array, sensor: SensorModel) -> Array:
-        """Mark the nodes in the sensor's view from ``pose`` (or at it) as seen; the
+        """Mark the nodes in the sensor's view from ``pose`` within ``reach`` (or at it) as seen; the
         ``(j, 2)`` nodes still unseen."""
-        here = np.hypot(*(self.points - pose[:2]).T) <= SAME_POINT
-        self.unseen &= ~(sensor.visible(pose, self.points) | here)
+        distance = np.hypot(*(self.points - pose[:2]).T)
+        in_view = sensor.visible(pose, self.points) & (distance <= self.reach)
+        self.unseen &= ~(in_view | (distance <= SAME_POINT))
         return self.points[self.unseen]
 
 
@@ -490,6 +515,7 @@ class Explore(Hybrid):
         choices=("grid", "none"),
     )
     spacing = GRID_SPACING
+    whole_cells = WHOLE_CELLS
     prior_std = VIRTUAL_PRIOR_STD
     frontier = Option("boolean", True, "Head for the nearest unseen point where the search sees none.")
     max_virtual = Option(
@@ -529,7 +555,7 @@ class Explore(Hybrid):
         if self.virtual == "none":
             return np.empty((0, 2))
         if run.grid is None:
-            run.grid = VirtualGrid.over(run.problem, belief, self.spacing)
+            run.grid = VirtualGrid.over(run.problem, belief, self.spacing, whole_cells=self.whole_cells)
         return run.grid.mark_seen(belief.robot_mean, run.problem.sensor)
 
     def prior_for(self, problem: PlanningProblem) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .belief import Belief
-from .models import LANDMARK_DIM, ROBOT_DIM, Array, IntArray
+from .models import LANDMARK_DIM, ROBOT_DIM, Array, IntArray, MotionModel, SensorModel
 
 DEFAULT_PRIOR_STD = 10.0
 """Default ``[world] prior_std`` [m]: the standard deviation per coordinate at which
@@ -60,6 +60,42 @@ def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
     errors = landmark_errors(belief, truth)
     unmapped = truth.shape[0] - errors.shape[0]
     return float(np.sum(errors**2)) + LANDMARK_DIM * prior_std**2 * unmapped
+
+
+def anchor_floor(
+    motion: MotionModel, sensor: SensorModel, controls: Array, pose: Array, truth: Array
+) -> float:
+    """A floor [m²] under the mean :func:`world_error` of the mapped landmarks of any run
+    that starts exactly at ``pose`` among the landmarks ``truth`` (``(m, 2)``), whatever it
+    plans: the Cramér–Rao bound, to first order, of an oracle told the whole map and path
+    relative to each other, the least over the first control (a row of ``controls``).
+
+    Only the world frame is then left to estimate, and only the data that touch the exact
+    start pose carry it: the landmarks seen from it and the first motion's noise ``d``
+    (``x₁ = f(pose, u₀, d)``). The map moves with ``x₁``: ``∂mᵢ/∂d = Lᵢ F₂`` with
+    ``Lᵢ = [I₂, ⊥(mᵢ − p₁)]``; the information on ``d`` is ``Σ⁻¹ + Σⱼ (Hⱼ Lⱼ F₂)ᵀ R⁻¹ (Hⱼ Lⱼ
+    F₂)`` over the landmarks seen at the start (``Hⱼ = ∂h/∂m``), and the floor is
+    ``Σᵢ tr(Lᵢ F₂ J⁻¹ F₂ᵀ Lᵢᵀ)`` over every landmark. A real filter knows less, so no
+    consistent one ends below it; a final ``world_uncertainty`` below it is overconfidence.
+    """
+    pose, truth = np.asarray(pose, dtype=float), np.asarray(truth, dtype=float)
+    seen = np.flatnonzero(np.asarray(sensor.visible(pose, truth), dtype=bool))
+    _, h_landmark = sensor.jacobians(pose, truth[seen])
+    noise_information = np.linalg.inv(motion.noise_cov)
+    floors = []
+    for control in np.asarray(controls, dtype=float):
+        first = motion.step(pose, control)
+        _, f_noise = motion.jacobians(pose, control)
+        lever = np.zeros((truth.shape[0], LANDMARK_DIM, ROBOT_DIM))
+        lever[:, 0, 0] = lever[:, 1, 1] = 1.0
+        lever[:, 0, 2], lever[:, 1, 2] = first[1] - truth[:, 1], truth[:, 0] - first[0]
+        moves = lever @ f_noise
+        observed = h_landmark @ moves[seen]
+        information = noise_information + np.einsum(
+            "sji,jk,skl->il", observed, np.linalg.inv(sensor.noise_cov), observed
+        )
+        floors.append(float(np.einsum("mij,jk,mik->", moves, np.linalg.inv(information), moves)))
+    return min(floors)
 
 
 MAPPED_SHARE = 0.9
