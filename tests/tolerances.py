@@ -3,7 +3,13 @@
 Those the conformance kit uses are its own (:mod:`activeslam.testing.numerics`).
 """
 
-__all__ = ["BAILEY_TOLERANCE", "EXACT_TOLERANCE", "FINGERPRINT_TOLERANCE", "GIF_PALETTE_SHARE"]
+__all__ = [
+    "BAILEY_TOLERANCE",
+    "EXACT_TOLERANCE",
+    "FINGERPRINT_TOLERANCE",
+    "GIF_PALETTE_SHARE",
+    "MONTE_CARLO_SHARE",
+]
 
 EXACT_TOLERANCE = 1e-9
 """Agreement where the mathematics says two quantities are equal."""
@@ -24,3 +30,8 @@ BAILEY_TOLERANCE = 1e-9
 measurement streams (tests/fixtures/bailey), relative to the largest magnitude of his value:
 the same update in another form (his Cholesky one, filterpy's Joseph one) and another
 language's round-off."""
+
+MONTE_CARLO_SHARE = 0.15
+"""Relative agreement of a mean over 1000 Monte Carlo draws of a sum of squares of a
+two-dimensional Gaussian with its expectation: at most √2/√1000 ≈ 4.5 % is one standard
+error, so 15 % is more than three, with room for the first-order linearisation."""
