@@ -1,6 +1,7 @@
 """Active SLAM against the exploration baselines: world_error, mapping and cost per decision.
 
     python benchmarks/active_slam.py [--worlds world-35 ...] [--planners active lawnmower explore]
+        [--planners active:whole_cells=true lawnmower ...]
         [--seeds 20] [--steps 500] [--workers 2] [--out docs/benchmarks/active_slam.json]
 
 Each (world, planner, seed) runs in closed loop for ``--steps`` steps (``em-40`` ends at its
@@ -42,10 +43,19 @@ from activeslam import get_planner, load_scenario, metrics, simulate
 from activeslam.belief import Belief
 from activeslam.ekf import DEFAULT_UPDATE
 from activeslam.observers import OnStep
+from activeslam.options import parse_option
+from activeslam.planning import Planner
 from activeslam.scenario import with_filter_update
 
 WORLDS = ("world-35", "random-20m", "grid-100", "em-40")
 PLANNERS = ("active", "lawnmower", "explore")
+
+
+def planner_of(label: str) -> Planner:
+    """The planner a ``--planners`` entry names: ``NAME`` or ``NAME:key=value,...`` (each
+    value read as on the command line's ``-o``)."""
+    name, _, options = label.partition(":")
+    return get_planner(name, **dict(parse_option(text) for text in options.split(",") if text))
 
 
 def one_run(
@@ -53,7 +63,7 @@ def one_run(
 ) -> dict[str, Any]:
     """The truth-scored metrics of one closed-loop run, the filter updating by ``update``."""
     scenario = with_filter_update(load_scenario(world_name), update)
-    run = simulate(scenario, get_planner(planner), steps=None if scenario.max_distance else steps, seed=seed)
+    run = simulate(scenario, planner_of(planner), steps=None if scenario.max_distance else steps, seed=seed)
     belief = run.final_belief
     nees = metrics.landmark_nees(belief, scenario.landmarks)
     dof = 2 * len(belief.landmark_ids)
@@ -98,13 +108,13 @@ def decision_cost(world_name: str, planner: str, steps: int) -> dict[str, Any]:
     beliefs: list[Belief] = []
     run = simulate(
         scenario,
-        get_planner(planner),
+        planner_of(planner),
         steps=None if scenario.max_distance else steps,
         seed=0,
         observers=[OnStep(lambda k, belief: beliefs.append(belief))],
     )
     decisions = run.controls.shape[0]
-    replayed, reference = get_planner(planner), get_planner("hybrid", horizon=3)
+    replayed, reference = planner_of(planner), get_planner("hybrid", horizon=3)
     own_seconds, hybrid_seconds, replans = [], [], 0
     for k, belief in enumerate(beliefs[:decisions]):
         started = time.thread_time()

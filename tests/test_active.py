@@ -206,11 +206,11 @@ def test_the_chosen_path_is_the_least_of_one_rollout_per_path():
 
 
 def test_while_exploring_it_decides_as_explore_does():
-    """With a threshold never reached, a run of ``active`` is ``explore``'s (on the same
-    grid, whole cells), control for control."""
+    """With a threshold never reached, a run of ``active`` is ``explore``'s, control for
+    control, until its grid's second pass (``whole_cells``)."""
     scenario = load_scenario("world-35")
     never = simulate(scenario, get_planner("active", relocalise_above=1e6), steps=40, seed=3)
-    explored = simulate(scenario, get_planner("explore", whole_cells=True), steps=40, seed=3)
+    explored = simulate(scenario, get_planner("explore"), steps=40, seed=3)
     np.testing.assert_array_equal(never.controls, explored.controls)
     np.testing.assert_array_equal(never.final_belief.cov, explored.final_belief.cov)
 

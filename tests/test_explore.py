@@ -29,6 +29,7 @@ from activeslam.observers import OnStep
 from activeslam.planning import PlanningProblem
 from activeslam.simulate import initial_belief
 from activeslam.sweepfile import load_sweep
+from activeslam_plugins.planners import VirtualGrid
 from activeslam_plugins.routes import PATIENCE
 from tolerances import EXACT_TOLERANCE
 
@@ -161,6 +162,28 @@ def test_giving_up_the_last_unseen_point_leaves_the_search_to_decide():
     assert planner.frontier_target(pose, run) is None
     assert not run.grid.unseen.any()
     assert planner.plan(Belief.for_robot(pose, 0.01 * np.eye(3)), 40, problem).details["frontier"] is False
+
+
+def test_with_whole_cells_a_node_counts_as_seen_only_from_within_its_cells_reach():
+    """``whole_cells``: a node in view beyond ``max_range − spacing/√2`` stays unseen, so
+    the robot comes near enough for every point of its cell to be in range."""
+    problem = unicycle_problem(max_range=4.0)
+    belief = Belief.for_robot(np.zeros(3), 0.01 * np.eye(3))
+    plain = VirtualGrid.over(problem, belief, 2.0)
+    whole = VirtualGrid.over(problem, belief, 2.0, whole_cells=True)
+    assert plain.reach == math.inf
+    assert whole.reach == pytest.approx(4.0 - 2.0 / math.sqrt(2), abs=EXACT_TOLERANCE)
+    distance = np.hypot(*plain.points.T)
+    in_view = problem.sensor.visible(np.zeros(3), plain.points) | (distance == 0.0)  # or at it
+    near = distance <= whole.reach
+    assert (in_view & ~near).any()  # some nodes in view from afar
+    plain.mark_seen(np.zeros(3), problem.sensor)
+    whole.mark_seen(np.zeros(3), problem.sensor)
+    np.testing.assert_array_equal(plain.unseen, ~in_view)
+    np.testing.assert_array_equal(whole.unseen, ~(in_view & near))
+    planner = get_planner("explore", whole_cells=True, spacing=2.0)
+    planner.virtual_landmarks(belief, planner.run_for(problem))
+    assert planner.run_for(problem).grid.reach == whole.reach
 
 
 def test_without_bounds_the_grid_covers_the_default_bounds():

@@ -228,7 +228,7 @@ class Active(Explore):
 
     name = "active"
 
-    whole_cells = dataclasses.replace(WHOLE_CELLS, default=True)
+    whole_cells = WHOLE_CELLS
     path_length = Option(
         "integer",
         20,

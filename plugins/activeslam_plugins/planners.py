@@ -375,8 +375,7 @@ WHOLE_CELLS = Option(
     "A grid node counts as seen only from within max_range less half its cell's diagonal, so that its "
     "whole cell was in range (a landmark between nodes is not passed over).",
 )
-"""``whole_cells`` of the planners that lay a :class:`VirtualGrid` (``explore`` off,
-``active`` on)."""
+"""``whole_cells`` of the planners that lay a :class:`VirtualGrid` (``explore``, ``active``)."""
 
 
 def virtual_prior_std(problem: PlanningProblem, prior_std: float | None) -> float:
