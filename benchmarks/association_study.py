@@ -144,8 +144,8 @@ def paired(first: Sequence[float], other: Sequence[float]) -> dict[str, float | 
 
 
 def label(key: Iterable[Any]) -> str:
-    """A summary entry's name: the key's parts joined by ``|``."""
-    return " | ".join(f"{part:g}" if isinstance(part, float) else str(part) for part in key)
+    """A summary entry's name: the key's parts joined by ``/``."""
+    return " / ".join(f"{part:g}" if isinstance(part, float) else str(part) for part in key)
 
 
 def paired_measures(rows: Sequence[dict[str, Any]], others: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -84,13 +84,13 @@ def test_summary_pairs_methods_and_planners_over_the_seeds_both_have(study: Modu
         row("nearest", "greedy", 2, 3, map_rmse=None),  # no map: left out of map_rmse's pairs
     ]
     summary = study.summarise(runs, ["nearest", "jcbb"], ["waypoints", "greedy"])
-    assert summary["means"]["w | nearest | 2 | waypoints"]["wrong"] == pytest.approx(7.0, rel=EXACT_TOLERANCE)
-    assert summary["means"]["w | nearest | 2 | waypoints"]["wrong_per_seed"] == [5, 7, 9]
-    methods = summary["methods"]["w | 2 | waypoints: nearest - jcbb"]
+    assert summary["means"]["w / nearest / 2 / waypoints"]["wrong"] == pytest.approx(7.0, rel=EXACT_TOLERANCE)
+    assert summary["means"]["w / nearest / 2 / waypoints"]["wrong_per_seed"] == [5, 7, 9]
+    methods = summary["methods"]["w / 2 / waypoints: nearest - jcbb"]
     assert methods["seeds"] == [0, 1]
     assert methods["wrong"]["mean"] == pytest.approx(3.5, rel=EXACT_TOLERANCE)  # (4 + 3) / 2
-    assert "w | 2 | greedy: nearest - jcbb" not in summary["methods"]  # greedy has no jcbb run
-    planners = summary["planners"]["w | nearest | 2: waypoints - greedy"]
+    assert "w / 2 / greedy: nearest - jcbb" not in summary["methods"]  # greedy has no jcbb run
+    planners = summary["planners"]["w / nearest / 2: waypoints - greedy"]
     assert planners["seeds"] == [0, 1, 2]
     assert planners["wrong"]["mean"] == pytest.approx(13.0 / 3.0, rel=EXACT_TOLERANCE)  # (3 + 4 + 6) / 3
     assert planners["map_rmse"]["pairs"] == 2
@@ -104,4 +104,4 @@ def test_one_run_counts_every_measurement_once(study: ModuleType) -> None:
     assert result["spurious"] == result["spurious_in_map"]  # no landmark is ever removed
     assert result["correct"] + result["new"] > 0
     summary = study.summarise([result], ["nearest"], ["greedy"])
-    assert summary["means"]["world-35 | nearest | 2 | greedy"]["runs"] == 1
+    assert summary["means"]["world-35 / nearest / 2 / greedy"]["runs"] == 1
