@@ -170,7 +170,9 @@ class Run:
     @property
     def association_counts(self) -> dict[str, int]:
         """The run's association counts (:func:`~activeslam.association.counted`):
-        ``correct``, ``wrong``, ``new``, ``spurious``, ``dropped``."""
+        ``correct``, ``wrong``, ``new``, ``spurious``, ``dropped``, counted from
+        :attr:`measurements` (all zero for a run that kept none: ``known`` association
+        without ``record_measurements``)."""
         return counted(self.measurements, self.num_landmarks)
 
     @property
