@@ -212,6 +212,10 @@ BAD = [
         "report.baseline: 'circular' is none of the sweep's planners: greedy",
     ),
     (
+        'scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = 2\n[report]\nbaseline = []\n',
+        "report.baseline: must be a planner's label, got []",
+    ),
+    (
         'scenarios = ["paper-3"]\nplanners = ["greedy"]\nseeds = 2\n[report]\nmetric = "mse"\n',
         "report.metric",
     ),

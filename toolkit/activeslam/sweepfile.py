@@ -410,6 +410,8 @@ class _Reader:
             raise self.fail("report", f"must be a table, got {table!r}")
         self.check_keys(table, REPORT_KEYS, "report")
         baseline = table.get("baseline")
+        if baseline is not None and not isinstance(baseline, str):
+            raise self.fail("report.baseline", f"must be a planner's label, got {baseline!r}")
         if baseline is not None and baseline not in planners:
             raise self.fail(
                 "report.baseline",
