@@ -88,10 +88,10 @@ class Unicycle(Configurable):
         """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δv, δγ]`` at zero noise."""
         pose = np.asarray(pose, dtype=float)
         u = np.asarray(control, dtype=float)
-        shape = np.broadcast_shapes(pose.shape[:-1], u.shape[:-1])
         heading = pose[..., 2] + u[..., 1] * self.dt
         distance = u[..., 0] * self.dt
         cos, sin = np.cos(heading), np.sin(heading)
+        shape = heading.shape  # the pose's and the control's leading axes, broadcast
         f1 = np.zeros((*shape, 3, 3))
         f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
         f1[..., 0, 2] = -distance * sin
