@@ -85,6 +85,31 @@ def test_an_error_without_json_stays_one_line_of_text(capsys, tmp_path, monkeypa
 
 
 @pytest.mark.parametrize("as_json", [False, True])
+def test_ctrl_c_in_any_command_ends_with_130_and_one_line(capsys, monkeypatch, as_json):
+    """Ctrl-C outside a study (here in ``simulate``) is one line too, not a traceback."""
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("activeslam.cli._simulated", interrupted)
+    argv = ["simulate", "paper-3", "--planner", "greedy", *(["--json"] if as_json else [])]
+    assert main(argv) == 130
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.splitlines()
+    assert len(lines) == 1
+    if as_json:
+        record = strict_loads(lines[0])
+        assert record == {
+            "error": "interrupted (SIGINT); the command did not finish",
+            "command": "simulate",
+            "exit_code": 130,
+        }
+    else:
+        assert lines[0] == "activeslam simulate: interrupted (SIGINT); the command did not finish"
+
+
+@pytest.mark.parametrize("as_json", [False, True])
 def test_an_interrupted_study_says_so_in_one_line_and_under_json_as_one_object(
     capsys, tmp_path, monkeypatch, as_json
 ):

@@ -1056,6 +1056,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             code = int(args.handler(args, default_registry()))
     except ActiveSlamError as exc:
         return _failed(args, str(exc) if args.json else f"error: {exc}", 2)
+    except KeyboardInterrupt as exc:  # a study says what it kept; any other command, this
+        return _interrupted(args, "the command did not finish", exc)
     except BrokenPipeError:  # the reader went away (``activeslam plugins | head``): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
