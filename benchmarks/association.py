@@ -41,6 +41,8 @@ import numpy as np
 
 from activeslam import Belief, SlamEKF, get_motion_model, get_sensor_model
 from activeslam.association import NEW, AssociationSettings
+from activeslam.cli import BoundedFlag
+from activeslam.options import Option
 
 GOAL = 3.0
 """The most one step's association and update may cost, as a multiple of the known-association update."""
@@ -122,11 +124,26 @@ def measure(landmarks: int, repeats: int, clutter: int) -> dict[str, Any]:
     }
 
 
+LANDMARKS = Option("integer", None, "Landmarks of the map.", minimum=1, maximum=2000, name="landmarks")
+"""``--landmarks``: a dense covariance of 2000 landmarks is 128 MB, copied for every case."""
+REPEATS = Option("integer", None, "Times per case.", minimum=1, maximum=100_000, name="repeats")
+FALSE_ALARMS = Option("integer", None, "False alarms.", minimum=0, maximum=1000, name="clutter")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--landmarks", type=int, default=100)
-    parser.add_argument("--repeats", type=int, default=200)
-    parser.add_argument("--clutter", type=int, default=3, help="false alarms in the step")
+    parser.add_argument(
+        "--landmarks", type=BoundedFlag("--landmarks", LANDMARKS), default=100, help=LANDMARKS.describe()
+    )
+    parser.add_argument(
+        "--repeats", type=BoundedFlag("--repeats", REPEATS), default=200, help=REPEATS.describe()
+    )
+    parser.add_argument(
+        "--clutter",
+        type=BoundedFlag("--clutter", FALSE_ALARMS),
+        default=3,
+        help=f"false alarms in the step; {FALSE_ALARMS.describe()}",
+    )
     parser.add_argument("--json", type=Path, help="write the results as JSON to this file")
     args = parser.parse_args()
     result = measure(args.landmarks, args.repeats, args.clutter)

@@ -40,14 +40,19 @@ import numpy as np
 from scipy import stats
 
 from activeslam import get_planner, load_scenario, simulate
-from activeslam.options import parse_option
+from activeslam.cli import WORKERS, BoundedFlag
+from activeslam.errors import ActiveSlamError
+from activeslam.options import Option, parse_option
 from activeslam.planning import Planner
-from activeslam.scenario import Scenario, scenario_from_tables
+from activeslam.scenario import RUN_STEPS, Scenario, scenario_from_tables
+from activeslam.sweepfile import SEED, SEED_COUNT
 
 WORLDS = ("bailey-densemap",)
 METHODS = ("nearest", "jcbb")
 CLUTTER = (2.0,)
 PLANNERS = ("waypoints",)
+CLUTTER_RATE = Option("number", None, "False alarms per step.", minimum=0.0, name="clutter")
+"""``--clutter``: a rate; its upper bound is the sensor's own (checked with each variant)."""
 ROUTE_PLANNERS = ("waypoints",)
 """Planners that follow the scenario's ``[route]``: run only on a world that has one."""
 MEASURES = (
@@ -207,20 +212,51 @@ def read_journal(path: Path) -> list[dict[str, Any]]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--worlds", nargs="+", default=list(WORLDS))
-    parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument("--worlds", nargs="+", default=list(WORLDS), help="built-in scenarios")
     parser.add_argument(
-        "--clutter", nargs="+", type=float, default=list(CLUTTER), help="false alarms per step"
+        "--methods",
+        nargs="+",
+        default=list(METHODS),
+        help="[association] methods, NAME or NAME:key=value,... (jcbb:gate_probability=0.8647); "
+        "the first is paired against each other",
     )
-    parser.add_argument("--planners", nargs="+", default=list(PLANNERS))
-    parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--first-seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=None, help="run length (default: the scenario's)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--clutter",
+        nargs="+",
+        type=BoundedFlag("--clutter", CLUTTER_RATE),
+        default=list(CLUTTER),
+        help=f"false alarms per step; {CLUTTER_RATE.describe()}",
+    )
+    parser.add_argument(
+        "--planners",
+        nargs="+",
+        default=list(PLANNERS),
+        help="NAME or NAME:key=value,...; the first a world can run is paired against each other",
+    )
+    parser.add_argument("--seeds", type=BoundedFlag("--seeds", SEED_COUNT), default=20)
+    parser.add_argument("--first-seed", type=BoundedFlag("--first-seed", SEED), default=0)
+    parser.add_argument(
+        "--steps",
+        type=BoundedFlag("--steps", RUN_STEPS),
+        default=None,
+        help="run length (default: the scenario's)",
+    )
+    parser.add_argument("--workers", type=BoundedFlag("--workers", WORKERS), default=2)
     parser.add_argument("--no-runs", action="store_true", help="summarise the journal only")
     parser.add_argument("--journal", type=Path, required=True, help="JSON lines: each run as it ends")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
+    try:  # every variant and planner built once before any run: a bad one is one line
+        for world in args.worlds:
+            for method in args.methods:
+                for clutter in args.clutter:
+                    with_association(load_scenario(world), method, clutter)
+        for planner in args.planners:
+            planner_of(planner)
+    except ActiveSlamError as exc:
+        parser.error(str(exc))
+    if args.no_runs and not args.journal.exists():
+        parser.error(f"--no-runs: the journal {args.journal} does not exist")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     wanted = [
         (w, m, c, p)
@@ -230,6 +266,11 @@ def main() -> int:
         for p in args.planners
         if runs_on(w, p)
     ]
+
+    if not wanted:
+        parser.error(
+            f"no world of {args.worlds} can run a planner of {args.planners} (waypoints needs a [route])"
+        )
 
     def selected(r: dict[str, Any]) -> bool:
         return tuple(r[k] for k in KEY) in wanted and r["seed"] in seeds and r["steps_asked"] == args.steps

@@ -41,6 +41,7 @@ def variant(base: str = WORLD, **changes: dict[str, Any]) -> Scenario:
         ("association", {"gate_probability": 0.0}, "association.gate_probability"),
         ("association", {"gate_reject": "4"}, "association.gate_reject"),
         ("association", {"gates": 4.0}, "association.gates"),
+        ("association", {"method": "jcbb", "gate_augment": 9.0}, "jcbb's individual gate (9.21"),
         ("sensor", {"detection_probability": 1.5}, "detection_probability"),
         ("sensor", {"detection_probability": -0.1}, "detection_probability"),
         ("sensor", {"clutter_rate": -1.0}, "clutter_rate"),
@@ -53,6 +54,30 @@ def test_bad_association_settings_are_one_line_errors_naming_the_field(table, fi
     message = str(caught.value)
     assert named in message
     assert "\n" not in message
+
+
+def test_jcbb_s_gates_are_its_own_not_nearest_s() -> None:
+    """Under ``jcbb`` ``gate_reject`` is unused: a ``gate_augment`` below it but above jcbb's
+    individual gate (9.21 at 0.99 with 2 degrees of freedom) is accepted."""
+    scenario = variant(association={"method": "jcbb", "gate_reject": 20.0, "gate_augment": 9.5})
+    assert scenario.association.gate_augment == 9.5
+    with pytest.raises(ScenarioError, match=r"association\.gate_augment must be at least gate_reject"):
+        variant(association={"method": "nearest", "gate_reject": 20.0, "gate_augment": 9.5})
+
+
+def test_a_run_whose_false_alarms_could_outgrow_the_map_is_refused_before_it_starts() -> None:
+    """35 landmarks and 20 false alarms a step over 300 steps: up to 6055 landmarks, beyond
+    the 5000 a map may hold; under ``known`` (alarms dropped) the same run is accepted."""
+    cluttered = {"clutter_rate": 20.0}
+    with pytest.raises(
+        ConfigurationError, match=r"clutter_rate 20 over 300 steps may add 6,020 spurious"
+    ) as caught:
+        simulate(
+            variant(association={"method": "nearest"}, sensor=cluttered), get_planner("circular"), steps=300
+        )
+    assert "\n" not in str(caught.value)
+    run = simulate(variant(sensor=cluttered), get_planner("circular"), steps=300)
+    assert run.spurious == 0
 
 
 def test_clutter_needs_a_range_to_be_uniform_in() -> None:
@@ -102,12 +127,14 @@ def test_clutter_and_misses_draw_from_their_own_stream() -> None:
     assert missed > 0
 
 
-@pytest.mark.parametrize("method", ["nearest", "jcbb"])
+@pytest.mark.parametrize("method", ["known", "nearest", "jcbb"])
 def test_every_measurement_is_decided_once_and_counted(method: str) -> None:
+    """Under every method (``known`` on request) each measurement is matched, new or dropped,
+    once: a landmark's first measurement is ``new`` under ``known`` too."""
     scenario = variant(
         association={"method": method}, sensor={"clutter_rate": 1.5, "detection_probability": 0.9}
     )
-    run = simulate(scenario, get_planner("greedy"), steps=40, seed=2)
+    run = simulate(scenario, get_planner("greedy"), steps=40, seed=2, record_measurements=True)
     counts = run.association_counts
     assert sum(counts.values()) == sum(step.z.shape[0] for step in run.measurements)
     assert counts["new"] + counts["spurious"] == len(run.final_belief.landmark_ids)
@@ -120,7 +147,8 @@ def test_every_measurement_is_decided_once_and_counted(method: str) -> None:
         # a landmark created from its own first measurement takes its true id
         for source, created in zip(step.sources[new].tolist(), step.created.tolist(), strict=True):
             assert created == source or created >= run.num_landmarks
-    assert counts["spurious"] > 0  # the false alarms made some: the metrics below must leave them out
+    # the false alarms made some (the metrics below must leave them out); never from labels
+    assert (counts["spurious"] > 0) == (method != "known")
     assert run.to_dict()["association"] == {"method": method, **counts}
 
 

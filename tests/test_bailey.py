@@ -250,15 +250,18 @@ def test_each_world_runs_a_short_simulation(name, planner, options):
         assert np.all(np.abs(np.asarray(run.controls)[:, 1]) <= math.radians(30.0))
 
 
-def test_a_steered_vehicle_needs_its_speed_in_the_box():
-    """The controller's speed outside the scenario's box: the run fails in one line."""
+@pytest.mark.parametrize("planner", ["waypoints", "lawnmower"])
+@pytest.mark.parametrize("motion", [{"speed": 2.0}, {"max_steer": 1.0}])
+def test_a_steered_vehicle_needs_its_steering_in_the_box(planner, motion):
+    """The controller's speed, or a steering angle it may reach at a sharp turn, outside the
+    scenario's box: refused in one line before the first step, not at the turn."""
     tables = dict(load_scenario("bailey-linemap").document)
-    tables["motion"] = {**tables["motion"], "speed": 2.0}
-    scenario = scenario_from_tables(tables, name="slow")
+    tables["motion"] = {**tables["motion"], **motion}
+    scenario = scenario_from_tables(tables, name="outside")
     with pytest.raises(
-        ConfigurationError, match=r"returned control .* which is not in the control set"
+        ConfigurationError, match=rf"^{planner}: motion model 'bicycle' steers itself"
     ) as caught:
-        simulate(scenario, get_planner("waypoints"), seed=0, steps=3)
+        simulate(scenario, get_planner(planner), seed=0, steps=3)
     assert "\n" not in str(caught.value)
 
 

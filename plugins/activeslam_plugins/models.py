@@ -22,8 +22,9 @@ the compiled EKF update divide by zero."""
 MAX_SENSOR_NOISE_STD = 1e6
 """Largest sensor standard deviation (range [m], bearing [rad]); 1e8 made the compiled
 look-ahead divide by zero."""
-MAX_CLUTTER_RATE = 1e3
-"""Largest mean number of false alarms per step."""
+MAX_CLUTTER_RATE = 50.0
+"""Largest mean number of false alarms per step: each alarm far from the map joins it under
+unknown association, and 1000 a step took 30 s and 600 MB for one step of a small world."""
 MAX_MOTION_NOISE_STD = 1e3
 """Largest motion standard deviation (speed [m/s], turn rate [rad/s]); 1e6 made the filter's
 solve ill-conditioned and 1e9 the compiled look-ahead divide by zero."""
@@ -302,6 +303,10 @@ class Bicycle(Configurable):
         largest = self.steer_rate * self.dt
         steer += math.copysign(min(abs(change), largest), change)
         return np.array([self.speed, math.copysign(min(abs(steer), self.max_steer), steer)])
+
+    def steering_box(self) -> tuple[Array, Array]:
+        """``[speed, −max_steer]`` to ``[speed, max_steer]``: what :meth:`steer_towards` chooses from."""
+        return np.array([self.speed, -self.max_steer]), np.array([self.speed, self.max_steer])
 
 
 class RangeBearing(Configurable):

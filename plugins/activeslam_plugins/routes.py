@@ -155,6 +155,21 @@ class RouteFollower(Configurable, PerRunState):
     def route(self, belief: Belief, problem: PlanningProblem) -> Array:
         """The ``(k ≥ 1, 2)`` waypoints followed, in order."""
 
+    def check_problem(self, problem: PlanningProblem) -> None:
+        """Where the vehicle steers itself, every control its steering can choose must lie
+        in the problem's box of controls: else a run would fail part way, at the first
+        sharp turn."""
+        if not isinstance(problem.motion, SteeredMotion):
+            return
+        lower, upper = problem.motion.steering_box()
+        if not (problem.in_box(lower) and problem.in_box(upper)):
+            box = "none" if problem.box is None else f"{problem.box[0].tolist()} to {problem.box[1].tolist()}"
+            raise ConfigurationError(
+                f"{self.name}: motion model {problem.motion.name!r} steers itself with controls from "
+                f"{lower.tolist()} to {upper.tolist()} (its speed and ±max_steer), which must lie in "
+                f"[controls] lower/upper (the box of controls); the scenario's box is {box}"
+            )
+
     def passes_for(self, problem: PlanningProblem) -> int | None:
         """Passes over the route before the last waypoint is kept (``None``: for ever), as
         ``loop`` says."""
@@ -232,7 +247,9 @@ class Waypoints(RouteFollower):
             raise ConfigurationError("waypoints must hold at least one [x, y] point, got none")
 
     def check_problem(self, problem: PlanningProblem) -> None:
-        """Without waypoints of its own, the problem must have a route."""
+        """Without waypoints of its own, the problem must have a route; and a vehicle that
+        steers itself, a box of controls that holds its steering."""
+        super().check_problem(problem)
         if self.waypoints is None and problem.route is None:
             raise ConfigurationError(
                 "waypoints: give the planner waypoints (-o waypoints=[[x, y], ...]) "

@@ -57,8 +57,10 @@ DROPPED = -2
 class AssociationSettings:
     """How the filter associates (``[association]`` of a scenario): ``method``
     (:data:`METHODS`), the gates of ``nearest`` (``gate_reject`` ≤ ``gate_augment``, both
-    non-negative NIS values) and ``jcbb``'s ``gate_probability`` (in (0, 1)); a
-    :class:`ConfigurationError` naming the field otherwise."""
+    non-negative NIS values) and ``jcbb``'s ``gate_probability`` (in (0, 1); its
+    ``gate_augment`` at least its individual gate, :meth:`check_for_sensor`); a
+    :class:`ConfigurationError` naming the field otherwise. A setting of the other method
+    is kept unused, so that a file can switch methods without losing its gates."""
 
     method: str = DEFAULT_METHOD
     gate_reject: float = DEFAULT_GATE_REJECT
@@ -69,7 +71,7 @@ class AssociationSettings:
         one_of("association.method", self.method, METHODS)
         for name in ("gate_reject", "gate_augment"):
             real_number(f"association.{name}", getattr(self, name), minimum=0.0, maximum=MAX_GATE)
-        if self.gate_augment < self.gate_reject:
+        if self.method != "jcbb" and self.gate_augment < self.gate_reject:
             raise ConfigurationError(
                 f"association.gate_augment must be at least gate_reject ({self.gate_reject:g}), "
                 f"got {self.gate_augment!r}"
@@ -80,6 +82,21 @@ class AssociationSettings:
         if probability >= 1.0:
             raise ConfigurationError(
                 f"association.gate_probability must be below 1, got {self.gate_probability!r}"
+            )
+
+    def check_for_sensor(self, obs_dim: int) -> None:
+        """Under ``jcbb``, a :class:`ConfigurationError` if ``gate_augment`` is below its
+        individual gate (the χ² quantile at ``gate_probability`` with ``obs_dim`` degrees of
+        freedom): a measurement left unpaired but compatible with a landmark would make a
+        copy of it, as ``nearest`` rules out with ``gate_reject`` ≤ ``gate_augment``."""
+        if self.method != "jcbb":
+            return
+        gate = float(chi2.ppf(self.gate_probability, df=obs_dim))
+        if self.gate_augment < gate:
+            raise ConfigurationError(
+                f"association.gate_augment must be at least jcbb's individual gate ({gate:.4g}, the χ² "
+                f"quantile at gate_probability {self.gate_probability:g} with {obs_dim} degrees of "
+                f"freedom), got {self.gate_augment!r}"
             )
 
     @property

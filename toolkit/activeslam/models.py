@@ -222,6 +222,12 @@ class SteeredMotion(Protocol):
         start of a run)."""
         ...
 
+    def steering_box(self) -> tuple[Array, Array]:
+        """``(lower, upper)``: the corners of the box that every control of
+        :meth:`steer_towards` lies in, for a planner to check against the problem's box of
+        controls before a run."""
+        ...
+
 
 DEFAULT_SAMPLE_TIME = 1.0
 """The time of one step [s] of a motion model that states none (one that moves by

@@ -231,7 +231,7 @@ def scenario_from_tables(
         else DEFAULT_ITERATIONS
     )
     route = _read_route(document["route"], source) if "route" in document else None
-    association = _read_association(document.get("association", {}), source)
+    association = _read_association(document.get("association", {}), sensor.obs_dim, source)
     for array in (pose, pose_std, landmarks, controls, bounds):
         array.flags.writeable = False
     return Scenario(
@@ -404,11 +404,14 @@ def _read_belief(table: Mapping[str, Any], num_landmarks: int, source: str) -> B
         raise ScenarioError(f"{source}: {exc}") from None
 
 
-def _read_association(table: Mapping[str, Any], source: str) -> AssociationSettings:
+def _read_association(table: Mapping[str, Any], obs_dim: int, source: str) -> AssociationSettings:
     """``[association]``'s settings (each field checked by :class:`AssociationSettings`,
-    the error naming it); the defaults for a field not given."""
+    and against the sensor's ``obs_dim``, the error naming it); the defaults for a field not
+    given."""
     try:
-        return AssociationSettings(**table)
+        settings = AssociationSettings(**table)
+        settings.check_for_sensor(obs_dim)
+        return settings
     except ConfigurationError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
 

@@ -31,7 +31,7 @@ from .ekf import SlamEKF
 from .errors import ConfigurationError, ControlError, FilterError, ObservationError
 from .models import DEFAULT_SAMPLE_TIME, Array, ClutteredSensor, IntArray, sample_time_of
 from .observers import STANDARD_SERIES, Observer, RunStart, Step, checked_observers, collected, json_series
-from .planning import Planner, PlanningProblem, PlanResult, start_run
+from .planning import Planner, PlanningProblem, PlanResult, ProblemCheckingPlanner, start_run
 from .scenario import Scenario
 from .trajectories import TrajectoryFiles, write_trajectories
 
@@ -164,7 +164,7 @@ class Run:
     def spurious(self) -> int:
         """Landmarks in the final belief that are no landmark of the world (made of a false
         alarm, or a second copy of a mapped one): their ids are at or above
-        :attr:`num_landmarks`. None under ``known`` association."""
+        :attr:`num_landmarks`. Always 0 under ``known`` association."""
         return len(self.final_belief.landmark_ids) - self.mapped
 
     @property
@@ -254,11 +254,12 @@ class Run:
         return write_trajectories(self, folder, self.sample_time)
 
     def to_dict(self, *, measurements: bool = False) -> dict[str, Any]:
-        """A JSON-ready record of the run; under an association other than ``known`` with
-        its ``association`` counts, and with ``measurements`` every step's
+        """A JSON-ready record of the run; with its ``association`` counts where it kept
+        its measurements (always under an association other than ``known``), and with
+        ``measurements`` every step's
         (:meth:`StepAssociation.to_dict <activeslam.association.StepAssociation.to_dict>`)."""
         extra: dict[str, Any] = {}
-        if self.association != "known":
+        if self.association != "known" or self.measurements:
             extra["association"] = {"method": self.association, **self.association_counts}
         if measurements:
             extra["measurements"] = [step.to_dict() for step in self.measurements]
@@ -369,7 +370,8 @@ def filtered(
     """Update ``ekf`` with step ``k``'s measurements (:func:`received`) as ``settings``
     say, and what became of each (under ``known`` only with ``record``, else ``None``).
 
-    ``known``: the landmarks' own measurements by their ids, false alarms dropped. Else the
+    ``known``: the landmarks' own measurements by their ids (:data:`NEW` for a landmark's
+    first, which adds it), false alarms dropped. Else the
     filter associates (:meth:`SlamEKF.associate`) without the sources; they only name the
     landmarks it creates: the true landmark's id when it is not yet mapped, else the next
     spurious id (``landmarks`` and up), so that the metrics score each landmark of the
@@ -383,10 +385,11 @@ def filtered(
         ekf.update_checked(ids, z if real is None else z[real])
         if not record:
             return None
-        real = sources >= 0
         known = set(mapped)
         created = np.array([i for i in ids if i not in known], dtype=np.int64)
-        return StepAssociation(k, z, sources, np.where(real, sources, DROPPED), created)
+        first_seen = np.isin(sources, created)
+        decisions = np.where(sources >= 0, np.where(first_seen, NEW, sources), DROPPED)
+        return StepAssociation(k, z, sources, decisions, created)
     decisions = ekf.associate(z, settings)
     spurious = max((i + 1 for i in mapped if i >= landmarks), default=landmarks)
     taken, new_ids = set(mapped), []
@@ -399,6 +402,25 @@ def filtered(
     named, matched = decisions.copy(), decisions >= 0
     named[matched] = np.array(mapped, dtype=np.int64)[decisions[matched]]
     return StepAssociation(k, z, sources, named, np.array(new_ids, dtype=np.int64))
+
+
+MAX_MAP_LANDMARKS = 5000
+"""Most landmarks a run's map may be expected to reach: a covariance of 10 003 states is
+800 MB, and each update's cost grows with its square."""
+
+
+def check_map_growth(scenario: Scenario, steps: int) -> None:
+    """:class:`ConfigurationError` if, under an association other than ``known``, the
+    world's landmarks and the false alarms expected over ``steps`` (each may join the map:
+    there is no removal, as in Bailey's simulator) exceed :data:`MAX_MAP_LANDMARKS`."""
+    rate = scenario.clutter[0]
+    expected = scenario.num_landmarks + rate * (steps + 1)
+    if not scenario.association.known and expected > MAX_MAP_LANDMARKS:
+        raise ConfigurationError(
+            f"clutter_rate {rate:g} over {steps} steps may add {rate * (steps + 1):,.0f} spurious "
+            f"landmarks to the {scenario.num_landmarks} of the world (a false alarm far from the map "
+            f"joins it), beyond the {MAX_MAP_LANDMARKS:,} a map may hold; shorten the run or lower the rate"
+        )
 
 
 def initial_belief(scenario: Scenario, seed: int = 0) -> Belief:
@@ -548,14 +570,16 @@ class ClosedLoop:
     record_measurements
         Keep every step's measurements and decisions (:attr:`Run.measurements`); by
         default (``None``) under an association other than ``known`` only, which the
-        association counts are made from.
+        association counts are made from (``False`` is refused there).
 
     Raises
     ------
     ConfigurationError
-        If ``planner`` is not a :class:`~activeslam.planning.Planner`, ``steps`` or
+        If ``planner`` is not a :class:`~activeslam.planning.Planner` or cannot plan the
+        scenario (:class:`~activeslam.planning.ProblemCheckingPlanner`), ``steps`` or
         ``seed`` is not a valid integer, an observer is no
-        :class:`~activeslam.observers.Observer`.
+        :class:`~activeslam.observers.Observer`, ``record_measurements`` is no boolean
+        (or ``False`` where it cannot be).
     FilterError
         If the filter at ``k = 0`` would be invalid.
     """
@@ -577,9 +601,21 @@ class ClosedLoop:
             raise ConfigurationError(f"steps must be a positive integer, got {horizon!r}")
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
+        if record_measurements is not None and not isinstance(record_measurements, bool):
+            raise ConfigurationError(
+                f"record_measurements must be true, false or None, got {record_measurements!r}"
+            )
+        if record_measurements is False and not scenario.association.known:
+            raise ConfigurationError(
+                f"record_measurements=False: under association {scenario.association.method!r} every "
+                "step's measurements are kept (the association counts are made from them)"
+            )
+        if planner is not None and isinstance(planner, ProblemCheckingPlanner):
+            planner.check_problem(scenario.problem)
+        check_map_growth(scenario, horizon)
         self.scenario, self.problem, self.steps, self.seed = scenario, scenario.problem, horizon, seed
         self.records_measurements = (
-            not scenario.association.known if record_measurements is None else bool(record_measurements)
+            not scenario.association.known if record_measurements is None else record_measurements
         )
         """Whether the run keeps every step's measurements (:attr:`Run.measurements`)."""
         self._watching = (*(kind() for kind in STANDARD_SERIES), *checked_observers(observers))
