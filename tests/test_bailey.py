@@ -259,7 +259,7 @@ def test_a_steered_vehicle_needs_its_steering_in_the_box(planner, motion):
     tables["motion"] = {**tables["motion"], **motion}
     scenario = scenario_from_tables(tables, name="outside")
     with pytest.raises(
-        ConfigurationError, match=rf"^{planner}: motion model 'bicycle' steers itself"
+        ConfigurationError, match=rf"^<tables>: {planner}: motion model 'bicycle' steers itself"
     ) as caught:
         simulate(scenario, get_planner(planner), seed=0, steps=3)
     assert "\n" not in str(caught.value)

@@ -262,11 +262,13 @@ PLANNERS = [
     ("explore", "-o", "horizon=2"),
     ("lawnmower",),
     ("active", "-o", "path_length=3", "-o", "replan_every=2"),
+    ("waypoints",),
 ]
 """Planners a fuzzed scenario is run with: the one-step search, a fixed path, a two-step
-look-ahead, the log-det objective (``-Infinity`` for a singular covariance), and the three
+look-ahead, the log-det objective (``-Infinity`` for a singular covariance), the three
 that read the world's ``[world]`` table (its bounds and prior): a two-step ``explore``,
-``lawnmower`` and ``active`` with short paths."""
+``lawnmower`` and ``active`` with short paths; and ``waypoints``, which reads ``[route]``
+and steers a self-steering vehicle (``bicycle``) within the box of controls."""
 
 
 @st.composite

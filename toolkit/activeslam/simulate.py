@@ -610,9 +610,12 @@ class ClosedLoop:
                 f"record_measurements=False: under association {scenario.association.method!r} every "
                 "step's measurements are kept (the association counts are made from them)"
             )
-        if planner is not None and isinstance(planner, ProblemCheckingPlanner):
-            planner.check_problem(scenario.problem)
-        check_map_growth(scenario, horizon)
+        try:  # what every run of the scenario would fail with, before any work
+            if planner is not None and isinstance(planner, ProblemCheckingPlanner):
+                planner.check_problem(scenario.problem)
+            check_map_growth(scenario, horizon)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{scenario.source}: {exc}") from None
         self.scenario, self.problem, self.steps, self.seed = scenario, scenario.problem, horizon, seed
         self.records_measurements = (
             not scenario.association.known if record_measurements is None else record_measurements
