@@ -146,6 +146,7 @@ class RouteFollower(Configurable, PerRunState):
         "Take the next waypoint within this distance [m] of the current one; unset: half the "
         f"sensor's max_range ({ARRIVAL_WITHOUT_RANGE:g} m without one).",
         positive=True,
+        maximum=MAX_COORDINATE,
     )
     loop = Option(
         "boolean", True, "After the last waypoint, start again from the first (else keep to the last)."
