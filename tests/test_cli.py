@@ -69,6 +69,7 @@ def test_plugins_json_lists_options_with_defaults(capsys):
         "required": False,
         "default": None,
         "type": "number",
+        "maximum": 1e6,
         "positive": True,
         "nullable": True,
         "description": waypoints["reach"]["description"],
