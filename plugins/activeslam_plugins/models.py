@@ -73,23 +73,24 @@ class Unicycle(Configurable):
         if noise is not None:
             u = u + noise
         pose = np.asarray(pose, dtype=float)
-        heading = pose[..., 2] + u[..., 1] * self.dt
-        distance = u[..., 0] * self.dt
-        return np.stack(
-            [
-                pose[..., 0] + distance * np.cos(heading),
-                pose[..., 1] + distance * np.sin(heading),
-                wrap_angle(heading),
-            ],
-            axis=-1,
-        )
+        dt = self.dt
+        heading = pose[..., 2] + u[..., 1] * dt
+        distance = u[..., 0] * dt
+        # filled column by column (not stacked): the same numbers, fewer temporaries, on the
+        # few poses of a filter step as on the engine's thousands
+        moved = np.empty((*heading.shape, 3))
+        moved[..., 0] = pose[..., 0] + distance * np.cos(heading)
+        moved[..., 1] = pose[..., 1] + distance * np.sin(heading)
+        moved[..., 2] = wrap_angle(heading)
+        return moved
 
     def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
         """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δv, δγ]`` at zero noise."""
         pose = np.asarray(pose, dtype=float)
         u = np.asarray(control, dtype=float)
-        heading = pose[..., 2] + u[..., 1] * self.dt
-        distance = u[..., 0] * self.dt
+        dt = self.dt
+        heading = pose[..., 2] + u[..., 1] * dt
+        distance = u[..., 0] * dt
         cos, sin = np.cos(heading), np.sin(heading)
         shape = heading.shape  # the pose's and the control's leading axes, broadcast
         f1 = np.zeros((*shape, 3, 3))
@@ -97,11 +98,11 @@ class Unicycle(Configurable):
         f1[..., 0, 2] = -distance * sin
         f1[..., 1, 2] = distance * cos
         f2 = np.zeros((*shape, 3, 2))
-        f2[..., 0, 0] = self.dt * cos
-        f2[..., 1, 0] = self.dt * sin
-        f2[..., 0, 1] = -distance * self.dt * sin
-        f2[..., 1, 1] = distance * self.dt * cos
-        f2[..., 2, 1] = self.dt
+        f2[..., 0, 0] = dt * cos
+        f2[..., 1, 0] = dt * sin
+        f2[..., 0, 1] = -distance * dt * sin
+        f2[..., 1, 1] = distance * dt * cos
+        f2[..., 2, 1] = dt
         return f1, f2
 
 
@@ -381,7 +382,10 @@ class RangeBearing(Configurable):
     def observe(self, pose: Array, landmarks: Array) -> Array:
         """``[r, θ]`` of each landmark."""
         dx, dy, heading = self._offsets(pose, landmarks)
-        return np.stack([np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - heading)], axis=-1)
+        z = np.empty((*dx.shape, 2))
+        z[..., 0] = np.hypot(dx, dy)
+        z[..., 1] = wrap_angle(np.arctan2(dy, dx) - heading)
+        return z
 
     def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
         """``∂z/∂pose`` and ``∂z/∂landmark`` per landmark."""

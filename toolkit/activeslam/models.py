@@ -26,9 +26,15 @@ LANDMARK_DIM = 2
 
 def wrap_angle(angle: NDArray[np.floating] | float) -> Array:
     """Wrap angles to the interval (−π, π]."""
-    wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), 2.0 * np.pi)
-    # Just above π, the remainder rounds up to 2π itself, which would give −π.
-    return np.asarray(np.where(wrapped == -np.pi, np.pi, wrapped), dtype=float)
+    angles = np.asarray(angle, dtype=float)
+    wrapped = np.pi - np.mod(np.pi - angles, 2.0 * np.pi)
+    # Just above π, the remainder rounds up to 2π itself, which would give −π. Set in place
+    # (``wrapped`` is a fresh array): ``np.where`` costs more than the arithmetic on the few
+    # angles of a filter step, and the closed loop wraps several every step.
+    if angles.ndim == 0:
+        return np.asarray(np.pi if wrapped == -np.pi else wrapped, dtype=float)
+    wrapped[wrapped == -np.pi] = np.pi
+    return np.asarray(wrapped)
 
 
 @runtime_checkable

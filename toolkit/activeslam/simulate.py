@@ -592,7 +592,6 @@ class ClosedLoop:
         self.rows = ControlRows(self.problem)
         """Where a control sits in ``U``."""
         self._noise = RunNoise(scenario, horizon, seed)
-        self._no_noise = np.zeros(scenario.motion.noise_dim)
         self._truth = scenario.pose.copy()
         self._clutter = run_stream(seed, CLUTTER_STREAM)
         with AtStep(0):
@@ -666,9 +665,14 @@ class ClosedLoop:
         scenario = self.scenario
         k = self.k
         try:
-            # the truth and the estimate stepped in one call of the motion model
-            poses = np.stack([self._truth, self._ekf.belief.robot_mean])
-            noise = np.stack([self._noise.process[k], self._no_noise]) if scenario.truth_noise else None
+            # the truth and the estimate stepped in one call of the motion model (filled row by
+            # row: np.stack costs more than the step's arithmetic on two poses)
+            poses = np.empty((2, self._truth.shape[0]))
+            poses[0], poses[1] = self._truth, self._ekf.belief.robot_mean
+            noise = None
+            if scenario.truth_noise:
+                noise = np.zeros((2, scenario.motion.noise_dim))
+                noise[0] = self._noise.process[k]
             previous, (self._truth, estimated) = self._truth, scenario.motion.step(poses, u, noise)
             with AtStep(k + 1):
                 self._ekf.predict_checked(u, estimated)
