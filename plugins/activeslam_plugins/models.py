@@ -93,15 +93,16 @@ class Unicycle(Configurable):
         distance = u[..., 0] * dt
         cos, sin = np.cos(heading), np.sin(heading)
         shape = heading.shape  # the pose's and the control's leading axes, broadcast
+        # the identity and the constants set once, each other entry computed into its place
         f1 = np.zeros((*shape, 3, 3))
-        f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
-        f1[..., 0, 2] = -distance * sin
-        f1[..., 1, 2] = distance * cos
+        f1.reshape(-1, 9)[:, ::4] = 1.0
+        np.multiply(-distance, sin, out=f1[..., 0, 2])
+        np.multiply(distance, cos, out=f1[..., 1, 2])
         f2 = np.zeros((*shape, 3, 2))
-        f2[..., 0, 0] = dt * cos
-        f2[..., 1, 0] = dt * sin
-        f2[..., 0, 1] = -distance * dt * sin
-        f2[..., 1, 1] = distance * dt * cos
+        np.multiply(dt, cos, out=f2[..., 0, 0])
+        np.multiply(dt, sin, out=f2[..., 1, 0])
+        np.multiply(-distance * dt, sin, out=f2[..., 0, 1])
+        np.multiply(distance * dt, cos, out=f2[..., 1, 1])
         f2[..., 2, 1] = dt
         return f1, f2
 
@@ -392,13 +393,14 @@ class RangeBearing(Configurable):
         dx, dy, _ = self._offsets(pose, landmarks)
         q = dx**2 + dy**2
         r = np.sqrt(q)
+        # each entry computed straight into its place (``out``): no temporary to copy in
         h_landmark = np.empty((*dx.shape, 2, 2))
-        h_landmark[..., 0, 0] = dx / r
-        h_landmark[..., 0, 1] = dy / r
-        h_landmark[..., 1, 0] = -dy / q
-        h_landmark[..., 1, 1] = dx / q
+        np.divide(dx, r, out=h_landmark[..., 0, 0])
+        np.divide(dy, r, out=h_landmark[..., 0, 1])
+        np.divide(-dy, q, out=h_landmark[..., 1, 0])
+        np.divide(dx, q, out=h_landmark[..., 1, 1])
         h_robot = np.empty((*dx.shape, 2, 3))
-        h_robot[..., :2] = -h_landmark
+        np.negative(h_landmark, out=h_robot[..., :2])
         h_robot[..., 0, 2] = 0.0
         h_robot[..., 1, 2] = -1.0
         return h_robot, h_landmark
