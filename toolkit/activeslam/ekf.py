@@ -410,11 +410,13 @@ class SlamEKF:
         has them from the sensor every step."""
         known = sorted((slot, row) for row, slot in enumerate(map(self._slots.get, ids)) if slot is not None)
         new = [row for row, landmark_id in enumerate(ids) if landmark_id not in self._slots]
+        rows = [row for _, row in known]
         self._apply(
             [slot for slot, _ in known],
-            z[[row for _, row in known]],
+            # most steps see only mapped landmarks, in slot order: z as it is, not a copy
+            z if not new and rows == list(range(len(rows))) else z[rows],
             [ids[row] for row in new],
-            z[new],
+            z[new] if new else z[:0],
             lambda: f"landmarks {list(ids)}",
         )
 

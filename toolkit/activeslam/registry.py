@@ -8,7 +8,6 @@ third-party plugins load from the ``activeslam`` entry-point group, then
 from __future__ import annotations
 
 import importlib
-import inspect
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -22,7 +21,7 @@ from .errors import ConfigurationError, UnknownComponentError
 from .models import MotionModel, SensorModel
 from .options import Option
 from .planning import Objective, Planner
-from .specs import SPEC_TYPES, ComponentSpec, PlannerSpec
+from .specs import SPEC_TYPES, ComponentSpec, PlannerSpec, signature_of
 
 DEFAULT_PLUGINS: tuple[str, ...] = (
     "activeslam_plugins.models",
@@ -234,7 +233,7 @@ class Registry:
         if isinstance(spec, PlannerSpec) and spec.capabilities.uses_objective:
             options = {**options, "objective": self._objective(label, options.get("objective"))}
         try:
-            inspect.signature(spec.factory).bind(**options)
+            signature_of(spec.factory).bind(**options)
         except TypeError as exc:
             accepted = [option.name for option in spec.options()]
             raise ConfigurationError(

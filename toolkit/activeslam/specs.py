@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import inspect
 import re
 from collections.abc import Callable, Mapping
@@ -25,6 +26,20 @@ __all__ = [
 _NAME = re.compile(r"^[a-z][a-z0-9_\-]*$")
 
 
+@functools.lru_cache(maxsize=256)
+def _cached_signature(factory: Callable[..., Any]) -> inspect.Signature:
+    return inspect.signature(factory)
+
+
+def signature_of(factory: Callable[..., Any]) -> inspect.Signature:
+    """``inspect.signature(factory)``, kept per factory: a study builds the same few
+    components for every run, and reading a class's signature costs more than building it."""
+    try:
+        return _cached_signature(factory)
+    except TypeError:  # an unhashable callable
+        return inspect.signature(factory)
+
+
 def factory_options(factory: Callable[..., Any]) -> list[Option]:
     """The keyword options a factory takes, in its signature's order: each as declared
     (:class:`~activeslam.options.Option` attributes of a
@@ -33,7 +48,7 @@ def factory_options(factory: Callable[..., Any]) -> list[Option]:
     checks the value itself)."""
     declared: Mapping[str, Option] = getattr(factory, "declared_options", {})
     found = []
-    for name, parameter in inspect.signature(factory).parameters.items():
+    for name, parameter in signature_of(factory).parameters.items():
         if parameter.kind not in (parameter.POSITIONAL_OR_KEYWORD, parameter.KEYWORD_ONLY):
             continue
         option = declared.get(name)
