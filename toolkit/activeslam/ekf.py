@@ -112,17 +112,17 @@ def invalidity(mean: Array, cov: Array, *, definite: bool = True) -> str | None:
     covariance is symmetric by construction (:func:`symmetrised`). ``definite=False``
     checks finiteness alone:
     enough after a prediction, whose ``F P Fᵀ + Q`` of a valid ``P`` is positive
-    semi-definite unless it overflows.
+    semi-definite unless it overflows. Called under ``np.errstate(all="ignore")``, as the
+    filter's step that made the estimate is (one context a step, not two).
     """
-    with np.errstate(all="ignore"):
-        if not all_finite(mean, cov):
-            return "the estimate not finite"
-        if not definite or cov.shape[0] == 0 or factorises(cov):
-            return None
-        lifted = cov.copy()
-        lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
-        if factorises(lifted):
-            return None
+    if not all_finite(mean, cov):
+        return "the estimate not finite"
+    if not definite or cov.shape[0] == 0 or factorises(cov):
+        return None
+    lifted = cov.copy()
+    lifted.flat[:: cov.shape[0] + 1] += PSD_TOLERANCE * max(float(np.max(np.diagonal(cov))), 1.0)
+    if factorises(lifted):
+        return None
     if is_psd(cov):
         return None
     return f"the covariance not positive semi-definite (smallest eigenvalue {smallest_eigenvalue(cov):.3g})"
@@ -370,7 +370,7 @@ class SlamEKF:
             kf.F, kf.Q = self._transition, self._process_noise
             kf.predict(u=u)
             mean, cov = kf.x[:, 0], symmetrised(kf.P)
-        failure = invalidity(mean, cov, definite=False)
+            failure = invalidity(mean, cov, definite=False)
         if failure is not None:
             raise FilterError(
                 f"predict with control {u.tolist()} would make {failure}; the filter is unchanged"
@@ -514,9 +514,9 @@ class SlamEKF:
                 mean, cov = self._corrected(slots, z_known)
             for row in range(len(new_ids)):
                 mean, cov = augmented(mean, cov, self.sensor, z_new[row])
-        if mean is self._mean:  # nothing seen: the estimate stands
-            return
-        failure = invalidity(mean, cov)
+            if mean is self._mean:  # nothing seen: the estimate stands
+                return
+            failure = invalidity(mean, cov)
         if failure is not None:
             raise FilterError(f"update with {what()} would make {failure}; the filter is unchanged")
         self._commit(mean, cov, self._landmark_ids + tuple(new_ids))

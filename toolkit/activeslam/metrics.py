@@ -98,7 +98,7 @@ def world_error(belief: Belief, truth: Array, prior_std: float) -> float:
     landmarks, equal in expectation to its landmark part for a consistent filter."""
     errors = landmark_errors(true_belief(belief, truth.shape[0]), truth)
     unmapped = truth.shape[0] - errors.shape[0]
-    return float(np.sum(errors**2)) + LANDMARK_DIM * prior_std**2 * unmapped
+    return float((errors**2).sum()) + LANDMARK_DIM * prior_std**2 * unmapped
 
 
 def anchor_floor(
