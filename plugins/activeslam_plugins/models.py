@@ -74,35 +74,37 @@ class Unicycle(Configurable):
         if noise is not None:
             u = u + noise
         pose = np.asarray(pose, dtype=float)
-        heading = pose[..., 2] + u[..., 1] * self.dt
-        distance = u[..., 0] * self.dt
-        return np.stack(
-            [
-                pose[..., 0] + distance * np.cos(heading),
-                pose[..., 1] + distance * np.sin(heading),
-                wrap_angle(heading),
-            ],
-            axis=-1,
-        )
+        dt = self.dt
+        heading = pose[..., 2] + u[..., 1] * dt
+        distance = u[..., 0] * dt
+        # filled column by column (not stacked): the same numbers, fewer temporaries, on the
+        # few poses of a filter step as on the engine's thousands
+        moved = np.empty((*heading.shape, 3))
+        moved[..., 0] = pose[..., 0] + distance * np.cos(heading)
+        moved[..., 1] = pose[..., 1] + distance * np.sin(heading)
+        moved[..., 2] = wrap_angle(heading)
+        return moved
 
     def jacobians(self, pose: Array, control: Array) -> tuple[Array, Array]:
         """``F1 = ∂f/∂pose`` and ``F2 = ∂f/∂[δv, δγ]`` at zero noise."""
         pose = np.asarray(pose, dtype=float)
         u = np.asarray(control, dtype=float)
-        heading = pose[..., 2] + u[..., 1] * self.dt
-        distance = u[..., 0] * self.dt
+        dt = self.dt
+        heading = pose[..., 2] + u[..., 1] * dt
+        distance = u[..., 0] * dt
         cos, sin = np.cos(heading), np.sin(heading)
         shape = heading.shape  # the pose's and the control's leading axes, broadcast
+        # the identity and the constants set once, each other entry computed into its place
         f1 = np.zeros((*shape, 3, 3))
-        f1[..., 0, 0] = f1[..., 1, 1] = f1[..., 2, 2] = 1.0
-        f1[..., 0, 2] = -distance * sin
-        f1[..., 1, 2] = distance * cos
+        f1.reshape(-1, 9)[:, ::4] = 1.0
+        np.multiply(-distance, sin, out=f1[..., 0, 2])
+        np.multiply(distance, cos, out=f1[..., 1, 2])
         f2 = np.zeros((*shape, 3, 2))
-        f2[..., 0, 0] = self.dt * cos
-        f2[..., 1, 0] = self.dt * sin
-        f2[..., 0, 1] = -distance * self.dt * sin
-        f2[..., 1, 1] = distance * self.dt * cos
-        f2[..., 2, 1] = self.dt
+        np.multiply(dt, cos, out=f2[..., 0, 0])
+        np.multiply(dt, sin, out=f2[..., 1, 0])
+        np.multiply(-distance * dt, sin, out=f2[..., 0, 1])
+        np.multiply(distance * dt, cos, out=f2[..., 1, 1])
+        f2[..., 2, 1] = dt
         return f1, f2
 
 
@@ -386,20 +388,24 @@ class RangeBearing(Configurable):
     def observe(self, pose: Array, landmarks: Array) -> Array:
         """``[r, θ]`` of each landmark."""
         dx, dy, heading = self._offsets(pose, landmarks)
-        return np.stack([np.hypot(dx, dy), wrap_angle(np.arctan2(dy, dx) - heading)], axis=-1)
+        z = np.empty((*dx.shape, 2))
+        z[..., 0] = np.hypot(dx, dy)
+        z[..., 1] = wrap_angle(np.arctan2(dy, dx) - heading)
+        return z
 
     def jacobians(self, pose: Array, landmarks: Array) -> tuple[Array, Array]:
         """``∂z/∂pose`` and ``∂z/∂landmark`` per landmark."""
         dx, dy, _ = self._offsets(pose, landmarks)
         q = dx**2 + dy**2
         r = np.sqrt(q)
+        # each entry computed straight into its place (``out``): no temporary to copy in
         h_landmark = np.empty((*dx.shape, 2, 2))
-        h_landmark[..., 0, 0] = dx / r
-        h_landmark[..., 0, 1] = dy / r
-        h_landmark[..., 1, 0] = -dy / q
-        h_landmark[..., 1, 1] = dx / q
+        np.divide(dx, r, out=h_landmark[..., 0, 0])
+        np.divide(dy, r, out=h_landmark[..., 0, 1])
+        np.divide(-dy, q, out=h_landmark[..., 1, 0])
+        np.divide(dx, q, out=h_landmark[..., 1, 1])
         h_robot = np.empty((*dx.shape, 2, 3))
-        h_robot[..., :2] = -h_landmark
+        np.negative(h_landmark, out=h_robot[..., :2])
         h_robot[..., 0, 2] = 0.0
         h_robot[..., 1, 2] = -1.0
         return h_robot, h_landmark
