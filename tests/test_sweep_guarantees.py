@@ -92,7 +92,7 @@ def test_a_run_over_its_time_limit_is_stored_as_a_timeout_and_the_sweep_goes_on(
     found = failures(store)
     assert set(found) == {("hang", seed), ("raise", seed)}
     assert found["hang", seed].startswith("RunTimeout: the run was stopped after ")
-    assert found["hang", seed].endswith("(limit 1.5 s)")
+    assert found["hang", seed].endswith("(limit 1.5 s of --run-timeout or the sweep's timeout)")
     assert found["raise", seed].startswith("RuntimeError: fragile")
     assert sum(isinstance(o, RunSummary) for o in store.outcomes()) == 10
 
@@ -163,7 +163,8 @@ def test_dask_stops_a_run_over_its_time_limit(plugin_environment, dask_local):
     run_sweep(sweep, store, executor=dask_local)
     found = failures(store)
     assert list(found) == [("hang", the_misbehaving_seed())]
-    assert found["hang", the_misbehaving_seed()].endswith("(limit 1.5 s)")
+    stopped = found["hang", the_misbehaving_seed()]
+    assert stopped.endswith("(limit 1.5 s of --run-timeout or the sweep's timeout)")
     assert len(store) == len(SEEDS)
 
 
@@ -252,7 +253,7 @@ def test_run_timeout_on_the_command_line_overrides_the_file(plugin_environment, 
     with ResultStore(db) as store:
         (error,) = failures(store).values()
     assert error.startswith("RunTimeout: ")
-    assert error.endswith("(limit 1 s)")
+    assert error.endswith("(limit 1 s of --run-timeout or the sweep's timeout)")
     for bad, message in [("0", "must be positive"), ("nan", "must be finite")]:
         assert main(["sweep", str(sweep_file), "--db", str(db), "--run-timeout", bad]) == 2
         expected = (

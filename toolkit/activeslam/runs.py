@@ -368,7 +368,8 @@ def timed_out(spec: RunSpec, limit: float, seconds: float, worker: str = "") -> 
     """The failure of a run stopped at its time limit of ``limit`` seconds."""
     return RunFailure(
         spec=spec,
-        error=f"RunTimeout: the run was stopped after {seconds:.3g} s (limit {limit:g} s)",
+        error=f"RunTimeout: the run was stopped after {seconds:.3g} s "
+        f"(limit {limit:g} s of --run-timeout or the sweep's timeout)",
         seconds=seconds,
         worker=worker or worker_name(),
     )
