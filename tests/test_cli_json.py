@@ -84,51 +84,41 @@ def test_an_error_without_json_stays_one_line_of_text(capsys, tmp_path, monkeypa
     assert says in captured.err
 
 
-@pytest.mark.parametrize("as_json", [False, True])
-def test_ctrl_c_in_any_command_ends_with_130_and_one_line(capsys, monkeypatch, as_json):
-    """Ctrl-C outside a study (here in ``simulate``) is one line too, not a traceback."""
-
-    def interrupted(*args: object, **kwargs: object) -> None:
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr("activeslam.cli._simulated", interrupted)
-    argv = ["simulate", "paper-3", "--planner", "greedy", *(["--json"] if as_json else [])]
-    assert main(argv) == 130
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    lines = captured.err.splitlines()
-    assert len(lines) == 1
-    if as_json:
-        record = strict_loads(lines[0])
-        assert record == {
-            "error": "interrupted (SIGINT); the command did not finish",
-            "command": "simulate",
-            "exit_code": 130,
-        }
-    else:
-        assert lines[0] == "activeslam simulate: interrupted (SIGINT); the command did not finish"
+def interrupted(*args: object, **kwargs: object) -> None:
+    """Stands in for the work of a command: the user presses Ctrl-C."""
+    raise KeyboardInterrupt
 
 
 @pytest.mark.parametrize("as_json", [False, True])
-def test_an_interrupted_study_says_so_in_one_line_and_under_json_as_one_object(
-    capsys, tmp_path, monkeypatch, as_json
+@pytest.mark.parametrize(
+    ("patched", "argv", "says"),
+    [
+        # a study says what it kept
+        ("activeslam.executors.run_sweep", ["sweep", "table1", "--db", "{db}", "--in-process"], ""),
+        (
+            "activeslam.cli._simulated",
+            ["simulate", "paper-3", "--planner", "greedy"],
+            "the command did not finish",
+        ),
+    ],
+)
+def test_ctrl_c_ends_with_130_and_one_line_and_under_json_one_object(
+    capsys, tmp_path, monkeypatch, as_json, patched, argv, says
 ):
-    """Ctrl-C during ``sweep`` ends with 130 and one line: text, or one JSON object."""
-
-    def interrupted(*args: object, **kwargs: object) -> None:
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr("activeslam.executors.run_sweep", interrupted)
-    db = tmp_path / "results.sqlite"
-    argv = ["sweep", "table1", "--db", str(db), "--in-process", *(["--json"] if as_json else [])]
+    """Ctrl-C during a study (``sweep``) or any other command (``simulate``) ends with 130
+    and one line: text, or one JSON object."""
+    monkeypatch.setattr(patched, interrupted)
+    db = str(tmp_path / "results.sqlite")
+    argv = [arg.replace("{db}", db) for arg in argv] + (["--json"] if as_json else [])
     assert main(argv) == 130
     captured = capsys.readouterr()
     assert captured.out == ""
     lines = captured.err.splitlines()
     assert len(lines) == 1
+    message = f"interrupted (SIGINT); {says}"
     if as_json:
         record = strict_loads(lines[0])
-        assert record == {"error": record["error"], "command": "sweep", "exit_code": 130}
-        assert record["error"].startswith("interrupted (SIGINT); ")
+        assert record == {"error": record["error"], "command": argv[0], "exit_code": 130}
+        assert record["error"].startswith(message)
     else:
-        assert lines[0].startswith("activeslam sweep: interrupted (SIGINT); ")
+        assert lines[0].startswith(f"activeslam {argv[0]}: {message}")
