@@ -199,16 +199,17 @@ class Option:
     def __get__(self, instance: object, owner: type) -> Any: ...
 
     def __get__(self, instance: object | None, owner: type) -> Any:
-        """The declaration, read from the class. An instance's checked value is its own
-        attribute (:class:`Configurable` sets it), which Python finds before this descriptor
-        (it defines no ``__set__``), so reading an option costs what reading any attribute
-        does; only a value never set comes here."""
+        """The declaration, read from the class; the checked value, read from an instance."""
         if instance is None:
             return self
         try:
             return vars(instance)[self.name]
         except KeyError:
             raise AttributeError(f"option {self.name!r} of {owner.__name__} was never set") from None
+
+    def __set__(self, instance: object, value: Any) -> None:
+        """Keep ``value`` on ``instance`` (:class:`Configurable` sets it checked)."""
+        vars(instance)[self.name] = value
 
     @property
     def required(self) -> bool:
