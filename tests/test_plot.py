@@ -24,6 +24,7 @@ from activeslam.plot import (
 )
 from activeslam.report import Report, report_figures
 from activeslam.runs import OWN_METRIC, RunSpec, RunSummary
+from activeslam.scenario import scenario_from_tables
 
 ELLIPSE_ENTRIES = {"95 % ellipse of the robot", "95 % ellipses of the landmarks"}
 
@@ -258,3 +259,18 @@ def test_the_world_bounds_are_drawn_where_given(run):
     assert drawn.get_xy() == (-1.0, -2.0)
     assert (drawn.get_width(), drawn.get_height()) == (10.0, 8.0)
     assert drawn.get_label() == "world bounds"
+
+
+def test_spurious_landmarks_are_drawn_apart_from_the_world_s():
+    """Under ``nearest`` with clutter the map holds landmarks of no world landmark: they are
+    their own legend entry, one marker each, and the estimated ones are the world's."""
+    tables = {name: dict(t) for name, t in load_scenario("world-35").document.items()}
+    tables["association"] = {"method": "nearest"}
+    tables["sensor"] = {**tables["sensor"], "clutter_rate": 2.0}
+    cluttered = simulate(
+        scenario_from_tables(tables, name="cluttered"), get_planner("greedy"), steps=15, seed=1
+    )
+    assert cluttered.spurious > 0
+    lines = {line.get_label(): line for line in run_figure(cluttered).axes[0].lines}
+    assert len(lines["spurious landmarks"].get_xdata()) == cluttered.spurious
+    assert len(lines["estimated landmarks"].get_xdata()) == cluttered.mapped

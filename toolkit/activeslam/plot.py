@@ -32,6 +32,8 @@ from .simulate import Run
 TRUTH_COLOR = "black"
 ROBOT_COLOR = "tab:orange"
 LANDMARK_COLOR = "tab:purple"
+SPURIOUS_COLOR = "tab:gray"
+"""Landmarks of the map that are none of the world's (:attr:`~activeslam.simulate.Run.spurious`)."""
 SENSOR_COLOR = "tab:green"
 
 
@@ -124,7 +126,8 @@ def draw_run(
     bounds: Array | None = None,
 ) -> None:
     """Draw one run on ``ax``: the true path (solid black) and the estimated path (dashed
-    orange) with their start and end, the true and estimated landmarks, the final ellipses of
+    orange) with their start and end, the true and estimated landmarks (spurious ones, made
+    of a false alarm or a copy, apart), the final ellipses of
     the robot and the landmarks, the sensor's footprint at the final true pose and, if
     given, the world's bounds.
 
@@ -174,9 +177,15 @@ def draw_run(
         label="true landmarks",
     )
     if belief.num_landmarks:
-        ax.plot(
-            *belief.landmark_means.T, "+", color=LANDMARK_COLOR, mew=1.5, ms=8, label="estimated landmarks"
-        )
+        # a landmark of the map that is none of the world's (a false alarm's, a copy) is told apart
+        spurious = np.asarray(belief.landmark_ids) >= run.num_landmarks
+        means = belief.landmark_means
+        if not spurious.all():
+            ax.plot(
+                *means[~spurious].T, "+", color=LANDMARK_COLOR, mew=1.5, ms=8, label="estimated landmarks"
+            )
+        if spurious.any():
+            ax.plot(*means[spurious].T, "x", color=SPURIOUS_COLOR, mew=1.0, ms=6, label="spurious landmarks")
         for ellipse in belief.landmark_ellipses(confidence):
             _draw_ellipse(ax, ellipse, LANDMARK_COLOR)
         _legend_marker(
