@@ -186,8 +186,8 @@ def draw_run(
             )
         if spurious.any():
             ax.plot(*means[spurious].T, "x", color=SPURIOUS_COLOR, mew=1.0, ms=6, label="spurious landmarks")
-        for ellipse in belief.landmark_ellipses(confidence):
-            _draw_ellipse(ax, ellipse, LANDMARK_COLOR)
+        for ellipse, apart in zip(belief.landmark_ellipses(confidence), spurious, strict=True):
+            _draw_ellipse(ax, ellipse, SPURIOUS_COLOR if apart else LANDMARK_COLOR)
         _legend_marker(
             ax,
             f"{percent} ellipses of the landmarks",
