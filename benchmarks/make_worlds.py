@@ -1,22 +1,26 @@
 """Write the built-in benchmark worlds ``world-35``, ``random-20m``, ``grid-100`` and ``em-40``.
 
-    python benchmarks/make_worlds.py OUTPUT_FOLDER [--held-out]
+    python benchmarks/make_worlds.py OUTPUT_FOLDER [--held-out [N]]
 
 The landmark coordinates are drawn once from the fixed seeds below and written into the
 TOML files, so the worlds never change with numpy's generators; this script records how
 they were made (docs/scenarios.md, "Benchmark worlds"). With ``--held-out`` it writes the
 same four settings with landmarks drawn from other seeds (each seed plus
-:data:`HELD_OUT_OFFSET`), as ``world-35-held-out.toml`` and so on: worlds on which a
-planner's defaults can be checked without having been chosen on them.
+:data:`HELD_OUT_OFFSET`), as ``world-35-held-out.toml`` and so on; with ``--held-out N``,
+draws 1 to ``N`` (seeds plus ``k`` times the offset, ``world-35-held-out-k.toml`` from the
+second on): worlds on which a planner's defaults can be checked without having been chosen
+on them.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
 
+MAX_DRAWS = 100
+"""Most held-out draws written at once."""
 MIN_SEPARATION = 4.0
 """Landmarks of the scattered worlds lie at least this far apart [m] and from the start."""
 
@@ -180,13 +184,20 @@ prior_std = 1.2                # m: EM-exploration's sigma_0 of a virtual landma
 
 
 HELD_OUT_OFFSET = 1000
-"""Added to each world's seed for its held-out variant."""
+"""Added to each world's seed, once per held-out draw (``draw`` times)."""
 
 
-def write_worlds(folder: Path, held_out: bool = False) -> None:
-    """Write the four worlds' TOML files into ``folder`` (their held-out variants, with
-    landmarks from the seeds plus :data:`HELD_OUT_OFFSET` and names ending ``-held-out``)."""
-    offset, suffix = (HELD_OUT_OFFSET, "-held-out") if held_out else (0, "")
+def held_out_suffix(draw: int) -> str:
+    """The name's ending of a world's ``draw``-th variant: none for the built-in world (0),
+    ``-held-out`` for the first held-out draw, ``-held-out-2`` and so on for the next."""
+    return "" if draw == 0 else "-held-out" if draw == 1 else f"-held-out-{draw}"
+
+
+def write_worlds(folder: Path, draw: int = 0) -> None:
+    """Write the four worlds' TOML files into ``folder``: the built-in worlds (``draw`` 0),
+    or their ``draw``-th held-out variants, with landmarks from the seeds plus ``draw`` times
+    :data:`HELD_OUT_OFFSET` and names ending :func:`held_out_suffix`."""
+    offset, suffix = draw * HELD_OUT_OFFSET, held_out_suffix(draw)
     worlds = {
         "world-35": WORLD_35.format(positions=positions(scattered(35 + offset, 35, 0.0, 100.0, (5.0, 5.0)))),
         "random-20m": RANDOM_20M.format(
@@ -195,17 +206,29 @@ def write_worlds(folder: Path, held_out: bool = False) -> None:
         "grid-100": GRID_100.format(positions=positions(jittered_grid(100 + offset, 10, 6.0, 1.5))),
         "em-40": EM_40.format(positions=positions(scattered(40 + offset, 20, 0.0, 40.0, (30.0, 20.0)))),
     }
-    note = (
-        f"# held-out variant: landmarks drawn from the seed below plus {HELD_OUT_OFFSET}\n"
-        if held_out
-        else ""
-    )
+    note = f"# held-out variant: landmarks drawn from the seed below plus {offset}\n" if draw else ""
+    folder.mkdir(parents=True, exist_ok=True)
     for name, text in worlds.items():
         (folder / f"{name}{suffix}.toml").write_text(note + text)
 
 
 def main() -> int:
-    write_worlds(Path(sys.argv[1]), held_out="--held-out" in sys.argv[2:])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path)
+    parser.add_argument(
+        "--held-out",
+        type=int,
+        nargs="?",
+        const=1,
+        default=0,
+        metavar="N",
+        help="write held-out draws 1 to N (default 1) instead of the built-in worlds",
+    )
+    args = parser.parse_args()
+    if not 0 <= args.held_out <= MAX_DRAWS:
+        parser.error(f"--held-out must be an integer from 1 to {MAX_DRAWS}, got {args.held_out}")
+    for draw in range(1, args.held_out + 1) if args.held_out else [0]:
+        write_worlds(args.folder, draw)
     return 0
 
 

@@ -155,6 +155,42 @@ def test_it_follows_the_chosen_path_for_k_steps_then_replans():
     assert planner.plan(belief, 49, the_problem).details["replanned"]
 
 
+@pytest.mark.parametrize("hold_goal", [True, False])
+def test_a_replan_holds_its_goal_until_the_goal_is_in_view(hold_goal):
+    """With ``hold_goal`` a re-plan steers at the goal being followed while the sensor does not
+    see it from the estimate (the 4 m sensor at (10, 10) heading east: (18, 18) is out of view,
+    (13, 10) in it), and chooses among every goal once it does; without, always among every
+    goal (the landmark and the start)."""
+    the_problem = problem()
+    planner = get_planner(
+        "active",
+        path_length=6,
+        replan_every=3,
+        relocalise_above=0.5,
+        coverage_margin=0.0,
+        hold_goal=hold_goal,
+    )
+    belief = relocalising(planner, the_problem)
+    assert planner.plan(belief, 49, the_problem).details["replanned"]
+    run = planner.run_for(the_problem)
+    every_goal = ["landmark", "start"]
+
+    def replanned_towards(goal: list[float], kind: str) -> dict:
+        run.goal, run.kind, run.applied = np.array(goal), kind, planner.replan_every
+        details = planner.plan(belief, 48, the_problem).details
+        assert details["replanned"]
+        return details
+
+    far = replanned_towards([18.0, 18.0], "start")
+    assert far["held"] is hold_goal
+    assert far["kinds"] == (["start"] if hold_goal else every_goal)
+    if hold_goal:
+        assert far["goal"] == [18.0, 18.0]
+    near = replanned_towards([13.0, 10.0], "landmark")
+    assert not near["held"]
+    assert near["kinds"] == every_goal
+
+
 def test_a_rise_of_the_robots_uncertainty_replans_early():
     the_problem = problem()
     planner = get_planner(
@@ -165,6 +201,7 @@ def test_a_rise_of_the_robots_uncertainty_replans_early():
     steady = Belief(steady.mean, steady.cov * 1.9, steady.landmark_ids)
     run = planner.run_for(the_problem)
     run.relocalising, run.plan, run.applied, run.planned_variance = True, (1,) * 6, 1, 1.0
+    run.goal = np.array([12.0, 10.0])  # the landmark's
     assert not planner.plan(steady, 48, the_problem).details["replanned"]
     risen = Belief(steady.mean, steady.cov * 2.1 / 1.9, steady.landmark_ids)
     assert planner.plan(risen, 47, the_problem).details["replanned"]

@@ -20,8 +20,11 @@ objective with the robot's pose variance charged once per landmark still expecte
 pose and inherits its error. Since every path is equally long, no normalisation by length
 is needed. It follows the chosen path for ``replan_every`` steps (``K``), then re-plans (at
 once, too, when the robot's position variance has grown ``replan_growth`` times since the
-plan), until the error has fallen to half the threshold, or to 1.5 times the best-mapped
-landmark's (no revisit brings it lower), or has not fallen for as long as a path takes.
+plan): towards the same goal, steered afresh from the new estimate, until that goal is in
+view (``hold_goal``: the loop it chose is closed), then among all goals again. It
+relocalises until the error has fallen to half the threshold, or to 1.5 times the
+best-mapped landmark's (no revisit brings it lower), or has not fallen for as long as a
+path takes.
 
 Per-run state (the engine, the grid, the start, the plan, the mode) lives in one
 :class:`ActiveRun`, made when the run starts (:func:`~activeslam.planning.start_run`,
@@ -221,6 +224,9 @@ class Active(Explore):
         :data:`RELOCALISED_FLOOR` times the best-mapped landmark's error.
     relocalise_above : float, optional
         That threshold [m] given directly instead.
+    hold_goal : bool
+        While relocalising, re-plan towards the goal chosen until it is in view from the
+        estimated pose, rather than among all goals at every re-plan.
     coverage_margin : float
         Relocalise only while the steps left exceed this many times those that covering
         the unseen grid nodes is expected to take.
@@ -282,6 +288,11 @@ class Active(Explore):
     )
     relocalise_above = Option(
         "number", None, "That threshold [m] given directly; unset: from relocalise_ratio.", positive=True
+    )
+    hold_goal = Option(
+        "boolean",
+        True,
+        "While relocalising, re-plan towards the goal chosen until it is in view, instead of choosing anew.",
     )
     coverage_margin = Option(
         "number",
@@ -389,12 +400,29 @@ class Active(Explore):
             run.first_steps_left = steps_left
         return run, run.grid
 
+    @staticmethod
+    def in_view(problem: PlanningProblem, belief: Belief, goal: Array) -> bool:
+        """Whether the sensor sees ``goal`` from the robot's estimated pose."""
+        return bool(np.asarray(problem.sensor.visible(belief.robot_mean, goal[None, :]), dtype=bool)[0])
+
     def goals(self, belief: Belief, run: ActiveRun) -> tuple[Array, list[str]]:
         """``(g, 2)`` the revisit goals (:func:`revisit_goals`, then the start) and their
         kinds (``landmark``, ``start``)."""
         assert run.start is not None  # taken by begun_run
         revisit = revisit_goals(belief, self.revisit_goals)
         return np.vstack([revisit, run.start[None]]), ["landmark"] * len(revisit) + ["start"]
+
+    def held_goal(self, problem: PlanningProblem, belief: Belief, run: ActiveRun) -> Array | None:
+        """The goal of the path being followed, if a re-plan keeps it (``hold_goal``): while
+        it is not yet in view from the estimated pose; else ``None``.
+
+        Holding commits the robot to the loop closure it chose. Choosing anew at every
+        re-plan lets it turn from one goal to the next as each looks better from where it
+        has got to, so that it wanders with no landmark in view while its error grows.
+        """
+        if self.hold_goal and run.goal is not None and not self.in_view(problem, belief, run.goal):
+            return run.goal
+        return None
 
     def revisit_paths(
         self, problem: PlanningProblem, belief: Belief, goals: Array, steps_left: int
@@ -435,9 +463,10 @@ class Active(Explore):
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """``explore``'s decision while exploring; while relocalising, the next control of
         the revisit path being followed, re-planning every ``replan_every`` steps (or on a
-        rise of the robot's uncertainty). ``details`` says whether the robot is
-        ``relocalising``, the decision's ``kind`` and, while relocalising, whether it
-        re-planned, the goal, and then the goals' kinds and the chosen path's scored
+        rise of the robot's uncertainty; towards the same goal while it is :meth:`held_goal`).
+        ``details`` says whether the robot is ``relocalising``, the decision's ``kind`` and,
+        while relocalising, whether it re-planned, the goal, and then whether the goal was
+        ``held``, the goals' kinds and the chosen path's scored
         objective (``objective_with_virtual``); ``objective`` is that of the chosen path on
         the belief's own landmarks (the engine's rollout), ``None`` when following."""
         started = time.perf_counter()
@@ -447,7 +476,7 @@ class Active(Explore):
         grown = position_variance(belief) > self.growth_limit * run.planned_variance
         switched = self.update_mode(belief, problem, run, steps_left)
         if not run.relocalising:
-            run.plan, run.kind = (), "explore"
+            run.plan, run.kind, run.goal = (), "explore", None
             explored = super().plan(belief, steps_left, problem)
             return dataclasses.replace(
                 explored, details={**explored.details, "relocalising": False, "kind": "explore"}
@@ -468,7 +497,8 @@ class Active(Explore):
                     "kind": run.kind,
                 },
             )
-        goals, kinds = self.goals(belief, run)
+        held = self.held_goal(problem, belief, run)
+        goals, kinds = self.goals(belief, run) if held is None else (held[None], [run.kind])
         paths = self.revisit_paths(problem, belief, goals, steps_left)
         values, virtual = self.score(belief, run, grid, paths)
         best = LookaheadEngine.least(values)
@@ -484,6 +514,7 @@ class Active(Explore):
             details={
                 "relocalising": True,
                 "replanned": True,
+                "held": held is not None,
                 "goal": run.goal.tolist(),
                 "kind": run.kind,
                 "kinds": kinds,
