@@ -162,7 +162,20 @@ def test_the_mapped_fraction_and_world_uncertainty_as_a_metric():
     assert rows["greedy"]["mean"] == pytest.approx(4.0)
     (row,) = report.comparisons()
     assert row["mean_difference"] == pytest.approx(np.mean([2.0 - 9.0, 6.0 - 11.0]))
-    assert "75 %" in format_report(report)
+    assert "75.0 %" in format_report(report)
+
+
+def test_the_text_report_never_rounds_a_mapped_fraction_up_to_all():
+    """1999 of 2000 landmarks is 99.95 %: shown as 99.9 %, so that "100 %" means every one."""
+    runs = [
+        replace(summary("greedy", 0, 1.0), mapped=1999, landmarks=2000),
+        replace(summary("circular", 0, 1.0), mapped=2000, landmarks=2000),
+    ]
+    lines = format_report(Report.of(runs)).splitlines()
+    (greedy,) = [line for line in lines if " greedy " in line and line.rstrip().endswith("%")]
+    (circular,) = [line for line in lines if " circular " in line and line.rstrip().endswith("%")]
+    assert greedy.rstrip().endswith("99.9 %")
+    assert circular.rstrip().endswith("100 %")
 
 
 def test_a_world_metric_of_runs_stored_without_it_is_a_clear_error():

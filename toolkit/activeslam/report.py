@@ -222,6 +222,20 @@ class Group:
         return distances, np.array(rows)
 
 
+ALMOST_ALL_MAPPED = 99.9
+"""The highest percentage shown for a mean mapped fraction below one."""
+
+
+def _mapped_percent(fraction: float | None) -> str:
+    """The mean mapped fraction as a percentage to one decimal, ``100 %`` only when every
+    run mapped every landmark (99.96 % is shown as 99.9 %, not rounded up to all of them)."""
+    if fraction is None:
+        return "—"
+    if fraction >= 1.0:
+        return "100 %"
+    return f"{min(100 * fraction, ALMOST_ALL_MAPPED):.1f} %"
+
+
 def _mapped_fraction(summary: RunSummary) -> list[float] | None:
     """The mapped fraction at each step, if the run kept its counts and the world has landmarks."""
     if not summary.mapped_per_step or not summary.landmarks:
@@ -486,7 +500,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             _with_interval(r["mean"], r["ci95"]),
             "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
             _fmt(r["mean_nodes_per_decision"], ".4g"),
-            "—" if r["mean_mapped_fraction"] is None else f"{100 * r['mean_mapped_fraction']:.0f} %",
+            _mapped_percent(r["mean_mapped_fraction"]),
         ]
         for r in data["rows"]
     ]
