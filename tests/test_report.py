@@ -18,7 +18,7 @@ from activeslam.runs import RunFailure, RunSpec, RunSummary
 from activeslam.store import ResultStore
 from activeslam.sweepfile import sweep_from_tables
 from helpers import variant_scenario
-from test_simulate import DISCOVERING
+from test_simulate import DISCOVERING, GOOD
 from tolerances import EXACT_TOLERANCE
 
 TABLES = '{"run":{"steps":3}}'
@@ -250,6 +250,33 @@ def test_report_out_draws_the_mapped_fraction_and_the_world_error_against_the_di
                 line.get_ydata()[between], per_step[np.ceil(steps[between]).astype(int)], atol=EXACT_TOLERANCE
             )
     assert uncertainty.get_yscale() == error.get_yscale() == "log"
+
+
+def test_runs_that_a_travel_budget_ends_at_their_own_steps_are_stored_and_reported(tmp_path):
+    """GOOD's truth made noisy with a 7.5 m budget (as in test_simulate's max_distance test):
+    each seed ends at its own step, well before the 50 asked for. The store reads every run
+    back with its series (one entry per step it ran), and the report draws its bands up to
+    the shortest run."""
+    run_table = "[run]\nsteps = 20\ntruth_noise = false"
+    budgeted = GOOD.replace(run_table, "[run]\nsteps = 50\ntruth_noise = true") + "max_distance = 7.5\n"
+    scenario = tmp_path / "budgeted.toml"
+    scenario.write_text(budgeted, encoding="utf-8")
+    sweep = sweep_from_tables(
+        {"scenarios": [str(scenario)], "planners": [{"name": "circular"}], "steps": 50, "seeds": 4}
+    )
+    db = tmp_path / "r.sqlite"
+    with ResultStore(db) as store:
+        run_sweep(sweep, store, in_process=True)
+        summaries = [o for o in store.outcomes() if isinstance(o, RunSummary)]
+    lengths = [len(s.trace_per_state) for s in summaries]
+    assert len(summaries) == 4
+    assert len(set(lengths)) > 1
+    assert max(lengths) < 51
+    for summary, length in zip(summaries, lengths, strict=True):
+        assert {len(values) for values in summary.series.values()} == {length}
+    (ax,) = report_figures(Report.of(summaries))["trace.png"].axes
+    assert {len(line.get_xdata()) for line in ax.lines} == {min(lengths)}
+    assert main(["report", str(db), "--out", str(tmp_path / "out")]) == 0
 
 
 def test_the_truth_metrics_are_report_metrics_with_the_same_statistics():

@@ -181,6 +181,8 @@ def stored_run():
         ("final_objectives", '{"trace": Infinity}', "final_objectives is not an object"),
         ("decision_seconds", "1", "decision_seconds is not a list of numbers"),
         ("trace_per_state", '[1, "2"]', "trace_per_state is not a list of numbers"),
+        ("trace_per_state", "[1, 2, 3, 4, 5]", "trace_per_state is not a list of 1 to 4 numbers (steps 0"),
+        ("trace_per_state", "[]", "trace_per_state is not a list of 1 to 4 numbers"),
         ("trace_per_state", b"[1.0]", "trace_per_state is not JSON text"),
         ("states", "many", "states is not an integer"),
         ("final_trace", "x", "final_trace is not a number"),

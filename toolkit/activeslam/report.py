@@ -189,17 +189,18 @@ class Group:
         }
 
     def histories(self) -> np.ndarray:
-        """``(runs, steps + 1)`` trace(P)/M over time, by seed."""
+        """``(runs, n + 1)`` trace(P)/M over steps ``0 … n``, by seed (:func:`_up_to_shortest`)."""
         ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
-        return np.array([s.trace_per_state for s in ordered])
+        return _up_to_shortest([s.trace_per_state for s in ordered])
 
     def coverage(self) -> np.ndarray | None:
-        """``(runs, steps + 1)`` mapped fraction (landmarks mapped / landmarks in the world)
-        over time, by seed, of the runs stored with their counts per step (``None`` if none
-        is: runs stored before schema version 6, or a world without landmarks)."""
+        """``(runs, n + 1)`` mapped fraction (landmarks mapped / landmarks in the world)
+        over steps ``0 … n`` (:func:`_up_to_shortest`), by seed, of the runs stored with
+        their counts per step (``None`` if none is: runs stored before schema version 6, or
+        a world without landmarks)."""
         ordered = sorted(self.summaries, key=lambda s: s.spec.seed)
         rows = [fraction for s in ordered if (fraction := _mapped_fraction(s)) is not None]
-        return np.array(rows) if rows else None
+        return _up_to_shortest(rows) if rows else None
 
     def against_distance(
         self, values: Callable[[RunSummary], Sequence[float | None] | None], points: int = DISTANCE_POINTS
@@ -220,6 +221,14 @@ class Group:
         distances = np.linspace(0.0, reach, points)
         rows = [series[np.searchsorted(travelled, distances)] for travelled, series in kept]
         return distances, np.array(rows)
+
+
+def _up_to_shortest(rows: Sequence[Sequence[float]]) -> np.ndarray:
+    """``(runs, n + 1)`` the per-step ``rows`` up to the last step ``n`` of the shortest:
+    a travel budget (``[run] max_distance``) ends each run at its own step, and a band over
+    the runs is drawn where every run has a value."""
+    length = min(len(row) for row in rows)
+    return np.array([np.asarray(row, dtype=float)[:length] for row in rows])
 
 
 ALMOST_ALL_MAPPED = 99.9

@@ -142,13 +142,20 @@ def outcome_of(row: Mapping[str, Any]) -> Outcome:
             seconds=seconds,
             worker=worker,
         )
+    trace_per_state = _json_cell(row, "trace_per_state", _is_numbers, "a list of numbers")
+    _checked(
+        trace_per_state,
+        lambda trace: 1 <= len(trace) <= spec.steps + 1,
+        f"a list of 1 to {spec.steps + 1} numbers (steps 0 … n, n at most {spec.steps})",
+        "trace_per_state",
+    )
     return RunSummary(
         spec=spec,
         final_trace=_checked(row["final_trace"], _is_number, "a number", "final_trace"),
         final_trace_per_state=_checked(
             row["final_trace_per_state"], _is_number, "a number", "final_trace_per_state"
         ),
-        trace_per_state=_json_cell(row, "trace_per_state", _is_numbers, "a list of numbers"),
+        trace_per_state=trace_per_state,
         decision_seconds=_json_cell(row, "decision_seconds", _is_numbers, "a list of numbers"),
         final_objectives=_json_cell(
             row, "final_objectives", _is_objectives, "an object of numbers or nulls by objective"
@@ -164,7 +171,7 @@ def outcome_of(row: Mapping[str, Any]) -> Outcome:
             else _optional(row, name, _is_number, "a number")
             for name in METRICS
         },
-        series=_series(row, spec.steps),
+        series=_series(row, len(trace_per_state) - 1),
     )
 
 
@@ -175,8 +182,10 @@ at least 0; every other kept series holds numbers, ``null`` where one was not fi
 
 def _series(row: Mapping[str, Any], steps: int) -> dict[str, list[Any]]:
     """The ``series`` cell: an object of per-step series by name, each a list of one entry
-    for each step ``0 … steps``; ``{}`` for ``NULL``. A store of version 6 read without
-    upgrading it has its one series in the ``mapped_per_step`` column instead."""
+    for each step ``0 … steps`` the run ran (as its ``trace_per_state``: fewer than asked
+    for where a travel budget, ``[run] max_distance``, ended it); ``{}`` for ``NULL``. A
+    store of version 6 read without upgrading it has its one series in the
+    ``mapped_per_step`` column instead."""
     if row.get("series") is not None:
         found = _json_cell(row, "series", _is_table, "a JSON object of series by name")
         prefix = "series."
