@@ -27,10 +27,12 @@ from activeslam.planning import PlanningProblem
 from activeslam.sweepfile import load_sweep
 from activeslam_plugins.active import (
     RobotCharged,
+    budgeted_steps,
     expected_landmarks,
     revisit_goals,
     single_view_error,
     steered_walk,
+    step_length,
     steps_to_view,
 )
 from activeslam_plugins.planners import VirtualGrid
@@ -131,6 +133,44 @@ def test_a_goal_comes_into_view_when_the_steered_path_reaches_the_sensors_range(
     )
     near = np.array([[3.0, 0.0]])  # in view at once: the least length
     assert planner.revisit_paths(the_problem, Belief.for_robot(pose, np.eye(3)), near, 50).shape == (1, 4)
+
+
+def budgeted(max_distance: float | None, controls=TURNS) -> PlanningProblem:
+    """:func:`problem` with a travel budget, and with other controls."""
+    base = problem()
+    return PlanningProblem(base.motion, base.sensor, controls, bounds=base.bounds, max_distance=max_distance)
+
+
+def test_the_steps_a_travel_budget_leaves():
+    """Every row of TURNS moves the robot 1 m a step (the unicycle moves v·T along its new
+    heading: 1 m at 1 m/s, T = 1 s, whatever the turn): 6.5 m left is 7 steps."""
+    pose = np.array([3.0, 4.0, 0.7])
+    for control in TURNS:
+        assert step_length(problem(), pose, control) == pytest.approx(1.0, abs=EXACT_TOLERANCE)
+    assert budgeted_steps(budgeted(10.0), 50, 3.5, pose) == 7
+    assert budgeted_steps(budgeted(10.0), 5, 3.5, pose) == 5  # the steps end first
+    assert budgeted_steps(budgeted(10.0), 50, 12.0, pose) == 1  # spent: the run ends at this step
+    assert budgeted_steps(budgeted(None), 50, 3.5, pose) == 50  # no budget
+    assert budgeted_steps(budgeted(10.0, np.array([[0.0, 0.5]])), 50, 3.5, pose) == 50  # turning on the spot
+
+
+def test_a_travel_budget_paces_the_run_and_is_spent_by_the_controls_chosen():
+    """With 12 m of budget and 100 steps asked for, the run that ``active`` paces is 12
+    steps long; three decisions spend what their controls move the robot, noise-free."""
+    the_problem = budgeted(12.0)
+    planner = get_planner("active")
+    pose = np.array([10.0, 10.0, 0.0])
+    chosen = [planner.plan(Belief.for_robot(pose, 0.01 * np.eye(3)), 100 - k, the_problem) for k in range(3)]
+    run = planner.run_for(the_problem)
+    assert run.first_steps_left == 12
+    spent = sum(step_length(the_problem, pose, result.control) for result in chosen)
+    assert run.travelled == pytest.approx(spent, abs=EXACT_TOLERANCE)
+    assert run.travelled > 2.9
+
+
+def test_a_bad_travel_budget_is_one_line():
+    with pytest.raises(ConfigurationError, match=r"run\.max_distance must be positive"):
+        budgeted(0.0)
 
 
 def relocalising(planner, the_problem: PlanningProblem, sigma: float = 1.0) -> Belief:

@@ -237,6 +237,7 @@ def test_the_benchmark_worlds_are_as_documented():
         assert scenario.sensor.max_range == reach
         assert scenario.motion.name == motion
         assert (scenario.steps, scenario.max_distance) == (steps, budget)
+        assert scenario.problem.max_distance == budget  # planners that pace their work see it
         assert scenario.belief is None  # the robot starts knowing no landmark
         run = simulate(scenario, get_planner("greedy"), steps=3, seed=0)
         assert run.mapped < count  # some of the world is left to discover

@@ -82,7 +82,8 @@ class ActiveRun(ExploreRun):
     planned_variance: float = math.inf
     """The robot's position variance (trace of its x, y block) when the plan was made."""
     goal: Array | None = None
-    """The goal of the path being followed."""
+    """The goal of the path being followed, which a re-plan holds until it is in view
+    (``hold_goal``); ``None`` while exploring."""
     kind: str = "explore"
     """What the decision does: ``explore``, or go to a ``landmark`` or the ``start``."""
     relocalising: bool = False
@@ -95,6 +96,9 @@ class ActiveRun(ExploreRun):
     resume_above: float = 0.0
     """The position error [m] above which relocalising starts again, besides the
     threshold: 1.5 times the least error reached by a relocalising that stalled."""
+    travelled: float = 0.0
+    """The distance [m] the controls chosen so far move the robot, noise-free: what is
+    spent of the problem's travel budget (``max_distance``)."""
 
 
 class RobotCharged:
@@ -184,11 +188,38 @@ def steered_walk(
     return tuple(indices), np.reshape(np.asarray(reached, dtype=float), (length, -1))
 
 
+def sees(problem: PlanningProblem, poses: Array, goal: Array) -> NDArray[np.bool_]:
+    """``(...)`` whether the sensor sees the point ``goal`` ``(2,)`` from each of ``poses``
+    ``(..., 3)``."""
+    return np.asarray(problem.sensor.visible(poses, goal[None, :]), dtype=bool)[..., 0]
+
+
 def steps_to_view(problem: PlanningProblem, poses: Array, goal: Array) -> int:
     """Steps along ``poses`` (``(L, 3)``, a :func:`steered_walk`'s) until the sensor sees
     ``goal`` (``L`` if it does not)."""
-    seen = np.flatnonzero(np.asarray(problem.sensor.visible(poses, goal[None, :]), dtype=bool)[:, 0])
+    seen = np.flatnonzero(sees(problem, poses, goal))
     return int(seen[0]) + 1 if seen.size else len(poses)
+
+
+def step_length(problem: PlanningProblem, pose: Array, control: Array) -> float:
+    """The distance [m] one step of ``control`` moves the robot from ``pose``, noise-free
+    (:func:`~activeslam.lookahead.next_poses`)."""
+    pose = np.asarray(pose, dtype=float)
+    own = np.zeros(1, dtype=np.intp)
+    moved = next_poses(problem.motion, pose[None, :], own, np.asarray(control, dtype=float)[None, :])
+    return float(np.hypot(*(moved[0, :2] - pose[:2])))
+
+
+def budgeted_steps(problem: PlanningProblem, steps_left: int, travelled: float, pose: Array) -> int:
+    """``steps_left``, or fewer where the problem's travel budget (``max_distance``) ends
+    the run first: the budget left over the longest step a row of ``U`` makes from
+    ``pose`` (at least 1; a run ends at the first step that reaches the budget)."""
+    if problem.max_distance is None:
+        return steps_left
+    longest = max(step_length(problem, pose, control) for control in problem.controls)
+    if longest <= 0.0:
+        return steps_left
+    return max(1, min(steps_left, math.ceil((problem.max_distance - travelled) / longest)))
 
 
 class Active(Explore):
@@ -400,11 +431,6 @@ class Active(Explore):
             run.first_steps_left = steps_left
         return run, run.grid
 
-    @staticmethod
-    def in_view(problem: PlanningProblem, belief: Belief, goal: Array) -> bool:
-        """Whether the sensor sees ``goal`` from the robot's estimated pose."""
-        return bool(np.asarray(problem.sensor.visible(belief.robot_mean, goal[None, :]), dtype=bool)[0])
-
     def goals(self, belief: Belief, run: ActiveRun) -> tuple[Array, list[str]]:
         """``(g, 2)`` the revisit goals (:func:`revisit_goals`, then the start) and their
         kinds (``landmark``, ``start``)."""
@@ -420,7 +446,7 @@ class Active(Explore):
         re-plan lets it turn from one goal to the next as each looks better from where it
         has got to, so that it wanders with no landmark in view while its error grows.
         """
-        if self.hold_goal and run.goal is not None and not self.in_view(problem, belief, run.goal):
+        if self.hold_goal and run.goal is not None and not sees(problem, belief.robot_mean, run.goal):
             return run.goal
         return None
 
@@ -463,14 +489,26 @@ class Active(Explore):
     def plan(self, belief: Belief, steps_left: int, problem: PlanningProblem) -> PlanResult:
         """``explore``'s decision while exploring; while relocalising, the next control of
         the revisit path being followed, re-planning every ``replan_every`` steps (or on a
-        rise of the robot's uncertainty; towards the same goal while it is :meth:`held_goal`).
-        ``details`` says whether the robot is ``relocalising``, the decision's ``kind`` and,
-        while relocalising, whether it re-planned, the goal, and then whether the goal was
-        ``held``, the goals' kinds and the chosen path's scored
+        rise of the robot's uncertainty; towards the same goal while :meth:`held_goal`
+        returns it). Where the problem has a travel budget, the steps left are those it
+        leaves (:func:`budgeted_steps`), so that relocalising and coverage are paced to the
+        run's real end. ``details`` says whether the robot is ``relocalising``, the
+        decision's ``kind`` and, while relocalising, whether it re-planned, the goal, and
+        then whether the goal was ``held``, the goals' kinds and the chosen path's scored
         objective (``objective_with_virtual``); ``objective`` is that of the chosen path on
         the belief's own landmarks (the engine's rollout), ``None`` when following."""
         started = time.perf_counter()
         steps_left = integer("steps_left", steps_left, minimum=1)
+        run = self.run_for(problem)
+        result = self.decide(
+            belief, budgeted_steps(problem, steps_left, run.travelled, belief.robot_mean), problem, started
+        )
+        run.travelled += step_length(problem, belief.robot_mean, result.control)
+        return result
+
+    def decide(self, belief: Belief, steps_left: int, problem: PlanningProblem, started: float) -> PlanResult:
+        """:meth:`plan`'s decision with ``steps_left`` those the budget leaves; ``started``
+        the time the decision began (:func:`time.perf_counter`)."""
         run, grid = self.begun_run(belief, steps_left, problem)
         grid.mark_seen(belief.robot_mean, problem.sensor)
         grown = position_variance(belief) > self.growth_limit * run.planned_variance
@@ -481,7 +519,7 @@ class Active(Explore):
             return dataclasses.replace(
                 explored, details={**explored.details, "relocalising": False, "kind": "explore"}
             )
-        if run.plan and run.applied < self.replan_every and not grown and not switched:
+        if run.applied < min(self.replan_every, len(run.plan)) and not grown and not switched:
             assert run.goal is not None  # set with the plan
             run.applied += 1
             return PlanResult.from_indices(

@@ -94,8 +94,15 @@ class PlanningProblem:
     route: Route | None = None
     """The world's route (a scenario's ``[route]``), for route followers given none of
     their own; ``None``: none."""
+    max_distance: float | None = None
+    """The run's travel budget [m] (a scenario's ``[run] max_distance``): the run ends once
+    the robot has travelled that far, whatever ``steps_left`` says, for planners that pace
+    their work over the run; ``None``: none."""
 
     def __post_init__(self) -> None:
+        if self.max_distance is not None:
+            budget = real_number("run.max_distance", self.max_distance, strictly_positive=True)
+            object.__setattr__(self, "max_distance", budget)
         controls = np.array(self.controls, dtype=float)
         dim = self.motion.control_dim
         if controls.ndim != 2 or controls.shape[0] < 1 or (controls.shape[1] != dim):

@@ -112,12 +112,20 @@ class Scenario:
 
     @cached_property
     def problem(self) -> PlanningProblem:
-        """The models, control set, box of controls and world a planner works with: one
-        object per scenario (planners that keep a record through a run may key
-        it on the problem object)."""
+        """The models, control set, box of controls, world and travel budget a planner works
+        with: one object per scenario (planners that keep a record through a run may key it
+        on the problem object)."""
         lower, upper = self.control_box or (None, None)
         return PlanningProblem(
-            self.motion, self.sensor, self.controls, lower, upper, self.bounds, self.prior_std, self.route
+            self.motion,
+            self.sensor,
+            self.controls,
+            lower,
+            upper,
+            self.bounds,
+            self.prior_std,
+            self.route,
+            self.max_distance,
         )
 
     @cached_property
