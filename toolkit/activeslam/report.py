@@ -235,7 +235,7 @@ ALMOST_ALL_MAPPED = 99.9
 """The highest percentage shown for a mean mapped fraction below one."""
 
 
-def _mapped_percent(fraction: float | None) -> str:
+def mapped_percent(fraction: float | None) -> str:
     """The mean mapped fraction as a percentage to one decimal, ``100 %`` only when every
     run mapped every landmark (99.96 % is shown as 99.9 %, not rounded up to all of them)."""
     if fraction is None:
@@ -509,7 +509,7 @@ def format_report(report: Report, *, title: str = "") -> str:
             _with_interval(r["mean"], r["ci95"]),
             "—" if r["median_decision_seconds"] is None else f"{1e3 * r['median_decision_seconds']:.3g} ms",
             _fmt(r["mean_nodes_per_decision"], ".4g"),
-            _mapped_percent(r["mean_mapped_fraction"]),
+            mapped_percent(r["mean_mapped_fraction"]),
         ]
         for r in data["rows"]
     ]
