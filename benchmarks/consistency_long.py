@@ -134,7 +134,7 @@ def main() -> None:
             )
     if args.json:
         setup = {"scenario": args.scenario, "steps": args.steps, "seeds": args.seeds}
-        seconds_by_planner = {planner: seconds for planner in chosen}
+        seconds_by_planner = {",".join(chosen): seconds}  # the planners run together, and their time
         if args.json.exists():
             earlier = json.loads(args.json.read_text())
             if {k: earlier["setup"].get(k) for k in setup} == setup:

@@ -212,23 +212,36 @@ def write_worlds(folder: Path, draw: int = 0) -> None:
         (folder / f"{name}{suffix}.toml").write_text(note + text)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
     parser.add_argument(
         "--held-out",
-        type=int,
         nargs="?",
-        const=1,
-        default=0,
+        const="1",
         metavar="N",
-        help="write held-out draws 1 to N (default 1) instead of the built-in worlds",
+        help=f"write held-out draws 1 to N (default 1; at most {MAX_DRAWS}) instead of the built-in worlds",
     )
-    args = parser.parse_args()
-    if not 0 <= args.held_out <= MAX_DRAWS:
-        parser.error(f"--held-out must be an integer from 1 to {MAX_DRAWS}, got {args.held_out}")
-    for draw in range(1, args.held_out + 1) if args.held_out else [0]:
-        write_worlds(args.folder, draw)
+    args = parser.parse_args(argv)
+    draws = [0]
+    if args.held_out is not None:
+        try:
+            count = int(args.held_out)
+        except ValueError:
+            count = 0
+        if not 1 <= count <= MAX_DRAWS:
+            raise SystemExit(
+                f"make_worlds: error: --held-out must be an integer from 1 to {MAX_DRAWS}, "
+                f"got {args.held_out}"
+            )
+        draws = list(range(1, count + 1))
+    try:
+        for draw in draws:
+            write_worlds(args.folder, draw)
+    except OSError as error:
+        raise SystemExit(
+            f"make_worlds: error: cannot write the worlds into {args.folder}: {error.strerror}"
+        ) from None
     return 0
 
 

@@ -253,13 +253,38 @@ def test_em_40_has_the_em_exploration_numbers():
     assert scenario.prior_std == 1.2
 
 
-def test_the_benchmark_worlds_are_what_their_generator_writes(tmp_path):
-    """The coordinates come from the stated seeds: generating them again gives the same files."""
+def generator_module():
+    """benchmarks/make_worlds.py, loaded as a module."""
     spec = importlib.util.spec_from_file_location("make_worlds", BENCHMARKS / "make_worlds.py")
     assert spec is not None
     assert spec.loader is not None
     generator = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(generator)
+    return generator
+
+
+def test_the_generator_writes_n_held_out_draws_and_refuses_a_bad_count(tmp_path):
+    generator = generator_module()
+    assert generator.main([str(tmp_path / "w"), "--held-out", "3"]) == 0
+    names = sorted(path.name for path in (tmp_path / "w").iterdir())
+    assert names == sorted(
+        f"{world}{suffix}.toml" for world in WORLDS for suffix in ("-held-out", "-held-out-2", "-held-out-3")
+    )
+    second = load_scenario(tmp_path / "w" / "world-35-held-out-2.toml")
+    assert not np.array_equal(
+        second.landmarks, load_scenario(tmp_path / "w" / "world-35-held-out.toml").landmarks
+    )
+    for count in ("0", "101", "x"):
+        with pytest.raises(SystemExit, match=f"--held-out must be an integer from 1 to 100, got {count}$"):
+            generator.main([str(tmp_path / "v"), "--held-out", count])
+    (tmp_path / "a-file").write_text("", encoding="utf-8")
+    with pytest.raises(SystemExit, match=r"cannot write the worlds into .*a-file"):
+        generator.main([str(tmp_path / "a-file")])
+
+
+def test_the_benchmark_worlds_are_what_their_generator_writes(tmp_path):
+    """The coordinates come from the stated seeds: generating them again gives the same files."""
+    generator = generator_module()
     generator.write_worlds(tmp_path)
     shipped = resources.files("activeslam") / "scenarios"
     for name in WORLDS:

@@ -444,7 +444,8 @@ class Active(Explore):
 
         Holding commits the robot to the loop closure it chose. Choosing anew at every
         re-plan lets it turn from one goal to the next as each looks better from where it
-        has got to, so that it wanders with no landmark in view while its error grows.
+        has got to, so that it wanders, with one landmark or none in view, while its error
+        grows.
         """
         if self.hold_goal and run.goal is not None and not sees(problem, belief.robot_mean, run.goal):
             return run.goal

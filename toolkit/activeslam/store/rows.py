@@ -180,9 +180,9 @@ COUNT_SERIES = frozenset(kind.name for kind in STANDARD_SERIES if kind.kept and 
 at least 0; every other kept series holds numbers, ``null`` where one was not finite."""
 
 
-def _series(row: Mapping[str, Any], steps: int) -> dict[str, list[Any]]:
+def _series(row: Mapping[str, Any], last_step: int) -> dict[str, list[Any]]:
     """The ``series`` cell: an object of per-step series by name, each a list of one entry
-    for each step ``0 … steps`` the run ran (as its ``trace_per_state``: fewer than asked
+    for each step ``0 … last_step`` the run ran (as its ``trace_per_state``: fewer than asked
     for where a travel budget, ``[run] max_distance``, ended it); ``{}`` for ``NULL``. A
     store of version 6 read without upgrading it has its one series in the
     ``mapped_per_step`` column instead."""
@@ -198,23 +198,23 @@ def _series(row: Mapping[str, Any], steps: int) -> dict[str, list[Any]]:
     def counts(value: object) -> bool:
         return (
             isinstance(value, list)
-            and len(value) == steps + 1
+            and len(value) == last_step + 1
             and all(_is_count(v) and v >= 0 for v in value)
         )
 
     def numbers(value: object) -> bool:
         return (
             isinstance(value, list)
-            and len(value) == steps + 1
+            and len(value) == last_step + 1
             and all(v is None or _is_number(v) for v in value)
         )
 
-    span = f"(steps 0 … {steps})"
+    span = f"(steps 0 … {last_step})"
     for name, values in found.items():
         if name in COUNT_SERIES:
-            _checked(values, counts, f"a list of {steps + 1} counts of at least 0 {span}", prefix + name)
+            _checked(values, counts, f"a list of {last_step + 1} counts of at least 0 {span}", prefix + name)
         else:
-            _checked(values, numbers, f"a list of {steps + 1} numbers or nulls {span}", prefix + name)
+            _checked(values, numbers, f"a list of {last_step + 1} numbers or nulls {span}", prefix + name)
     return dict(found)
 
 
