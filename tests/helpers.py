@@ -4,8 +4,10 @@ and scenario files that differ from a built-in in a few fields."""
 from __future__ import annotations
 
 import copy
+import importlib.util
 import os
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import tomli_w_free
@@ -13,6 +15,21 @@ from activeslam import load_scenario
 from activeslam.testing.numerics import is_psd
 
 __all__ = ["hypothesis_profile", "is_psd", "variant_scenario"]
+
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+"""The benchmark scripts' folder."""
+
+
+def module_from_file(name: str, path: Path) -> ModuleType:
+    """The Python file ``path`` loaded as a module named ``name`` (a benchmark script, an
+    example plugin's file), without installing it."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def hypothesis_profile() -> str:

@@ -3,26 +3,18 @@ against hand-made runs."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import ModuleType
 
 import pytest
 
 from activeslam.runs import RunSpec, RunSummary
+from helpers import BENCHMARKS, module_from_file
 from tolerances import EXACT_TOLERANCE
-
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
 @pytest.fixture(scope="module")
 def tables() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("active_slam_tables", BENCHMARKS / "active_slam_tables.py")
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return module_from_file("active_slam_tables", BENCHMARKS / "active_slam_tables.py")
 
 
 def run(scenario: str, label: str, seed: int, error: float, mapped: int = 4) -> RunSummary:

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -13,19 +11,13 @@ from scipy import stats
 
 from activeslam import load_scenario
 from activeslam.errors import ScenarioError
+from helpers import BENCHMARKS, module_from_file
 from tolerances import EXACT_TOLERANCE
-
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 
 @pytest.fixture(scope="module")
 def study() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("association_study", BENCHMARKS / "association_study.py")
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return module_from_file("association_study", BENCHMARKS / "association_study.py")
 
 
 def row(method: str, planner: str, seed: int, wrong: int, **values: Any) -> dict[str, Any]:

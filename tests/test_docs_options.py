@@ -6,7 +6,6 @@ Run ``python tests/test_docs_options.py`` to print the generated tables for past
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 from pathlib import Path
@@ -15,6 +14,7 @@ import pytest
 
 from activeslam import Registry, get_plugin_manager
 from activeslam.options import Option
+from helpers import module_from_file
 
 ROOT = Path(__file__).resolve().parents[1]
 REGISTRY = Registry(get_plugin_manager(autoload=False))
@@ -65,11 +65,7 @@ def test_the_example_plugin_declares_its_options():
     """docs/plugins.md lists the example plugin's module (a test holds it equal to the
     file); loaded from its file, its planner's options are declared and checked."""
     path = ROOT / "examples" / "plugin-example" / "src" / "activeslam_plugin_example" / "beam.py"
-    loader = importlib.util.spec_from_file_location("declared_beam_search", path)
-    assert loader is not None
-    assert loader.loader is not None
-    module = importlib.util.module_from_spec(loader)
-    loader.loader.exec_module(module)
+    module = module_from_file("declared_beam_search", path)
     spec = module.activeslam_register_planners()[0]
     options = {o.name: o for o in REGISTRY.options(spec)}
     assert options["width"].describe() == "integer ≥ 1"

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType
 
@@ -15,18 +14,14 @@ from activeslam.lookahead import LookaheadEngine
 from activeslam.registry import Registry, get_plugin_manager
 from activeslam.simulate import initial_belief
 from activeslam.testing import check_planner
+from helpers import module_from_file
 from tolerances import EXACT_TOLERANCE
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "near_sighted_rollout.py"
 
 
 def load_example() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("near_sighted_rollout", EXAMPLE)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return module_from_file("near_sighted_rollout", EXAMPLE)
 
 
 EXAMPLE_MODULE = load_example()

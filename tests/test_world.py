@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import tomllib
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,10 +27,9 @@ from activeslam.metrics import (
     world_uncertainty,
 )
 from activeslam.scenario import parse_scenario, scenario_from_tables
+from helpers import BENCHMARKS, module_from_file
 from test_scenario import GOOD
 from tolerances import MONTE_CARLO_SHARE
-
-BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 
 TOLERANCE = 1e-12
 """The hand-worked cases are exact up to rounding."""
@@ -255,12 +252,7 @@ def test_em_40_has_the_em_exploration_numbers():
 
 def generator_module():
     """benchmarks/make_worlds.py, loaded as a module."""
-    spec = importlib.util.spec_from_file_location("make_worlds", BENCHMARKS / "make_worlds.py")
-    assert spec is not None
-    assert spec.loader is not None
-    generator = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(generator)
-    return generator
+    return module_from_file("make_worlds", BENCHMARKS / "make_worlds.py")
 
 
 def test_the_generator_writes_n_held_out_draws_and_refuses_a_bad_count(tmp_path):
