@@ -276,6 +276,7 @@ def test_runs_that_a_travel_budget_ends_at_their_own_steps_are_stored_and_report
         assert {len(values) for values in summary.series.values()} == {length}
     (ax,) = report_figures(Report.of(summaries))["trace.png"].axes
     assert {len(line.get_xdata()) for line in ax.lines} == {min(lengths)}
+    assert f"at most 50 steps (ended at {min(lengths) - 1}–{max(lengths) - 1})" in ax.get_title()
     assert main(["report", str(db), "--out", str(tmp_path / "out")]) == 0
 
 

@@ -640,8 +640,14 @@ def report_figures(report: Report) -> dict[str, Any]:
         panels.setdefault(group.key, {})[group.planner] = group
 
     def title(key: GroupKey) -> str:
+        """The panel's scenario, run length and objective; where a travel budget ended runs
+        early, the steps they ended at."""
         scenario, steps, objective = key
-        return f"{scenario}, {steps} steps, objective {metric_label(objective)}"
+        ended = {len(s.trace_per_state) - 1 for g in panels[key].values() for s in g.summaries}
+        length = f"{steps} steps"
+        if ended != {steps}:
+            length = f"at most {steps} steps (ended at {min(ended)}–{max(ended)})"
+        return f"{scenario}, {length}, objective {metric_label(objective)}"
 
     figures = {
         "distribution.png": distribution_figure(
