@@ -32,7 +32,7 @@ from activeslam_plugins.active import (
     revisit_goals,
     single_view_error,
     steered_walk,
-    step_length,
+    step_lengths,
     steps_to_view,
 )
 from activeslam_plugins.planners import VirtualGrid
@@ -145,8 +145,7 @@ def test_the_steps_a_travel_budget_leaves():
     """Every row of TURNS moves the robot 1 m a step (the unicycle moves v·T along its new
     heading: 1 m at 1 m/s, T = 1 s, whatever the turn): 6.5 m left is 7 steps."""
     pose = np.array([3.0, 4.0, 0.7])
-    for control in TURNS:
-        assert step_length(problem(), pose, control) == pytest.approx(1.0, abs=EXACT_TOLERANCE)
+    np.testing.assert_allclose(step_lengths(problem(), pose, TURNS), [1.0, 1.0, 1.0], atol=EXACT_TOLERANCE)
     assert budgeted_steps(budgeted(10.0), 50, 3.5, pose) == 7
     assert budgeted_steps(budgeted(10.0), 5, 3.5, pose) == 5  # the steps end first
     assert budgeted_steps(budgeted(10.0), 50, 12.0, pose) == 1  # spent: the run ends at this step
@@ -163,7 +162,7 @@ def test_a_travel_budget_paces_the_run_and_is_spent_by_the_controls_chosen():
     chosen = [planner.plan(Belief.for_robot(pose, 0.01 * np.eye(3)), 100 - k, the_problem) for k in range(3)]
     run = planner.run_for(the_problem)
     assert run.first_steps_left == 12
-    spent = sum(step_length(the_problem, pose, result.control) for result in chosen)
+    spent = sum(float(step_lengths(the_problem, pose, result.control)[0]) for result in chosen)
     assert run.travelled == pytest.approx(spent, abs=EXACT_TOLERANCE)
     assert run.travelled > 2.9
 

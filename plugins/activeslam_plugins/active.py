@@ -98,7 +98,7 @@ class ActiveRun(ExploreRun):
     threshold: 1.5 times the least error reached by a relocalising that stalled."""
     travelled: float = 0.0
     """The distance [m] the controls chosen so far move the robot, noise-free: what is
-    spent of the problem's travel budget (``max_distance``)."""
+    spent of the problem's travel budget (``max_distance``; counted only where there is one)."""
 
 
 class RobotCharged:
@@ -201,13 +201,13 @@ def steps_to_view(problem: PlanningProblem, poses: Array, goal: Array) -> int:
     return int(seen[0]) + 1 if seen.size else len(poses)
 
 
-def step_length(problem: PlanningProblem, pose: Array, control: Array) -> float:
-    """The distance [m] one step of ``control`` moves the robot from ``pose``, noise-free
-    (:func:`~activeslam.lookahead.next_poses`)."""
+def step_lengths(problem: PlanningProblem, pose: Array, controls: Array) -> Array:
+    """``(c,)`` the distance [m] one step of each of ``controls`` ``(c, control_dim)`` moves
+    the robot from ``pose``, noise-free (:func:`~activeslam.lookahead.next_poses`)."""
     pose = np.asarray(pose, dtype=float)
-    own = np.zeros(1, dtype=np.intp)
-    moved = next_poses(problem.motion, pose[None, :], own, np.asarray(control, dtype=float)[None, :])
-    return float(np.hypot(*(moved[0, :2] - pose[:2])))
+    controls = np.atleast_2d(np.asarray(controls, dtype=float))
+    moved = next_poses(problem.motion, pose[None, :], np.zeros(len(controls), dtype=np.intp), controls)
+    return np.asarray(np.hypot(*(moved[:, :2] - pose[:2]).T), dtype=float)
 
 
 def budgeted_steps(problem: PlanningProblem, steps_left: int, travelled: float, pose: Array) -> int:
@@ -216,7 +216,7 @@ def budgeted_steps(problem: PlanningProblem, steps_left: int, travelled: float, 
     ``pose`` (at least 1; a run ends at the first step that reaches the budget)."""
     if problem.max_distance is None:
         return steps_left
-    longest = max(step_length(problem, pose, control) for control in problem.controls)
+    longest = float(step_lengths(problem, pose, problem.controls).max())
     if longest <= 0.0:
         return steps_left
     return max(1, min(steps_left, math.ceil((problem.max_distance - travelled) / longest)))
@@ -504,7 +504,8 @@ class Active(Explore):
         result = self.decide(
             belief, budgeted_steps(problem, steps_left, run.travelled, belief.robot_mean), problem, started
         )
-        run.travelled += step_length(problem, belief.robot_mean, result.control)
+        if problem.max_distance is not None:
+            run.travelled += float(step_lengths(problem, belief.robot_mean, result.control)[0])
         return result
 
     def decide(self, belief: Belief, steps_left: int, problem: PlanningProblem, started: float) -> PlanResult:
