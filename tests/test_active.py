@@ -352,6 +352,28 @@ def test_relocalising_starts_above_the_threshold_and_ends_at_half_of_it():
     assert not run.relocalising
 
 
+@pytest.mark.parametrize("cover_between", [True, False])
+def test_relocalising_again_waits_for_new_ground(cover_between):
+    """Relocalised with 6 of 10 nodes unseen, a robot whose error rises again above the
+    threshold relocalises again, with ``cover_between``, only once exploring has seen a node."""
+    planner = get_planner("active", relocalise_above=1.0, coverage_margin=0.0, cover_between=cover_between)
+    the_problem = problem()
+
+    def belief(sigma: float) -> Belief:
+        return Belief.for_robot(np.array([10.0, 10.0, 0.0]), np.diag([sigma**2 / 2, sigma**2 / 2, 0.01]))
+
+    run, _ = planner.begun_run(belief(0.5), 100, the_problem)
+    run.grid = VirtualGrid(np.zeros((10, 2)))
+    run.grid.unseen[:4] = False
+    assert planner.update_mode(belief(1.1), the_problem, run, 90)  # the first: at once
+    assert planner.update_mode(belief(0.4), the_problem, run, 89)
+    assert run.unseen_when_resumed == 6
+    assert planner.update_mode(belief(1.1), the_problem, run, 88) is not cover_between
+    run.grid.unseen[4] = False  # exploring saw a node
+    assert run.relocalising or planner.update_mode(belief(1.1), the_problem, run, 87)
+    assert run.relocalising
+
+
 def test_relocalising_ends_near_the_best_mapped_landmarks_error():
     """A landmark known to 0.5 m: no revisit brings the robot below it, so 1.5 · 0.5 m ends it."""
     planner = get_planner("active", relocalise_above=1.0)

@@ -96,6 +96,9 @@ class ActiveRun(ExploreRun):
     resume_above: float = 0.0
     """The position error [m] above which relocalising starts again, besides the
     threshold: 1.5 times the least error reached by a relocalising that stalled."""
+    unseen_when_resumed: int | None = None
+    """Unseen grid nodes when relocalising last ended: with ``cover_between``, it starts
+    again only once exploring has seen fewer; ``None`` before the first."""
     travelled: float = 0.0
     """The distance [m] the controls chosen so far move the robot, noise-free: what is
     spent of the problem's travel budget (``max_distance``; counted only where there is one)."""
@@ -258,6 +261,9 @@ class Active(Explore):
     hold_goal : bool
         While relocalising, re-plan towards the goal chosen until it is in view from the
         estimated pose, rather than among all goals at every re-plan.
+    cover_between : bool
+        After relocalising, explore until a grid node not seen before comes into view
+        before relocalising again.
     coverage_margin : float
         Relocalise only while the steps left exceed this many times those that covering
         the unseen grid nodes is expected to take.
@@ -325,6 +331,11 @@ class Active(Explore):
         True,
         "While relocalising, re-plan towards the goal chosen until it is in view, instead of choosing anew.",
     )
+    cover_between = Option(
+        "boolean",
+        True,
+        "After relocalising, explore until new ground is seen before relocalising again.",
+    )
     coverage_margin = Option(
         "number",
         2.0,
@@ -369,7 +380,7 @@ class Active(Explore):
         unseen grid nodes is expected to take, at the rate nodes were covered so far (always,
         once every node is seen)."""
         assert run.grid is not None  # laid by begun_run
-        unseen = int(run.grid.unseen.sum())
+        unseen = self.unseen_nodes(run)
         if not unseen:
             return True
         taken = run.first_steps_left - steps_left
@@ -385,14 +396,16 @@ class Active(Explore):
         the best-mapped landmark (the most a revisit can bring it down to), or when as many
         decisions as the path being followed is long (at least ``replan_every``) have
         passed without bringing it lower (then it starts again only above 1.5 times the
-        least error reached, too); whether the mode changed."""
+        least error reached, too). With ``cover_between`` it starts again only once the
+        exploring since it last stopped has seen a grid node not seen before
+        (:meth:`explored_since`). Whether the mode changed."""
         if not self.time_to_relocalise(run, steps_left):
             changed, run.relocalising = run.relocalising, False
             return changed
         sigma = math.sqrt(position_variance(belief))
         threshold = self.relocalise_threshold(problem)
         if not run.relocalising:
-            if sigma > max(threshold, run.resume_above):
+            if sigma > max(threshold, run.resume_above) and self.explored_since(run):
                 run.relocalising, run.least_error, run.stalled = True, sigma, 0
                 return True
             return False
@@ -406,8 +419,26 @@ class Active(Explore):
         if sigma <= max(0.5 * threshold, floor) or stalled:
             run.relocalising = False
             run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
+            run.unseen_when_resumed = self.unseen_nodes(run)
             return True
         return False
+
+    @staticmethod
+    def unseen_nodes(run: ActiveRun) -> int:
+        """The grid nodes not yet seen."""
+        assert run.grid is not None  # laid by begun_run
+        return int(run.grid.unseen.sum())
+
+    def explored_since(self, run: ActiveRun) -> bool:
+        """Whether relocalising may start again: always without ``cover_between``, before
+        the first relocalising, or once every node is seen; else once exploring has seen a
+        node since relocalising last ended. Relocalising again before that turns the robot
+        back before it reaches new ground, so that it goes to and fro without covering
+        any."""
+        if not self.cover_between or run.unseen_when_resumed is None:
+            return True
+        unseen = self.unseen_nodes(run)
+        return unseen == 0 or unseen < run.unseen_when_resumed
 
     def new_run(self, problem: PlanningProblem) -> ActiveRun:
         """The run's engine; no grid, start or plan yet (laid at the first decision)."""
