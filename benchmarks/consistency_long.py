@@ -1,4 +1,4 @@
-"""The landmarks' NEES on long runs, with the standard EKF and with first-estimates Jacobians.
+"""The landmarks' NEES on long runs, with the standard EKF and with the invariant one.
 
     python benchmarks/consistency_long.py --json docs/benchmarks/consistency-long.json \
         [--scenario world-35] [--steps 500] [--seeds 20] [--planners greedy,lawnmower,...] [--workers W]

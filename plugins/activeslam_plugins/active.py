@@ -24,7 +24,9 @@ plan): towards the same goal, steered afresh from the new estimate, until that g
 view (``hold_goal``: the loop it chose is closed), then among all goals again. It
 relocalises until the error has fallen to half the threshold, or to 1.5 times the
 best-mapped landmark's (no revisit brings it lower), or has not fallen for as long as a
-path takes.
+path takes; then it explores until a grid node it had not seen is in view before it
+relocalises again (``cover_between``), so that it does not turn back short of the
+frontier each time its error is back at the threshold.
 
 Per-run state (the engine, the grid, the start, the plan, the mode) lives in one
 :class:`ActiveRun`, made when the run starts (:func:`~activeslam.planning.start_run`,
