@@ -374,6 +374,24 @@ def test_relocalising_again_waits_for_new_ground(cover_between):
     assert run.relocalising
 
 
+def test_a_relocalising_ended_for_want_of_time_also_waits_for_new_ground():
+    """4 of 10 nodes covered in 10 steps: with 15 steps left the 6 unseen want 2 · 15 = 30 >
+    15, so relocalising ends, and it may start again only once exploring has seen a node."""
+    planner = get_planner("active", relocalise_above=1.0, coverage_margin=2.0)
+    the_problem = problem()
+    high = Belief.for_robot(np.array([10.0, 10.0, 0.0]), np.diag([0.605, 0.605, 0.01]))  # 1.1 m
+    run, _ = planner.begun_run(high, 25, the_problem)
+    run.grid = VirtualGrid(np.zeros((10, 2)))
+    run.grid.unseen[:4] = False
+    run.relocalising = True
+    assert planner.update_mode(high, the_problem, run, 15)
+    assert not run.relocalising
+    assert run.unseen_when_resumed == 6
+    assert not planner.explored_since(run)
+    run.grid.unseen[4] = False  # exploring saw a node
+    assert planner.explored_since(run)
+
+
 def test_relocalising_ends_near_the_best_mapped_landmarks_error():
     """A landmark known to 0.5 m: no revisit brings the robot below it, so 1.5 · 0.5 m ends it."""
     planner = get_planner("active", relocalise_above=1.0)

@@ -402,8 +402,10 @@ class Active(Explore):
         exploring since it last stopped has seen a grid node not seen before
         (:meth:`explored_since`). Whether the mode changed."""
         if not self.time_to_relocalise(run, steps_left):
-            changed, run.relocalising = run.relocalising, False
-            return changed
+            if not run.relocalising:
+                return False
+            self.stop_relocalising(run, run.resume_above)
+            return True
         sigma = math.sqrt(position_variance(belief))
         threshold = self.relocalise_threshold(problem)
         if not run.relocalising:
@@ -419,11 +421,16 @@ class Active(Explore):
         floor = RELOCALISED_FLOOR * math.sqrt(float(variances.min())) if variances.size else math.inf
         stalled = run.stalled > max(self.replan_every, len(run.plan))
         if sigma <= max(0.5 * threshold, floor) or stalled:
-            run.relocalising = False
-            run.resume_above = RELOCALISED_FLOOR * run.least_error if stalled else 0.0
-            run.unseen_when_resumed = self.unseen_nodes(run)
+            self.stop_relocalising(run, RELOCALISED_FLOOR * run.least_error if stalled else 0.0)
             return True
         return False
+
+    def stop_relocalising(self, run: ActiveRun, resume_above: float) -> None:
+        """End relocalising, whatever ended it: it starts again only above ``resume_above``
+        besides the threshold, and (``cover_between``) once exploring has seen a node not
+        seen now."""
+        run.relocalising, run.resume_above = False, resume_above
+        run.unseen_when_resumed = self.unseen_nodes(run)
 
     @staticmethod
     def unseen_nodes(run: ActiveRun) -> int:
