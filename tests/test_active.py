@@ -360,17 +360,33 @@ def test_relocalising_again_waits_for_new_ground(cover_between):
     the_problem = problem()
 
     def belief(sigma: float) -> Belief:
-        return Belief.for_robot(np.array([10.0, 10.0, 0.0]), np.diag([sigma**2 / 2, sigma**2 / 2, 0.01]))
+        cov = np.diag([sigma**2 / 2, sigma**2 / 2, 0.01, 0.005, 0.005])  # the landmark's error 0.1 m
+        return Belief(np.array([10.0, 10.0, 0.0, 12.0, 10.0]), cov, (0,))
 
     run, _ = planner.begun_run(belief(0.5), 100, the_problem)
     run.grid = VirtualGrid(np.zeros((10, 2)))
     run.grid.unseen[:4] = False
     assert planner.update_mode(belief(1.1), the_problem, run, 90)  # the first: at once
-    assert planner.update_mode(belief(0.4), the_problem, run, 89)
-    assert run.unseen_when_resumed == 6
+    assert not planner.update_mode(belief(0.6), the_problem, run, 89)
+    assert planner.update_mode(belief(0.4), the_problem, run, 89)  # below half the threshold
+    assert run.unseen_when_stopped == 6
     assert planner.update_mode(belief(1.1), the_problem, run, 88) is not cover_between
     run.grid.unseen[4] = False  # exploring saw a node
     assert run.relocalising or planner.update_mode(belief(1.1), the_problem, run, 87)
+    assert run.relocalising
+
+
+def test_once_every_node_is_seen_relocalising_waits_for_nothing():
+    """A relocalising that ended with the whole grid seen leaves no new ground to wait for."""
+    planner = get_planner("active", relocalise_above=1.0, coverage_margin=0.0)
+    the_problem = problem()
+    high = Belief.for_robot(np.array([10.0, 10.0, 0.0]), np.diag([0.605, 0.605, 0.01]))  # 1.1 m
+    run, grid = planner.begun_run(high, 100, the_problem)
+    grid.unseen[:] = False
+    run.relocalising = True
+    planner.stop_relocalising(run, 0.0)
+    assert run.unseen_when_stopped == 0
+    assert planner.update_mode(high, the_problem, run, 90)
     assert run.relocalising
 
 
@@ -386,7 +402,7 @@ def test_a_relocalising_ended_for_want_of_time_also_waits_for_new_ground():
     run.relocalising = True
     assert planner.update_mode(high, the_problem, run, 15)
     assert not run.relocalising
-    assert run.unseen_when_resumed == 6
+    assert run.unseen_when_stopped == 6
     assert not planner.explored_since(run)
     run.grid.unseen[4] = False  # exploring saw a node
     assert planner.explored_since(run)

@@ -98,9 +98,10 @@ class ActiveRun(ExploreRun):
     resume_above: float = 0.0
     """The position error [m] above which relocalising starts again, besides the
     threshold: 1.5 times the least error reached by a relocalising that stalled."""
-    unseen_when_resumed: int | None = None
+    unseen_when_stopped: int | None = None
     """Unseen grid nodes when relocalising last ended: with ``cover_between``, it starts
-    again only once exploring has seen fewer; ``None`` before the first."""
+    again only once fewer are unseen (seen, or given up as out of reach by the frontier
+    rule); ``None`` before the first."""
     travelled: float = 0.0
     """The distance [m] the controls chosen so far move the robot, noise-free: what is
     spent of the problem's travel budget (``max_distance``; counted only where there is one)."""
@@ -336,7 +337,8 @@ class Active(Explore):
     cover_between = Option(
         "boolean",
         True,
-        "After relocalising, explore until new ground is seen before relocalising again.",
+        "After relocalising, explore until a grid node unseen when it ended is seen (or given up) "
+        "before relocalising again; false: relocalise whenever the error is above the threshold.",
     )
     coverage_margin = Option(
         "number",
@@ -399,8 +401,8 @@ class Active(Explore):
         decisions as the path being followed is long (at least ``replan_every``) have
         passed without bringing it lower (then it starts again only above 1.5 times the
         least error reached, too). With ``cover_between`` it starts again only once the
-        exploring since it last stopped has seen a grid node not seen before
-        (:meth:`explored_since`). Whether the mode changed."""
+        exploring since it last stopped has seen a grid node not seen before, with the
+        exceptions of :meth:`explored_since`. Whether the mode changed."""
         if not self.time_to_relocalise(run, steps_left):
             if not run.relocalising:
                 return False
@@ -430,7 +432,7 @@ class Active(Explore):
         besides the threshold, and (``cover_between``) once exploring has seen a node not
         seen now."""
         run.relocalising, run.resume_above = False, resume_above
-        run.unseen_when_resumed = self.unseen_nodes(run)
+        run.unseen_when_stopped = self.unseen_nodes(run)
 
     @staticmethod
     def unseen_nodes(run: ActiveRun) -> int:
@@ -440,14 +442,15 @@ class Active(Explore):
 
     def explored_since(self, run: ActiveRun) -> bool:
         """Whether relocalising may start again: always without ``cover_between``, before
-        the first relocalising, or once every node is seen; else once exploring has seen a
-        node since relocalising last ended. Relocalising again before that turns the robot
-        back before it reaches new ground, so that it goes to and fro without covering
-        any."""
-        if not self.cover_between or run.unseen_when_resumed is None:
+        the first relocalising, or once every node is seen; else once a node unseen when
+        relocalising last ended has been seen since (or given up as out of reach by the
+        frontier rule, so that nodes it cannot reach do not hold it for ever). Relocalising
+        again before that turns the robot back before it reaches new ground, so that it goes
+        to and fro without covering any."""
+        if not self.cover_between or run.unseen_when_stopped is None:
             return True
         unseen = self.unseen_nodes(run)
-        return unseen == 0 or unseen < run.unseen_when_resumed
+        return unseen == 0 or unseen < run.unseen_when_stopped
 
     def new_run(self, problem: PlanningProblem) -> ActiveRun:
         """The run's engine; no grid, start or plan yet (laid at the first decision)."""
@@ -612,8 +615,9 @@ def activeslam_register_planners() -> list[PlannerSpec]:
             "active",
             Active,
             "explore, and when the robot has drifted, paths back to known landmarks scored in one "
-            "batched rollout, followed K steps at a time (options relocalise_ratio, revisit_goals, "
-            "path_length, replan_every, coverage_margin)",
+            "batched rollout, followed K steps at a time, each revisit after new ground is seen "
+            "(options relocalise_ratio, revisit_goals, path_length, replan_every, hold_goal, "
+            "cover_between, coverage_margin)",
             PlannerCapabilities(looks_ahead=True, stochastic=False, uses_objective=True),
         )
     ]
