@@ -13,13 +13,16 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections import Counter
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from activeslam.cli import RUNS_FAILED, main
-from activeslam.executors import run_sweep
-from activeslam.executors.pool import _RunQueue
+from activeslam.executors import execute, run_sweep
+from activeslam.executors.pool import DEFAULT_RETRIES, _RunQueue
 from activeslam.registry import default_registry
 from activeslam.runs import RunFailure, RunSummary
 from activeslam.scenario import load_scenario
@@ -294,3 +297,50 @@ def test_a_dask_sweep_whose_run_kills_its_workers_ends_with_that_run_stored_as_k
         assert sum(isinstance(o, RunSummary) for o in store.outcomes()) == len(SEEDS) - 1
     assert error.startswith("KilledWorker: Attempted to run task ")
     assert "on 3 different workers" in error
+
+
+class KilledWorker(Exception):
+    """Named as Dask's: the verdict that every worker that took a run died."""
+
+
+class FailingFirstExecutor(ThreadPoolExecutor):
+    """Threads whose first ``failures`` futures of each run fail with ``error`` before the
+    run is made, as Dask's ``concurrent.futures`` adapter fails a future whose worker died
+    as its finished result was fetched."""
+
+    def __init__(self, error: Exception, failures: int) -> None:
+        super().__init__(max_workers=2)
+        self.error, self.failures = error, failures
+        self.submitted: Counter[str] = Counter()
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+        spec = args[0]
+        self.submitted[spec.key] += 1
+        if self.submitted[spec.key] > self.failures:
+            return super().submit(fn, *args, **kwargs)
+        failed: Future[Any] = Future()
+        failed.set_exception(self.error)
+        return failed
+
+
+@pytest.mark.parametrize(
+    ("error", "failures", "tries", "failed"),
+    [
+        (TypeError("cannot unpack non-iterable RunSummary object"), 2, 3, False),  # retried, then run
+        (TypeError("cannot unpack non-iterable RunSummary object"), 9, DEFAULT_RETRIES + 1, True),
+        (KilledWorker("all those workers died while running it"), 1, 1, True),  # the run's: final
+    ],
+    ids=["retried", "retried-until-the-limit", "killed-worker-is-final"],
+)
+def test_a_future_the_executor_failed_is_submitted_again(error, failures, tries, failed):
+    tables = {"scenarios": ["paper-3"], "planners": ["circular"], "steps": 3, "seeds": 2}
+    sweep = sweep_from_tables(tables, registry=default_registry())
+    outcomes: list[object] = []
+    with FailingFirstExecutor(error, failures) as executor:
+        execute(sweep.runs, outcomes.append, executor=executor)
+    assert set(executor.submitted.values()) == {tries}
+    assert len(outcomes) == 2
+    for outcome in outcomes:
+        assert isinstance(outcome, RunFailure) is failed
+        if failed:
+            assert outcome.error == f"{type(error).__name__}: {error}"

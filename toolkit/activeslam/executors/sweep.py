@@ -67,8 +67,10 @@ def execute(
     """Run every spec once and hand each outcome to ``record`` as soon as it is there.
 
     ``executor`` given: everything is submitted to it at once (a Dask client schedules and
-    retries itself). Otherwise a local pool of ``workers`` processes (default: the CPU
-    count; one is a pool too: runs never execute in the driver), or with ``in_process``
+    retries itself); a future that fails for the executor's sake, not its run's
+    (:func:`_failed_by_executor`), is submitted again, up to ``retries`` times. Otherwise
+    a local pool of ``workers`` processes (default: the CPU count; one is a pool too: runs
+    never execute in the driver), or with ``in_process``
     this process itself, for debugging (a debugger stops in the run; an exception other
     than an ``Exception``, a ``SystemExit`` say, ends the sweep). A run of the pool whose
     process dies is submitted again, and recorded as failed (``WorkerDied``) once it has
@@ -92,7 +94,7 @@ def execute(
         if not specs:
             return
         if executor is not None:
-            _run_on(executor, specs, finish, timeout)
+            _run_on(executor, specs, finish, retries, timeout)
         elif in_process:
             from threadpoolctl import threadpool_limits
 
@@ -121,6 +123,23 @@ def _error(future: Future[Any], spec: RunSpec) -> str | None:
     return f"{type(error).__name__}: {error}"
 
 
+def _failed_by_executor(future: Future[Any]) -> bool:
+    """Whether a finished future failed for its executor's sake, not its run's: a run's own
+    errors come back as its outcome (:func:`~activeslam.runs.attempt` records them), so an
+    exception is the executor's; but Dask's ``KilledWorker`` (every worker that took the run
+    died) is the run's, and a cancelled future or a broken executor ends the sweep
+    (:func:`_error`). Dask's ``concurrent.futures`` adapter fails a future with a
+    ``TypeError`` when the worker holding its finished result dies as the result is fetched."""
+    if future.cancelled():
+        return False
+    error = future.exception()
+    return (
+        error is not None
+        and not isinstance(error, CancelledError | BrokenExecutor | OSError)
+        and type(error).__name__ != "KilledWorker"
+    )
+
+
 def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
     """The outcome of a finished future of one run."""
     error = _error(future, spec)
@@ -128,14 +147,26 @@ def _result(future: Future[Outcome], spec: RunSpec) -> Outcome:
 
 
 def _run_on(
-    executor: Executor, specs: Sequence[RunSpec], finish: Callable[[Outcome], None], timeout: float | None
+    executor: Executor,
+    specs: Sequence[RunSpec],
+    finish: Callable[[Outcome], None],
+    retries: int,
+    timeout: float | None,
 ) -> None:
-    """Every run submitted at once; the time limit is kept by each run in its worker
-    (:func:`~activeslam.runs.time_limit`)."""
+    """Every run submitted at once, and a run whose future failed for the executor's sake
+    (:func:`_failed_by_executor`) again, up to ``retries`` times; the time limit is kept by
+    each run in its worker (:func:`~activeslam.runs.time_limit`)."""
     futures = {executor.submit(attempt, spec, timeout): spec for spec in specs}
+    resubmitted = dict.fromkeys((spec.key for spec in specs), 0)
     try:
-        for future in as_completed(futures):
-            finish(_result(future, futures.pop(future)))
+        while futures:
+            for future in as_completed(list(futures)):
+                spec = futures.pop(future)
+                if _failed_by_executor(future) and resubmitted[spec.key] < retries:
+                    resubmitted[spec.key] += 1
+                    futures[executor.submit(attempt, spec, timeout)] = spec
+                    break  # wait on the new future too
+                finish(_result(future, spec))
     finally:
         for future in futures:
             future.cancel()
