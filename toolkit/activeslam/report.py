@@ -40,8 +40,10 @@ def mean_ci(values: Sequence[float], confidence: float = 0.95) -> tuple[float, f
 
 
 def paired(name: str, better: Sequence[float], baseline: Sequence[float]) -> dict[str, Any]:
-    """Paired comparison on common seeds: how often and by how much ``better`` wins (the
-    relative difference is taken against ``|baseline|``, so its sign is the difference's)."""
+    """Paired comparison on common seeds: how often and by how much ``better`` wins. The
+    relative difference is the mean over seeds of each seed's difference over its
+    ``|baseline|``, so each seed's term has that seed's sign; seeds whose baseline is near 0
+    can outweigh the rest, and the mean's sign then differ from the mean difference's."""
     a, b = np.asarray(better), np.asarray(baseline)
     mean, low, high = mean_ci(a - b)
     return {

@@ -107,10 +107,14 @@ def execute(
         shown.close()
 
 
+ENDS_THE_SWEEP = (CancelledError, BrokenExecutor, OSError)
+"""A future's errors that end the sweep (:func:`_error`): a cancelled future, a broken executor."""
+
+
 def _error(future: Future[Any], spec: RunSpec) -> str | None:
     """A finished future's error as the failure of its run(s) (``None`` when it succeeded);
-    infrastructure errors other than a dead worker (Dask's ``KilledWorker``, say) count as
-    the run's, a cancelled future or a broken executor raises."""
+    other executor errors (Dask's ``KilledWorker``, or one still there after the retries of
+    :func:`_failed_by_executor`) count as the run's; :data:`ENDS_THE_SWEEP` raises."""
     if future.cancelled():
         raise ExecutorError(f"the executor cancelled run {spec.key[:12]} ({spec.planner} on {spec.scenario})")
     error = future.exception()
@@ -127,16 +131,14 @@ def _failed_by_executor(future: Future[Any]) -> bool:
     """Whether a finished future failed for its executor's sake, not its run's: a run's own
     errors come back as its outcome (:func:`~activeslam.runs.attempt` records them), so an
     exception is the executor's; but Dask's ``KilledWorker`` (every worker that took the run
-    died) is the run's, and a cancelled future or a broken executor ends the sweep
-    (:func:`_error`). Dask's ``concurrent.futures`` adapter fails a future with a
-    ``TypeError`` when the worker holding its finished result dies as the result is fetched."""
+    died) is the run's, and :data:`ENDS_THE_SWEEP` ends the sweep (:func:`_error`). Dask's
+    ``concurrent.futures`` adapter fails a future with a ``TypeError`` when the worker
+    holding its finished result dies as the result is fetched."""
     if future.cancelled():
         return False
     error = future.exception()
     return (
-        error is not None
-        and not isinstance(error, CancelledError | BrokenExecutor | OSError)
-        and type(error).__name__ != "KilledWorker"
+        error is not None and not isinstance(error, ENDS_THE_SWEEP) and type(error).__name__ != "KilledWorker"
     )
 
 
